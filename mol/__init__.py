@@ -1,0 +1,15 @@
+"""mol: a method-of-lines toolkit for stiff semi-discrete systems on
+structured (y, z) grids: grids, stencil sparsity, Jacobian tools, the system
+interface, integrator backends behind one front door, and solution objects."""
+from __future__ import annotations
+
+from .grid import Grid2D
+from .jacobian import FluxJacobian, fd_jacobian
+from .solution import Solution, SolverFailure, SolverStats
+from .solve import METHODS, UnknownOptionError, backend_options, solve
+from .sparsity import SparsityPattern
+from .system import SemiDiscreteSystem
+
+__all__ = ["Grid2D", "FluxJacobian", "fd_jacobian", "Solution", "SolverFailure",
+           "SolverStats", "METHODS", "UnknownOptionError", "backend_options", "solve",
+           "SparsityPattern", "SemiDiscreteSystem"]

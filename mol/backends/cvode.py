@@ -1,0 +1,83 @@
+"""SUNDIALS CVODE (variable-order BDF) through scikit-sundae, with the sparse
+direct solver SuperLU_MT and the system's analytic Jacobian in its fixed CSC
+pattern.
+
+CVODE is driven one internal step at a time (``onestep``) so that steps are
+counted and observers see them; each output time is then reached by CVODE's
+own interpolation (``normal`` mode to a time inside the last step), which does
+not restrict the step size the way a stop time would.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..solve import BackendOutcome
+
+OPTIONS = {
+    "max_order": 5,          # BDF order limit, 1..5
+    "max_nonlin_iters": 3,   # Newton iterations per step (CVODE default 3)
+    "max_conv_fails": 10,    # nonlinear convergence failures per step
+    "first_step": 0.0,       # 0: CVODE estimates it
+    "max_step": 0.0,         # 0: unbounded
+    "min_step": 0.0,
+    "max_steps": 500_000,    # total internal steps before giving up
+    "nthreads": 1,           # SuperLU_MT threads
+}
+
+
+def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
+    import sksundae as sun
+
+    pattern = system.system.pattern
+
+    def rhsfn(t, u, du):
+        du[:] = system.rhs(t, u)
+
+    def jacfn(t, u, du, jj):
+        jj[:] = system.jacobian(t, u)
+
+    order = int(options["max_order"])
+    if not 1 <= order <= 5:
+        raise ValueError(f"max_order must be in 1..5 for BDF, got {order}")
+    solver = sun.cvode.CVODE(
+        rhsfn, method="BDF", linsolver="sparse", jacfn=jacfn,
+        sparsity=pattern.to_csc(np.ones(pattern.nnz)),
+        rtol=rtol, atol=atol, max_order=order,
+        max_nonlin_iters=int(options["max_nonlin_iters"]),
+        max_conv_fails=int(options["max_conv_fails"]),
+        first_step=float(options["first_step"]), max_step=float(options["max_step"]),
+        min_step=float(options["min_step"]), max_num_steps=1_000_000,
+        nthreads=int(options["nthreads"]),
+    )
+    res = solver.init_step(float(times[0]), u0)
+    if not res.success:
+        return BackendOutcome(res.status, f"CVODE could not start: {res.message}",
+                              n_steps=0, t_fail=float(times[0]))
+    t_cur, t_prev = float(times[0]), float(times[0])
+    steps = 0
+    t_end = float(times[-1])
+    for t_out in times[1:]:
+        while t_cur < t_out:
+            if steps >= options["max_steps"]:
+                return BackendOutcome(-1, f"CVODE stopped at t = {t_cur:.6g} after "
+                                      f"max_steps = {steps} steps (last step "
+                                      f"{t_cur - t_prev:.3g})", n_steps=steps,
+                                      t_fail=t_cur, last_step=t_cur - t_prev)
+            res = solver.step(t_end, method="onestep", tstop=t_end)
+            if not res.success:
+                return BackendOutcome(res.status, f"CVODE failed after t = {t_cur:.6g} "
+                                      f"(last accepted step {t_cur - t_prev:.3g}, "
+                                      f"{steps} steps): {res.message}", n_steps=steps,
+                                      t_fail=t_cur, last_step=t_cur - t_prev)
+            steps += 1
+            t_prev, t_cur = t_cur, float(res.t)
+            recorder.step(t_cur)
+        out = solver.step(float(t_out), method="normal")
+        if not out.success:
+            return BackendOutcome(out.status, f"CVODE interpolation to t = {t_out:.6g} "
+                                  f"failed: {out.message}", n_steps=steps, t_fail=t_cur)
+        if recorder.record(float(t_out), out.y):
+            return BackendOutcome(1, f"stopped by an observer at t = {t_out:.6g}",
+                                  n_steps=steps)
+    return BackendOutcome(0, "reached the final time", n_steps=steps,
+                          last_step=t_cur - t_prev)

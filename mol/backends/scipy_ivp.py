@@ -1,0 +1,80 @@
+"""scipy's stiff integrators (BDF, Radau, LSODA) given the analytic Jacobian.
+
+The ``OdeSolver`` classes are stepped directly (rather than through
+``solve_ivp``) so that steps are counted, observers see each step, and output
+times are filled from each step's dense output.  BDF and Radau take the sparse
+CSC Jacobian; LSODA takes it in LAPACK banded storage, whose bandwidths come
+from the pattern.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..solve import BackendOutcome
+
+OPTIONS = {
+    "method": "BDF",
+    "first_step": None,
+    "max_step": np.inf,
+    "max_steps": 500_000,
+}
+
+
+def _banded(pattern, values, lower, upper):
+    ab = np.zeros((lower + upper + 1, pattern.n))
+    ab[upper + pattern.indices - pattern.cols, pattern.cols] = values
+    return ab
+
+
+def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
+    from scipy.integrate import BDF, LSODA, Radau
+
+    pattern = system.system.pattern
+    method = options["method"]
+    classes = {"BDF": BDF, "Radau": Radau, "LSODA": LSODA}
+    kwargs = dict(rtol=rtol, atol=atol, max_step=options["max_step"],
+                  first_step=options["first_step"], vectorized=False)
+    if method == "LSODA":
+        lower, upper = pattern.bandwidths()
+
+        def jac(t, u):
+            return _banded(pattern, system.jacobian(t, u), lower, upper)
+
+        kwargs.update(lband=lower, uband=upper)
+    else:
+        def jac(t, u):
+            return pattern.to_csc(system.jacobian(t, u))
+
+    solver = classes[method](system.rhs, float(times[0]), np.array(u0, dtype=float),
+                             float(times[-1]), jac=jac, **kwargs)
+    steps, j_next = 0, 1
+    while j_next < times.size:
+        t_before = solver.t
+        if steps >= options["max_steps"]:
+            return BackendOutcome(-1, f"scipy {method} stopped at t = {solver.t:.6g} after "
+                                  f"max_steps = {steps} steps", n_steps=steps,
+                                  n_lin_setups=getattr(solver, "nlu", None),
+                                  t_fail=solver.t, last_step=solver.step_size)
+        message = solver.step()
+        if solver.status == "failed":
+            return BackendOutcome(-2, f"scipy {method} failed after t = {t_before:.6g} "
+                                  f"(last step {solver.step_size}): {message}",
+                                  n_steps=steps, n_lin_setups=getattr(solver, "nlu", None),
+                                  t_fail=t_before, last_step=solver.step_size)
+        steps += 1
+        recorder.step(solver.t)
+        dense = None
+        while j_next < times.size and times[j_next] <= solver.t:
+            t_out = float(times[j_next])
+            if t_out == solver.t:
+                u_out = solver.y
+            else:
+                dense = dense or solver.dense_output()
+                u_out = dense(t_out)
+            j_next += 1
+            if recorder.record(t_out, u_out):
+                return BackendOutcome(1, f"stopped by an observer at t = {t_out:.6g}",
+                                      n_steps=steps, n_lin_setups=getattr(solver, "nlu", None))
+    return BackendOutcome(0, "reached the final time", n_steps=steps,
+                          n_lin_setups=getattr(solver, "nlu", None),
+                          last_step=solver.step_size)

@@ -1,0 +1,95 @@
+"""The one result type that every backend returns."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class SolverStats:
+    """Counters with the same names for every backend.
+
+    ``n_rhs`` and ``n_jac`` are counted by our own wrapper around the system,
+    so they compare across backends.  A counter a library does not expose is
+    ``None`` (never a guessed number).
+    """
+
+    n_steps: int | None = None
+    n_rhs: int = 0
+    n_jac: int = 0
+    n_lin_setups: int | None = None
+    n_err_test_fails: int | None = None
+    n_nonlin_fails: int | None = None
+    wall_time: float = 0.0
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class CountingSystem:
+    """Wraps a system and counts ``rhs`` and ``jacobian`` calls."""
+
+    def __init__(self, system) -> None:
+        self.system = system
+        self.n_rhs = 0
+        self.n_jac = 0
+
+    def rhs(self, t, u):
+        self.n_rhs += 1
+        return self.system.rhs(t, u)
+
+    def jacobian(self, t, u):
+        self.n_jac += 1
+        return self.system.jacobian(t, u)
+
+
+@dataclass
+class Solution:
+    """Output of :func:`mol.solve`.
+
+    Attributes
+    ----------
+    t : ndarray, shape ``(m,)``
+        Output times reached (up to the failure point on failure).
+    observables : dict of name -> ndarray, shape ``(m, ...)``
+        The system's observables at ``t``; first axis is time.
+    fields : ndarray, shape ``(m, n)`` or None
+        Full states, only when asked for (``keep_fields=True``).
+    success : bool
+    status : int
+        0 finished, negative on failure (backend-specific code kept in
+        ``message``), 1 stopped early by an observer (e.g. steady state).
+    message : str
+        Human-readable outcome; on failure says where (time, last step) and why.
+    stats : SolverStats
+    method : str
+    options : dict
+        The backend options as used (after defaults).
+    t_fail, last_step : float or None
+        On failure: the time reached and the last successful step size.
+    """
+
+    t: np.ndarray
+    observables: dict
+    fields: np.ndarray | None
+    success: bool
+    status: int
+    message: str
+    stats: SolverStats
+    method: str
+    options: dict = field(default_factory=dict)
+    t_fail: float | None = None
+    last_step: float | None = None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.observables[name]
+
+
+class SolverFailure(RuntimeError):
+    """Raised by :func:`mol.solve` with ``throw=True`` when integration fails;
+    carries the partial :class:`Solution`."""
+
+    def __init__(self, solution: Solution) -> None:
+        super().__init__(solution.message)
+        self.solution = solution

@@ -1,0 +1,188 @@
+"""The front door: ``mol.solve(system, times, method=..., rtol=..., atol=..., **options)``.
+
+Contract a backend module must meet
+-----------------------------------
+1. It defines ``OPTIONS``: a dict of every option it accepts and its default.
+   :func:`solve` rejects any other option before the backend runs.
+2. It defines ``run(system, times, u0, rtol, atol, options, recorder)`` where
+   ``system`` counts its own ``rhs``/``jacobian`` calls, ``times`` is the
+   strictly increasing output grid (``times[0]`` is the initial time, already
+   recorded), and ``options`` is complete (defaults filled in).
+3. ``run`` calls ``recorder.record(t, u)`` at every output time after the
+   first, in order, with the state at exactly that time, and
+   ``recorder.step(t)`` after each accepted internal step if it knows them.
+   It stops early, with status 1, when ``record`` returns ``True``.
+4. ``run`` never raises for an integration failure: it returns a
+   :class:`BackendOutcome` with a negative status and a message saying why,
+   and the time and last step size reached.  Programming errors do raise.
+5. ``run`` imports its library lazily, so a missing optional backend fails
+   only when chosen.
+"""
+from __future__ import annotations
+
+import importlib
+import time as _time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from .solution import CountingSystem, Solution, SolverFailure, SolverStats
+
+#: method name -> (backend module, fixed options that select the method)
+METHODS: dict[str, tuple[str, dict]] = {
+    "cvode": ("mol.backends.cvode", {}),
+    "scipy-bdf": ("mol.backends.scipy_ivp", {"method": "BDF"}),
+    "scipy-radau": ("mol.backends.scipy_ivp", {"method": "Radau"}),
+    "scipy-lsoda": ("mol.backends.scipy_ivp", {"method": "LSODA"}),
+}
+
+
+class UnknownOptionError(ValueError):
+    """An option that the chosen backend does not accept."""
+
+
+@dataclass
+class BackendOutcome:
+    status: int
+    message: str
+    n_steps: int | None = None
+    n_lin_setups: int | None = None
+    n_err_test_fails: int | None = None
+    n_nonlin_fails: int | None = None
+    t_fail: float | None = None
+    last_step: float | None = None
+    extra: dict = field(default_factory=dict)
+
+
+class Recorder:
+    """Collects observables (and optionally states) at output times and
+    forwards them to observers (progress bars, steady-state stops, writers).
+
+    An observer may define ``on_output(t, u, observables) -> bool`` (``True``
+    asks the integration to stop) and ``on_step(t)``.
+    """
+
+    def __init__(self, system, keep_fields: bool, observers: Sequence = ()) -> None:
+        self.system = system
+        self.keep_fields = keep_fields
+        self.observers = list(observers)
+        self.t: list[float] = []
+        self.obs: list[dict] = []
+        self.fields: list[np.ndarray] = []
+
+    def record(self, t: float, u: np.ndarray) -> bool:
+        u = np.array(u, dtype=float)
+        if not np.all(np.isfinite(u)):
+            raise FloatingPointError(f"non-finite state at t = {t:.6g}")
+        obs = self.system.observables(t, u)
+        self.t.append(float(t))
+        self.obs.append(obs)
+        if self.keep_fields:
+            self.fields.append(u)
+        stop = False
+        for ob in self.observers:
+            fn = getattr(ob, "on_output", None)
+            if fn is not None and fn(t, u, obs):
+                stop = True
+        return stop
+
+    def step(self, t: float) -> None:
+        for ob in self.observers:
+            fn = getattr(ob, "on_step", None)
+            if fn is not None:
+                fn(t)
+
+    def stacked(self) -> dict:
+        if not self.obs:
+            return {}
+        return {k: np.array([o[k] for o in self.obs]) for k in self.obs[0]}
+
+
+def _check_tolerance(name: str, value, n: int):
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim not in (0, 1) or (arr.ndim == 1 and arr.shape != (n,)):
+        raise ValueError(f"{name} must be a scalar or an array of shape ({n},)")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return float(arr) if arr.ndim == 0 else arr
+
+
+def backend_options(method: str) -> dict:
+    """The options (with defaults) that ``method`` accepts."""
+    module, fixed = _lookup(method)
+    return {k: v for k, v in module.OPTIONS.items() if k not in fixed}
+
+
+def _lookup(method: str):
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    module_name, fixed = METHODS[method]
+    return importlib.import_module(module_name), fixed
+
+
+def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, *,
+          u0=None, keep_fields: bool = False, observers: Sequence = (),
+          throw: bool = False, **options) -> Solution:
+    """Integrate ``system`` and report its observables at ``times``.
+
+    Parameters
+    ----------
+    system : SemiDiscreteSystem
+    times : array_like, shape ``(m,)``, ``m >= 2``
+        Strictly increasing output times; ``times[0]`` is the initial time.
+    method : str
+        A key of :data:`METHODS`.
+    rtol, atol : float (atol may be an array of shape ``(n,)``)
+        Local error tolerances.
+    u0 : array_like, optional
+        Initial state; default ``system.initial_state()``.
+    keep_fields : bool
+        Also return the full state at each output time.
+    observers : sequence
+        See :class:`Recorder`.
+    throw : bool
+        Raise :class:`SolverFailure` (carrying the partial solution) on failure.
+    **options
+        Backend options; see :func:`backend_options`.  Unknown names raise
+        :class:`UnknownOptionError`.
+    """
+    module, fixed = _lookup(method)
+    unknown = sorted(set(options) - (set(module.OPTIONS) - set(fixed)))
+    if unknown:
+        allowed = ", ".join(sorted(set(module.OPTIONS) - set(fixed))) or "none"
+        raise UnknownOptionError(f"unknown option(s) {', '.join(unknown)} for method "
+                                 f"{method!r}; allowed: {allowed}")
+    opts = {**module.OPTIONS, **options, **fixed}
+    times = np.asarray(times, dtype=float)
+    if times.ndim != 1 or times.size < 2 or not np.all(np.diff(times) > 0):
+        raise ValueError("times must be a strictly increasing 1-D array of length >= 2")
+    rtol = _check_tolerance("rtol", rtol, system.n)
+    atol = _check_tolerance("atol", atol, system.n)
+    u0 = system.initial_state() if u0 is None else np.array(u0, dtype=float)
+    if u0.shape != (system.n,):
+        raise ValueError(f"u0 must have shape ({system.n},), got {u0.shape}")
+
+    counted = CountingSystem(system)
+    recorder = Recorder(system, keep_fields, observers)
+    recorder.record(times[0], u0)
+    start = _time.perf_counter()
+    try:
+        outcome = module.run(counted, times, u0, rtol, atol, opts, recorder)
+    except FloatingPointError as exc:
+        outcome = BackendOutcome(-99, f"integration produced a non-finite state: {exc}",
+                                 t_fail=recorder.t[-1])
+    wall = _time.perf_counter() - start
+    stats = SolverStats(n_steps=outcome.n_steps, n_rhs=counted.n_rhs, n_jac=counted.n_jac,
+                        n_lin_setups=outcome.n_lin_setups,
+                        n_err_test_fails=outcome.n_err_test_fails,
+                        n_nonlin_fails=outcome.n_nonlin_fails, wall_time=wall)
+    sol = Solution(t=np.array(recorder.t), observables=recorder.stacked(),
+                   fields=np.array(recorder.fields) if keep_fields else None,
+                   success=outcome.status >= 0, status=outcome.status,
+                   message=outcome.message, stats=stats, method=method,
+                   options={k: v for k, v in opts.items()},
+                   t_fail=outcome.t_fail, last_step=outcome.last_step)
+    if throw and not sol.success:
+        raise SolverFailure(sol)
+    return sol

@@ -1,0 +1,5 @@
+"""Onset of a granular surface flow in a narrow inclined channel (SPEC.md)."""
+from .channel import GranularChannel
+from .params import ChannelParams, ParameterError
+
+__all__ = ["GranularChannel", "ChannelParams", "ParameterError"]

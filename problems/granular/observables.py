@@ -1,0 +1,51 @@
+"""The observables the paper measures through the glass wall (SPEC.md),
+computed from the wall-face velocity profile.
+
+Units: velocities in ``sqrt(g d)``, depths in ``d``, flow rate in
+``d sqrt(g d)``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: Band of the tail fitted for lambda (SPEC's choice): 0.01 Vs <= V_wall <= 0.1 Vs.
+TAIL_BAND = (0.01, 0.1)
+
+
+def surface_value(w: np.ndarray) -> float:
+    """Value at ``z = 0`` from the first three cell-centre values (quadratic
+    extrapolation over half a cell, second order)."""
+    return float((15 * w[0] - 10 * w[1] + 3 * w[2]) / 8)
+
+
+def tail_length(w: np.ndarray, z: np.ndarray, vs: float) -> float:
+    """e-folding length of the tail: least-squares fit of ``ln V_wall`` against
+    ``z`` over the rows with ``0.01 Vs <= V_wall <= 0.1 Vs``.  ``nan`` when
+    fewer than two rows fall in the band (the profile then ends too abruptly
+    for a tail to be defined on this grid) or the fit does not decay."""
+    lo, hi = TAIL_BAND
+    sel = (w >= lo * vs) & (w <= hi * vs)
+    if vs <= 0 or sel.sum() < 2:
+        return float("nan")
+    slope = np.polyfit(z[sel], np.log(w[sel]), 1)[0]
+    return float(-1.0 / slope) if slope < 0 else float("nan")
+
+
+def wall_observables(w: np.ndarray, z: np.ndarray, dz: float, flow_threshold: float) -> dict:
+    """``Vs``, ``Q``, ``h = Q / Vs`` and ``lambda`` from the wall profile.
+
+    Parameters
+    ----------
+    w : ndarray, shape ``(nz,)``
+        Wall-face velocity at the cell-centre depths ``z``.
+    dz : float
+        Row height; ``Q`` is the midpoint rule over ``[0, H]`` (``V = 0`` at the
+        bottom).
+    flow_threshold : float
+        ``Vs`` at or below it is creep: ``h`` and ``lambda`` are then 0 and nan.
+    """
+    vs = surface_value(w)
+    q = float(w.sum() * dz)
+    flowing = vs > flow_threshold
+    return {"Vs": vs, "Q": q, "h": q / vs if flowing else 0.0,
+            "lambda": tail_length(w, z, vs) if flowing else float("nan")}

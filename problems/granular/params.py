@@ -1,0 +1,167 @@
+"""Parameters of the granular channel model (SPEC.md), validated.
+
+All quantities are dimensionless: lengths in grain diameters ``d``, time in
+``sqrt(d/g)``, velocity in ``sqrt(g d)``, stress in ``rho_s g d``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+#: SI scales of the paper's glass beads, for dimensional output only.
+GRAIN_DIAMETER_M = 0.53e-3
+GRAVITY_M_S2 = 9.81
+GRAIN_DENSITY_KG_M3 = 2450.0
+TIME_UNIT_S = math.sqrt(GRAIN_DIAMETER_M / GRAVITY_M_S2)
+VELOCITY_UNIT_M_S = math.sqrt(GRAVITY_M_S2 * GRAIN_DIAMETER_M)
+
+#: Largest grid spacing of the default grid, in d (issue: at most 0.5 d).
+DEFAULT_SPACING = 0.5
+
+#: Default regularisation of the yield (delta, in 1/time units) and of the wall
+#: friction (eps, in velocity units).  Chosen by the measurement recorded in
+#: README.md ("Regularisation"): dividing both by 10 changes no observable by
+#: more than 0.2 % from t = 0.5 on.
+DEFAULT_DELTA = 1e-7
+DEFAULT_EPS = 1e-7
+
+
+class ParameterError(ValueError):
+    """A model parameter outside its allowed range; names the parameter."""
+
+    def __init__(self, name: str, value, allowed: str) -> None:
+        super().__init__(f"{name} = {value!r} is invalid: allowed {allowed}")
+        self.name = name
+
+
+def flowing_depth_estimate(angle_deg: float, width: float, mu_s: float, mu_w: float) -> float:
+    """SPEC's first estimate of the steady flowing depth,
+    ``z_c = W (tan(theta) - mu_s) / mu_w`` (in d; ``inf`` without walls)."""
+    if mu_w == 0:
+        return math.inf
+    return width * (math.tan(math.radians(angle_deg)) - mu_s) / mu_w
+
+
+def default_depth(angle_deg: float, width: float, mu_s: float, mu_w: float) -> float:
+    """Depth ``H`` of the pile (in d) chosen from the scene so that the bottom
+    never matters: twice the flowing-depth estimate plus 10 d, at least 20 d,
+    rounded up to a whole d.  (SPEC's choice; the doubling test in
+    ``tests/test_channel_physics.py`` checks it.)"""
+    zc = flowing_depth_estimate(angle_deg, width, mu_s, mu_w)
+    if not math.isfinite(zc):
+        return 20.0
+    return float(math.ceil(max(2.0 * zc + 10.0, 20.0)))
+
+
+@dataclass(frozen=True)
+class ChannelParams:
+    """Everything that defines one run of the channel model.
+
+    Parameters
+    ----------
+    angle_deg : float
+        Inclination ``theta`` in degrees, in (0, 90).
+    width : float
+        Channel width ``W`` in d (default 19).
+    depth : float or None
+        Pile depth ``H`` in d; ``None`` picks :func:`default_depth`.
+    mu_s, mu_2, I0, phi, mu_w : float
+        Rheology and wall friction (the paper's values by default).
+    delta : float
+        Yield regularisation, ``|gdot| -> sqrt(|gdot|^2 + delta^2)`` (1/time).
+    eps : float
+        Wall-friction regularisation, ``V/|V| -> V/sqrt(V^2 + eps^2)`` (velocity).
+    ny, nz : int or None
+        Cells across the half channel and over the depth; ``None`` gives a
+        spacing of at most :data:`DEFAULT_SPACING`.
+    full_channel : bool
+        Discretise ``[-W/2, W/2]`` with ``2 ny`` cells instead of using symmetry.
+    """
+
+    angle_deg: float
+    width: float = 19.0
+    depth: float | None = None
+    mu_s: float = math.tan(math.radians(20.9))
+    mu_2: float = math.tan(math.radians(32.76))
+    I0: float = 0.279
+    phi: float = 0.6
+    mu_w: float = math.tan(math.radians(13.1))
+    delta: float = DEFAULT_DELTA
+    eps: float = DEFAULT_EPS
+    ny: int | None = None
+    nz: int | None = None
+    full_channel: bool = False
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        def positive(name):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(name, v, "a finite number > 0")
+
+        if not (isinstance(self.angle_deg, (int, float)) and 0 < self.angle_deg < 90):
+            raise ParameterError("angle", self.angle_deg, "degrees in the open interval (0, 90)")
+        for name in ("width", "mu_s", "mu_2", "I0", "delta", "eps"):
+            positive(name)
+        if self.depth is not None:
+            positive("depth")
+        if not (0 < self.phi <= 1):
+            raise ParameterError("phi", self.phi, "a volume fraction in (0, 1]")
+        if not (math.isfinite(self.mu_w) and self.mu_w >= 0):
+            raise ParameterError("mu_w", self.mu_w, "a finite number >= 0")
+        if not self.mu_2 > self.mu_s:
+            raise ParameterError("mu_2", self.mu_2, f"a value > mu_s = {self.mu_s:.6g}")
+        if self.ny is not None and (int(self.ny) != self.ny or self.ny < 2):
+            raise ParameterError("ny", self.ny, "an integer >= 2 (cells across the half channel)")
+        if self.nz is not None and (int(self.nz) != self.nz or self.nz < 3):
+            raise ParameterError("nz", self.nz, "an integer >= 3 (cells over the depth)")
+
+    # -------------------------------------------------------------- derived
+    @property
+    def theta(self) -> float:
+        return math.radians(self.angle_deg)
+
+    @property
+    def H(self) -> float:
+        """Pile depth in d (explicit or from the scene)."""
+        if self.depth is not None:
+            return float(self.depth)
+        return default_depth(self.angle_deg, self.width, self.mu_s, self.mu_w)
+
+    @property
+    def cells_y(self) -> int:
+        """Cells across the half channel."""
+        if self.ny is not None:
+            return int(self.ny)
+        return max(2, math.ceil(0.5 * self.width / DEFAULT_SPACING - 1e-9))
+
+    @property
+    def cells_z(self) -> int:
+        if self.nz is not None:
+            return int(self.nz)
+        return max(3, math.ceil(self.H / DEFAULT_SPACING - 1e-9))
+
+    @property
+    def flowing_depth_estimate(self) -> float:
+        return flowing_depth_estimate(self.angle_deg, self.width, self.mu_s, self.mu_w)
+
+    @property
+    def below_threshold(self) -> bool:
+        """``tan(theta) <= mu_s``: no flow can develop (SPEC known answer 2)."""
+        return math.tan(self.theta) <= self.mu_s
+
+    @property
+    def has_steady_state(self) -> bool:
+        """False above ``tan(theta) = mu_2``, where the surface layer keeps
+        accelerating (SPEC known answer 6)."""
+        return math.tan(self.theta) < self.mu_2
+
+    def with_(self, **changes) -> "ChannelParams":
+        return replace(self, **changes)
+
+    def describe(self) -> dict:
+        d = asdict(self)
+        d.pop("extra")
+        d.update(depth_used=self.H, cells_y=self.cells_y, cells_z=self.cells_z,
+                 flowing_depth_estimate=self.flowing_depth_estimate)
+        return d
