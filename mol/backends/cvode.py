@@ -9,6 +9,8 @@ not restrict the step size the way a stop time would.
 """
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from ..solve import BackendOutcome
@@ -39,7 +41,15 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     order = int(options["max_order"])
     if not 1 <= order <= 5:
         raise ValueError(f"max_order must be in 1..5 for BDF, got {order}")
-    solver = sun.cvode.CVODE(
+    with warnings.catch_warnings():
+        # scikit-sundae warns that its own sparse FD Jacobian is unused: intended.
+        warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
+        solver = _make(sun, rhsfn, jacfn, pattern, rtol, atol, order, options)
+    return _drive(solver, times, u0, options, recorder)
+
+
+def _make(sun, rhsfn, jacfn, pattern, rtol, atol, order, options):
+    return sun.cvode.CVODE(
         rhsfn, method="BDF", linsolver="sparse", jacfn=jacfn,
         sparsity=pattern.to_csc(np.ones(pattern.nnz)),
         rtol=rtol, atol=atol, max_order=order,
@@ -49,6 +59,9 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
         min_step=float(options["min_step"]), max_num_steps=1_000_000,
         nthreads=int(options["nthreads"]),
     )
+
+
+def _drive(solver, times, u0, options, recorder) -> BackendOutcome:
     res = solver.init_step(float(times[0]), u0)
     if not res.success:
         return BackendOutcome(res.status, f"CVODE could not start: {res.message}",

@@ -1,0 +1,213 @@
+"""Command line: ``granular-flow run`` (one angle) and ``granular-flow sweep``.
+
+Exit status: 0 done, 1 the integration failed (partial outputs are written and
+say so), 2 bad input (nothing is written).
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import math
+import re
+import shutil
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+import mol
+
+from .params import DEFAULT_DELTA, DEFAULT_EPS, ChannelParams, ParameterError
+
+PAPER_ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15)
+
+
+class InputError(ValueError):
+    pass
+
+
+def _grid(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    if not m:
+        raise argparse.ArgumentTypeError(
+            f"--grid {text!r} is malformed: expected NYxNZ, two positive integers (e.g. 19x80)")
+    return int(m.group(1)), int(m.group(2))
+
+
+def _option(text: str) -> tuple[str, object]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"--option {text!r} is malformed: expected KEY=VALUE")
+    key, value = text.split("=", 1)
+    try:
+        parsed = ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        parsed = value
+    return key.strip(), parsed
+
+
+def _add_model_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backend", default="cvode",
+                   help=f"integrator: {', '.join(mol.METHODS)} (default cvode)")
+    p.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
+    p.add_argument("--atol", type=float, default=1e-10, help="absolute tolerance (default 1e-10)")
+    p.add_argument("--grid", type=_grid, default=None, metavar="NYxNZ",
+                   help="cells across the half channel x over the depth (default: spacing <= 0.5 d)")
+    p.add_argument("--depth", type=float, default=None, help="pile depth H in d (default from the scene)")
+    p.add_argument("--width", type=float, default=19.0, help="channel width W in d (default 19)")
+    p.add_argument("--t-end", type=float, default=200.0, help="final time in sqrt(d/g) (default 200)")
+    p.add_argument("--delta", type=float, default=DEFAULT_DELTA,
+                   help=f"yield regularisation (default {DEFAULT_DELTA:g})")
+    p.add_argument("--eps", type=float, default=DEFAULT_EPS,
+                   help=f"wall-friction regularisation (default {DEFAULT_EPS:g})")
+    p.add_argument("--mu-s", type=float, default=None, help="static friction mu_s (default tan 20.9 deg)")
+    p.add_argument("--mu-2", type=float, default=None, help="limit friction mu_2 (default tan 32.76 deg)")
+    p.add_argument("--mu-w", type=float, default=None, help="wall friction mu_w (default tan 13.1 deg)")
+    p.add_argument("--full-channel", action="store_true", help="discretise the full width (no symmetry)")
+    p.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
+                   help="backend option, repeatable (e.g. max_order=2)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="granular-flow",
+        description="Onset of a granular surface flow in a narrow inclined channel "
+                    "(mu(I) rheology, Coulomb side walls), integrated by the method of lines.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run one inclination angle")
+    run.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
+    run.add_argument("--out", type=Path, default=None,
+                     help="output folder (default: a new folder theta_<angle> here)")
+    _add_model_args(run)
+    sweep = sub.add_parser("sweep", help="run several angles and plot them together")
+    sweep.add_argument("--angles", type=float, nargs="+", default=list(PAPER_ANGLES),
+                       help="inclinations in degrees (default: the paper's seven)")
+    sweep.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
+    sweep.add_argument("--out", type=Path, default=Path("sweep"), help="output folder (default sweep)")
+    _add_model_args(sweep)
+    return parser
+
+
+def _params(args, angle: float) -> ChannelParams:
+    extra = {}
+    for name in ("mu_s", "mu_2", "mu_w"):
+        if getattr(args, name) is not None:
+            extra[name] = getattr(args, name)
+    ny, nz = args.grid if args.grid else (None, None)
+    return ChannelParams(angle_deg=angle, width=args.width, depth=args.depth,
+                         delta=args.delta, eps=args.eps, ny=ny, nz=nz,
+                         full_channel=args.full_channel, **extra)
+
+
+def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
+    """Every check that can fail on input, before anything is written."""
+    for name, value in (("rtol", args.rtol), ("atol", args.atol), ("t-end", args.t_end)):
+        if not (math.isfinite(value) and value > 0):
+            raise InputError(f"--{name} = {value!r} is invalid: allowed a finite number > 0")
+    if args.rtol >= 1:
+        raise InputError(f"--rtol = {args.rtol!r} is invalid: allowed 0 < rtol < 1")
+    if args.grid and (args.grid[0] < 2 or args.grid[1] < 3):
+        raise InputError(f"--grid {args.grid[0]}x{args.grid[1]} is invalid: allowed NY >= 2, NZ >= 3")
+    if args.backend not in mol.METHODS:
+        raise InputError(f"--backend {args.backend!r} is unknown: allowed {', '.join(mol.METHODS)}")
+    options = dict(args.option)
+    allowed = mol.backend_options(args.backend)
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise InputError(f"--option {', '.join(unknown)} is unknown for backend {args.backend!r}: "
+                         f"allowed {', '.join(sorted(allowed))}")
+    try:
+        params = [_params(args, a) for a in angles]
+    except ParameterError as exc:
+        name = exc.name.replace("_", "-")
+        raise InputError(f"--{name}: {exc}") from None
+    return params, options
+
+
+def _new_folder(angle: float) -> Path:
+    base = Path(f"theta_{angle:g}")
+    path, j = base, 2
+    while path.exists():
+        path = Path(f"{base}-{j}")
+        j += 1
+    return path
+
+
+def _run_one(params: ChannelParams, args_dict: dict, out: Path, command: list[str],
+             progress: bool) -> tuple[float, bool, str, str, np.ndarray]:
+    """Run, write into a temporary folder, move it into place."""
+    from .runner import run, write_outputs
+
+    result = run(params, backend=args_dict["backend"], rtol=args_dict["rtol"],
+                 atol=args_dict["atol"], t_end=args_dict["t_end"],
+                 options=args_dict["options"], progress=progress)
+    tmp = out.with_name(f".{out.name}.partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    write_outputs(result, tmp, backend=args_dict["backend"], rtol=args_dict["rtol"],
+                  atol=args_dict["atol"], command=command, plots=not args_dict["no_plots"])
+    if out.exists():
+        shutil.rmtree(out)
+    tmp.rename(out)
+    sol = result.solution
+    series = np.array([sol.t, sol["Vs"], sol["Q"], sol["h"]])
+    return params.angle_deg, sol.success, sol.message, result.verdict, series
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    command = ["granular-flow"] + list(sys.argv[1:] if argv is None else argv)
+    angles = [args.angle] if args.command == "run" else list(args.angles)
+    try:
+        if args.command == "sweep" and args.jobs < 1:
+            raise InputError(f"--jobs = {args.jobs} is invalid: allowed an integer >= 1")
+        params, options = _validate(args, angles)
+    except InputError as exc:
+        parser.error(str(exc))          # exit status 2, nothing written
+    settings = {"backend": args.backend, "rtol": args.rtol, "atol": args.atol,
+                "t_end": args.t_end, "options": options, "no_plots": args.no_plots}
+    progress = not args.quiet and sys.stderr.isatty()
+
+    if args.command == "run":
+        out = args.out or _new_folder(args.angle)
+        angle, ok, message, verdict, _ = _run_one(params[0], settings, out, command, progress)
+        print(f"theta = {angle:g} deg: {message}; {verdict}")
+        print(f"outputs in {out}")
+        if not ok:
+            print(f"granular-flow: integration failed: {message} (partial outputs kept in {out})",
+                  file=sys.stderr)
+            return 1
+        return 0
+
+    from tqdm import tqdm
+
+    from .plots import plot_sweep
+
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    series, failures = {}, []
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        futures = [pool.submit(_run_one, p, settings, out / f"theta_{p.angle_deg:g}", command, False)
+                   for p in params]
+        for fut in tqdm(as_completed(futures), total=len(futures), desc="angles",
+                        disable=not progress, file=sys.stderr):
+            angle, ok, message, verdict, data = fut.result()
+            series[angle] = data
+            print(f"theta = {angle:g} deg: {message}; {verdict}")
+            if not ok:
+                failures.append(angle)
+    if not args.no_plots:
+        plot_sweep(series, out)
+    print(f"outputs in {out}")
+    if failures:
+        print(f"granular-flow: integration failed at {', '.join(f'{a:g}' for a in failures)} deg",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
