@@ -226,6 +226,15 @@ class GranularChannel(SemiDiscreteSystem):
         wall = flux[self.sl_wall].sum() * g.dz
         return {"wall": float(wall), "bottom": float(bottom)}
 
+    def width_averaged_shear(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``<tau_xz>`` averaged over the width on the interior z-faces, with the
+        face depths: arrays of shape ``(nz - 1,)`` (stress in rho_s g d)."""
+        g = self.grid
+        flux, _ = self._fluxes(np.asarray(u, dtype=float), False)
+        nyf = (g.ny - 1) * g.nz
+        tz = flux[nyf: nyf + g.ny * (g.nz - 1)].reshape(g.nz - 1, g.ny)
+        return g.z_faces[1:-1], tz.mean(axis=1)
+
     def shear_rate_cells(self, u: np.ndarray) -> np.ndarray:
         """``|gdot|`` at cell centres (unregularised), shape ``(nz, ny)``."""
         gy, gz = self.Dy_cell @ u, self.Dz_cell @ u

@@ -124,8 +124,13 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
         w_new = np.where(g == 0, wa, w_new)
         w[active] = w_new
         scale = np.abs(w_new) + eps
-        # Converged when the step or the bracket is down to a few ulps.
-        done = (np.abs(w_new - wa) <= 5e-14 * scale) | (hi[active] - lo[active] <= 5e-14 * scale)
+        # Converged when the step or the bracket is down to a few ulps, or the
+        # balance is zero to the round-off of its terms (near a stuck wall the
+        # balance is so steep that it jumps over zero between neighbouring
+        # floating-point values of w, hundreds of ulps apart).
+        noise = 8 * np.finfo(float).eps * (P[active] * (stress_args[1] + mu_w) + np.abs(source[active]))
+        done = ((np.abs(w_new - wa) <= 5e-14 * scale) | (hi[active] - lo[active] <= 5e-14 * scale)
+                | (np.abs(g) <= noise))
         active = active[~done]
         if active.size == 0:
             break

@@ -1,0 +1,53 @@
+"""The analytic Jacobian of the channel against coloured finite differences, at
+states with sliding and stuck wall cells and cells near the free surface."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mol import fd_jacobian
+from problems.granular import ChannelParams, GranularChannel
+
+
+def _mixed_state(system, rng):
+    """Flowing layer on top (sliding walls), creep-level values below (stuck
+    walls, rigid bulk), with random perturbations of both sizes."""
+    g, p = system.grid, system.params
+    Y, Z = np.meshgrid(g.y_centres, g.z_centres)
+    zc = 0.45 * p.H
+    flow = 0.6 * np.clip(1 - Z / zc, 0, None) ** 2 * (1 + 0.3 * np.cos(np.pi * Y / p.width))
+    noise = rng.uniform(-1, 1, Z.shape)
+    creep = p.eps * noise * (Z > zc)
+    return (flow * (1 + 0.05 * noise) + creep).ravel()
+
+
+@pytest.mark.parametrize("full", [False, True])
+@pytest.mark.parametrize("reg", [1e-4, 1e-7])
+def test_analytic_jacobian_matches_coloured_fd(full, reg):
+    p = ChannelParams(30.0, ny=5, nz=14, depth=10, delta=reg, eps=reg, full_channel=full)
+    system = GranularChannel(p)
+    rng = np.random.default_rng(7)
+    u = _mixed_state(system, rng)
+    w = system.wall_velocity(u)
+    assert np.any(np.abs(w) < p.eps) and np.any(np.abs(w) > 1e3 * p.eps)  # stuck and sliding
+
+    analytic = system.jacobian(0.0, u)
+    # the step must resolve the regularisation scale of the stuck cells
+    fd = fd_jacobian(lambda v: system.rhs(0.0, v), u, system.pattern, step=1e-3 * reg)
+    J, F = system.pattern.to_csc(analytic), system.pattern.to_csc(fd)
+    row_scale = abs(J).max(axis=1).toarray().ravel()
+    err = abs(J - F).max(axis=1).toarray().ravel()
+    assert np.all(err <= 1e-5 * row_scale), float((err / row_scale).max())
+    # near-surface rows are included and non-trivial
+    assert row_scale[: system.grid.ny].min() > 0
+
+
+def test_jacobian_pattern_comes_from_the_stencil():
+    """Every structural entry of the flux operator lies in the box stencil; a
+    random state fills entries across all of it."""
+    p = ChannelParams(28.0, ny=4, nz=8, depth=8)
+    system = GranularChannel(p)
+    u = np.random.default_rng(3).uniform(0.1, 1.0, system.n)
+    values = system.jacobian(0.0, u)
+    assert values.shape == (system.pattern.nnz,)
+    assert np.count_nonzero(values) > 0.9 * values.size

@@ -1,0 +1,140 @@
+"""Known answers of SPEC for the channel model: budget, symmetry, threshold,
+the accelerating layer above mu_2, and the scene choices (depth, regularisation)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import mol
+from problems.granular import ChannelParams, GranularChannel
+from problems.granular.runner import KEY_TIMES, run
+
+COARSE = dict(ny=10, nz=None)   # 0.95 d across, spacing 1 d in depth (set below)
+
+
+def coarse(angle, **kw):
+    p = ChannelParams(angle, **kw)
+    return p.with_(ny=kw.get("ny", 10), nz=kw.get("nz", int(math.ceil(p.H))))
+
+
+def test_momentum_budget_holds_to_round_off():
+    """phi * sum(dV/dt) dA = phi sin(theta) A + wall force + bottom force."""
+    for full in (False, True):
+        p = ChannelParams(29.0, ny=6, nz=20, depth=15, full_channel=full)
+        system = GranularChannel(p)
+        g = system.grid
+        rng = np.random.default_rng(11)
+        Z = np.repeat(g.z_centres, g.ny)
+        u = np.clip(1 - Z / 8, 0, None) * rng.uniform(0.5, 1.5, system.n)
+        lhs = p.phi * system.rhs(0, u).sum() * g.cell_area()
+        forces = system.boundary_forces(u)
+        area = g.n * g.cell_area()
+        rhs = p.phi * math.sin(p.theta) * area + forces["wall"] + forces["bottom"]
+        assert abs(lhs - rhs) <= 1e-12 * (abs(p.phi * math.sin(p.theta) * area))
+        assert forces["wall"] < 0 and forces["bottom"] <= 0    # both resist the flow
+
+
+def test_full_channel_rhs_is_the_mirrored_half_channel_rhs():
+    half = GranularChannel(ChannelParams(28.0, ny=5, nz=12, depth=10))
+    full = GranularChannel(ChannelParams(28.0, ny=5, nz=12, depth=10, full_channel=True))
+    u = np.random.default_rng(5).uniform(0, 1, half.n).reshape(12, 5)
+    mirrored = np.concatenate([u[:, ::-1], u], axis=1).ravel()
+    f_half = half.rhs(0, u.ravel()).reshape(12, 5)
+    f_full = full.rhs(0, mirrored).reshape(12, 10)
+    np.testing.assert_allclose(f_full[:, 5:], f_half, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(f_full[:, :5], f_half[:, ::-1], rtol=1e-12, atol=1e-12)
+
+
+def test_full_channel_run_equals_half_channel_run():
+    times = [0, 1, 3, 6]
+    out = {}
+    for full in (False, True):
+        p = coarse(28.0, full_channel=full)
+        out[full] = mol.solve(GranularChannel(p), times, rtol=1e-8, atol=1e-12)
+        assert out[full].success
+    for key in ("Vs", "Q", "V_wall", "V_centre"):
+        np.testing.assert_allclose(out[True][key], out[False][key], rtol=1e-5, atol=1e-9)
+
+
+def test_no_flow_below_the_threshold():
+    p = coarse(20.0)
+    assert p.below_threshold
+    res = run(p, t_end=50.0)
+    assert res.solution.success
+    vmax = np.abs(res.solution.observables["V_wall"]).max()
+    assert vmax < res.system.flow_threshold      # creep only, set by delta and eps
+    assert np.all(res.solution["h"] == 0)
+    assert "no flow develops" in res.verdict
+
+
+def test_above_mu2_the_layer_keeps_accelerating_without_breakdown():
+    p = coarse(34.0)
+    assert not p.has_steady_state
+    res = run(p, t_end=60.0)
+    sol = res.solution
+    assert sol.success, sol.message
+    dvs = np.diff(sol["Vs"][sol.t >= 20])
+    assert np.all(dvs > 0)                          # still accelerating at the end
+    assert "no steady state exists" in res.verdict
+
+
+def test_doubling_the_depth_changes_no_observable():
+    """SPEC's choice of H: observables change by < 0.2 % when H is doubled."""
+    angle = 31.2
+    p = coarse(angle)
+    times = [0] + [t for t in KEY_TIMES if t <= 100]
+    a = mol.solve(GranularChannel(p), times)
+    b = mol.solve(GranularChannel(p.with_(depth=2 * p.H, nz=2 * p.cells_z)), times)
+    assert a.success and b.success
+    for key in ("Vs", "Q", "h"):
+        rel = np.abs(a[key][1:] - b[key][1:]) / np.abs(b[key][1:])
+        assert rel.max() < 2e-3, (key, rel.max())
+
+
+def test_regularisation_defaults_are_converged():
+    """Dividing delta and eps by 10 changes Vs, Q and h by < 0.2 % at every
+    key time from t = 0.5 on (coarse grid, where the creep pollution is the same)."""
+    p = coarse(28.0)
+    times = [0] + [t for t in KEY_TIMES if t <= 60]
+    a = mol.solve(GranularChannel(p), times, rtol=1e-7, atol=1e-12)
+    b = mol.solve(GranularChannel(p.with_(delta=p.delta / 10, eps=p.eps / 10)), times,
+                  rtol=1e-7, atol=1e-12)
+    assert a.success and b.success
+    for key in ("Vs", "Q", "h"):
+        rel = np.abs(a[key][1:] - b[key][1:]) / np.abs(b[key][1:])
+        assert rel.max() < 2e-3, (key, rel.max())
+
+
+def test_regularisation_too_large_is_detected_by_the_same_check():
+    """The check can fail: delta = eps = 1e-4 is visibly off at early times."""
+    p = coarse(28.0, delta=1e-4, eps=1e-4)
+    times = [0, 0.5, 1, 2]
+    a = mol.solve(GranularChannel(p), times, rtol=1e-7, atol=1e-12)
+    b = mol.solve(GranularChannel(p.with_(delta=1e-5, eps=1e-5)), times, rtol=1e-7, atol=1e-12)
+    rel = np.abs(a["h"][1:] - b["h"][1:]) / b["h"][1:]
+    assert rel.max() > 2e-3
+
+
+def test_steady_force_balance_width_averaged():
+    """SPEC known answer 6: in a steady state <tau_xz>/P = tan(theta) - mu_w z / W
+    wherever the walls slide (friction fully mobilised above that depth)."""
+    p = coarse(27.03)
+    system = GranularChannel(p)
+    sol = mol.solve(system, [0, 300, 400], rtol=1e-8, atol=1e-12, keep_fields=True)
+    assert sol.success
+    u = sol.fields[-1]
+    assert np.max(np.abs(system.rhs(0, u))) < 1e-4          # steady
+    z, tau = system.width_averaged_shear(u)
+    w = system.wall_velocity(u)
+    # faces above which every wall row slides (|V_w| >> eps)
+    sliding_rows = np.abs(w) > 1e3 * p.eps
+    depth_rows = np.argmin(sliding_rows)                     # first stuck row
+    assert depth_rows > 3
+    sel = slice(0, depth_rows - 1)
+    predicted = math.tan(p.theta) - p.mu_w * z[sel] / p.width
+    P = p.phi * math.cos(p.theta) * z[sel]
+    np.testing.assert_allclose(-tau[sel] / P, predicted, atol=1e-4)   # tau_xz < 0: V falls with z
+    # and below the flowing layer the stress ratio has dropped under the yield
+    assert -tau[depth_rows + 2] / (p.phi * math.cos(p.theta) * z[depth_rows + 2]) < p.mu_s

@@ -1,0 +1,104 @@
+"""The generic toolkit: patterns, colouring, flux Jacobian assembly, front door."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import mol
+from mol import FluxJacobian, Grid2D, SparsityPattern, fd_jacobian
+
+
+def test_box_stencil_pattern_counts_and_bandwidth():
+    g = Grid2D(5, 7, 0, 1, 0, 2)
+    pat = SparsityPattern.box_stencil(g, 1)
+    # interior cells couple to 9, edges to 6, corners to 4
+    expected = 9 * 3 * 5 + 6 * (2 * 3 + 2 * 5) + 4 * 4
+    assert pat.nnz == expected
+    assert pat.indices.dtype == np.int32 and pat.indptr.dtype == np.int32
+    assert pat.bandwidths() == (g.ny + 1, g.ny + 1)
+
+
+def test_colouring_is_valid():
+    g = Grid2D(6, 9, 0, 1, 0, 1)
+    pat = SparsityPattern.box_stencil(g, 1)
+    colour = pat.column_colouring()
+    mask = pat.to_dense_mask()
+    for c in np.unique(colour):
+        cols = np.flatnonzero(colour == c)
+        assert mask[:, cols].sum(axis=1).max() <= 1   # no row shared by two columns
+    assert colour.max() + 1 <= 9
+
+
+def test_flux_jacobian_of_a_nonlinear_diffusion_matches_fd():
+    """r = D F(G u) with F(g) = g + g^3 on a 1-D grid: exact chain rule."""
+    n = 12
+    g = Grid2D(n, 1, 0, 1, 0, 1)
+    pat = SparsityPattern.box_stencil(g, 1)
+    G = sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, n))
+    D = -G.T
+    jac = FluxJacobian(pat, D, [G])
+    u = np.random.default_rng(1).normal(size=n)
+
+    def r(v):
+        gv = G @ v
+        return D @ (gv + gv ** 3)
+
+    values = jac.values([1 + 3 * (G @ u) ** 2])
+    np.testing.assert_allclose(values, fd_jacobian(r, u, pat), rtol=1e-8, atol=1e-8)
+
+
+class _Decay(mol.SemiDiscreteSystem):
+    """du/dt = -k u, u(0) = 1, observable u[0]: exact exp(-k t)."""
+
+    def __init__(self, k=(1.0, 10.0, 1000.0)):
+        self.k = np.array(k)
+        self.n = self.k.size
+        self.pattern = SparsityPattern.from_coo(self.n, np.arange(self.n), np.arange(self.n))
+
+    def rhs(self, t, u):
+        return -self.k * u
+
+    def jacobian(self, t, u):
+        return -self.k.copy()
+
+    def initial_state(self):
+        return np.ones(self.n)
+
+    def observables(self, t, u):
+        return {"u": np.array(u)}
+
+
+@pytest.mark.parametrize("method", list(mol.METHODS))
+def test_every_backend_solves_a_stiff_linear_system_within_tolerance(method):
+    times = np.linspace(0, 2, 9)
+    sol = mol.solve(_Decay(), times, method=method, rtol=1e-8, atol=1e-12)
+    assert sol.success, sol.message
+    exact = np.exp(-np.outer(times, _Decay().k))
+    # error normalised by the tolerances stays small (scipy's test practice)
+    scaled = np.abs(sol["u"] - exact) / (1e-12 + 1e-8 * np.abs(exact))
+    assert scaled.max() < 200
+    assert sol.stats.n_rhs > 0 and sol.stats.n_jac > 0 and sol.stats.n_steps > 0
+
+
+def test_unknown_option_is_an_error():
+    with pytest.raises(mol.UnknownOptionError, match="no_such_option"):
+        mol.solve(_Decay(), [0, 1], method="cvode", no_such_option=3)
+
+
+def test_unknown_method_is_an_error():
+    with pytest.raises(ValueError, match="unknown method"):
+        mol.solve(_Decay(), [0, 1], method="euler-magic")
+
+
+@pytest.mark.parametrize("method", ["cvode", "scipy-bdf"])
+def test_failure_reports_where_and_keeps_the_data(method):
+    times = np.linspace(0, 10, 11)
+    sol = mol.solve(_Decay(), times, method=method, max_steps=15)
+    assert not sol.success and sol.status < 0
+    assert "t =" in sol.message
+    assert 0 < sol.t_fail < 10 and sol.last_step > 0
+    assert sol.t.size == sol["u"].shape[0] < times.size
+    with pytest.raises(mol.SolverFailure) as info:
+        mol.solve(_Decay(), times, method=method, max_steps=15, throw=True)
+    assert info.value.solution.t.size >= 1
