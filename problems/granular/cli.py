@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import ast
 import math
+import multiprocessing
 import re
 import shutil
 import sys
@@ -189,7 +190,9 @@ def main(argv=None) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     series, failures = {}, []
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+    # spawn, not fork: forking a process whose BLAS or SuperLU threads hold
+    # locks can deadlock the children.
+    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(_run_one, p, settings, out / f"theta_{p.angle_deg:g}", command, False)
                    for p in params]
         for fut in tqdm(as_completed(futures), total=len(futures), desc="angles",

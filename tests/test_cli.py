@@ -1,0 +1,97 @@
+"""The command line: outputs of a run, a failed run, and every bad input."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+
+import numpy as np
+import pytest
+
+from problems.granular.cli import main
+
+SMALL = ["--grid", "4x20", "--t-end", "3", "--quiet"]
+
+
+def test_run_writes_every_output(tmp_path):
+    out = tmp_path / "r"
+    assert main(["run", "--angle", "28", "--out", str(out)] + SMALL) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"timeseries.csv", "profiles.csv", "profiles.npz", "run.json", "Vs.png", "Q.png",
+            "h.png", "wall_profiles.png"} <= names
+    rows = list(csv.reader(open(out / "timeseries.csv")))
+    assert rows[0] == ["t", "Vs", "Q", "h", "lambda"]
+    t = np.array([float(r[0]) for r in rows[1:]])
+    assert t[0] == 0 and t[-1] == 3 and {0.5, 1.0, 2.0, 3.0} <= set(t)
+    record = json.loads((out / "run.json").read_text())
+    assert record["success"] and record["backend"] == "cvode"
+    assert record["system"]["params"]["angle_deg"] == 28
+    assert record["stats"]["n_rhs"] > 0 and record["versions"]["numpy"]
+    prof = np.load(out / "profiles.npz")
+    assert prof["V_wall"].shape == (t.size, 20)
+
+
+def test_default_folder_is_named_after_the_angle(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "--angle", "27.03", "--no-plots"] + SMALL) == 0
+    assert main(["run", "--angle", "27.03", "--no-plots"] + SMALL) == 0
+    assert sorted(os.listdir(tmp_path)) == ["theta_27.03", "theta_27.03-2"]
+
+
+def test_failed_run_exits_nonzero_and_keeps_partial_outputs(tmp_path, capsys):
+    out = tmp_path / "f"
+    code = main(["run", "--angle", "28", "--out", str(out), "--option", "max_steps=20",
+                 "--no-plots"] + SMALL)
+    assert code == 1
+    assert "integration failed" in capsys.readouterr().err
+    record = json.loads((out / "run.json").read_text())
+    assert not record["success"] and record["t_fail"] < 3
+    assert len(list(csv.reader(open(out / "timeseries.csv")))) >= 2
+
+
+BAD = [
+    (["--angle", "0"], "angle"),
+    (["--angle", "90"], "angle"),
+    (["--angle", "-5"], "angle"),
+    (["--angle", "28", "--depth", "0"], "depth"),
+    (["--angle", "28", "--width", "-1"], "width"),
+    (["--angle", "28", "--rtol", "0"], "rtol"),
+    (["--angle", "28", "--atol", "-1e-9"], "atol"),
+    (["--angle", "28", "--t-end", "0"], "t-end"),
+    (["--angle", "28", "--delta", "0"], "delta"),
+    (["--angle", "28", "--eps", "-1"], "eps"),
+    (["--angle", "28", "--mu-2", "0.3"], "mu-2"),
+    (["--angle", "28", "--backend", "rk4-magic"], "backend"),
+    (["--angle", "28", "--option", "bogus=1"], "option"),
+    (["--angle", "28", "--grid", "19by80"], "grid"),
+    (["--angle", "28", "--grid", "1x80"], "grid"),
+]
+
+
+@pytest.mark.parametrize("args,name", BAD)
+def test_bad_input_exits_2_names_the_parameter_and_writes_nothing(args, name, tmp_path,
+                                                                 monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        main(["run"] + args)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert name in err and ("allowed" in err or "expected" in err)
+    assert os.listdir(tmp_path) == []
+
+
+def test_bad_sweep_input(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    for args in (["--angles", "28", "95"], ["--angles", "28", "--jobs", "0"]):
+        with pytest.raises(SystemExit) as info:
+            main(["sweep"] + args)
+        assert info.value.code == 2
+    assert os.listdir(tmp_path) == []
+
+
+def test_sweep_runs_angles_in_parallel_and_plots_them(tmp_path):
+    out = tmp_path / "s"
+    code = main(["sweep", "--angles", "20", "28", "--jobs", "2", "--out", str(out)] + SMALL)
+    assert code == 0
+    assert {"sweep_Vs.png", "sweep_Q.png", "sweep_h.png", "theta_20", "theta_28"} <= {
+        p.name for p in out.iterdir()}
