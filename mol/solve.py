@@ -114,6 +114,16 @@ def backend_options(method: str) -> dict:
     return {k: v for k, v in module.OPTIONS.items() if k not in fixed}
 
 
+def check_options(method: str, options) -> None:
+    """Raise :class:`UnknownOptionError` if ``method`` does not accept every
+    name in ``options``."""
+    allowed = backend_options(method)
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise UnknownOptionError(f"unknown option(s) {', '.join(unknown)} for method "
+                                 f"{method!r}; allowed: {', '.join(sorted(allowed)) or 'none'}")
+
+
 def _lookup(method: str):
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
@@ -148,11 +158,7 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
         :class:`UnknownOptionError`.
     """
     module, fixed = _lookup(method)
-    unknown = sorted(set(options) - (set(module.OPTIONS) - set(fixed)))
-    if unknown:
-        allowed = ", ".join(sorted(set(module.OPTIONS) - set(fixed))) or "none"
-        raise UnknownOptionError(f"unknown option(s) {', '.join(unknown)} for method "
-                                 f"{method!r}; allowed: {allowed}")
+    check_options(method, options)
     opts = {**module.OPTIONS, **options, **fixed}
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or times.size < 2 or not np.all(np.diff(times) > 0):

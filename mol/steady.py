@@ -24,8 +24,8 @@ def steady_state(system, u0, *, t: float = 0.0, tol: float = 1e-11,
     """
     u = np.array(u0, dtype=float)
     f = system.rhs(t, u)
-    target = tol * max(1.0, float(np.max(np.abs(f))))
     norm = float(np.max(np.abs(f)))
+    target = tol * max(1.0, norm)
     for it in range(1, max_iters + 1):
         if norm <= target:
             return SteadyResult(u, norm, it - 1, True)

@@ -1,7 +1,11 @@
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+
+from problems.granular import ChannelParams
 
 
 @pytest.fixture(autouse=True)
@@ -14,3 +18,10 @@ def _strict_floats():
 def fit_order(h, err) -> float:
     """Least-squares slope of log(err) against log(h)."""
     return float(np.polyfit(np.log(h), np.log(err), 1)[0])
+
+
+def coarse(angle, **kw) -> ChannelParams:
+    """The scene at ``angle`` on a coarse grid: 10 cells across the half
+    channel (0.95 d), 1 d in depth."""
+    p = ChannelParams(angle, **kw)
+    return p.with_(ny=kw.get("ny", 10), nz=kw.get("nz", int(math.ceil(p.H))))

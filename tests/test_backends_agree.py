@@ -1,21 +1,16 @@
 """CVODE and scipy's stiff solvers agree on the channel within their tolerances."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
 import mol
-from problems.granular import ChannelParams, GranularChannel
+from problems.granular import GranularChannel
+
+from .conftest import coarse
 
 TIMES = [0, 0.5, 1, 2, 5, 10, 20, 30]
 RTOL = 1e-6
-
-
-def _coarse(angle):
-    p = ChannelParams(angle)
-    return p.with_(ny=10, nz=int(math.ceil(p.H)))
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +18,7 @@ def references():
     """Tight CVODE references (rtol 1e-10) at two angles."""
     out = {}
     for angle in (26.1, 31.2):
-        sol = mol.solve(GranularChannel(_coarse(angle)), TIMES, rtol=1e-10, atol=1e-14)
+        sol = mol.solve(GranularChannel(coarse(angle)), TIMES, rtol=1e-10, atol=1e-14)
         assert sol.success
         out[angle] = sol
     return out
@@ -32,7 +27,7 @@ def references():
 @pytest.mark.parametrize("angle", [26.1, 31.2])
 @pytest.mark.parametrize("method", ["cvode", "scipy-bdf", "scipy-radau"])
 def test_backend_matches_tight_reference(references, angle, method):
-    sol = mol.solve(GranularChannel(_coarse(angle)), TIMES, method=method, rtol=RTOL, atol=1e-10)
+    sol = mol.solve(GranularChannel(coarse(angle)), TIMES, method=method, rtol=RTOL, atol=1e-10)
     assert sol.success, sol.message
     ref = references[angle]
     for key in ("Vs", "Q"):
@@ -43,15 +38,15 @@ def test_backend_matches_tight_reference(references, angle, method):
 
 def test_cvode_and_scipy_bdf_agree_with_each_other():
     for angle in (26.1, 31.2):
-        a = mol.solve(GranularChannel(_coarse(angle)), TIMES, method="cvode", rtol=RTOL, atol=1e-10)
-        b = mol.solve(GranularChannel(_coarse(angle)), TIMES, method="scipy-bdf", rtol=RTOL, atol=1e-10)
+        a = mol.solve(GranularChannel(coarse(angle)), TIMES, method="cvode", rtol=RTOL, atol=1e-10)
+        b = mol.solve(GranularChannel(coarse(angle)), TIMES, method="scipy-bdf", rtol=RTOL, atol=1e-10)
         for key in ("Vs", "Q"):
             rel = np.abs(a[key][1:] - b[key][1:]) / np.abs(b[key][1:])
             assert rel.max() < 100 * RTOL, (angle, key, rel.max())
 
 
 def test_lsoda_with_banded_jacobian_runs_the_channel():
-    p = _coarse(28.0)
+    p = coarse(28.0)
     ref = mol.solve(GranularChannel(p), TIMES[:5], rtol=1e-10, atol=1e-14)
     sol = mol.solve(GranularChannel(p), TIMES[:5], method="scipy-lsoda", rtol=RTOL, atol=1e-10)
     assert sol.success, sol.message

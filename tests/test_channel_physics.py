@@ -11,12 +11,7 @@ import mol
 from problems.granular import ChannelParams, GranularChannel
 from problems.granular.runner import KEY_TIMES, run
 
-COARSE = dict(ny=10, nz=None)   # 0.95 d across, spacing 1 d in depth (set below)
-
-
-def coarse(angle, **kw):
-    p = ChannelParams(angle, **kw)
-    return p.with_(ny=kw.get("ny", 10), nz=kw.get("nz", int(math.ceil(p.H))))
+from .conftest import coarse
 
 
 def test_momentum_budget_holds_to_round_off():

@@ -149,6 +149,7 @@ class GranularChannel(SemiDiscreteSystem):
         tmp = (0.5 * (Dy[up] + Dy[down])).tocoo()
         gt.r.append(f[tmp.row]); gt.c.append(tmp.col); gt.v.append(tmp.data)
         pressure.append(pcos * np.repeat(g.z_faces[1:-1], ny))
+        self.sl_zfaces = slice(f[0], f[-1] + 1)
         div_r += [up, down]; div_c += [f, f]; div_v += [np.full(f.size, 1 / dz), np.full(f.size, -1 / dz)]
 
         # bottom faces (outward +z), V = 0 on the face: g_n = (8*0 - 9 V1 + V2) / (3 dz)
@@ -157,6 +158,7 @@ class GranularChannel(SemiDiscreteSystem):
         gn.r += [f, f]; gn.c += [c1, c2]; gn.v += [np.full(ny, -3 / dz), np.full(ny, 1 / (3 * dz))]
         pressure.append(np.full(ny, pcos * p.H))
         div_r.append(c1); div_c.append(f); div_v.append(np.full(ny, 1 / dz))
+        self.sl_bottom = slice(f[0], f[-1] + 1)
         self.sl_interior = slice(0, f[-1] + 1)
 
         # side-wall faces (outward normal), east first then west (full channel)
@@ -221,8 +223,7 @@ class GranularChannel(SemiDiscreteSystem):
         ``rho_s g d^2``): ``wall`` and ``bottom``."""
         g = self.grid
         flux, _ = self._fluxes(np.asarray(u, dtype=float), False)
-        nbot = g.ny
-        bottom = flux[self.sl_interior][-nbot:].sum() * g.dy
+        bottom = flux[self.sl_bottom].sum() * g.dy
         wall = flux[self.sl_wall].sum() * g.dz
         return {"wall": float(wall), "bottom": float(bottom)}
 
@@ -231,8 +232,7 @@ class GranularChannel(SemiDiscreteSystem):
         face depths: arrays of shape ``(nz - 1,)`` (stress in rho_s g d)."""
         g = self.grid
         flux, _ = self._fluxes(np.asarray(u, dtype=float), False)
-        nyf = (g.ny - 1) * g.nz
-        tz = flux[nyf: nyf + g.ny * (g.nz - 1)].reshape(g.nz - 1, g.ny)
+        tz = flux[self.sl_zfaces].reshape(g.nz - 1, g.ny)
         return g.z_faces[1:-1], tz.mean(axis=1)
 
     def shear_rate_cells(self, u: np.ndarray) -> np.ndarray:

@@ -24,6 +24,10 @@ from .params import DEFAULT_DELTA, DEFAULT_EPS, ChannelParams, ParameterError
 PAPER_ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15)
 
 
+#: ChannelParams names whose command-line flag is spelled differently.
+_FLAG_OF_PARAMETER = {"ny": "grid", "nz": "grid"}
+
+
 class InputError(ValueError):
     pass
 
@@ -109,21 +113,18 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
             raise InputError(f"--{name} = {value!r} is invalid: allowed a finite number > 0")
     if args.rtol >= 1:
         raise InputError(f"--rtol = {args.rtol!r} is invalid: allowed 0 < rtol < 1")
-    if args.grid and (args.grid[0] < 2 or args.grid[1] < 3):
-        raise InputError(f"--grid {args.grid[0]}x{args.grid[1]} is invalid: allowed NY >= 2, NZ >= 3")
     if args.backend not in mol.METHODS:
         raise InputError(f"--backend {args.backend!r} is unknown: allowed {', '.join(mol.METHODS)}")
     options = dict(args.option)
-    allowed = mol.backend_options(args.backend)
-    unknown = sorted(set(options) - set(allowed))
-    if unknown:
-        raise InputError(f"--option {', '.join(unknown)} is unknown for backend {args.backend!r}: "
-                         f"allowed {', '.join(sorted(allowed))}")
+    try:
+        mol.check_options(args.backend, options)
+    except mol.UnknownOptionError as exc:
+        raise InputError(f"--option: {exc}") from None
     try:
         params = [_params(args, a) for a in angles]
     except ParameterError as exc:
-        name = exc.name.replace("_", "-")
-        raise InputError(f"--{name}: {exc}") from None
+        flag = _FLAG_OF_PARAMETER.get(exc.name, exc.name.replace("_", "-"))
+        raise InputError(f"--{flag}: {exc}") from None
     return params, options
 
 

@@ -91,21 +91,24 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
         s, ds = coulomb_sign(w, eps)
         return tau + mu_w * P[idx] * s - source[idx], c * dtn + mu_w * P[idx] * ds
 
-    # Bracket: w0 makes g_n = 0; with no source the root lies between 0 and w0.
+    # Bracket: w0 makes g_n = 0.  With no source the root lies between 0 and w0
+    # (g(0) and g(w0) have opposite signs by construction); only a source can
+    # push it outside, so only then is the bracket checked and widened.
     w0 = -a1 / c
     lo, hi = np.minimum(0.0, w0), np.maximum(0.0, w0)
-    all_idx = np.arange(a1.size)
-    for _ in range(200):  # widen only where a source pushes the root outside
-        glo, _ = balance(lo, all_idx)
-        ghi, _ = balance(hi, all_idx)
-        bad_lo, bad_hi = glo > 0, ghi < 0
-        if not (bad_lo.any() or bad_hi.any()):
-            break
-        span = np.maximum(hi - lo, 1e-3)
-        lo = np.where(bad_lo, lo - span, lo)
-        hi = np.where(bad_hi, hi + span, hi)
-    else:
-        raise FloatingPointError("wall-face velocity: no bracket for the Coulomb balance")
+    if np.any(source != 0):
+        all_idx = np.arange(a1.size)
+        for _ in range(200):
+            glo, _ = balance(lo, all_idx)
+            ghi, _ = balance(hi, all_idx)
+            bad_lo, bad_hi = glo > 0, ghi < 0
+            if not (bad_lo.any() or bad_hi.any()):
+                break
+            span = np.maximum(hi - lo, 1e-3)
+            lo = np.where(bad_lo, lo - span, lo)
+            hi = np.where(bad_hi, hi + span, hi)
+        else:
+            raise FloatingPointError("wall-face velocity: no bracket for the Coulomb balance")
 
     w = 0.5 * (lo + hi)
     if guess is not None:

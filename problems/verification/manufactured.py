@@ -4,8 +4,7 @@
 ``y`` (symmetry holds), zero at the bottom, with a shear rate bounded away from
 zero so the solution is smooth where the rheology is.  The body source and the
 wall-stress source that make it an exact steady state are computed from the
-exact stresses; their divergence is taken by complex-step differentiation,
-which is exact to round-off (no truncation error to pollute the order study).
+exact stresses, with no finite differences to pollute the order study.
 
 The body source of each cell is the exact *cell average* of the divergence,
 i.e. the exact outward stress integrated over the cell's faces (divergence
@@ -26,7 +25,6 @@ from problems.granular.rheology import coulomb_sign, shear_stress
 
 AMPLITUDE = 1.0
 MODULATION = 0.5
-_COMPLEX_STEP = 1e-30
 _GAUSS_POINTS = 24
 
 
@@ -50,18 +48,12 @@ class ManufacturedSolution:
         return vy, vz
 
     def stresses(self, y, z):
-        """``(tau_xy, tau_xz)`` of the exact field (complex arguments allowed)."""
+        """``(tau_xy, tau_xz)`` of the exact field."""
         p = self.p
         vy, vz = self._gradient(y, z)
         P = self._pcos * z
         args = (p.mu_s, p.mu_2, p.I0, p.delta)
         return shear_stress(vy, vz, P, *args)[0], shear_stress(vz, vy, P, *args)[0]
-
-    def divergence(self, y, z):
-        h = _COMPLEX_STEP
-        d_y = np.imag(self.stresses(y + 1j * h, z + 0j)[0]) / h
-        d_z = np.imag(self.stresses(y + 0j, z + 1j * h)[1]) / h
-        return d_y + d_z
 
     def cell_average_divergence(self, grid):
         """Exact cell averages of ``div tau``, shape ``(nz, ny)``: outward
