@@ -12,7 +12,10 @@ class SolverStats:
 
     ``n_rhs`` and ``n_jac`` are counted by our own wrapper around the system,
     so they compare across backends.  A counter a library does not expose is
-    ``None`` (never a guessed number).
+    ``None`` (never a guessed number).  ``n_err_test_fails`` counts steps
+    rejected by the error test, ``n_nonlin_fails`` failed nonlinear solves,
+    ``n_nonlin_iters``/``n_lin_iters`` Newton and Krylov iterations, and
+    ``reason`` is the library's own name for how the run ended.
     """
 
     n_steps: int | None = None
@@ -21,6 +24,9 @@ class SolverStats:
     n_lin_setups: int | None = None
     n_err_test_fails: int | None = None
     n_nonlin_fails: int | None = None
+    n_nonlin_iters: int | None = None
+    n_lin_iters: int | None = None
+    reason: str | None = None
     wall_time: float = 0.0
 
     def as_dict(self) -> dict:
@@ -68,6 +74,9 @@ class Solution:
         The backend options as used (after defaults).
     t_fail, last_step : float or None
         On failure: the time reached and the last successful step size.
+    info : dict
+        What else the backend reports about the run (e.g. PETSc's TS type,
+        residual form and the count of mallocs during matrix assembly).
     """
 
     t: np.ndarray
@@ -81,6 +90,7 @@ class Solution:
     options: dict = field(default_factory=dict)
     t_fail: float | None = None
     last_step: float | None = None
+    info: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.observables[name]

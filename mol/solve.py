@@ -17,6 +17,9 @@ Contract a backend module must meet
    and the time and last step size reached.  Programming errors do raise.
 5. ``run`` imports its library lazily, so a missing optional backend fails
    only when chosen.
+6. It may define ``validate(options)``, which raises
+   :class:`UnknownOptionError` for option values the library would reject;
+   :func:`check_options` calls it, so that bad input fails before a run.
 """
 from __future__ import annotations
 
@@ -35,11 +38,16 @@ METHODS: dict[str, tuple[str, dict]] = {
     "scipy-bdf": ("mol.backends.scipy_ivp", {"method": "BDF"}),
     "scipy-radau": ("mol.backends.scipy_ivp", {"method": "Radau"}),
     "scipy-lsoda": ("mol.backends.scipy_ivp", {"method": "LSODA"}),
+    "petsc": ("mol.backends.petsc_ts", {}),
 }
 
 
 class UnknownOptionError(ValueError):
     """An option that the chosen backend does not accept."""
+
+
+class BackendUnavailableError(RuntimeError):
+    """The chosen backend's library is not installed."""
 
 
 @dataclass
@@ -50,6 +58,9 @@ class BackendOutcome:
     n_lin_setups: int | None = None
     n_err_test_fails: int | None = None
     n_nonlin_fails: int | None = None
+    n_nonlin_iters: int | None = None
+    n_lin_iters: int | None = None
+    reason: str | None = None
     t_fail: float | None = None
     last_step: float | None = None
     extra: dict = field(default_factory=dict)
@@ -122,6 +133,10 @@ def check_options(method: str, options) -> None:
     if unknown:
         raise UnknownOptionError(f"unknown option(s) {', '.join(unknown)} for method "
                                  f"{method!r}; allowed: {', '.join(sorted(allowed)) or 'none'}")
+    module, fixed = _lookup(method)
+    validate = getattr(module, "validate", None)
+    if validate is not None:
+        validate({**module.OPTIONS, **options, **fixed})
 
 
 def _lookup(method: str):
@@ -182,13 +197,17 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
     stats = SolverStats(n_steps=outcome.n_steps, n_rhs=counted.n_rhs, n_jac=counted.n_jac,
                         n_lin_setups=outcome.n_lin_setups,
                         n_err_test_fails=outcome.n_err_test_fails,
-                        n_nonlin_fails=outcome.n_nonlin_fails, wall_time=wall)
+                        n_nonlin_fails=outcome.n_nonlin_fails,
+                        n_nonlin_iters=outcome.n_nonlin_iters,
+                        n_lin_iters=outcome.n_lin_iters, reason=outcome.reason,
+                        wall_time=wall)
     sol = Solution(t=np.array(recorder.t), observables=recorder.stacked(),
                    fields=np.array(recorder.fields) if keep_fields else None,
                    success=outcome.status >= 0, status=outcome.status,
                    message=outcome.message, stats=stats, method=method,
                    options={k: v for k, v in opts.items()},
-                   t_fail=outcome.t_fail, last_step=outcome.last_step)
+                   t_fail=outcome.t_fail, last_step=outcome.last_step,
+                   info=dict(outcome.extra))
     if throw and not sol.success:
         raise SolverFailure(sol)
     return sol

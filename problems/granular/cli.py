@@ -71,6 +71,9 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--full-channel", action="store_true", help="discretise the full width (no symmetry)")
     p.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
                    help="backend option, repeatable (e.g. max_order=2)")
+    p.add_argument("--petsc", default=None, metavar="OPTIONS",
+                   help='PETSc options for --backend petsc, one quoted string, e.g. '
+                        '"-ts_type rosw" or "-ts_type bdf -ts_bdf_order 3 -log_view"')
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -116,10 +119,17 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
     if args.backend not in mol.METHODS:
         raise InputError(f"--backend {args.backend!r} is unknown: allowed {', '.join(mol.METHODS)}")
     options = dict(args.option)
+    if args.petsc is not None:
+        if args.backend != "petsc":
+            raise InputError(f"--petsc is only for --backend petsc (got --backend {args.backend})")
+        options["petsc"] = args.petsc
     try:
         mol.check_options(args.backend, options)
     except mol.UnknownOptionError as exc:
-        raise InputError(f"--option: {exc}") from None
+        flag = "--petsc" if "PETSc" in str(exc) else "--option"
+        raise InputError(f"{flag}: {exc}") from None
+    except mol.BackendUnavailableError as exc:
+        raise InputError(f"--backend {args.backend}: {exc}") from None
     try:
         params = [_params(args, a) for a in angles]
     except ParameterError as exc:

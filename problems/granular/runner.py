@@ -99,7 +99,7 @@ def _versions() -> dict:
     from importlib.metadata import PackageNotFoundError, version
 
     out = {"python": platform.python_version()}
-    for name in ("numpy", "scipy", "scikit-sundae", "matplotlib", "tqdm"):
+    for name in ("numpy", "scipy", "scikit-sundae", "matplotlib", "tqdm", "petsc", "petsc4py"):
         try:
             out[name] = version(name)
         except PackageNotFoundError:
@@ -134,6 +134,7 @@ def write_outputs(result: RunResult, out: Path, *, backend: str, rtol: float, at
         "success": sol.success, "status": sol.status, "message": sol.message,
         "t_reached": float(sol.t[-1]), "t_fail": sol.t_fail, "last_step": sol.last_step,
         "verdict": result.verdict, "stats": sol.stats.as_dict(),
+        "backend_info": _jsonable(sol.info),
         "wall_time_s": sol.stats.wall_time, "versions": _versions(),
         "units": {"length": "d", "time": "sqrt(d/g)", "velocity": "sqrt(g d)",
                   "time_unit_s": TIME_UNIT_S, "velocity_unit_m_s": VELOCITY_UNIT_M_S},

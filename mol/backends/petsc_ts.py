@@ -1,0 +1,471 @@
+"""PETSc TS through petsc4py: every TS method on the same semi-discrete system,
+chosen by PETSc options (``petsc="-ts_type rosw"``) with no code change.
+
+Layout.  A system that carries a structured ``grid`` (``grid.ny * grid.nz ==
+system.n``) gets a DMDA of that shape with a box stencil of width
+``system.stencil_width`` (default 1): its vectors and its AIJ matrix, whose
+layout the DMDA fixes.  Other systems get a plain sequential AIJ matrix.  The
+run is sequential: the system evaluates its right-hand side on the whole
+natural-ordered vector, which on one process is the DMDA's global vector.
+
+Jacobian.  The matrix is preallocated once from the system's own pattern with
+COO (``setPreallocationCOO``) and filled per call with ``setValuesCOO`` from
+the analytic CSC values, so there is no per-entry Python loop and no
+allocation during the run (new nonzeros are errors).  ``-snes_fd_color``
+replaces it by PETSc's coloured finite differences, as a check.
+
+Forms.  ``form="implicit"`` (the default) gives TS the residual
+``F(t, u, u') = M u' - f(t, u)``, with ``M`` the identity except zeros on the
+system's algebraic components, and ``dF/du + shift dF/du' = shift M - df/du``;
+every implicit or IMEX method then treats the whole system implicitly, and a
+semi-explicit index-1 DAE goes through unchanged.  ``form="rhs"`` gives TS the
+right-hand side and its Jacobian (``RHSFunction``/``RHSJacobian``); explicit
+methods (``euler``, ``rk``, ``ssp``) need it and get it under ``form="auto"``.
+
+Defaults set before ``setFromOptions`` (so options override them): ``-ts_type
+bdf``, a direct LU solve (``-ksp_type preonly -pc_type lu``), no limit on
+nonlinear-solve failures (each one halves the step), and a first step from a
+weighted norm of ``f(t0, u0)``.  rtol and atol go to ``TSSetTolerances``.
+"""
+from __future__ import annotations
+
+import itertools
+import shlex
+import sys
+
+import numpy as np
+
+from ..solve import BackendOutcome, BackendUnavailableError, UnknownOptionError
+
+OPTIONS = {
+    "petsc": "",             # PETSc options, e.g. "-ts_type arkimex -ts_arkimex_type 4"
+    "form": "auto",          # "implicit", "rhs", or "auto" (rhs for explicit TS types)
+    "first_step": 0.0,       # 0: estimated from f(t0, u0)
+    "max_steps": 500_000,    # accepted steps before giving up
+}
+
+#: TS types that call only the right-hand side (explicit methods).
+EXPLICIT_TYPES = {"euler", "rk", "ssp"}
+#: Options PETSc reads from the global database, not from a solver's prefix.
+GLOBAL_OPTIONS = {"log_view"}
+FORMS = ("auto", "implicit", "rhs")
+
+_prefix_counter = itertools.count()
+
+
+class PetscOptionError(UnknownOptionError):
+    """A PETSc option that PETSc rejects or that no solver object read."""
+
+
+# --------------------------------------------------------------------- options
+def parse_options(text: str) -> list[tuple[str, str | None]]:
+    """Split a PETSc options string into ``(name, value)`` pairs (names without
+    the leading ``-``; ``value`` is ``None`` for a bare flag).
+
+    Raises :class:`PetscOptionError` for a token that is neither.
+    """
+    pairs: list[tuple[str, str | None]] = []
+    for token in shlex.split(text or ""):
+        if token.startswith("-") and not _is_number(token):
+            name = token.lstrip("-")
+            if not name:
+                raise PetscOptionError(f"PETSc options {text!r}: a lone '-' is not an option")
+            pairs.append((name, None))
+        elif pairs and pairs[-1][1] is None:
+            pairs[-1] = (pairs[-1][0], token)
+        else:
+            raise PetscOptionError(f"PETSc options {text!r}: {token!r} is a value with no "
+                                   f"option name before it (write -name value)")
+    return pairs
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def _petsc():
+    try:
+        import petsc4py
+    except ImportError:
+        raise BackendUnavailableError(
+            "petsc4py is not installed; install the petsc extra with "
+            "scripts/setup-venv petsc (builds PETSc, about 20 minutes the first time)") from None
+
+    if "petsc4py.PETSc" not in sys.modules:
+        # Initialise without sys.argv: our own command line is not PETSc's.
+        petsc4py.init(["mol"])
+    from petsc4py import PETSc
+
+    return PETSc
+
+
+def _ts_type(pairs) -> str:
+    for name, value in pairs:
+        if name == "ts_type":
+            return value or ""
+    return "bdf"
+
+
+def _resolve_form(form: str, pairs) -> str:
+    if form not in FORMS:
+        raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
+    if form == "auto":
+        return "rhs" if _ts_type(pairs) in EXPLICIT_TYPES else "implicit"
+    return form
+
+
+class _OptionScope:
+    """Puts the user's options into PETSc's global database under a fresh
+    prefix for one solver, and takes them out again, so that one solve's
+    options never leak into the next."""
+
+    def __init__(self, PETSc, pairs) -> None:
+        self.db = PETSc.Options()
+        self.prefix = f"mol{next(_prefix_counter)}_"
+        self.pairs = [(n, v) for n, v in pairs if n not in GLOBAL_OPTIONS]
+        self.globals = {n for n, _ in pairs if n in GLOBAL_OPTIONS}
+        self.keys = [self.prefix + n for n, _ in self.pairs]
+
+    def __enter__(self):
+        for key, (_, value) in zip(self.keys, self.pairs):
+            self.db.setValue(key, "" if value is None else value)
+        return self
+
+    def unused(self) -> list[str]:
+        return [f"-{n}" for key, (n, _) in zip(self.keys, self.pairs) if not self.db.used(key)]
+
+    def __exit__(self, *exc) -> None:
+        for key in self.keys:
+            self.db.delValue(key)
+
+
+# --------------------------------------------------------------------- solver
+class _Callbacks:
+    """The functions TS calls, wrapping the (counting) system.  A Python
+    exception raised inside is kept so that it can be re-raised as itself
+    rather than as a PETSc error."""
+
+    def __init__(self, PETSc, system, pattern, mass_diag, events) -> None:
+        self.system = system
+        self.mass = mass_diag
+        self.diag_slots = pattern.slots(np.arange(pattern.n), np.arange(pattern.n))
+        self.error: BaseException | None = None
+        self.rhs_event, self.jac_event = events
+
+    def _guard(self, fn, *args):
+        try:
+            return fn(*args)
+        except BaseException as exc:  # handed back to PETSc as an error code
+            if self.error is None:
+                self.error = exc
+            raise
+
+    def _rhs(self, t, u):
+        self.rhs_event.begin()
+        try:
+            return self.system.rhs(t, u)
+        finally:
+            self.rhs_event.end()
+
+    def _jac(self, t, u):
+        self.jac_event.begin()
+        try:
+            return self.system.jacobian(t, u)
+        finally:
+            self.jac_event.end()
+
+    # RHS form: u' = f(t, u)
+    def rhs_function(self, ts, t, U, F):
+        self._guard(lambda: F.setArray(self._rhs(t, U.getArray(readonly=True))))
+
+    def rhs_jacobian(self, ts, t, U, J, P):
+        self._guard(lambda: P.setValuesCOO(self._jac(t, U.getArray(readonly=True))))
+        if J != P:
+            J.assemble()
+
+    # Implicit form: F(t, u, u') = M u' - f(t, u)
+    def ifunction(self, ts, t, U, Udot, F):
+        def fill():
+            f = self._rhs(t, U.getArray(readonly=True))
+            F.setArray(self.mass * Udot.getArray(readonly=True) - f)
+        self._guard(fill)
+
+    def ijacobian(self, ts, t, U, Udot, shift, J, P):
+        def fill():
+            vals = -self._jac(t, U.getArray(readonly=True))
+            vals[self.diag_slots] += shift * self.mass
+            P.setValuesCOO(vals)
+        self._guard(fill)
+        if J != P:
+            J.assemble()
+
+
+def _layout(PETSc, system):
+    """A DMDA and its matrix for a grid system, else a plain AIJ matrix."""
+    pattern = system.pattern
+    grid = getattr(system, "grid", None)
+    comm = PETSc.COMM_SELF
+    dm = None
+    if grid is not None and getattr(grid, "ny", 0) * getattr(grid, "nz", 0) == system.n:
+        dm = PETSc.DMDA().create(dim=2, sizes=(grid.ny, grid.nz), dof=1,
+                                 stencil_width=int(getattr(system, "stencil_width", 1)),
+                                 stencil_type=PETSc.DMDA.StencilType.BOX, comm=comm)
+        dm.setUp()
+        J = dm.createMatrix()
+    else:
+        J = PETSc.Mat().create(comm=comm)
+        J.setSizes((system.n, system.n))
+        J.setType(PETSc.Mat.Type.AIJ)
+    J.setPreallocationCOO(pattern.indices.astype(PETSc.IntType),
+                          pattern.cols.astype(PETSc.IntType))
+    J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+    J.setOption(PETSc.Mat.Option.NEW_NONZERO_LOCATION_ERR, True)
+    return dm, J
+
+
+def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: _OptionScope,
+             events=None):
+    """A TS set up for ``system`` with the options of ``scope``; returns
+    ``(ts, u, callbacks, J)``.  Raises :class:`PetscOptionError` for an option
+    PETSc rejects or that nothing read."""
+    form = _resolve_form(form, pairs)
+    dm, J = _layout(PETSc, system)
+    n = system.n
+    mask = getattr(system, "algebraic_mask", None)
+    mass = np.ones(n) if mask is None else (~np.asarray(mask, dtype=bool)).astype(float)
+    if form == "rhs" and mask is not None and np.any(mask):
+        raise ValueError("form='rhs' cannot integrate a DAE (the system has algebraic "
+                         "components); use form='implicit'")
+    if events is None:
+        events = (_NullEvent(), _NullEvent())
+    cb = _Callbacks(PETSc, system, system.pattern, mass, events)
+
+    ts = PETSc.TS().create(comm=PETSc.COMM_SELF)
+    ts.setOptionsPrefix(scope.prefix)
+    if dm is not None:
+        dm.setOptionsPrefix(scope.prefix)
+        ts.setDM(dm)
+    u = dm.createGlobalVec() if dm is not None else J.createVecRight()
+    ts.setType(PETSc.TS.Type.BDF)
+    ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
+    if form == "rhs":
+        ts.setRHSFunction(cb.rhs_function, u.duplicate())
+        ts.setRHSJacobian(cb.rhs_jacobian, J, J)
+    else:
+        ts.setIFunction(cb.ifunction, u.duplicate())
+        ts.setIJacobian(cb.ijacobian, J, J)
+    ts.setEquationType(PETSc.TS.EquationType.ODE_EXPLICIT if mass.all()
+                       else PETSc.TS.EquationType.DAE_SEMI_EXPLICIT_INDEX1)
+    ts.setTime(t0)
+    ts.setMaxSNESFailures(-1)
+    ts.setMaxStepRejections(50)
+    ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
+    if np.ndim(atol) == 0 and np.ndim(rtol) == 0:
+        ts.setTolerances(rtol=float(rtol), atol=float(atol))
+    else:
+        def vec(x):
+            arr = np.broadcast_to(np.asarray(x, float), (n,)).copy()
+            return PETSc.Vec().createWithArray(arr, comm=PETSc.COMM_SELF)
+        ts.setTolerances(rtol=vec(rtol), atol=vec(atol))
+    ksp = ts.getSNES().getKSP()
+    ksp.setType(PETSc.KSP.Type.PREONLY)
+    ksp.getPC().setType(PETSc.PC.Type.LU)
+    try:
+        ts.setFromOptions()
+    except PETSc.Error as exc:
+        raise PetscOptionError(_rejected_message(PETSc, exc, pairs)) from None
+    unused = scope.unused()
+    if unused:
+        raise PetscOptionError(
+            f"PETSc option(s) {', '.join(unused)} were not used by TS type "
+            f"{ts.getType()!r} or its solvers: misspelt, or not valid for this method "
+            f"(list the valid ones with -help)")
+    return ts, u, cb, J, form
+
+
+def _rejected_message(PETSc, exc, pairs) -> str:
+    ts_type = _ts_type(pairs)
+    known = sorted(v for k, v in vars(PETSc.TS.Type).items() if k.isupper() and isinstance(v, str))
+    if ts_type not in known:
+        return f"PETSc option -ts_type {ts_type}: not a TS type; choose one of {', '.join(known)}"
+    return f"PETSc rejected the options {' '.join('-' + n + ('' if v is None else ' ' + v) for n, v in pairs)!r}: {exc}"
+
+
+class _NullEvent:
+    def begin(self):
+        pass
+
+    def end(self):
+        pass
+
+
+def validate(options: dict) -> None:
+    """Check the PETSc options of ``options`` on a tiny system, so that bad
+    options fail before a run writes anything."""
+    pairs = parse_options(options.get("petsc", ""))
+    _resolve_form(options.get("form", "auto"), pairs)
+    PETSc = _petsc()
+    with _OptionScope(PETSc, pairs) as scope:
+        ts, *_ = build_ts(PETSc, _TinySystem(), pairs, options.get("form", "auto"),
+                          1e-6, 1e-10, 0.0, scope)
+        ts.destroy()
+
+
+class _TinySystem:
+    """u' = -u on a 3 x 3 grid with the box pattern: enough for PETSc to read
+    every option that a real run would read."""
+
+    def __init__(self) -> None:
+        from ..grid import Grid2D
+        from ..sparsity import SparsityPattern
+
+        self.grid = Grid2D(3, 3, 0.0, 1.0, 0.0, 1.0)
+        self.n = 9
+        self.pattern = SparsityPattern.box_stencil(self.grid, 1)
+        self._diag = self.pattern.slots(np.arange(9), np.arange(9))
+
+    def rhs(self, t, u):
+        return -np.asarray(u)
+
+    def jacobian(self, t, u):
+        vals = np.zeros(self.pattern.nnz)
+        vals[self._diag] = -1.0
+        return vals
+
+
+# ------------------------------------------------------------------------ run
+def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
+    PETSc = _petsc()
+    pairs = parse_options(options["petsc"])
+    log = "log_view" in {n for n, _ in pairs}
+    if log:
+        PETSc.Log.begin()
+        events = (PETSc.Log.Event("mol: Python RHS"), PETSc.Log.Event("mol: Python Jacobian"))
+    else:
+        events = None
+    t0, t_end = float(times[0]), float(times[-1])
+    with _OptionScope(PETSc, pairs) as scope:
+        ts, u, cb, J, form = build_ts(PETSc, system, pairs, options["form"], rtol, atol, t0,
+                                      scope, events)
+    try:
+        u.setArray(u0)
+        ts.setMaxTime(t_end)
+        ts.setMaxSteps(int(options["max_steps"]))
+        ts.setTimeStep(float(options["first_step"]) or
+                       _first_step(system.system, t0, u0, rtol, atol, t_end - t0))
+        outcome = _drive(PETSc, ts, u, cb, times, recorder)
+        outcome.extra.update(form=form, ts_type=ts.getType(),
+                             mallocs=int(J.getInfo()["mallocs"]))
+        if log:
+            PETSc.Log.view()
+        return outcome
+    finally:
+        ts.destroy()
+        J.destroy()
+        u.destroy()
+
+
+def _first_step(system, t0, u0, rtol, atol, span) -> float:
+    """A first step from the weighted RMS norm of ``f(t0, u0)``: ``h0 =
+    ||f||_w^(-1/2)``, between ``1e-12`` and ``1e-3`` of the span.  TSAdapt
+    grows or shrinks it from there (up to 10x per step)."""
+    f = system.rhs(t0, u0)
+    w = np.asarray(atol) + np.asarray(rtol) * np.abs(u0)
+    norm = float(np.sqrt(np.mean((f / w) ** 2)))
+    h = norm ** -0.5 if norm > 0 else span
+    return float(np.clip(h, 1e-12 * span, 1e-3 * span))
+
+
+def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
+    """Run TSSolve once to the final time; a monitor interpolates to each
+    output time that the last step passed (TSInterpolate), or, for methods
+    without interpolation, the run goes output time to output time."""
+    work = u.duplicate()
+    state = {"k": 1, "stopped": False, "t_prev": float(times[0]), "t": float(times[0])}
+    end = float(times[-1])
+    scale = max(abs(end), 1.0)
+
+    def monitor(ts_, step, t, U):
+        try:
+            state["t_prev"], state["t"] = state["t"], float(t)
+            if step == 0:
+                return
+            recorder.step(float(t))
+            while state["k"] < len(times) and times[state["k"]] <= t + 1e-12 * scale:
+                t_out = float(times[state["k"]])
+                if abs(t_out - t) <= 1e-12 * scale:
+                    value = U.getArray(readonly=True)
+                else:
+                    ts_.interpolate(t_out, work)
+                    value = work.getArray(readonly=True)
+                state["k"] += 1
+                if recorder.record(t_out, value):
+                    state["stopped"] = True
+                    ts_.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
+                    return
+        except BaseException as exc:
+            if cb.error is None:
+                cb.error = exc
+            raise
+
+    ts.setMonitor(monitor)
+    ts.setErrorIfStepFails(False)
+    segments = [end] if _interpolates(PETSc, ts, u, work) else [float(t) for t in times[1:]]
+    reason = None
+    for seg_end in segments:
+        ts.setMaxTime(seg_end)
+        try:
+            ts.solve(u)
+        except PETSc.Error as exc:
+            if cb.error is not None:
+                raise cb.error from None
+            return _outcome(PETSc, ts, -90, f"PETSc TS raised an error after t = "
+                            f"{state['t']:.6g} (last step {state['t'] - state['t_prev']:.3g}): "
+                            f"{exc}", state)
+        reason = ts.getConvergedReason()
+        if state["stopped"]:
+            return _outcome(PETSc, ts, 1, f"stopped by an observer at t = "
+                            f"{times[state['k'] - 1]:.6g}", state)
+        if reason < 0 or ts.getTime() < seg_end - 1e-12 * scale:
+            name = _reason_name(PETSc, reason)
+            return _outcome(PETSc, ts, min(int(reason), -1),
+                            f"PETSc TS {ts.getType()} stopped at t = {ts.getTime():.6g} "
+                            f"(last step {state['t'] - state['t_prev']:.3g}, time step now "
+                            f"{ts.getTimeStep():.3g}, {ts.getStepNumber()} steps): {name}",
+                            state)
+    return _outcome(PETSc, ts, 0, "reached the final time", state)
+
+
+def _interpolates(PETSc, ts, u, work) -> bool:
+    """Whether this TS type implements TSInterpolate (tried at the start time,
+    where every implementation that exists returns the initial state)."""
+    ts.setUp()
+    try:
+        ts.interpolate(ts.getTime(), work)
+    except PETSc.Error:
+        return False
+    return True
+
+
+def _reason_name(PETSc, reason) -> str:
+    for k, v in vars(PETSc.TS.ConvergedReason).items():
+        if k.isupper() and v == reason:
+            return k
+    return str(reason)
+
+
+def _outcome(PETSc, ts, status, message, state) -> BackendOutcome:
+    failed = status < 0
+    return BackendOutcome(
+        status, message, n_steps=int(ts.getStepNumber()),
+        n_err_test_fails=int(ts.getStepRejections()),
+        n_nonlin_fails=int(ts.getSNESFailures()),
+        n_nonlin_iters=int(ts.getSNESIterations()),
+        n_lin_iters=int(ts.getKSPIterations()),
+        reason=_reason_name(PETSc, ts.getConvergedReason()),
+        t_fail=float(ts.getTime()) if failed else None,
+        last_step=state["t"] - state["t_prev"])
