@@ -41,6 +41,10 @@ class CountingSystem:
         self.n_rhs = 0
         self.n_jac = 0
 
+    def __getattr__(self, name):
+        # Everything but the two counted calls is the wrapped system's own.
+        return getattr(self.system, name)
+
     def rhs(self, t, u):
         self.n_rhs += 1
         return self.system.rhs(t, u)

@@ -29,7 +29,10 @@ weighted norm of ``f(t0, u0)``.  rtol and atol go to ``TSSetTolerances``.
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import itertools
+import os
 import shlex
 import sys
 
@@ -132,7 +135,7 @@ class _OptionScope:
 
     def __enter__(self):
         for key, (_, value) in zip(self.keys, self.pairs):
-            self.db.setValue(key, "" if value is None else value)
+            self.db.setValue(key, value)
         return self
 
     def unused(self) -> list[str]:
@@ -204,7 +207,7 @@ class _Callbacks:
             J.assemble()
 
 
-def _layout(PETSc, system):
+def _layout(PETSc, system, prefix: str):
     """A DMDA and its matrix for a grid system, else a plain AIJ matrix."""
     pattern = system.pattern
     grid = getattr(system, "grid", None)
@@ -215,15 +218,21 @@ def _layout(PETSc, system):
                                  stencil_width=int(getattr(system, "stencil_width", 1)),
                                  stencil_type=PETSc.DMDA.StencilType.BOX, comm=comm)
         dm.setUp()
-        J = dm.createMatrix()
+        J = dm.createMat()
     else:
         J = PETSc.Mat().create(comm=comm)
         J.setSizes((system.n, system.n))
         J.setType(PETSc.Mat.Type.AIJ)
+    # The matrix shares the solver's prefix: the FD colouring takes its
+    # options (-mat_fd_coloring_err, ...) from the matrix's prefix.
+    J.setOptionsPrefix(prefix)
     J.setPreallocationCOO(pattern.indices.astype(PETSc.IntType),
                           pattern.cols.astype(PETSc.IntType))
     J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
     J.setOption(PETSc.Mat.Option.NEW_NONZERO_LOCATION_ERR, True)
+    # Assembled from the start: PETSc's FD colouring reads the structure
+    # before anything has filled the matrix.
+    J.setValuesCOO(np.zeros(pattern.nnz))
     return dm, J
 
 
@@ -233,7 +242,7 @@ def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: _Opt
     ``(ts, u, callbacks, J)``.  Raises :class:`PetscOptionError` for an option
     PETSc rejects or that nothing read."""
     form = _resolve_form(form, pairs)
-    dm, J = _layout(PETSc, system)
+    dm, J = _layout(PETSc, system, scope.prefix)
     n = system.n
     mask = getattr(system, "algebraic_mask", None)
     mass = np.ones(n) if mask is None else (~np.asarray(mask, dtype=bool)).astype(float)
@@ -258,7 +267,8 @@ def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: _Opt
     else:
         ts.setIFunction(cb.ifunction, u.duplicate())
         ts.setIJacobian(cb.ijacobian, J, J)
-    ts.setEquationType(PETSc.TS.EquationType.ODE_EXPLICIT if mass.all()
+    ts.setEquationType((PETSc.TS.EquationType.ODE_EXPLICIT if form == "rhs" else
+                        PETSc.TS.EquationType.ODE_IMPLICIT) if mass.all()
                        else PETSc.TS.EquationType.DAE_SEMI_EXPLICIT_INDEX1)
     ts.setTime(t0)
     ts.setMaxSNESFailures(-1)
@@ -278,12 +288,6 @@ def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: _Opt
         ts.setFromOptions()
     except PETSc.Error as exc:
         raise PetscOptionError(_rejected_message(PETSc, exc, pairs)) from None
-    unused = scope.unused()
-    if unused:
-        raise PetscOptionError(
-            f"PETSc option(s) {', '.join(unused)} were not used by TS type "
-            f"{ts.getType()!r} or its solvers: misspelt, or not valid for this method "
-            f"(list the valid ones with -help)")
     return ts, u, cb, J, form
 
 
@@ -305,14 +309,55 @@ class _NullEvent:
 
 def validate(options: dict) -> None:
     """Check the PETSc options of ``options`` on a tiny system, so that bad
-    options fail before a run writes anything."""
+    options fail before a run writes anything.
+
+    The tiny system takes a few steps, because some options are read only
+    when first needed (e.g. the FD colouring's at the first Jacobian); an
+    option still unread after that was misspelt or does not apply to the
+    chosen method.  What PETSc prints meanwhile (monitors) is discarded.
+    """
     pairs = parse_options(options.get("petsc", ""))
     _resolve_form(options.get("form", "auto"), pairs)
     PETSc = _petsc()
-    with _OptionScope(PETSc, pairs) as scope:
-        ts, *_ = build_ts(PETSc, _TinySystem(), pairs, options.get("form", "auto"),
-                          1e-6, 1e-10, 0.0, scope)
-        ts.destroy()
+    with _OptionScope(PETSc, pairs) as scope, _stdout_discarded():
+        ts, u, *_ = build_ts(PETSc, _TinySystem(), pairs, options.get("form", "auto"),
+                             1e-6, 1e-10, 0.0, scope)
+        try:
+            u.set(1.0)
+            ts.setMaxTime(1e-2)
+            ts.setTimeStep(1e-3)
+            ts.setMaxSteps(3)
+            ts.setErrorIfStepFails(False)
+            ts.solve(u)
+        except PETSc.Error as exc:
+            raise PetscOptionError(_rejected_message(PETSc, exc, pairs)) from None
+        finally:
+            method = ts.getType()
+            ts.destroy()
+        unused = scope.unused()
+    if unused:
+        raise PetscOptionError(
+            f"PETSc option(s) {', '.join(unused)} were not used by TS type {method!r} "
+            f"or its solvers: misspelt, or not valid for this method (list the valid "
+            f"ones with -help)")
+
+
+@contextlib.contextmanager
+def _stdout_discarded():
+    """Point file descriptor 1 at /dev/null (PETSc prints from C)."""
+    libc = ctypes.CDLL(None)
+    sys.stdout.flush()
+    libc.fflush(None)
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        libc.fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
 
 
 class _TinySystem:

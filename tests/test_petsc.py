@@ -1,0 +1,219 @@
+"""PETSc TS backend: the matrix it assembles, its options, its failures, and
+agreement with CVODE.  petsc4py is imported unconditionally: where it is
+missing these tests fail (CI installs it), they never skip."""
+from __future__ import annotations
+
+import numpy as np
+import petsc4py  # noqa: F401  (a missing petsc4py is a failure, not a skip)
+import pytest
+import scipy.sparse as sp
+
+import mol
+from mol.backends import petsc_ts
+from problems.granular import GranularChannel
+
+from .conftest import coarse
+
+TIMES = [0, 0.5, 1, 2, 5, 10, 20, 30]
+
+
+def _flowing_state(system, t=2.0):
+    sol = mol.solve(system, [0.0, t], rtol=1e-8, atol=1e-12, keep_fields=True)
+    assert sol.success
+    return sol.fields[-1]
+
+
+def _to_scipy(mat) -> sp.csr_matrix:
+    indptr, indices, data = mat.getValuesCSR()
+    return sp.csr_matrix((data, indices, indptr), shape=mat.getSize())
+
+
+@pytest.fixture(scope="module")
+def channel():
+    return GranularChannel(coarse(28.0))
+
+
+def _ts_for(system, petsc="", form="implicit"):
+    PETSc = petsc_ts._petsc()
+    pairs = petsc_ts.parse_options(petsc)
+    with petsc_ts._OptionScope(PETSc, pairs) as scope:
+        ts, u, cb, J, form = petsc_ts.build_ts(PETSc, system, pairs, form, 1e-6, 1e-10, 0.0, scope)
+    return PETSc, ts, u, J
+
+
+def test_implicit_jacobian_petsc_receives_is_shift_minus_analytic(channel):
+    u = _flowing_state(channel)
+    PETSc, ts, x, J = _ts_for(channel)
+    x.setArray(u)
+    xdot = x.duplicate()
+    xdot.set(0.0)
+    shift = 37.5
+    ts.computeIJacobian(1.0, x, xdot, shift, J, J)
+    got = _to_scipy(J)
+    analytic = channel.pattern.to_csc(channel.jacobian(1.0, u))
+    want = shift * sp.identity(channel.n) - analytic
+    assert abs(got - want).max() <= 1e-14 * abs(want).max()
+    # every slot of the stencil pattern is stored, nothing else
+    assert got.nnz == channel.pattern.nnz
+    assert J.getInfo()["mallocs"] == 0
+
+
+def test_rhs_jacobian_petsc_receives_equals_analytic(channel):
+    u = _flowing_state(channel)
+    PETSc, ts, x, J = _ts_for(channel, form="rhs")
+    x.setArray(u)
+    ts.computeRHSJacobian(1.0, x, J, J)
+    got = _to_scipy(J)
+    analytic = channel.pattern.to_csc(channel.jacobian(1.0, u))
+    assert abs(got - analytic).max() <= 1e-14 * abs(analytic).max()
+
+
+def test_dmda_layout_matches_grid(channel):
+    PETSc, ts, x, J = _ts_for(channel)
+    dm = ts.getDM()
+    assert dm.getSizes() == (channel.grid.ny, channel.grid.nz)
+    assert dm.getStencilWidth() == 1
+    assert x.getSize() == channel.n
+
+
+@pytest.fixture(scope="module")
+def references():
+    """Tight CVODE references (rtol 1e-10) at two angles."""
+    out = {}
+    for angle in (26.1, 31.2):
+        sol = mol.solve(GranularChannel(coarse(angle)), TIMES, rtol=1e-10, atol=1e-14)
+        assert sol.success
+        out[angle] = sol
+    return out
+
+
+def _max_rel_error(sol, ref, key):
+    return float(np.max(np.abs(sol[key][1:] - ref[key][1:]) / np.abs(ref[key][1:])))
+
+
+TS_METHODS = {
+    "bdf": "-ts_type bdf",
+    "bdf3": "-ts_type bdf -ts_bdf_order 3",
+    "arkimex": "-ts_type arkimex -ts_arkimex_fully_implicit",
+    "rosw": "-ts_type rosw",
+}
+
+
+@pytest.mark.parametrize("angle", [26.1, 31.2])
+@pytest.mark.parametrize("name", list(TS_METHODS))
+def test_ts_method_matches_tight_cvode_reference(references, angle, name):
+    rtol = 1e-6
+    sol = mol.solve(GranularChannel(coarse(angle)), TIMES, method="petsc", rtol=rtol,
+                    atol=1e-10, petsc=TS_METHODS[name])
+    assert sol.success, sol.message
+    assert sol.stats.n_steps > 0 and sol.stats.n_jac > 0
+    assert sol.info["mallocs"] == 0
+    for key in ("Vs", "Q"):
+        # the global error of a tolerance-controlled run: a modest multiple of rtol
+        assert _max_rel_error(sol, references[angle], key) < 100 * rtol, key
+
+
+def test_error_falls_with_tolerance(references):
+    """Tolerance proportionality: tightening rtol by 100 cuts the global
+    error of PETSc BDF by at least 10."""
+    errs = []
+    for rtol in (1e-4, 1e-6):
+        sol = mol.solve(GranularChannel(coarse(26.1)), TIMES, method="petsc", rtol=rtol,
+                        atol=rtol * 1e-4)
+        assert sol.success, sol.message
+        errs.append(_max_rel_error(sol, references[26.1], "Vs"))
+    assert errs[1] < errs[0] / 10, errs
+
+
+def test_fd_colouring_agrees_with_analytic_jacobian():
+    """-snes_fd_color: PETSc colours the DMDA stencil and differences the
+    residual itself; the analytic Jacobian is never called, and the run
+    takes the same steps to the same answer.  (At delta = 1e-5: at the
+    default 1e-7 the FD Jacobian of the regularised yield is too poor for
+    Newton to converge in reasonable time.)"""
+    times = [0, 0.5, 1, 2, 5]
+    ch = GranularChannel(coarse(26.1, delta=1e-5, eps=1e-5))
+    analytic = mol.solve(ch, times, method="petsc", rtol=1e-6, atol=1e-10)
+    fd = mol.solve(ch, times, method="petsc", rtol=1e-6, atol=1e-10, petsc="-snes_fd_color")
+    assert analytic.success and fd.success, (analytic.message, fd.message)
+    assert fd.stats.n_jac == 0 and analytic.stats.n_jac > 0
+    assert fd.stats.n_steps == analytic.stats.n_steps
+    for key in ("Vs", "Q"):
+        assert _max_rel_error(fd, analytic, key) < 1e-9, key
+
+
+def test_array_atol_and_rhs_form(references):
+    ch = GranularChannel(coarse(26.1))
+    sol = mol.solve(ch, TIMES, method="petsc", rtol=1e-6, atol=np.full(ch.n, 1e-10),
+                    form="rhs", petsc="-ts_type bdf")
+    assert sol.success, sol.message
+    assert sol.info["form"] == "rhs"
+    assert _max_rel_error(sol, references[26.1], "Q") < 1e-4
+
+
+def test_explicit_rk_runs_a_mildly_stiff_case():
+    """An explicit TS type gets the RHS form; with a large regularisation the
+    problem is mild enough for RK to finish."""
+    ch = GranularChannel(coarse(28.0, delta=1e-2, eps=1e-2))
+    ref = mol.solve(ch, [0, 0.5, 1.0], rtol=1e-10, atol=1e-14)
+    sol = mol.solve(ch, [0, 0.5, 1.0], method="petsc", rtol=1e-6, atol=1e-10,
+                    petsc="-ts_type rk -ts_rk_type 5dp")
+    assert sol.success, sol.message
+    assert sol.info["form"] == "rhs" and sol.stats.n_jac == 0
+    assert _max_rel_error(sol, ref, "Vs") < 1e-4
+
+
+# ------------------------------------------------------------------ options
+def test_unknown_ts_type_is_a_clear_error(channel):
+    with pytest.raises(mol.UnknownOptionError, match=r"-ts_type nosuch.*not a TS type.*bdf"):
+        mol.solve(channel, [0, 1], method="petsc", petsc="-ts_type nosuch")
+
+
+def test_misspelt_option_is_named(channel):
+    with pytest.raises(mol.UnknownOptionError, match=r"-ts_bdf_ordr"):
+        mol.solve(channel, [0, 1], method="petsc", petsc="-ts_bdf_ordr 3")
+
+
+def test_malformed_options_string(channel):
+    with pytest.raises(mol.UnknownOptionError, match="no option name"):
+        mol.solve(channel, [0, 1], method="petsc", petsc="bdf")
+
+
+def test_options_do_not_leak_between_solves(channel):
+    a = mol.solve(channel, [0, 1], method="petsc", petsc="-ts_type rosw")
+    b = mol.solve(channel, [0, 1], method="petsc")
+    assert a.info["ts_type"] == "rosw" and b.info["ts_type"] == "bdf"
+
+
+def test_parse_options_handles_negative_values_and_flags():
+    assert petsc_ts.parse_options("-ts_type theta -ts_theta_theta 0.5 -snes_fd_color "
+                                  "-ts_adapt_dt_min -1e-3") == [
+        ("ts_type", "theta"), ("ts_theta_theta", "0.5"), ("snes_fd_color", None),
+        ("ts_adapt_dt_min", "-1e-3")]
+
+
+# ------------------------------------------------------------------ failures
+def test_diverged_nonlinear_solve_is_a_failure_not_a_traceback(channel):
+    """One Newton iteration to 1e-30 cannot converge; with one allowed
+    nonlinear failure TS gives up, and the run says where."""
+    sol = mol.solve(channel, [0, 1], method="petsc",
+                    petsc="-snes_max_it 1 -snes_rtol 1e-30 -snes_atol 1e-300 -snes_stol 0 "
+                          "-ts_max_snes_failures 1")
+    assert not sol.success
+    assert sol.status < 0
+    assert "DIVERGED_NONLINEAR_SOLVE" in sol.message and "t = " in sol.message
+    assert sol.t_fail is not None and sol.t_fail < 1
+
+
+def test_max_steps_is_a_failure_with_the_time_reached(channel):
+    sol = mol.solve(channel, TIMES, method="petsc", max_steps=5)
+    assert not sol.success
+    assert sol.stats.n_steps == 5
+    assert sol.t_fail is not None and sol.t_fail < TIMES[-1]
+
+
+def test_log_view_reports_python_callbacks(channel, capfd):
+    sol = mol.solve(channel, [0, 1], method="petsc", petsc="-log_view")
+    assert sol.success
+    out = capfd.readouterr().out
+    assert "mol: Python RHS" in out and "mol: Python Jacobian" in out and "TSStep" in out
