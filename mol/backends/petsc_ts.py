@@ -52,6 +52,8 @@ EXPLICIT_TYPES = {"euler", "rk", "ssp"}
 #: Options PETSc reads from the global database, not from a solver's prefix.
 GLOBAL_OPTIONS = {"log_view"}
 FORMS = ("auto", "implicit", "rhs")
+#: Options that set the (first) time step; -ts_dt is the spelling before 3.22.
+STEP_OPTIONS = {"ts_time_step", "ts_dt"}
 
 _prefix_counter = itertools.count()
 
@@ -296,7 +298,15 @@ def _rejected_message(PETSc, exc, pairs) -> str:
     known = sorted(v for k, v in vars(PETSc.TS.Type).items() if k.isupper() and isinstance(v, str))
     if ts_type not in known:
         return f"PETSc option -ts_type {ts_type}: not a TS type; choose one of {', '.join(known)}"
-    return f"PETSc rejected the options {' '.join('-' + n + ('' if v is None else ' ' + v) for n, v in pairs)!r}: {exc}"
+    given = " ".join("-" + n + ("" if v is None else " " + v) for n, v in pairs)
+    return f"PETSc rejected the options {given!r}: {_petsc_reason(exc)}"
+
+
+def _petsc_reason(exc) -> str:
+    """PETSc's own explanation from an error, without the call traceback."""
+    lines = [ln.removeprefix("[0] ").strip() for ln in str(exc).splitlines()]
+    reason = [ln for ln in lines[1:] if ln and "() at " not in ln]
+    return "; ".join(reason) or lines[0]
 
 
 class _NullEvent:
@@ -324,7 +334,7 @@ def validate(options: dict) -> None:
                              1e-6, 1e-10, 0.0, scope)
         try:
             u.set(1.0)
-            ts.setMaxTime(1e-2)
+            ts.setMaxTime(1.0)
             ts.setTimeStep(1e-3)
             ts.setMaxSteps(3)
             ts.setErrorIfStepFails(False)
@@ -333,13 +343,22 @@ def validate(options: dict) -> None:
             raise PetscOptionError(_rejected_message(PETSc, exc, pairs)) from None
         finally:
             method = ts.getType()
+            # petsc4py has no TSAdapt binding: a step that stayed exactly
+            # as set over three steps of u' = -u means no error control.
+            fixed_step = ts.getStepNumber() == 3 and ts.getTimeStep() == 1e-3
             ts.destroy()
         unused = scope.unused()
+    names = {n for n, _ in pairs}
+    if fixed_step and not names & STEP_OPTIONS and not options.get("first_step"):
+        raise PetscOptionError(
+            f"PETSc TS type {method!r} runs here without error control (TSAdapt 'none'), "
+            f"so its step must be given: add -ts_time_step DT for fixed steps, or "
+            f"-ts_adapt_type basic for steps chosen from rtol/atol")
     if unused:
+        hint = " (this PETSc spells -ts_dt as -ts_time_step)" if "-ts_dt" in unused else ""
         raise PetscOptionError(
             f"PETSc option(s) {', '.join(unused)} were not used by TS type {method!r} "
-            f"or its solvers: misspelt, or not valid for this method (list the valid "
-            f"ones with -help)")
+            f"or its solvers: misspelt, or not valid for this method{hint}")
 
 
 @contextlib.contextmanager
@@ -400,8 +419,9 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
         u.setArray(u0)
         ts.setMaxTime(t_end)
         ts.setMaxSteps(int(options["max_steps"]))
-        ts.setTimeStep(float(options["first_step"]) or
-                       _first_step(system.system, t0, u0, rtol, atol, t_end - t0))
+        if not {n for n, _ in pairs} & STEP_OPTIONS:
+            ts.setTimeStep(float(options["first_step"]) or
+                           _first_step(system.system, t0, u0, rtol, atol, t_end - t0))
         outcome = _drive(PETSc, ts, u, cb, times, recorder)
         outcome.extra.update(form=form, ts_type=ts.getType(),
                              mallocs=int(J.getInfo()["mallocs"]))
@@ -470,7 +490,7 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
                 raise cb.error from None
             return _outcome(PETSc, ts, -90, f"PETSc TS raised an error after t = "
                             f"{state['t']:.6g} (last step {state['t'] - state['t_prev']:.3g}): "
-                            f"{exc}", state)
+                            f"{_petsc_reason(exc)}", state)
         reason = ts.getConvergedReason()
         if state["stopped"]:
             return _outcome(PETSc, ts, 1, f"stopped by an observer at t = "
