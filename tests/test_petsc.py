@@ -217,3 +217,45 @@ def test_log_view_reports_python_callbacks(channel, capfd):
     assert sol.success
     out = capfd.readouterr().out
     assert "mol: Python RHS" in out and "mol: Python Jacobian" in out and "TSStep" in out
+
+
+# ---------------------------------------------------------------------- CLI
+def test_cli_runs_petsc_and_records_its_statistics(tmp_path):
+    import json
+
+    from problems.granular.cli import main
+
+    out = tmp_path / "p"
+    assert main(["run", "--angle", "28", "--out", str(out), "--grid", "4x20", "--t-end", "3",
+                 "--quiet", "--no-plots", "--backend", "petsc",
+                 "--petsc", "-ts_type rosw"]) == 0
+    record = json.loads((out / "run.json").read_text())
+    assert record["success"] and record["backend"] == "petsc"
+    assert record["backend_options"]["petsc"] == "-ts_type rosw"
+    assert record["backend_info"]["ts_type"] == "rosw"
+    stats = record["stats"]
+    assert stats["n_steps"] > 0 and stats["n_nonlin_iters"] >= stats["n_steps"]
+    assert stats["n_lin_iters"] > 0 and stats["reason"] == "CONVERGED_TIME"
+    assert stats["n_err_test_fails"] is not None and stats["n_jac"] > 0
+
+
+@pytest.mark.parametrize("args,expected", [
+    (["--backend", "petsc", "--petsc", "-ts_type nosuch"], "-ts_type nosuch"),
+    (["--backend", "petsc", "--petsc", "-ts_bdf_ordr 3"], "-ts_bdf_ordr"),
+    (["--backend", "petsc", "--petsc", "-ts_type beuler"], "-ts_time_step"),
+    (["--backend", "cvode", "--petsc", "-ts_type bdf"], "--backend petsc"),
+])
+def test_cli_bad_petsc_options_exit_2_and_write_nothing(args, expected, tmp_path, monkeypatch,
+                                                        capsys):
+    import os
+
+    from problems.granular.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        main(["run", "--angle", "28", "--quiet"] + args)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--petsc" in err and expected in err
+    assert "Traceback" not in err and "() at " not in err
+    assert os.listdir(tmp_path) == []

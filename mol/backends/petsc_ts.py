@@ -22,8 +22,9 @@ semi-explicit index-1 DAE goes through unchanged.  ``form="rhs"`` gives TS the
 right-hand side and its Jacobian (``RHSFunction``/``RHSJacobian``); explicit
 methods (``euler``, ``rk``, ``ssp``) need it and get it under ``form="auto"``.
 
-Defaults set before ``setFromOptions`` (so options override them): ``-ts_type
-bdf``, a direct LU solve (``-ksp_type preonly -pc_type lu``), no limit on
+With no ``-ts_type`` the method is BDF of order 4 (:data:`DEFAULT_METHOD`).
+Defaults set before ``setFromOptions`` (so options override them): a direct
+LU solve (``-ksp_type preonly -pc_type lu``), no limit on
 nonlinear-solve failures (each one halves the step), and a first step from a
 weighted norm of ``f(t0, u0)``.  rtol and atol go to ``TSSetTolerances``.
 """
@@ -47,6 +48,9 @@ OPTIONS = {
     "max_steps": 500_000,    # accepted steps before giving up
 }
 
+#: What a run with no -ts_type gets: BDF of order 4, the fastest and most
+#: accurate of the orders measured on the default scene (README table).
+DEFAULT_METHOD = [("ts_type", "bdf"), ("ts_bdf_order", "4")]
 #: TS types that call only the right-hand side (explicit methods).
 EXPLICIT_TYPES = {"euler", "rk", "ssp"}
 #: Options PETSc reads from the global database, not from a solver's prefix.
@@ -70,7 +74,7 @@ def parse_options(text: str) -> list[tuple[str, str | None]]:
     Raises :class:`PetscOptionError` for a token that is neither.
     """
     pairs: list[tuple[str, str | None]] = []
-    for token in shlex.split(text or ""):
+    for token in shlex.split(text or ""):  # shlex: quoted values stay whole
         if token.startswith("-") and not _is_number(token):
             name = token.lstrip("-")
             if not name:
@@ -81,6 +85,15 @@ def parse_options(text: str) -> list[tuple[str, str | None]]:
         else:
             raise PetscOptionError(f"PETSc options {text!r}: {token!r} is a value with no "
                                    f"option name before it (write -name value)")
+    return pairs
+
+
+def effective_options(text: str) -> list[tuple[str, str | None]]:
+    """The options a run uses: the user's, after :data:`DEFAULT_METHOD`
+    when they name no ``-ts_type``."""
+    pairs = parse_options(text)
+    if not any(name == "ts_type" for name, _ in pairs):
+        pairs = DEFAULT_METHOD + pairs
     return pairs
 
 
@@ -261,6 +274,7 @@ def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: _Opt
         dm.setOptionsPrefix(scope.prefix)
         ts.setDM(dm)
     u = dm.createGlobalVec() if dm is not None else J.createVecRight()
+    ts.setSolution(u)      # without a DMDA, TS has no other way to its vector layout
     ts.setType(PETSc.TS.Type.BDF)
     ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
     if form == "rhs":
@@ -326,7 +340,7 @@ def validate(options: dict) -> None:
     option still unread after that was misspelt or does not apply to the
     chosen method.  What PETSc prints meanwhile (monitors) is discarded.
     """
-    pairs = parse_options(options.get("petsc", ""))
+    pairs = effective_options(options.get("petsc", ""))
     _resolve_form(options.get("form", "auto"), pairs)
     PETSc = _petsc()
     with _OptionScope(PETSc, pairs) as scope, _stdout_discarded():
@@ -404,7 +418,7 @@ class _TinySystem:
 # ------------------------------------------------------------------------ run
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     PETSc = _petsc()
-    pairs = parse_options(options["petsc"])
+    pairs = effective_options(options["petsc"])
     log = "log_view" in {n for n, _ in pairs}
     if log:
         PETSc.Log.begin()
@@ -424,6 +438,8 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
                            _first_step(system.system, t0, u0, rtol, atol, t_end - t0))
         outcome = _drive(PETSc, ts, u, cb, times, recorder)
         outcome.extra.update(form=form, ts_type=ts.getType(),
+                             petsc_options=" ".join(
+                                 "-" + n + ("" if v is None else " " + v) for n, v in pairs),
                              mallocs=int(J.getInfo()["mallocs"]))
         if log:
             PETSc.Log.view()
