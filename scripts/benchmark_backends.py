@@ -5,7 +5,8 @@ tight CVODE reference (rtol 1e-10).  Prints a Markdown table.
     .venv/bin/python scripts/benchmark_backends.py [--angle 28] [--t-end 200]
         [--methods cvode scipy-bdf "petsc:-ts_type rosw" ...]
 
-A method ``petsc:OPTIONS`` is the PETSc backend with those PETSc options.
+A method ``petsc:OPTIONS`` is the PETSc backend with those PETSc options;
+plain ``petsc`` is its default (BDF order 4, LU).
 """
 from __future__ import annotations
 
@@ -25,8 +26,9 @@ def main() -> None:
     ap.add_argument("--methods", nargs="+", default=[
         "cvode", "scipy-bdf", "scipy-radau", "scipy-lsoda",
         "petsc:-ts_type bdf", "petsc:-ts_type bdf -ts_bdf_order 3",
-        "petsc:-ts_type bdf -ts_bdf_order 4",
+        "petsc", "petsc:-ksp_type gmres -pc_type ilu",
         "petsc:-ts_type arkimex -ts_arkimex_fully_implicit", "petsc:-ts_type rosw",
+        "petsc:-ts_type rosw -ts_rosw_type ra34pw2",
         "petsc:-ts_type theta -ts_theta_theta 0.5 -ts_adapt_type basic",
         "petsc:-ts_type beuler -ts_adapt_type basic"])
     args = ap.parse_args()

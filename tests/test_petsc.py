@@ -113,6 +113,20 @@ def test_ts_method_matches_tight_cvode_reference(references, angle, name):
         assert _max_rel_error(sol, references[angle], key) < 100 * rtol, key
 
 
+@pytest.mark.parametrize("linear", ["-ksp_type gmres -pc_type ilu", "-ksp_type gmres -pc_type gamg",
+                                    "-pc_type lu -pc_factor_mat_ordering_type rcm"])
+def test_linear_solver_chosen_by_options(references, linear):
+    sol = mol.solve(GranularChannel(coarse(31.2)), TIMES, method="petsc", rtol=1e-6,
+                    atol=1e-10, petsc=linear)
+    assert sol.success, sol.message
+    if "gmres" in linear:
+        assert sol.stats.n_lin_iters > sol.stats.n_nonlin_iters   # Krylov, not one LU solve
+    else:
+        assert sol.stats.n_lin_iters == sol.stats.n_nonlin_iters
+    for key in ("Vs", "Q"):
+        assert _max_rel_error(sol, references[31.2], key) < 1e-4, key
+
+
 def test_error_falls_with_tolerance(references):
     """Tolerance proportionality: tightening rtol by 100 cuts the global
     error of PETSc BDF by at least 10."""
