@@ -257,6 +257,7 @@ def test_cli_runs_petsc_and_records_its_statistics(tmp_path):
     (["--backend", "petsc", "--petsc", "-ts_type nosuch"], "-ts_type nosuch"),
     (["--backend", "petsc", "--petsc", "-ts_bdf_ordr 3"], "-ts_bdf_ordr"),
     (["--backend", "petsc", "--petsc", "-ts_type beuler"], "-ts_time_step"),
+    (["--backend", "petsc", "--petsc", "-log_view -ts_type bdf -pc_type nosuchpc"], "nosuchpc"),
     (["--backend", "cvode", "--petsc", "-ts_type bdf"], "--backend petsc"),
 ])
 def test_cli_bad_petsc_options_exit_2_and_write_nothing(args, expected, tmp_path, monkeypatch,

@@ -168,10 +168,21 @@ def _run_one(params: ChannelParams, args_dict: dict, out: Path, command: list[st
     return params.angle_deg, sol.success, sol.message, result.verdict, series
 
 
+def _attach_petsc_value(argv: list[str]) -> list[str]:
+    """``--petsc "-ts_type rosw"`` -> ``--petsc=-ts_type rosw``: argparse would
+    take a value that starts with '-' for an option of its own."""
+    out, it = [], iter(argv)
+    for arg in it:
+        value = next(it, None) if arg == "--petsc" else None
+        out.append(arg if value is None else f"--petsc={value}")
+    return out
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    command = ["granular-flow"] + list(sys.argv[1:] if argv is None else argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(_attach_petsc_value(argv))
+    command = ["granular-flow"] + argv
     angles = [args.angle] if args.command == "run" else list(args.angles)
     try:
         if args.command == "sweep" and args.jobs < 1:
