@@ -9,7 +9,8 @@ Contract a backend module must meet
    strictly increasing output grid (``times[0]`` is the initial time, already
    recorded), and ``options`` is complete (defaults filled in).
 3. ``run`` calls ``recorder.record(t, u)`` at every output time after the
-   first, in order, with the state at exactly that time, and
+   first, in order, with the state at exactly that time (and
+   ``recorder.amend_first(t0, u)`` if it corrected the initial state), and
    ``recorder.step(t)`` after each accepted internal step if it knows them.
    It stops early, with status 1, when ``record`` returns ``True``.
 4. ``run`` never raises for an integration failure: it returns a
@@ -35,6 +36,7 @@ from .solution import CountingSystem, Solution, SolverFailure, SolverStats
 #: method name -> (backend module, fixed options that select the method)
 METHODS: dict[str, tuple[str, dict]] = {
     "cvode": ("mol.backends.cvode", {}),
+    "ida": ("mol.backends.ida", {}),
     "scipy-bdf": ("mol.backends.scipy_ivp", {"method": "BDF"}),
     "scipy-radau": ("mol.backends.scipy_ivp", {"method": "Radau"}),
     "scipy-lsoda": ("mol.backends.scipy_ivp", {"method": "LSODA"}),
@@ -97,6 +99,15 @@ class Recorder:
             if fn is not None and fn(t, u, obs):
                 stop = True
         return stop
+
+    def amend_first(self, t: float, u: np.ndarray) -> None:
+        """Replace the initial output by ``u`` (a backend that corrected the
+        initial values, e.g. IDA's consistent initial conditions)."""
+        u = np.array(u, dtype=float)
+        self.t[0] = float(t)
+        self.obs[0] = self.system.observables(t, u)
+        if self.keep_fields:
+            self.fields[0] = u
 
     def step(self, t: float) -> None:
         for ob in self.observers:

@@ -45,7 +45,8 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
         # scikit-sundae warns that its own sparse FD Jacobian is unused: intended.
         warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
         solver = _make(sun, rhsfn, jacfn, pattern, rtol, atol, order, options)
-    return _drive(solver, times, u0, options, recorder)
+    return drive(solver, times, lambda: solver.init_step(float(times[0]), u0), options,
+                 recorder, "CVODE")
 
 
 def _make(sun, rhsfn, jacfn, pattern, rtol, atol, order, options):
@@ -61,10 +62,12 @@ def _make(sun, rhsfn, jacfn, pattern, rtol, atol, order, options):
     )
 
 
-def _drive(solver, times, u0, options, recorder) -> BackendOutcome:
-    res = solver.init_step(float(times[0]), u0)
+def drive(solver, times, start, options, recorder, name: str) -> BackendOutcome:
+    """Step a scikit-sundae solver (CVODE or IDA) one internal step at a time
+    and interpolate to each output time; ``start()`` initialises it."""
+    res = start()
     if not res.success:
-        return BackendOutcome(res.status, f"CVODE could not start: {res.message}",
+        return BackendOutcome(res.status, f"{name} could not start: {res.message}",
                               n_steps=0, t_fail=float(times[0]))
     t_cur, t_prev = float(times[0]), float(times[0])
     steps = 0
@@ -72,13 +75,13 @@ def _drive(solver, times, u0, options, recorder) -> BackendOutcome:
     for t_out in times[1:]:
         while t_cur < t_out:
             if steps >= options["max_steps"]:
-                return BackendOutcome(-1, f"CVODE stopped at t = {t_cur:.6g} after "
+                return BackendOutcome(-1, f"{name} stopped at t = {t_cur:.6g} after "
                                       f"max_steps = {steps} steps (last step "
                                       f"{t_cur - t_prev:.3g})", n_steps=steps,
                                       t_fail=t_cur, last_step=t_cur - t_prev)
             res = solver.step(t_end, method="onestep", tstop=t_end)
             if not res.success:
-                return BackendOutcome(res.status, f"CVODE failed after t = {t_cur:.6g} "
+                return BackendOutcome(res.status, f"{name} failed after t = {t_cur:.6g} "
                                       f"(last accepted step {t_cur - t_prev:.3g}, "
                                       f"{steps} steps): {res.message}", n_steps=steps,
                                       t_fail=t_cur, last_step=t_cur - t_prev)
@@ -87,7 +90,7 @@ def _drive(solver, times, u0, options, recorder) -> BackendOutcome:
             recorder.step(t_cur)
         out = solver.step(float(t_out), method="normal")
         if not out.success:
-            return BackendOutcome(out.status, f"CVODE interpolation to t = {t_out:.6g} "
+            return BackendOutcome(out.status, f"{name} interpolation to t = {t_out:.6g} "
                                   f"failed: {out.message}", n_steps=steps, t_fail=t_cur)
         if recorder.record(float(t_out), out.y):
             return BackendOutcome(1, f"stopped by an observer at t = {t_out:.6g}",

@@ -241,8 +241,13 @@ class GranularChannel(SemiDiscreteSystem):
         return np.hypot(gy, gz).reshape(self.grid.nz, self.grid.ny)
 
     def observables(self, t: float, u: np.ndarray) -> dict:
+        return self.observables_from(u, self.wall_velocity(u))
+
+    def observables_from(self, u: np.ndarray, wall: np.ndarray) -> dict:
+        """Observables of the cell field ``u`` with wall-face velocities
+        ``wall`` (shape ``(n_wall,)``, east wall first)."""
         g = self.grid
-        w = self.wall_velocity(u)[: g.nz]              # east wall
+        w = np.asarray(wall)[: g.nz]                   # east wall
         V = np.asarray(u).reshape(g.nz, g.ny)
         if self.params.full_channel:
             m = g.ny // 2                              # centre is the face between m-1 and m

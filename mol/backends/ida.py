@@ -1,0 +1,112 @@
+"""SUNDIALS IDA (variable-order BDF for DAEs) through scikit-sundae, with the
+sparse direct solver SuperLU_MT and the analytic Jacobian.
+
+The system ``M y' = f(t, y)`` (``M`` the identity with zeros on the system's
+``algebraic_mask``; an ODE system has no zeros) becomes the residual
+``F(t, y, y') = M y' - f(t, y)`` with the iteration matrix
+``dF/dy + c_j dF/dy' = c_j M - df/dy`` in the system's fixed CSC pattern
+(which must hold the diagonal).
+
+Initial values: ``y'(t0)`` is ``f`` on the differential components.  When
+the algebraic equations do not hold at ``y0`` (a restart from a field whose
+algebraic part is stale, say) IDA's own initial-condition calculation
+(``IDACalcIC`` with ``IDA_YA_YDP_INIT``) corrects the algebraic components
+and the derivatives before the first step; the corrected state replaces the
+recorded initial output.  ``calc_ic="auto"`` does that exactly when some
+algebraic residual is nonzero at ``y0``.
+
+scikit-sundae 1.2 does not expose ``IDASetSuppressAlg``: the algebraic
+components always take part in IDA's local error test.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from ..solve import BackendOutcome
+from .cvode import drive
+
+OPTIONS = {
+    "max_order": 5,          # BDF order limit, 1..5
+    "max_nonlin_iters": 4,   # Newton iterations per step (IDA default 4)
+    "max_conv_fails": 10,
+    "first_step": 0.0,       # 0: IDA estimates it
+    "max_step": 0.0,
+    "min_step": 0.0,
+    "max_steps": 500_000,
+    "nthreads": 1,
+    "calc_ic": "auto",       # "auto", "always" or "never"
+}
+CALC_IC = ("auto", "always", "never")
+
+
+def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
+    import sksundae as sun
+
+    inner = system.system
+    pattern = inner.pattern
+    n = inner.n
+    mask = getattr(inner, "algebraic_mask", None)
+    algebraic = np.zeros(n, bool) if mask is None else np.asarray(mask, dtype=bool)
+    mass = (~algebraic).astype(float)
+    diag = pattern.slots(np.arange(n), np.arange(n))
+
+    order = int(options["max_order"])
+    if not 1 <= order <= 5:
+        raise ValueError(f"max_order must be in 1..5 for BDF, got {order}")
+    if options["calc_ic"] not in CALC_IC:
+        raise ValueError(f"calc_ic must be one of {', '.join(CALC_IC)}, got {options['calc_ic']!r}")
+
+    def resfn(t, y, yp, res):
+        res[:] = mass * yp - system.rhs(t, y)
+
+    def jacfn(t, y, yp, res, cj, jj):
+        vals = -system.jacobian(t, y)
+        vals[diag] += cj * mass
+        jj[:] = vals
+
+    t0 = float(times[0])
+    f0 = system.rhs(t0, u0)
+    yp0 = np.where(algebraic, 0.0, f0)
+    inconsistent = bool(np.any(f0[algebraic] != 0))
+    calc = {"auto": inconsistent, "always": algebraic.any(), "never": False}[options["calc_ic"]]
+    span = float(times[-1]) - t0
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
+        solver = sun.ida.IDA(
+            resfn, linsolver="sparse", jacfn=jacfn,
+            sparsity=pattern.to_csc(np.ones(pattern.nnz)),
+            rtol=rtol, atol=atol, max_order=order,
+            algebraic_idx=[int(i) for i in np.flatnonzero(algebraic)] or None,
+            calc_initcond="yp0" if calc else None,
+            calc_init_dt=min(1e-3 * span, float(times[1]) - t0),
+            max_nonlin_iters=int(options["max_nonlin_iters"]),
+            max_conv_fails=int(options["max_conv_fails"]),
+            first_step=float(options["first_step"]), max_step=float(options["max_step"]),
+            min_step=float(options["min_step"]), max_num_steps=1_000_000,
+            nthreads=int(options["nthreads"]))
+    info = {"calc_ic": calc, "initial_algebraic_residual": float(np.max(np.abs(f0[algebraic]),
+                                                                     initial=0.0))}
+
+    def start():
+        try:
+            res = solver.init_step(t0, u0, yp0)
+        except RuntimeError as exc:        # scikit-sundae raises for IDACalcIC failures
+            return _Failed(f"consistent initial values not found: {exc}")
+        if calc and res.success:
+            recorder.amend_first(t0, res.y)
+            info["max_algebraic_change"] = float(np.max(np.abs(res.y - u0)[algebraic]))
+        return res
+
+    outcome = drive(solver, times, start, options, recorder, "IDA")
+    outcome.extra.update(info)
+    return outcome
+
+
+class _Failed:
+    success = False
+    status = -20
+
+    def __init__(self, message: str) -> None:
+        self.message = message

@@ -1,0 +1,145 @@
+"""The channel as a semi-explicit index-1 DAE: the wall-face velocities are
+unknowns of their own.
+
+Unknowns ``y = [V, w]``: the ``n_cells`` cell velocities (differential, in the
+order of :class:`~problems.granular.channel.GranularChannel`) followed by the
+``n_wall`` wall-face velocities (algebraic; east wall first, then the west wall
+of a full channel, each top to bottom).  The equations are
+
+    dV/dt = sin(theta) + D F(V, w) + body        (cells)
+        0 = tau_n(a1(V) + c w, g_t(V)) + mu_w P sign_eps(w) - source   (wall faces)
+
+where the wall faces' flux in ``F`` is the Coulomb friction
+``source - mu_w P sign_eps(w)`` and the algebraic equation is the flux balance
+at the wall face (the bulk shear stress through the face, from the wall-face
+and cell values, equals the friction).  ``d/dw`` of the balance is
+``c dtau/dg_n + mu_w P dsign/dw > 0``, so the DAE has index 1.  The ODE form
+solves the same balance inside its right-hand side; here the integrator does.
+
+The Jacobian is assembled exactly by :class:`mol.FluxJacobian` on extended
+operators: the wall faces' normal gradient gets a ``c`` on the ``w`` column, a
+selection operator carries ``w`` itself, and the balance rows are extra
+"faces" whose divergence is the identity onto the ``w`` unknowns.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from mol import FluxJacobian, SemiDiscreteSystem, SparsityPattern
+
+from .channel import GranularChannel
+from .params import ChannelParams
+from .rheology import coulomb_sign, shear_stress
+
+
+class GranularChannelDAE(SemiDiscreteSystem):
+    """The channel model as ``M y' = f(t, y)`` with ``M = diag(1 on cells, 0 on
+    wall faces)``; see the module docstring.  Same parameters as
+    :class:`GranularChannel`, whose operators it reuses."""
+
+    observable_names = GranularChannel.observable_names
+
+    def __init__(self, params: ChannelParams, body_source=None, wall_source=None) -> None:
+        self.ode = ode = GranularChannel(params, body_source, wall_source)
+        self.params = params
+        self.grid = ode.grid
+        self.n_cells, self.n_wall = ode.n, ode.n_wall
+        self.n = ode.n + ode.n_wall
+        self.algebraic_mask = np.zeros(self.n, dtype=bool)
+        self.algebraic_mask[ode.n:] = True
+        self._build_operators()
+
+    # ------------------------------------------------------------ operators
+    def _build_operators(self) -> None:
+        ode, nc, nw = self.ode, self.n_cells, self.n_wall
+        n_faces = ode.Gn.shape[0]
+        wall_faces = np.arange(n_faces)[ode.sl_wall]
+        w_cols = nc + np.arange(nw)
+        select = sp.csr_matrix((np.ones(nw), (wall_faces, np.arange(nw))), shape=(n_faces, nw))
+        zero = sp.csr_matrix((n_faces, nw))
+        gn = sp.hstack([ode.Gn, ode.wall_c * select]).tocsr()     # wall: a1 + c w
+        gt = sp.hstack([ode.Gt, zero]).tocsr()
+        sw = sp.csr_matrix((np.ones(nw), (wall_faces, w_cols)), shape=(n_faces, self.n))
+        self.Gn, self.Gt, self.Sw = gn, gt, sw
+        # Faces, then the balances as nw extra "faces" mapped onto the w rows.
+        stack = lambda m: sp.vstack([m, m[wall_faces]]).tocsr()  # noqa: E731
+        div = sp.bmat([[ode.D * 1.0, None], [None, sp.identity(nw)]]).tocsr()
+        ops = [stack(gn), stack(gt), stack(sw)]
+        structure = abs(div) @ (abs(ops[0]) + abs(ops[1]) + abs(ops[2])) + sp.identity(self.n)
+        structure = structure.tocoo()
+        self.pattern = SparsityPattern.from_coo(self.n, structure.row, structure.col)
+        self._jac = FluxJacobian(self.pattern, div, ops)
+        self._wall_faces = wall_faces
+        self._n_faces = n_faces
+
+    def split(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(V, w)`` views of a state."""
+        y = np.asarray(y, dtype=float)
+        return y[: self.n_cells], y[self.n_cells:]
+
+    # ---------------------------------------------------------------- model
+    def _terms(self, y: np.ndarray):
+        ode, p = self.ode, self.params
+        V, w = self.split(y)
+        gn, gt = self.Gn @ y, self.Gt @ y
+        si, sw = ode.sl_interior, ode.sl_wall
+        P = ode.P_face
+        tau_i, dtn_i, dtt_i = shear_stress(gn[si], gt[si], P[si], *ode._stress_args)
+        tau_w, dtn_w, dtt_w = shear_stress(gn[sw], gt[sw], P[sw], *ode._stress_args)
+        s, ds = coulomb_sign(w, p.eps)
+        friction = p.mu_w * P[sw]
+        flux_w = ode.wall_src - friction * s
+        balance = tau_w + friction * s - ode.wall_src
+        return (tau_i, dtn_i, dtt_i), (tau_w, dtn_w, dtt_w), (flux_w, balance, friction * ds)
+
+    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Cells: ``dV/dt`` (``sqrt(g d) / sqrt(d/g)``); wall faces: the flux
+        balance residual (stress, ``rho_s g d``).  Shape ``(n,)``."""
+        (tau_i, _, _), _, (flux_w, balance, _) = self._terms(y)
+        cells = self.ode._gravity + self.ode.D @ np.concatenate([tau_i, flux_w]) + self.ode.body
+        return np.concatenate([cells, balance])
+
+    def jacobian(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Exact ``d rhs / dy`` as CSC values in :attr:`pattern` order."""
+        (_, dtn_i, dtt_i), (_, dtn_w, dtt_w), (_, _, dfric) = self._terms(y)
+        n_int = dtn_i.size
+        zeros_i, zeros_w = np.zeros(n_int), np.zeros(self.n_wall)
+        d_gn = np.concatenate([dtn_i, zeros_w, dtn_w])
+        d_gt = np.concatenate([dtt_i, zeros_w, dtt_w])
+        d_sw = np.concatenate([zeros_i, -dfric, dfric])
+        return self._jac.values([d_gn, d_gt, d_sw])
+
+    # ------------------------------------------------------- consistency
+    def constraint_residual(self, y: np.ndarray) -> np.ndarray:
+        """The wall flux balances divided by their scale ``mu_w P`` (so 1e-6
+        means the friction is matched to one part in a million), shape
+        ``(n_wall,)``."""
+        _, _, (_, balance, _) = self._terms(y)
+        P = self.ode.P_face[self.ode.sl_wall]
+        return balance / (self.params.mu_w * P)
+
+    def consistent_state(self, V: np.ndarray) -> np.ndarray:
+        """``[V, w(V)]`` with ``w`` solving the balances (the ODE form's
+        closure): a consistent initial state for any cell field ``V``."""
+        V = np.asarray(V, dtype=float)
+        return np.concatenate([V, self.ode.wall_velocity(V)])
+
+    def initial_state(self) -> np.ndarray:
+        """Rest, ``V = 0`` and ``w = 0``: consistent (every balance is 0 = 0)."""
+        return np.zeros(self.n)
+
+    # -------------------------------------------------------- observables
+    def observables(self, t: float, y: np.ndarray) -> dict:
+        V, w = self.split(y)
+        return self.ode.observables_from(V, w)
+
+    @property
+    def flow_threshold(self) -> float:
+        return self.ode.flow_threshold
+
+    def describe(self) -> dict:
+        out = self.ode.describe()
+        out.update(model=out["model"] + "; DAE form (wall-face velocities algebraic)",
+                   n=self.n, nnz=self.pattern.nnz, n_algebraic=self.n_wall)
+        return out
