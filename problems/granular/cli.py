@@ -71,6 +71,10 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--full-channel", action="store_true", help="discretise the full width (no symmetry)")
     p.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
                    help="backend option, repeatable (e.g. max_order=2)")
+    p.add_argument("--form", choices=("ode", "dae"), default=None,
+                   help="ode: wall-face velocities from the closure inside the RHS; dae: "
+                        "wall-face velocities as algebraic unknowns (default dae for ida, "
+                        "ode otherwise; dae needs ida or petsc)")
     p.add_argument("--petsc", default=None, metavar="OPTIONS",
                    help='PETSc options for --backend petsc, one quoted string, e.g. '
                         '"-ts_type rosw" or "-ts_type bdf -ts_bdf_order 3 -log_view"')
@@ -119,6 +123,9 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
     if args.backend not in mol.METHODS:
         raise InputError(f"--backend {args.backend!r} is unknown: allowed {', '.join(mol.METHODS)}")
     options = dict(args.option)
+    if args.form == "dae" and args.backend not in ("ida", "petsc"):
+        raise InputError(f"--form dae needs an implicit DAE solver: allowed --backend ida or "
+                         f"petsc (got {args.backend})")
     if args.petsc is not None:
         if args.backend != "petsc":
             raise InputError(f"--petsc is only for --backend petsc (got --backend {args.backend})")
@@ -154,7 +161,7 @@ def _run_one(params: ChannelParams, args_dict: dict, out: Path, command: list[st
 
     result = run(params, backend=args_dict["backend"], rtol=args_dict["rtol"],
                  atol=args_dict["atol"], t_end=args_dict["t_end"],
-                 options=args_dict["options"], progress=progress)
+                 options=args_dict["options"], progress=progress, form=args_dict["form"])
     tmp = out.with_name(f".{out.name}.partial")
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -190,7 +197,7 @@ def main(argv=None) -> int:
         params, options = _validate(args, angles)
     except InputError as exc:
         parser.error(str(exc))          # exit status 2, nothing written
-    settings = {"backend": args.backend, "rtol": args.rtol, "atol": args.atol,
+    settings = {"backend": args.backend, "form": args.form, "rtol": args.rtol, "atol": args.atol,
                 "t_end": args.t_end, "options": options, "no_plots": args.no_plots}
     progress = not args.quiet and sys.stderr.isatty()
 

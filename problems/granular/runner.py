@@ -15,6 +15,7 @@ import numpy as np
 import mol
 
 from .channel import GranularChannel
+from .channel_dae import GranularChannelDAE
 from .params import TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams
 
 #: Output times the paper's figures need (t in sqrt(d/g)).
@@ -55,7 +56,7 @@ class Progress:
 @dataclass
 class RunResult:
     params: ChannelParams
-    system: GranularChannel
+    system: GranularChannel | GranularChannelDAE
     solution: mol.Solution
     verdict: str
 
@@ -82,9 +83,16 @@ def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -
 
 def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
         atol: float = 1e-10, t_end: float = 200.0, options: dict | None = None,
-        progress: bool = False, times=None) -> RunResult:
-    """Integrate the channel from rest and return solution and verdict."""
-    system = GranularChannel(params)
+        progress: bool = False, times=None, form: str | None = None) -> RunResult:
+    """Integrate the channel from rest and return solution and verdict.
+
+    ``form`` is ``"ode"`` (wall-face velocities from the closure inside the
+    RHS) or ``"dae"`` (wall-face velocities as algebraic unknowns); the
+    default is ``"dae"`` for IDA and ``"ode"`` for every other backend."""
+    form = form or default_form(backend)
+    if form not in FORMS:
+        raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
+    system = GranularChannelDAE(params) if form == "dae" else GranularChannel(params)
     times = output_times(t_end) if times is None else np.asarray(times, float)
     bar = Progress(float(times[-1]), f"theta={params.angle_deg:g}", progress)
     try:
@@ -93,6 +101,14 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     finally:
         bar.close()
     return RunResult(params, system, sol, verdict(params, system, sol))
+
+
+FORMS = ("ode", "dae")
+
+
+def default_form(backend: str) -> str:
+    """IDA integrates the DAE form by default, every other backend the ODE."""
+    return "dae" if backend == "ida" else "ode"
 
 
 def _versions() -> dict:
@@ -130,6 +146,7 @@ def write_outputs(result: RunResult, out: Path, *, backend: str, rtol: float, at
                              f"{sol['V_centre'][j, k]:.10g}"])
     record = {
         "command": command, "backend": backend, "backend_options": _jsonable(sol.options),
+        "form": "dae" if isinstance(system, GranularChannelDAE) else "ode",
         "rtol": rtol, "atol": atol, "system": _jsonable(system.describe()),
         "success": sol.success, "status": sol.status, "message": sol.message,
         "t_reached": float(sol.t[-1]), "t_fail": sol.t_fail, "last_step": sol.last_step,
