@@ -5,7 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from problems.granular import ChannelParams
+import mol
+from problems.granular import ChannelParams, GranularChannel
+
+#: Output times of the backend-agreement tests (sqrt(d/g)).
+AGREE_TIMES = [0, 0.5, 1, 2, 5, 10, 20, 30]
 
 
 @pytest.fixture(autouse=True)
@@ -25,3 +29,15 @@ def coarse(angle, **kw) -> ChannelParams:
     channel (0.95 d), 1 d in depth."""
     p = ChannelParams(angle, **kw)
     return p.with_(ny=kw.get("ny", 10), nz=kw.get("nz", int(math.ceil(p.H))))
+
+
+@pytest.fixture(scope="session")
+def references():
+    """Tight CVODE references (rtol 1e-10) of the ODE form on the coarse grid
+    at two angles, at :data:`AGREE_TIMES`."""
+    out = {}
+    for angle in (26.1, 31.2):
+        sol = mol.solve(GranularChannel(coarse(angle)), AGREE_TIMES, rtol=1e-10, atol=1e-14)
+        assert sol.success, sol.message
+        out[angle] = sol
+    return out

@@ -7,21 +7,12 @@ import pytest
 import mol
 from problems.granular import GranularChannel
 
-from .conftest import coarse
+from .conftest import AGREE_TIMES, coarse
 
-TIMES = [0, 0.5, 1, 2, 5, 10, 20, 30]
+TIMES = AGREE_TIMES
 RTOL = 1e-6
 
 
-@pytest.fixture(scope="module")
-def references():
-    """Tight CVODE references (rtol 1e-10) at two angles."""
-    out = {}
-    for angle in (26.1, 31.2):
-        sol = mol.solve(GranularChannel(coarse(angle)), TIMES, rtol=1e-10, atol=1e-14)
-        assert sol.success
-        out[angle] = sol
-    return out
 
 
 @pytest.mark.parametrize("angle", [26.1, 31.2])

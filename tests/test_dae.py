@@ -9,9 +9,9 @@ import pytest
 import mol
 from problems.granular import GranularChannel, GranularChannelDAE
 
-from .conftest import coarse
+from .conftest import AGREE_TIMES, coarse
 
-TIMES = [0, 0.5, 1, 2, 5, 10, 20, 30]
+TIMES = AGREE_TIMES
 
 
 def _flowing(params, t=2.0):
@@ -59,11 +59,6 @@ def test_dae_jacobian_matches_coloured_finite_differences(consistent):
     assert wall_rows[:, : dae.n_cells].nnz > 0 and wall_rows[:, dae.n_cells:].nnz == dae.n_wall
 
 
-@pytest.fixture(scope="module")
-def references():
-    """Tight CVODE references of the ODE form (rtol 1e-10) at two angles."""
-    return {a: mol.solve(GranularChannel(coarse(a)), TIMES, rtol=1e-10, atol=1e-14)
-            for a in (26.1, 31.2)}
 
 
 def _max_rel_error(sol, ref, key):

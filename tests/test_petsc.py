@@ -12,9 +12,9 @@ import mol
 from mol.backends import petsc_ts
 from problems.granular import GranularChannel
 
-from .conftest import coarse
+from .conftest import AGREE_TIMES, coarse
 
-TIMES = [0, 0.5, 1, 2, 5, 10, 20, 30]
+TIMES = AGREE_TIMES
 
 
 def _flowing_state(system, t=2.0):
@@ -76,15 +76,6 @@ def test_dmda_layout_matches_grid(channel):
     assert x.getSize() == channel.n
 
 
-@pytest.fixture(scope="module")
-def references():
-    """Tight CVODE references (rtol 1e-10) at two angles."""
-    out = {}
-    for angle in (26.1, 31.2):
-        sol = mol.solve(GranularChannel(coarse(angle)), TIMES, rtol=1e-10, atol=1e-14)
-        assert sol.success
-        out[angle] = sol
-    return out
 
 
 def _max_rel_error(sol, ref, key):
