@@ -513,11 +513,13 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
                             f"{times[state['k'] - 1]:.6g}", state)
         if reason < 0 or ts.getTime() < seg_end - 1e-12 * scale:
             name = _reason_name(PETSc, reason)
+            steps = ts.getStepNumber()
+            last = (f"last accepted step {state['t'] - state['t_prev']:.3g}" if steps
+                    else "no step accepted")
             return _outcome(PETSc, ts, min(int(reason), -1),
                             f"PETSc TS {ts.getType()} stopped at t = {ts.getTime():.6g} "
-                            f"(last step {state['t'] - state['t_prev']:.3g}, time step now "
-                            f"{ts.getTimeStep():.3g}, {ts.getStepNumber()} steps): {name}",
-                            state)
+                            f"({last}, step size tried {ts.getTimeStep():.3g}, {steps} steps): "
+                            f"{name}", state)
     return _outcome(PETSc, ts, 0, "reached the final time", state)
 
 
