@@ -14,7 +14,8 @@ the analytic CSC values, so there is no per-entry Python loop and no
 allocation during the run (new nonzeros are errors).  ``-snes_fd_color``
 replaces it by PETSc's coloured finite differences, as a check.
 
-Forms.  ``form="implicit"`` (the default) gives TS the residual
+Forms.  ``form="implicit"`` (what ``form="auto"``, the default, picks for
+every implicit or IMEX type) gives TS the residual
 ``F(t, u, u') = M u' - f(t, u)``, with ``M`` the identity except zeros on the
 system's algebraic components, and ``dF/du + shift dF/du' = shift M - df/du``;
 every implicit or IMEX method then treats the whole system implicitly, and a
@@ -24,9 +25,10 @@ methods (``euler``, ``rk``, ``ssp``) need it and get it under ``form="auto"``.
 
 With no ``-ts_type`` the method is BDF of order 4 (:data:`DEFAULT_METHOD`).
 Defaults set before ``setFromOptions`` (so options override them): a direct
-LU solve (``-ksp_type preonly -pc_type lu``), no limit on
-nonlinear-solve failures (each one halves the step), and a first step from a
-weighted norm of ``f(t0, u0)``.  rtol and atol go to ``TSSetTolerances``.
+LU solve (``-ksp_type preonly -pc_type lu``), no limit on nonlinear-solve
+failures (each one halves the step), at most 50 rejections per step, and a
+first step from a weighted norm of ``f(t0, u0)``.  rtol and atol go to
+``TSSetTolerances``.  Options are checked before a run by :func:`validate`.
 """
 from __future__ import annotations
 
