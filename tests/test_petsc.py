@@ -265,3 +265,21 @@ def test_cli_bad_petsc_options_exit_2_and_write_nothing(args, expected, tmp_path
     assert "--petsc" in err and expected in err
     assert "Traceback" not in err and "() at " not in err
     assert os.listdir(tmp_path) == []
+
+
+def test_missing_petsc4py_is_a_clear_error_on_the_command_line(tmp_path, monkeypatch, capsys):
+    """Where only the run command was installed (no petsc extra)."""
+    import os
+    import sys
+
+    from problems.granular.cli import main
+
+    monkeypatch.setitem(sys.modules, "petsc4py", None)     # import petsc4py -> ImportError
+    with pytest.raises(mol.BackendUnavailableError, match="setup-venv petsc"):
+        mol.solve(GranularChannel(coarse(28.0)), [0, 1], method="petsc")
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        main(["run", "--angle", "28", "--backend", "petsc", "--quiet"])
+    assert info.value.code == 2
+    assert "petsc4py is not installed" in capsys.readouterr().err
+    assert os.listdir(tmp_path) == []

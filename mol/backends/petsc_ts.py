@@ -113,7 +113,7 @@ def _petsc():
     except ImportError:
         raise BackendUnavailableError(
             "petsc4py is not installed; install the petsc extra with "
-            "scripts/setup-venv petsc (builds PETSc, about 20 minutes the first time)") from None
+            "scripts/setup-venv petsc (builds PETSc, about 14 minutes the first time)") from None
 
     if "petsc4py.PETSc" not in sys.modules:
         # Initialise without sys.argv: our own command line is not PETSc's.
