@@ -43,3 +43,17 @@ def test_lsoda_with_banded_jacobian_runs_the_channel():
     assert sol.success, sol.message
     rel = np.abs(sol["Vs"][1:] - ref["Vs"][1:]) / ref["Vs"][1:]
     assert rel.max() < 100 * RTOL
+
+
+@pytest.mark.parametrize("method", ["cvode", "ida"])
+def test_sundials_step_count_does_not_depend_on_the_output_times(method):
+    """Outputs come from interpolation, so the internal steps are the same for
+    2 and for 60 output times; SUNDIALS' repeat of an already-taken step after
+    an interpolated return is not counted as a step."""
+    ch = GranularChannel(coarse(28.0))
+    dense = mol.solve(ch, np.linspace(0, 10, 60), method=method, rtol=1e-6, atol=1e-10)
+    sparse = mol.solve(GranularChannel(coarse(28.0)), [0, 10], method=method, rtol=1e-6,
+                       atol=1e-10)
+    assert dense.success and sparse.success
+    assert dense.stats.n_steps == sparse.stats.n_steps
+    assert dense["Vs"][-1] == pytest.approx(sparse["Vs"][-1], rel=1e-12)

@@ -85,6 +85,11 @@ def drive(solver, times, start, options, recorder, name: str) -> BackendOutcome:
                                       f"(last accepted step {t_cur - t_prev:.3g}, "
                                       f"{steps} steps): {res.message}", n_steps=steps,
                                       t_fail=t_cur, last_step=t_cur - t_prev)
+            if float(res.t) == t_cur:
+                # After a normal-mode (interpolated) return, SUNDIALS' next
+                # one-step call hands back the step it had already taken
+                # instead of taking a new one: not a step.
+                continue
             steps += 1
             t_prev, t_cur = t_cur, float(res.t)
             recorder.step(t_cur)
