@@ -31,6 +31,19 @@ def coarse(angle, **kw) -> ChannelParams:
     return p.with_(ny=kw.get("ny", 10), nz=kw.get("nz", int(math.ceil(p.H))))
 
 
+def max_rel_error(sol, ref, key) -> float:
+    """Largest relative difference of observable ``key`` over the output
+    times after the first (where both start from rest)."""
+    return float(np.max(np.abs(sol[key][1:] - ref[key][1:]) / np.abs(ref[key][1:])))
+
+
+def flowing_state(params, t=2.0, rtol=1e-9, atol=1e-13) -> np.ndarray:
+    """The ODE-form cell field reached at ``t`` from rest (a tight CVODE run)."""
+    sol = mol.solve(GranularChannel(params), [0.0, t], rtol=rtol, atol=atol, keep_fields=True)
+    assert sol.success, sol.message
+    return sol.fields[-1]
+
+
 @pytest.fixture(scope="session")
 def references():
     """Tight CVODE references (rtol 1e-10) of the ODE form on the coarse grid

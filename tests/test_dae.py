@@ -9,15 +9,10 @@ import pytest
 import mol
 from problems.granular import GranularChannel, GranularChannelDAE
 
-from .conftest import AGREE_TIMES, coarse
+from .conftest import AGREE_TIMES, coarse, flowing_state, max_rel_error
 
 TIMES = AGREE_TIMES
 
-
-def _flowing(params, t=2.0):
-    sol = mol.solve(GranularChannel(params), [0.0, t], rtol=1e-9, atol=1e-13, keep_fields=True)
-    assert sol.success
-    return sol.fields[-1]
 
 
 def test_rest_is_consistent_and_the_mask_marks_the_wall_faces():
@@ -31,7 +26,7 @@ def test_rest_is_consistent_and_the_mask_marks_the_wall_faces():
 def test_dae_equations_are_the_ode_on_the_constraint_manifold():
     p = coarse(28.0)
     ode, dae = GranularChannel(p), GranularChannelDAE(p)
-    V = _flowing(p)
+    V = flowing_state(p)
     y = dae.consistent_state(V)
     assert np.abs(dae.constraint_residual(y)).max() < 1e-12
     f_ode, f_dae = ode.rhs(0.0, V), dae.rhs(0.0, y)
@@ -47,7 +42,7 @@ def test_dae_jacobian_matches_coloured_finite_differences(consistent):
     regularisation so that the differences resolve the sign function."""
     p = coarse(28.0, delta=1e-3, eps=1e-3)
     dae = GranularChannelDAE(p)
-    y = dae.consistent_state(_flowing(p))
+    y = dae.consistent_state(flowing_state(p))
     if not consistent:
         y[dae.n_cells:] *= 0.7
     exact = dae.jacobian(0.0, y)
@@ -60,9 +55,6 @@ def test_dae_jacobian_matches_coloured_finite_differences(consistent):
 
 
 
-
-def _max_rel_error(sol, ref, key):
-    return float(np.max(np.abs(sol[key][1:] - ref[key][1:]) / np.abs(ref[key][1:])))
 
 
 def _closure_error(dae, sol, rtol, atol):
@@ -88,7 +80,7 @@ def test_dae_solvers_agree_with_cvode_and_hold_the_constraints(references, angle
     sol = mol.solve(dae, TIMES, method=method, rtol=rtol, atol=atol, keep_fields=True, **options)
     assert sol.success, sol.message
     for key in ("Vs", "Q"):
-        assert _max_rel_error(sol, references[angle], key) < 100 * rtol, key
+        assert max_rel_error(sol, references[angle], key) < 100 * rtol, key
     # the algebraic unknowns sit on the constraint at every output, to the
     # tolerance (measured: up to 4 for IDA, 20 for PETSc's BDF)
     assert _closure_error(dae, sol, rtol, atol) < 50
@@ -98,7 +90,7 @@ def test_ida_on_the_ode_form_matches_cvode(references):
     sol = mol.solve(GranularChannel(coarse(26.1)), TIMES, method="ida", rtol=1e-6, atol=1e-10)
     assert sol.success, sol.message
     assert sol.info["calc_ic"] is False
-    assert _max_rel_error(sol, references[26.1], "Vs") < 1e-4
+    assert max_rel_error(sol, references[26.1], "Vs") < 1e-4
 
 
 def test_restart_from_a_state_at_another_angle_goes_through_calc_ic():
@@ -108,7 +100,7 @@ def test_restart_from_a_state_at_another_angle_goes_through_calc_ic():
     the first step; the run then matches CVODE started from the same cells."""
     p = coarse(31.2)
     old = coarse(26.1, depth=p.H)                        # same box, another angle
-    V0 = _flowing(old, t=5.0)
+    V0 = flowing_state(old, t=5.0)
     stale = GranularChannelDAE(old).consistent_state(V0)
     dae = GranularChannelDAE(p)
     assert np.abs(dae.constraint_residual(stale)).max() > 1e-3
@@ -122,7 +114,7 @@ def test_restart_from_a_state_at_another_angle_goes_through_calc_ic():
     assert np.max(np.abs(dae.split(y0)[1] - w_exact)) <= 1e-6 * np.abs(w_exact).max()
     ref = mol.solve(GranularChannel(p), times, rtol=1e-10, atol=1e-14, u0=V0)
     assert sol["Vs"][0] == pytest.approx(ref["Vs"][0], rel=1e-6)
-    assert _max_rel_error(sol, ref, "Vs") < 1e-4 and _max_rel_error(sol, ref, "Q") < 1e-4
+    assert max_rel_error(sol, ref, "Vs") < 1e-4 and max_rel_error(sol, ref, "Q") < 1e-4
 
 
 def test_rest_needs_no_initial_condition_calculation():
@@ -138,7 +130,7 @@ def test_failed_initial_condition_calculation_is_reported_not_raised():
     iterations do not get there.  The run says so and stops at t0;
     consistent_state() is the way to such a start."""
     p = coarse(31.2)
-    V0 = _flowing(p, t=5.0)
+    V0 = flowing_state(p, t=5.0)
     dae = GranularChannelDAE(p)
     sol = mol.solve(dae, [0, 1], method="ida", u0=np.concatenate([V0, np.zeros(dae.n_wall)]))
     assert not sol.success and "consistent initial values not found" in sol.message
@@ -160,9 +152,9 @@ def test_forms_are_one_discretisation_under_refinement():
         dae = mol.solve(GranularChannelDAE(p), times, method="ida", rtol=rtol, atol=1e-11)
         assert ode.success and dae.success
         for key in ("Vs", "Q"):
-            assert _max_rel_error(dae, ode, key) < 100 * rtol, key
+            assert max_rel_error(dae, ode, key) < 100 * rtol, key
         results.append(ode)
-    grid_change = _max_rel_error(results[0], results[1], "Vs")
+    grid_change = max_rel_error(results[0], results[1], "Vs")
     assert grid_change > 1e-3
 
 

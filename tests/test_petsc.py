@@ -12,15 +12,10 @@ import mol
 from mol.backends import petsc_ts
 from problems.granular import GranularChannel
 
-from .conftest import AGREE_TIMES, coarse
+from .conftest import AGREE_TIMES, coarse, flowing_state, max_rel_error
 
 TIMES = AGREE_TIMES
 
-
-def _flowing_state(system, t=2.0):
-    sol = mol.solve(system, [0.0, t], rtol=1e-8, atol=1e-12, keep_fields=True)
-    assert sol.success
-    return sol.fields[-1]
 
 
 def _to_scipy(mat) -> sp.csr_matrix:
@@ -42,7 +37,7 @@ def _ts_for(system, petsc="", form="implicit"):
 
 
 def test_implicit_jacobian_petsc_receives_is_shift_minus_analytic(channel):
-    u = _flowing_state(channel)
+    u = flowing_state(channel.params, rtol=1e-8, atol=1e-12)
     PETSc, ts, x, J = _ts_for(channel)
     x.setArray(u)
     xdot = x.duplicate()
@@ -59,7 +54,7 @@ def test_implicit_jacobian_petsc_receives_is_shift_minus_analytic(channel):
 
 
 def test_rhs_jacobian_petsc_receives_equals_analytic(channel):
-    u = _flowing_state(channel)
+    u = flowing_state(channel.params, rtol=1e-8, atol=1e-12)
     PETSc, ts, x, J = _ts_for(channel, form="rhs")
     x.setArray(u)
     ts.computeRHSJacobian(1.0, x, J, J)
@@ -77,9 +72,6 @@ def test_dmda_layout_matches_grid(channel):
 
 
 
-
-def _max_rel_error(sol, ref, key):
-    return float(np.max(np.abs(sol[key][1:] - ref[key][1:]) / np.abs(ref[key][1:])))
 
 
 TS_METHODS = {
@@ -101,7 +93,7 @@ def test_ts_method_matches_tight_cvode_reference(references, angle, name):
     assert sol.info["mallocs"] == 0
     for key in ("Vs", "Q"):
         # the global error of a tolerance-controlled run: a modest multiple of rtol
-        assert _max_rel_error(sol, references[angle], key) < 100 * rtol, key
+        assert max_rel_error(sol, references[angle], key) < 100 * rtol, key
 
 
 @pytest.mark.parametrize("linear", ["-ksp_type gmres -pc_type ilu", "-ksp_type gmres -pc_type gamg",
@@ -115,7 +107,7 @@ def test_linear_solver_chosen_by_options(references, linear):
     else:
         assert sol.stats.n_lin_iters == sol.stats.n_nonlin_iters
     for key in ("Vs", "Q"):
-        assert _max_rel_error(sol, references[31.2], key) < 1e-4, key
+        assert max_rel_error(sol, references[31.2], key) < 1e-4, key
 
 
 def test_error_falls_with_tolerance(references):
@@ -126,7 +118,7 @@ def test_error_falls_with_tolerance(references):
         sol = mol.solve(GranularChannel(coarse(26.1)), TIMES, method="petsc", rtol=rtol,
                         atol=rtol * 1e-4)
         assert sol.success, sol.message
-        errs.append(_max_rel_error(sol, references[26.1], "Vs"))
+        errs.append(max_rel_error(sol, references[26.1], "Vs"))
     assert errs[1] < errs[0] / 10, errs
 
 
@@ -144,7 +136,7 @@ def test_fd_colouring_agrees_with_analytic_jacobian():
     assert fd.stats.n_jac == 0 and analytic.stats.n_jac > 0
     assert fd.stats.n_steps == analytic.stats.n_steps
     for key in ("Vs", "Q"):
-        assert _max_rel_error(fd, analytic, key) < 1e-9, key
+        assert max_rel_error(fd, analytic, key) < 1e-9, key
 
 
 def test_array_atol_and_rhs_form(references):
@@ -153,7 +145,7 @@ def test_array_atol_and_rhs_form(references):
                     form="rhs", petsc="-ts_type bdf")
     assert sol.success, sol.message
     assert sol.info["form"] == "rhs"
-    assert _max_rel_error(sol, references[26.1], "Q") < 1e-4
+    assert max_rel_error(sol, references[26.1], "Q") < 1e-4
 
 
 def test_explicit_rk_runs_a_mildly_stiff_case():
@@ -165,7 +157,7 @@ def test_explicit_rk_runs_a_mildly_stiff_case():
                     petsc="-ts_type rk -ts_rk_type 5dp")
     assert sol.success, sol.message
     assert sol.info["form"] == "rhs" and sol.stats.n_jac == 0
-    assert _max_rel_error(sol, ref, "Vs") < 1e-4
+    assert max_rel_error(sol, ref, "Vs") < 1e-4
 
 
 # ------------------------------------------------------------------ options

@@ -147,7 +147,6 @@ class _OptionScope:
         self.db = PETSc.Options()
         self.prefix = f"mol{next(_prefix_counter)}_"
         self.pairs = [(n, v) for n, v in pairs if n not in GLOBAL_OPTIONS]
-        self.globals = {n for n, _ in pairs if n in GLOBAL_OPTIONS}
         self.keys = [self.prefix + n for n, _ in self.pairs]
 
     def __enter__(self):
@@ -169,7 +168,7 @@ class _Callbacks:
     exception raised inside is kept so that it can be re-raised as itself
     rather than as a PETSc error."""
 
-    def __init__(self, PETSc, system, pattern, mass_diag, events) -> None:
+    def __init__(self, system, pattern, mass_diag, events) -> None:
         self.system = system
         self.mass = mass_diag
         self.diag_slots = pattern.slots(np.arange(pattern.n), np.arange(pattern.n))
@@ -184,28 +183,27 @@ class _Callbacks:
                 self.error = exc
             raise
 
-    def _rhs(self, t, u):
-        self.rhs_event.begin()
+    @staticmethod
+    def _timed(event, fn, t, u):
+        event.begin()
         try:
-            return self.system.rhs(t, u)
+            return fn(t, u)
         finally:
-            self.rhs_event.end()
+            event.end()
+
+    def _rhs(self, t, u):
+        return self._timed(self.rhs_event, self.system.rhs, t, u)
 
     def _jac(self, t, u):
-        self.jac_event.begin()
-        try:
-            return self.system.jacobian(t, u)
-        finally:
-            self.jac_event.end()
+        return self._timed(self.jac_event, self.system.jacobian, t, u)
 
+    # TS is always handed the one matrix J as both operator and preconditioner.
     # RHS form: u' = f(t, u)
     def rhs_function(self, ts, t, U, F):
         self._guard(lambda: F.setArray(self._rhs(t, U.getArray(readonly=True))))
 
     def rhs_jacobian(self, ts, t, U, J, P):
         self._guard(lambda: P.setValuesCOO(self._jac(t, U.getArray(readonly=True))))
-        if J != P:
-            J.assemble()
 
     # Implicit form: F(t, u, u') = M u' - f(t, u)
     def ifunction(self, ts, t, U, Udot, F):
@@ -220,8 +218,6 @@ class _Callbacks:
             vals[self.diag_slots] += shift * self.mass
             P.setValuesCOO(vals)
         self._guard(fill)
-        if J != P:
-            J.assemble()
 
 
 def _layout(PETSc, system, prefix: str):
@@ -268,7 +264,7 @@ def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: _Opt
                          "components); use form='implicit'")
     if events is None:
         events = (_NullEvent(), _NullEvent())
-    cb = _Callbacks(PETSc, system, system.pattern, mass, events)
+    cb = _Callbacks(system, system.pattern, mass, events)
 
     ts = PETSc.TS().create(comm=PETSc.COMM_SELF)
     ts.setOptionsPrefix(scope.prefix)
@@ -472,28 +468,26 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
     end = float(times[-1])
     scale = max(abs(end), 1.0)
 
-    def monitor(ts_, step, t, U):
-        try:
-            state["t_prev"], state["t"] = state["t"], float(t)
-            if step == 0:
+    def record_passed_outputs(ts_, step, t, U):
+        state["t_prev"], state["t"] = state["t"], float(t)
+        if step == 0:
+            return
+        recorder.step(float(t))
+        while state["k"] < len(times) and times[state["k"]] <= t + 1e-12 * scale:
+            t_out = float(times[state["k"]])
+            if abs(t_out - t) <= 1e-12 * scale:
+                value = U.getArray(readonly=True)
+            else:
+                ts_.interpolate(t_out, work)
+                value = work.getArray(readonly=True)
+            state["k"] += 1
+            if recorder.record(t_out, value):
+                state["stopped"] = True
+                ts_.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
                 return
-            recorder.step(float(t))
-            while state["k"] < len(times) and times[state["k"]] <= t + 1e-12 * scale:
-                t_out = float(times[state["k"]])
-                if abs(t_out - t) <= 1e-12 * scale:
-                    value = U.getArray(readonly=True)
-                else:
-                    ts_.interpolate(t_out, work)
-                    value = work.getArray(readonly=True)
-                state["k"] += 1
-                if recorder.record(t_out, value):
-                    state["stopped"] = True
-                    ts_.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
-                    return
-        except BaseException as exc:
-            if cb.error is None:
-                cb.error = exc
-            raise
+
+    def monitor(ts_, step, t, U):
+        cb._guard(record_passed_outputs, ts_, step, t, U)
 
     ts.setMonitor(monitor)
     ts.setErrorIfStepFails(False)
