@@ -6,11 +6,11 @@ from __future__ import annotations
 from .grid import Grid2D
 from .jacobian import FluxJacobian, fd_jacobian
 from .solution import Solution, SolverFailure, SolverStats
-from .solve import METHODS, BackendUnavailableError, UnknownOptionError, backend_options, check_options, solve
+from .solve import FIXED_STEP_METHODS, METHODS, BackendUnavailableError, UnknownOptionError, backend_options, check_options, solve
 from .sparsity import SparsityPattern
 from .steady import SteadyResult, steady_state
 from .system import SemiDiscreteSystem
 
 __all__ = ["Grid2D", "FluxJacobian", "fd_jacobian", "Solution", "SolverFailure",
-           "SolverStats", "METHODS", "BackendUnavailableError", "UnknownOptionError", "backend_options", "check_options", "solve",
+           "SolverStats", "FIXED_STEP_METHODS", "METHODS", "BackendUnavailableError", "UnknownOptionError", "backend_options", "check_options", "solve",
            "SparsityPattern", "SemiDiscreteSystem", "SteadyResult", "steady_state"]

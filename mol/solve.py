@@ -41,7 +41,16 @@ METHODS: dict[str, tuple[str, dict]] = {
     "scipy-radau": ("mol.backends.scipy_ivp", {"method": "Radau"}),
     "scipy-lsoda": ("mol.backends.scipy_ivp", {"method": "LSODA"}),
     "petsc": ("mol.backends.petsc_ts", {}),
+    # fixed-step methods (need the option dt)
+    "euler": ("mol.backends.fixed_step", {"scheme": "euler"}),
+    "rk4": ("mol.backends.fixed_step", {"scheme": "rk4"}),
+    "beuler": ("mol.backends.fixed_step", {"scheme": "beuler"}),
+    "bdf2": ("mol.backends.fixed_step", {"scheme": "bdf2"}),
+    "cn": ("mol.backends.fixed_step", {"scheme": "cn"}),
+    "trbdf2": ("mol.backends.fixed_step", {"scheme": "trbdf2"}),
 }
+#: The methods that take a fixed step ``dt`` instead of choosing their steps.
+FIXED_STEP_METHODS = ("euler", "rk4", "beuler", "bdf2", "cn", "trbdf2")
 
 
 class UnknownOptionError(ValueError):

@@ -65,6 +65,10 @@ BAD = [
     (["--angle", "28", "--option", "bogus=1"], "option"),
     (["--angle", "28", "--grid", "19by80"], "grid"),
     (["--angle", "28", "--grid", "1x80"], "grid"),
+    (["--angle", "28", "--backend", "bdf2"], "dt"),
+    (["--angle", "28", "--backend", "bdf2", "--dt", "0"], "dt"),
+    (["--angle", "28", "--backend", "bdf2", "--dt", "500"], "dt"),
+    (["--angle", "28", "--dt", "0.1"], "dt"),
 ]
 
 
@@ -95,3 +99,18 @@ def test_sweep_runs_angles_in_parallel_and_plots_them(tmp_path):
     assert code == 0
     assert {"sweep_Vs.png", "sweep_Q.png", "sweep_h.png", "theta_20", "theta_28"} <= {
         p.name for p in out.iterdir()}
+
+
+def test_fixed_step_run_records_its_step_and_an_unstable_one_fails(tmp_path, capsys):
+    out = tmp_path / "b"
+    assert main(["run", "--angle", "28", "--backend", "bdf2", "--dt", "0.05", "--out", str(out),
+                 "--no-plots"] + SMALL) == 0
+    record = json.loads((out / "run.json").read_text())
+    assert record["backend_options"]["dt"] == 0.05 and record["stats"]["n_steps"] == 60
+    assert record["backend_info"]["lu_factorisations"] >= 1
+    bad = tmp_path / "e"
+    assert main(["run", "--angle", "28", "--backend", "euler", "--dt", "0.01", "--out", str(bad),
+                 "--no-plots"] + SMALL) == 1
+    assert "stability limit" in capsys.readouterr().err
+    record = json.loads((bad / "run.json").read_text())
+    assert not record["success"] and record["backend_info"]["stability_limit_dt"] < 1e-6

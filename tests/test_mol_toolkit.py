@@ -69,8 +69,8 @@ class _Decay(mol.SemiDiscreteSystem):
         return {"u": np.array(u)}
 
 
-@pytest.mark.parametrize("method", list(mol.METHODS))
-def test_every_backend_solves_a_stiff_linear_system_within_tolerance(method):
+@pytest.mark.parametrize("method", [m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS])
+def test_every_adaptive_backend_solves_a_stiff_linear_system_within_tolerance(method):
     times = np.linspace(0, 2, 9)
     sol = mol.solve(_Decay(), times, method=method, rtol=1e-8, atol=1e-12)
     assert sol.success, sol.message

@@ -69,6 +69,9 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mu-2", type=float, default=None, help="limit friction mu_2 (default tan 32.76 deg)")
     p.add_argument("--mu-w", type=float, default=None, help="wall friction mu_w (default tan 13.1 deg)")
     p.add_argument("--full-channel", action="store_true", help="discretise the full width (no symmetry)")
+    p.add_argument("--dt", type=float, default=None,
+                   help=f"step size in sqrt(d/g) for the fixed-step backends "
+                        f"({', '.join(mol.FIXED_STEP_METHODS)}); required there")
     p.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
                    help="backend option, repeatable (e.g. max_order=2)")
     p.add_argument("--form", choices=("ode", "dae"), default=None,
@@ -126,6 +129,18 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
     if args.form == "dae" and args.backend not in ("ida", "petsc"):
         raise InputError(f"--form dae needs an implicit DAE solver: allowed --backend ida or "
                          f"petsc (got {args.backend})")
+    if args.dt is not None:
+        if args.backend not in mol.FIXED_STEP_METHODS:
+            raise InputError(f"--dt is allowed only with a fixed-step backend "
+                             f"({', '.join(mol.FIXED_STEP_METHODS)}); --backend {args.backend} "
+                             f"chooses its own steps")
+        if not (math.isfinite(args.dt) and 0 < args.dt <= args.t_end):
+            raise InputError(f"--dt = {args.dt!r} is invalid: allowed 0 < dt <= t-end "
+                             f"({args.t_end:g})")
+        options["dt"] = args.dt
+    elif args.backend in mol.FIXED_STEP_METHODS and "dt" not in options:
+        raise InputError(f"--backend {args.backend} is a fixed-step method: --dt is required, "
+                         f"allowed 0 < dt <= t-end")
     if args.petsc is not None:
         if args.backend != "petsc":
             raise InputError(f"--petsc is only for --backend petsc (got --backend {args.backend})")

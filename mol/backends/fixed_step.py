@@ -1,0 +1,378 @@
+"""Fixed-step integrators: forward Euler and classical RK4 (explicit, one
+tableau stepper), backward Euler, BDF2 and the trapezoidal rule (implicit,
+modified Newton on one reused sparse LU).
+
+They exist to be compared with the adaptive backends at equal work, so they do
+exactly what their names say: every step has the same size ``h``, the largest
+``(t_end - t0) / N <= dt`` (so the grid ends on ``t_end``), and no error is
+estimated.  Output times between grid points are filled by cubic Hermite
+interpolation from the states and derivatives at both ends of the step, whose
+error (``O(h^4)``) is below that of every method here.
+
+* Explicit methods estimate the stability limit before stepping: the spectral
+  radius ``rho`` of ``df/du`` at the initial state by power iteration (and
+  Gershgorin's bound, an upper bound on ``rho``), giving ``h_max = r / rho``
+  with ``r`` the method's stability interval on the negative real axis (2 for
+  Euler, 2.785 for RK4).  A run past the limit is *detected*: a non-finite
+  state, or ``max|u|`` above ``blowup_factor`` times the scale
+  ``max(max|u0|, (t_end - t0) max|f(t0, u0)|)``, stops it with a failure that
+  states the limit.  Where the stiffness depends on the state the instability
+  can saturate instead of growing (the regularised yield of the granular
+  channel does that: an unstable Euler run there stays bounded and wrong), so
+  ``h`` is also checked against the limit of ``df/du`` at the current state
+  after the first step and every ``stability_check_every`` steps.  Numbers
+  from an unstable run are never returned.
+* Implicit methods solve ``u - psi - h gamma f(t1, u) = 0`` per step by Newton
+  with the matrix ``I - h gamma J`` factorised by SuperLU (scipy ``splu``).
+  The factorisation is kept across steps while Newton converges (rate < 0.9
+  within ``max_newton`` iterations); when it does not, the step is solved
+  again from the same guess by full Newton (a new Jacobian and LU at every
+  iteration, which then serve the next steps); if that fails too, the step
+  size is too large for the problem's nonlinearity and the run stops saying so.  The Newton test is on
+  the weighted RMS norm of the correction with weights ``1/(rtol |u| + atol)``:
+  for these methods rtol and atol set the accuracy of each implicit solve,
+  not the step.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..solve import BackendOutcome, UnknownOptionError
+
+OPTIONS = {
+    "scheme": "beuler",
+    "dt": None,               # the step size (required); the grid uses (t_end - t0)/N <= dt
+    "max_newton": 8,          # Newton iterations with the stored LU (implicit)
+    "max_newton_full": 40,    # then full-Newton iterations before giving up (implicit)
+    "newton_tol": 0.01,       # weighted RMS norm of the last correction (implicit)
+    "max_steps": 5_000_000,   # refuse a grid with more steps than this
+    "blowup_factor": 1e6,     # explicit: max|u| above this times the scale is a blow-up
+    "power_iterations": 40,   # explicit: iterations of the spectral-radius estimate at t0
+    "stability_check_every": 10,  # explicit: re-check h against the limit every N steps (0: never)
+}
+#: Power iterations of each later stability check (warm-started).
+POWER_ITERATIONS_WARM = 8
+
+#: Butcher tableaux (A, b, c) of the explicit schemes and the half-length of
+#: their stability interval on the negative real axis.
+TABLEAUX = {
+    "euler": (np.zeros((1, 1)), np.array([1.0]), np.array([0.0]), 2.0),
+    "rk4": (np.array([[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1.0, 0]]),
+            np.array([1, 2, 2, 1]) / 6.0, np.array([0, 0.5, 0.5, 1.0]), 2.785293563405282),
+}
+IMPLICIT = ("beuler", "bdf2", "cn", "trbdf2")
+#: TR-BDF2's stage fraction, 2 - sqrt(2): both stages then share ``h gamma / 2``.
+TRBDF2_GAMMA = 2.0 - math.sqrt(2.0)
+SCHEMES = tuple(TABLEAUX) + IMPLICIT
+#: Observed order of each scheme (what the convergence tests check).
+ORDER = {"euler": 1, "rk4": 4, "beuler": 1, "bdf2": 2, "cn": 2, "trbdf2": 2}
+
+
+def validate(options) -> None:
+    scheme = options["scheme"]
+    if scheme not in SCHEMES:
+        raise UnknownOptionError(f"scheme {scheme!r} is not a fixed-step scheme; choose one of "
+                                 f"{', '.join(SCHEMES)}")
+    dt = options["dt"]
+    if dt is None:
+        raise UnknownOptionError(f"the fixed-step method {scheme} needs a step size: dt, a "
+                                 f"finite number > 0 (--dt on the command line)")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise UnknownOptionError(f"dt = {dt!r} is invalid: allowed a finite number > 0")
+    for name in ("max_newton", "max_newton_full", "max_steps", "power_iterations"):
+        if int(options[name]) < 1:
+            raise UnknownOptionError(f"{name} = {options[name]!r} is invalid: allowed an integer >= 1")
+    if int(options["stability_check_every"]) < 0:
+        raise UnknownOptionError(f"stability_check_every = {options['stability_check_every']!r} "
+                                 f"is invalid: allowed an integer >= 0 (0: never)")
+    for name in ("newton_tol", "blowup_factor"):
+        if not float(options[name]) > 0:
+            raise UnknownOptionError(f"{name} = {options[name]!r} is invalid: allowed a number > 0")
+
+
+def step_grid(t0: float, t_end: float, dt: float) -> tuple[int, float]:
+    """Number of steps ``N`` and step ``h = (t_end - t0)/N``, the largest
+    such step not above ``dt`` (a relative slack of 1e-12 keeps ``dt = T/N``
+    from becoming ``N + 1`` steps by round-off)."""
+    n = max(1, math.ceil((t_end - t0) / dt * (1 - 1e-12)))
+    return n, (t_end - t0) / n
+
+
+def spectral_radius(jac_csc, iterations: int) -> tuple[float, float]:
+    """Power-iteration estimate of the spectral radius of ``jac_csc`` and
+    Gershgorin's upper bound on it (largest absolute row sum)."""
+    gershgorin = float(np.max(np.abs(jac_csc).sum(axis=1))) if jac_csc.nnz else 0.0
+    return _power(jac_csc, iterations, None)[0], gershgorin
+
+
+def _power(jac_csc, iterations: int, start) -> tuple[float, np.ndarray]:
+    """``iterations`` power iterations from ``start`` (a fixed pseudo-random
+    vector if None); returns the estimate ``|J v|`` and the last vector."""
+    if start is None:
+        start = np.random.default_rng(0).standard_normal(jac_csc.shape[0])
+    v = start / np.linalg.norm(start)
+    rho = 0.0
+    for _ in range(iterations):
+        w = jac_csc @ v
+        norm = float(np.linalg.norm(w))
+        if norm == 0.0:
+            return 0.0, v
+        rho, v = norm, w / norm
+    return rho, v
+
+
+def _hermite(t, t0, h, u0, f0, u1, f1):
+    s = (t - t0) / h
+    s2, s3 = s * s, s * s * s
+    return ((2 * s3 - 3 * s2 + 1) * u0 + (s3 - 2 * s2 + s) * h * f0
+            + (3 * s2 - 2 * s3) * u1 + (s3 - s2) * h * f1)
+
+
+class _Outputs:
+    """Feeds the recorder every output time inside each step."""
+
+    def __init__(self, times, recorder) -> None:
+        self.times, self.recorder, self.j = times, recorder, 1
+
+    def emit(self, t0, h, u0, f0, u1, f1) -> bool:
+        """Record the outputs in ``(t0, t0 + h]``; ``True`` if an observer stops."""
+        t1 = t0 + h
+        while self.j < self.times.size and self.times[self.j] <= t1 * (1 + 1e-14):
+            t_out = float(self.times[self.j])
+            u_out = u1 if abs(t_out - t1) <= 1e-14 * max(1.0, abs(t1)) else \
+                _hermite(t_out, t0, h, u0, f0, u1, f1)
+            self.j += 1
+            if self.recorder.record(t_out, u_out):
+                return True
+        return False
+
+
+def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
+    scheme = options["scheme"]
+    mask = getattr(system, "algebraic_mask", None)
+    if mask is not None and np.any(mask):
+        raise ValueError(f"the fixed-step method {scheme} integrates ODE systems only; this "
+                         f"system has {int(np.sum(mask))} algebraic unknowns (use the ODE form)")
+    t0, t_end = float(times[0]), float(times[-1])
+    n_steps, h = step_grid(t0, t_end, float(options["dt"]))
+    if n_steps > options["max_steps"]:
+        return BackendOutcome(-1, f"{scheme} with dt = {options['dt']:.3g} needs {n_steps} steps "
+                              f"to reach t = {t_end:.6g}, more than max_steps = "
+                              f"{options['max_steps']}", n_steps=0, t_fail=t0, last_step=h,
+                              extra={"dt": h, "n_grid_steps": n_steps})
+    if scheme in TABLEAUX:
+        return _explicit(system, times, np.array(u0, float), h, n_steps, options, recorder)
+    return _implicit(system, times, np.array(u0, float), h, n_steps, rtol, atol, options,
+                     recorder)
+
+
+def _explicit(system, times, u, h, n_steps, options, recorder) -> BackendOutcome:
+    scheme = options["scheme"]
+    a, b, c, interval = TABLEAUX[scheme]
+    pattern = system.system.pattern
+    t = float(times[0])
+    f = system.rhs(t, u)
+    rho, gersh = spectral_radius(pattern.to_csc(system.jacobian(t, u)),
+                                 int(options["power_iterations"]))
+    limit = interval / rho if rho > 0 else math.inf
+    info = {"dt": h, "n_grid_steps": n_steps, "spectral_radius": rho,
+            "spectral_radius_gershgorin": gersh, "stability_limit_dt": limit,
+            "stability_limit_dt_gershgorin": interval / gersh if gersh > 0 else math.inf}
+    every = int(options["stability_check_every"])
+    vector = None
+    scale = max(float(np.max(np.abs(u), initial=0.0)),
+                (float(times[-1]) - t) * float(np.max(np.abs(f), initial=0.0)), 1e-300)
+    bound = float(options["blowup_factor"]) * scale
+    outputs = _Outputs(times, recorder)
+    k = np.empty((b.size, u.size))
+    for step in range(n_steps):
+        k[0] = f
+        for i in range(1, b.size):
+            k[i] = system.rhs(t + c[i] * h, u + h * (a[i, :i] @ k[:i]))
+        u_new = u + h * (b @ k)
+        size = float(np.max(np.abs(u_new))) if np.all(np.isfinite(u_new)) else math.inf
+        if size > bound:
+            what = "a non-finite state" if math.isinf(size) else \
+                f"max|u| = {size:.3g} > {bound:.3g} (blowup_factor x scale)"
+            return BackendOutcome(
+                -4, f"{scheme} blew up at t = {t + h:.6g} (step {step + 1} of {n_steps}, "
+                f"h = {h:.3g}): {what}; the estimated stability limit is h <= {limit:.3g} "
+                f"(spectral radius {rho:.3g} of df/du at t0; Gershgorin {gersh:.3g})",
+                n_steps=step, reason="blow-up", t_fail=t, last_step=h, extra=info)
+        if every and (step + 1) % every == 1 % every:
+            # The stiffness depends on the state (the regularised yield
+            # saturates), so an unstable run can stay bounded and wrong
+            # instead of blowing up: check h against the limit of df/du here.
+            # Power iteration approaches rho from below, so h rho_est > r
+            # proves h rho > r.
+            rho_here, vector = _power(pattern.to_csc(system.jacobian(t + h, u_new)),
+                                      POWER_ITERATIONS_WARM, vector)
+            if h * rho_here > interval:
+                return BackendOutcome(
+                    -4, f"{scheme} is unstable at t = {t + h:.6g} (step {step + 1} of "
+                    f"{n_steps}): h = {h:.3g} is {h * rho_here / interval:.3g} times the "
+                    f"stability limit {interval / rho_here:.3g} there (spectral radius "
+                    f"{rho_here:.3g} of df/du; at t0 the limit was {limit:.3g}); the run "
+                    f"is stopped, not returned", n_steps=step, reason="unstable",
+                    t_fail=t, last_step=h, extra=info)
+        f_new = system.rhs(t + h, u_new)
+        if outputs.emit(t, h, u, f, u_new, f_new):
+            return BackendOutcome(1, f"stopped by an observer at t = {t + h:.6g}",
+                                  n_steps=step + 1, extra=info)
+        t, u, f = float(times[0]) + (step + 1) * h, u_new, f_new
+        recorder.step(t)
+    return BackendOutcome(0, "reached the final time", n_steps=n_steps, reason="done",
+                          last_step=h, extra=info)
+
+
+class _NewtonMatrix:
+    """``I - h gamma J`` factorised once and reused until Newton stalls."""
+
+    def __init__(self, system, n: int) -> None:
+        import scipy.sparse as sp
+
+        self.system, self.eye = system, sp.identity(n, format="csc")
+        self.lu, self.n_factor, self.hg = None, 0, None
+
+    def refresh(self, t, u, hg) -> None:
+        from scipy.sparse.linalg import splu
+
+        jac = self.system.system.pattern.to_csc(self.system.jacobian(t, u))
+        self.lu = splu((self.eye - hg * jac).tocsc())
+        self.hg = hg
+        self.n_factor += 1
+
+
+def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> BackendOutcome:
+    scheme = options["scheme"]
+    max_newton, tol = int(options["max_newton"]), float(options["newton_tol"])
+    t_start = float(times[0])
+    t = t_start
+    f = system.rhs(t, u)
+    u_prev = None
+    matrix = _NewtonMatrix(system, u.size)
+    outputs = _Outputs(times, recorder)
+    iters = fails = 0
+    info = {"dt": h, "n_grid_steps": n_steps}
+
+    def stats(status, message, steps, **kw):
+        return BackendOutcome(status, message, n_steps=steps, n_lin_setups=matrix.n_factor,
+                              n_nonlin_fails=fails, n_nonlin_iters=iters,
+                              extra={**info, "lu_factorisations": matrix.n_factor}, **kw)
+
+    def solve(t_stage, guess, psi):
+        """One implicit equation ``u - psi - hg f(t_stage, u) = 0``: modified
+        Newton on the stored LU, then, if that stalls (a stale LU, or too
+        nonlinear for one Jacobian per step), full Newton."""
+        nonlocal fails
+        out = _modified_newton(system, matrix, t_stage, guess, psi, matrix.hg, weights,
+                               max_newton, tol)
+        if out[2]:
+            return out
+        fails += 1
+        full = _full_newton(system, matrix, t_stage, guess, psi, matrix.hg, weights,
+                            int(options["max_newton_full"]), tol)
+        return full[:4] + (out[4] + full[4],)
+
+    def failed(t_stage, step, rate, k):
+        return stats(-3, f"{scheme}: Newton did not converge at t = {t_stage:.6g} (step "
+                     f"{step + 1} of {n_steps}, h = {h:.3g}) even with a new Jacobian at "
+                     f"every iteration (rate {rate:.2f} after {k} iterations): the fixed "
+                     f"step is too large for the nonlinearity here; take a smaller dt",
+                     step, reason="newton-failure", t_fail=t, last_step=h)
+
+    for step in range(n_steps):
+        t1 = t_start + (step + 1) * h
+        if scheme == "beuler" or (scheme == "bdf2" and u_prev is None):
+            gamma, psi = 1.0, u
+        elif scheme == "bdf2":
+            gamma, psi = 2.0 / 3.0, (4.0 * u - u_prev) / 3.0
+        elif scheme == "cn":
+            gamma, psi = 0.5, u + 0.5 * h * f
+        else:   # TR-BDF2: a trapezoidal stage to t + g h, then BDF2 through it
+            gamma, psi = TRBDF2_GAMMA / 2.0, None
+        hg = h * gamma
+        guess = u if u_prev is None else 2.0 * u - u_prev
+        weights = 1.0 / (rtol * np.abs(u) + atol)
+        if matrix.lu is None or matrix.hg != hg:
+            matrix.refresh(t1, guess, hg)
+        if psi is None:
+            g = TRBDF2_GAMMA
+            stage, _, ok, rate, k = solve(t + g * h, u + g * guess - g * u, u + hg * f)
+            iters += k
+            if not ok:
+                return failed(t + g * h, step, rate, k)
+            psi = (stage - (1 - g) ** 2 * u) / (g * (2 - g))
+        u_new, f_new, ok, rate, k = solve(t1, guess, psi)
+        iters += k
+        if not ok:
+            return failed(t1, step, rate, k)
+        if outputs.emit(t, h, u, f, u_new, f_new):
+            return stats(1, f"stopped by an observer at t = {t1:.6g}", step + 1)
+        u_prev, u, f, t = u, u_new, f_new, t1
+        recorder.step(t)
+    return stats(0, "reached the final time", n_steps, reason="done", last_step=h)
+
+
+def _wrms(x, weights) -> float:
+    return float(np.sqrt(np.mean((x * weights) ** 2)))
+
+
+def _modified_newton(system, matrix, t1, guess, psi, hg, weights, max_newton, tol):
+    """Solve ``u - psi - hg f(t1, u) = 0`` from ``guess`` with the stored LU;
+    a contraction rate above 0.9 is a failure.  Returns ``(u, f(t1, u),
+    converged, rate, iterations)``, ``f`` from the converged equation,
+    ``(u - psi) / hg``."""
+    u = guess.copy()
+    previous, rate = None, 0.0
+    for k in range(1, max_newton + 1):
+        du = matrix.lu.solve(-(u - psi - hg * system.rhs(t1, u)))
+        u += du
+        norm = _wrms(du, weights)
+        if not math.isfinite(norm):
+            return u, None, False, math.inf, k
+        if previous is not None and previous > 0:
+            rate = norm / previous
+            if rate > 0.9:
+                return u, None, False, rate, k
+        # Converged when the correction, extrapolated over the remaining
+        # iterations of a linearly converging sequence, is below tol.
+        if norm * (rate / (1 - rate) if rate else 1.0) < tol:
+            return u, (u - psi) / hg, True, rate, k
+        previous = norm
+    return u, None, False, rate, max_newton
+
+
+def _full_newton(system, matrix, t1, guess, psi, hg, weights, max_newton, tol):
+    """The same equation by Newton with a new Jacobian and LU at every
+    iteration and a backtracking line search on the weighted residual norm
+    (Armijo, step halved up to 12 times).  The regularised yield makes the
+    residual nearly a kink where a cell starts to flow, and plain Newton
+    cycles there; the line search is what makes it converge."""
+    u = guess.copy()
+    residual = u - psi - hg * system.rhs(t1, u)
+    r_norm, rate, previous = _wrms(residual, weights), 0.0, None
+    for k in range(1, max_newton + 1):
+        matrix.refresh(t1, u, hg)
+        du = matrix.lu.solve(-residual)
+        norm = _wrms(du, weights)
+        if not math.isfinite(norm):
+            return u, None, False, math.inf, k
+        if norm < tol:
+            u = u + du
+            return u, (u - psi) / hg, True, rate, k
+        if previous:
+            rate = norm / previous
+        previous = norm
+        lam = 1.0
+        for _ in range(12):
+            trial = u + lam * du
+            trial_residual = trial - psi - hg * system.rhs(t1, trial)
+            trial_norm = _wrms(trial_residual, weights)
+            if trial_norm <= (1.0 - 1e-4 * lam) * r_norm:
+                break
+            lam *= 0.5
+        u, residual, r_norm = trial, trial_residual, trial_norm
+    return u, None, False, rate, max_newton
