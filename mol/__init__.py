@@ -3,6 +3,7 @@ structured (y, z) grids: grids, stencil sparsity, Jacobian tools, the system
 interface, integrator backends behind one front door, and solution objects."""
 from __future__ import annotations
 
+from . import accuracy
 from .grid import Grid2D
 from .jacobian import FluxJacobian, fd_jacobian
 from .solution import Solution, SolverFailure, SolverStats
@@ -11,6 +12,6 @@ from .sparsity import SparsityPattern
 from .steady import SteadyResult, steady_state
 from .system import SemiDiscreteSystem
 
-__all__ = ["Grid2D", "FluxJacobian", "fd_jacobian", "Solution", "SolverFailure",
+__all__ = ["accuracy", "Grid2D", "FluxJacobian", "fd_jacobian", "Solution", "SolverFailure",
            "SolverStats", "FIXED_STEP_METHODS", "METHODS", "BackendUnavailableError", "UnknownOptionError", "backend_options", "check_options", "solve",
            "SparsityPattern", "SemiDiscreteSystem", "SteadyResult", "steady_state"]

@@ -141,30 +141,30 @@ def test_explicit_limit_on_the_channel_shrinks_like_delta():
         assert 50 < limits[a] / limits[b] < 200
 
 
-def test_bdf2_and_backward_euler_converge_on_the_channel(references):
+@pytest.mark.parametrize("method", ["beuler", "bdf2", "cn", "trbdf2"])
+def test_implicit_methods_converge_at_their_order_on_the_channel(method, references):
     ref = references[26.1]
-    errors = {}
-    for method in ("beuler", "bdf2"):
-        errors[method] = []
-        for dt in (0.1, 0.05):
-            sol = mol.solve(GranularChannel(coarse(26.1)), AGREE_TIMES, method=method, dt=dt,
-                            rtol=1e-9, atol=1e-13)
-            assert sol.success, sol.message
-            errors[method].append(max_rel_error(sol, ref, "Vs"))
-    beuler_order = np.log2(errors["beuler"][0] / errors["beuler"][1])
-    bdf2_order = np.log2(errors["bdf2"][0] / errors["bdf2"][1])
-    assert 0.8 < beuler_order < 1.3, errors
-    assert 1.6 < bdf2_order < 2.4, errors
-    assert errors["bdf2"][1] < 1e-3
+    errors = []
+    for dt in (0.1, 0.05):
+        sol = mol.solve(GranularChannel(coarse(26.1)), AGREE_TIMES, method=method, dt=dt,
+                        rtol=1e-9, atol=1e-13)
+        assert sol.success, sol.message
+        errors.append(max_rel_error(sol, ref, "Vs"))
+    order = np.log2(errors[0] / errors[1])
+    assert abs(order - ORDER[method]) < 0.4, errors
+    if ORDER[method] == 2:
+        assert errors[1] < 1e-3
 
 
-def test_trapezoidal_rule_fails_loudly_where_the_plastic_stress_saturates():
-    """The trapezoidal step needs f(u1) = -f(u0) on stiff components; with a
-    saturating yield stress no such u1 exists at small delta, so Newton fails
-    and says where.  At large delta the same step works."""
-    sol = mol.solve(GranularChannel(coarse(28)), [0, 0.5, 1], method="cn", dt=0.05)
-    assert not sol.success and sol.stats.reason == "newton-failure"
-    assert "t = " in sol.message and "h = 0.05" in sol.message and sol.t_fail is not None
-    easy = mol.solve(GranularChannel(coarse(28, delta=1e-2, eps=1e-2)), [0, 0.5, 1],
-                     method="cn", dt=0.05)
-    assert easy.success, easy.message
+def test_trapezoidal_rule_needs_its_backward_euler_start_on_the_channel():
+    """From rest, f(u0) has a large stiff part (gravity switched on against a
+    static pile).  The trapezoidal step carries it along (|R(-inf)| = 1): it
+    then needs f(u1) = -f(u0) there, which the saturating yield stress cannot
+    give at small delta, so Newton fails, and says where.  Two backward-Euler
+    steps first (the default, Rannacher's start) damp it."""
+    bare = mol.solve(GranularChannel(coarse(28)), [0, 0.5, 1], method="cn", dt=0.05,
+                     startup_steps=0)
+    assert not bare.success and bare.stats.reason == "newton-failure"
+    assert "t = " in bare.message and "h = 0.05" in bare.message and bare.t_fail is not None
+    started = mol.solve(GranularChannel(coarse(28)), [0, 0.5, 1], method="cn", dt=0.05)
+    assert started.success, started.message

@@ -1,6 +1,6 @@
 """Fixed-step integrators: forward Euler and classical RK4 (explicit, one
-tableau stepper), backward Euler, BDF2 and the trapezoidal rule (implicit,
-modified Newton on one reused sparse LU).
+tableau stepper), backward Euler, BDF2, the trapezoidal rule (``cn``) and
+TR-BDF2 (implicit, modified Newton on one reused sparse LU).
 
 They exist to be compared with the adaptive backends at equal work, so they do
 exactly what their names say: every step has the same size ``h``, the largest
@@ -31,7 +31,10 @@ error (``O(h^4)``) is below that of every method here.
   size is too large for the problem's nonlinearity and the run stops saying so.  The Newton test is on
   the weighted RMS norm of the correction with weights ``1/(rtol |u| + atol)``:
   for these methods rtol and atol set the accuracy of each implicit solve,
-  not the step.
+  not the step.  BDF2 starts with one backward-Euler step; the trapezoidal
+  schemes start with ``startup_steps`` of them (Rannacher), because the
+  trapezoidal rule does not damp the stiff part of an initial state that is
+  out of equilibrium.
 """
 from __future__ import annotations
 
@@ -48,6 +51,7 @@ OPTIONS = {
     "max_newton_full": 40,    # then full-Newton iterations before giving up (implicit)
     "newton_tol": 0.01,       # weighted RMS norm of the last correction (implicit)
     "max_steps": 5_000_000,   # refuse a grid with more steps than this
+    "startup_steps": 2,       # cn, trbdf2: backward-Euler steps first (Rannacher)
     "blowup_factor": 1e6,     # explicit: max|u| above this times the scale is a blow-up
     "power_iterations": 40,   # explicit: iterations of the spectral-radius estimate at t0
     "stability_check_every": 10,  # explicit: re-check h against the limit every N steps (0: never)
@@ -84,6 +88,9 @@ def validate(options) -> None:
     for name in ("max_newton", "max_newton_full", "max_steps", "power_iterations"):
         if int(options[name]) < 1:
             raise UnknownOptionError(f"{name} = {options[name]!r} is invalid: allowed an integer >= 1")
+    if int(options["startup_steps"]) < 0:
+        raise UnknownOptionError(f"startup_steps = {options['startup_steps']!r} is invalid: "
+                                 f"allowed an integer >= 0")
     if int(options["stability_check_every"]) < 0:
         raise UnknownOptionError(f"stability_check_every = {options['stability_check_every']!r} "
                                  f"is invalid: allowed an integer >= 0 (0: never)")
@@ -283,9 +290,14 @@ def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> Ba
                      f"step is too large for the nonlinearity here; take a smaller dt",
                      step, reason="newton-failure", t_fail=t, last_step=h)
 
+    # Rannacher's start for the trapezoidal schemes: backward-Euler steps damp
+    # the stiff part of an initial state out of equilibrium, which the
+    # trapezoidal rule (|R(-inf)| = 1) would carry along; a fixed number of
+    # them keeps the order two.
+    startup = int(options["startup_steps"]) if scheme in ("cn", "trbdf2") else 0
     for step in range(n_steps):
         t1 = t_start + (step + 1) * h
-        if scheme == "beuler" or (scheme == "bdf2" and u_prev is None):
+        if scheme == "beuler" or step < startup or (scheme == "bdf2" and u_prev is None):
             gamma, psi = 1.0, u
         elif scheme == "bdf2":
             gamma, psi = 2.0 / 3.0, (4.0 * u - u_prev) / 3.0

@@ -1,4 +1,5 @@
-"""Command line: ``granular-flow run`` (one angle) and ``granular-flow sweep``.
+"""Command line: ``granular-flow run`` (one angle), ``granular-flow sweep``,
+``granular-flow reference`` and ``granular-flow study`` (``study_cli.py``).
 
 Exit status: 0 done, 1 the integration failed (partial outputs are written and
 say so), 2 bad input (nothing is written).
@@ -56,6 +57,11 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
                    help=f"integrator: {', '.join(mol.METHODS)} (default cvode)")
     p.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
     p.add_argument("--atol", type=float, default=1e-10, help="absolute tolerance (default 1e-10)")
+    _add_scene_args(p)
+    _add_solver_args(p)
+
+
+def _add_scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid", type=_grid, default=None, metavar="NYxNZ",
                    help="cells across the half channel x over the depth (default: spacing <= 0.5 d)")
     p.add_argument("--depth", type=float, default=None, help="pile depth H in d (default from the scene)")
@@ -69,6 +75,9 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mu-2", type=float, default=None, help="limit friction mu_2 (default tan 32.76 deg)")
     p.add_argument("--mu-w", type=float, default=None, help="wall friction mu_w (default tan 13.1 deg)")
     p.add_argument("--full-channel", action="store_true", help="discretise the full width (no symmetry)")
+
+
+def _add_solver_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=float, default=None,
                    help=f"step size in sqrt(d/g) for the fixed-step backends "
                         f"({', '.join(mol.FIXED_STEP_METHODS)}); required there")
@@ -102,6 +111,33 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
     sweep.add_argument("--out", type=Path, default=Path("sweep"), help="output folder (default sweep)")
     _add_model_args(sweep)
+    ref = sub.add_parser("reference", help="compute and cache the reference solutions of a scene")
+    ref.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
+    ref.add_argument("--kind", choices=("time", "refinement", "both"), default="both",
+                     help="time: same grid, CVODE rtol 1e-10 checked against 1e-11; refinement: "
+                          "grid x2 both ways, delta and eps / 10 (default both)")
+    ref.add_argument("--cache", type=Path, default=None,
+                     help="reference cache folder (default ~/.cache/granular-mol/references)")
+    _add_scene_args(ref)
+    study = sub.add_parser("study", help="work-precision study: error against run time per method")
+    study.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
+    study.add_argument("--methods", nargs="+", default=None, metavar="METHOD",
+                       help="adaptive methods (default: cvode ida petsc scipy-bdf; "
+                            "petsc:OPTIONS for PETSc with options)")
+    study.add_argument("--fixed", nargs="*", default=None, metavar="METHOD",
+                       help="fixed-step methods (default: beuler bdf2 trbdf2 cn euler rk4)")
+    study.add_argument("--tolerances", type=float, nargs="+", default=None, metavar="RTOL",
+                       help="rtol ladder of the adaptive methods (default 1e-3 ... 1e-10; atol = 1e-4 rtol)")
+    study.add_argument("--dts", type=float, nargs="+", default=None, metavar="DT",
+                       help="step ladder of the fixed-step methods (default 0.2 0.1 0.05 0.025 0.0125)")
+    study.add_argument("--repeats", type=int, default=3,
+                       help="runs per setting while a run takes < 2 s; the minimum time counts (default 3)")
+    study.add_argument("--out", type=Path, default=None,
+                       help="output folder (default: a new folder study_theta_<angle> here)")
+    study.add_argument("--cache", type=Path, default=None,
+                       help="reference cache folder (default ~/.cache/granular-mol/references)")
+    study.add_argument("--quiet", action="store_true", help="no progress lines")
+    _add_scene_args(study)
     return parser
 
 
@@ -152,12 +188,19 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
         raise InputError(f"{flag}: {exc}") from None
     except mol.BackendUnavailableError as exc:
         raise InputError(f"--backend {args.backend}: {exc}") from None
+    return scene_params(args, angles), options
+
+
+def scene_params(args, angles) -> list[ChannelParams]:
+    """The scene at each angle; a parameter out of range is an
+    :class:`InputError` naming its flag."""
+    if not (math.isfinite(args.t_end) and args.t_end > 0):
+        raise InputError(f"--t-end = {args.t_end!r} is invalid: allowed a finite number > 0")
     try:
-        params = [_params(args, a) for a in angles]
+        return [_params(args, a) for a in angles]
     except ParameterError as exc:
         flag = _FLAG_OF_PARAMETER.get(exc.name, exc.name.replace("_", "-"))
         raise InputError(f"--{flag}: {exc}") from None
-    return params, options
 
 
 def _new_folder(angle: float) -> Path:
@@ -205,6 +248,14 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(_attach_petsc_value(argv))
     command = ["granular-flow"] + argv
+    if args.command in ("reference", "study"):
+        from .study_cli import reference_command, study_command
+
+        handler = reference_command if args.command == "reference" else study_command
+        try:
+            return handler(args, command)
+        except InputError as exc:
+            parser.error(str(exc))      # exit status 2, nothing written
     angles = [args.angle] if args.command == "run" else list(args.angles)
     try:
         if args.command == "sweep" and args.jobs < 1:

@@ -1,0 +1,134 @@
+"""``granular-flow reference`` and ``granular-flow study``: the command-line
+side of :mod:`problems.granular.study`."""
+from __future__ import annotations
+
+import math
+import shutil
+import sys
+from pathlib import Path
+
+import mol
+from mol.accuracy import (ReferenceCache, fastest_within, markdown_table, plot, write_csv,
+                          write_json)
+
+from . import study
+from .cli import InputError, scene_params
+from .runner import _versions
+
+#: Target errors of the study's summary (max relative error of Vs).
+TARGETS = (1e-3, 1e-4)
+
+
+def _cache(args) -> ReferenceCache:
+    return ReferenceCache(args.cache or study.default_cache())
+
+
+def reference_command(args, command) -> int:
+    (params,) = scene_params(args, [args.angle])
+    times = study.study_times(args.t_end)
+    cache = _cache(args)
+    ref, cached = study.get_time_reference(params, times, cache)
+    print(f"time reference (CVODE rtol {ref.how['rtol']:g}, checked at {ref.how['check_rtol']:g}"
+          f"{', cached' if cached else ''}): estimated error Vs {ref.estimated_error['Vs']:.1e}, "
+          f"Q {ref.estimated_error['Q']:.1e}")
+    if args.kind in ("refinement", "both"):
+        fine, cached = study.get_refinement_reference(params, times, cache)
+        print(f"refinement reference (grid {fine.how['grid']}, delta {fine.how['delta']:g}, "
+              f"eps {fine.how['eps']:g}{', cached' if cached else ''}): space + "
+              f"regularisation error of the scene Vs {fine.estimated_error['Vs']:.1e}, "
+              f"Q {fine.estimated_error['Q']:.1e}")
+    print(f"cache: {cache.directory}")
+    return 0
+
+
+def _check_study_args(args) -> tuple[list, list, list, list]:
+    adaptive = list(args.methods) if args.methods is not None else list(study.ADAPTIVE)
+    fixed = list(args.fixed) if args.fixed is not None else list(study.FIXED)
+    for spec in adaptive:
+        name = spec.split(":", 1)[0]
+        if name not in mol.METHODS or name in mol.FIXED_STEP_METHODS:
+            allowed = [m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS]
+            raise InputError(f"--methods {spec!r} is not an adaptive method: allowed "
+                             f"{', '.join(allowed)} (petsc:OPTIONS for PETSc options)")
+    for name in fixed:
+        if name not in mol.FIXED_STEP_METHODS:
+            raise InputError(f"--fixed {name!r} is not a fixed-step method: allowed "
+                             f"{', '.join(mol.FIXED_STEP_METHODS)}")
+    tolerances = list(args.tolerances or study.TOLERANCES)
+    if not all(0 < t < 1 for t in tolerances):
+        raise InputError(f"--tolerances {tolerances}: allowed values 0 < rtol < 1")
+    dts = list(args.dts or study.STEPS)
+    if not all(math.isfinite(d) and 0 < d <= args.t_end for d in dts):
+        raise InputError(f"--dts {dts}: allowed values 0 < dt <= t-end ({args.t_end:g})")
+    if args.repeats < 1:
+        raise InputError(f"--repeats = {args.repeats} is invalid: allowed an integer >= 1")
+    return adaptive, fixed, tolerances, dts
+
+
+def study_command(args, command) -> int:
+    (params,) = scene_params(args, [args.angle])
+    adaptive, fixed, tolerances, dts = _check_study_args(args)
+    out = args.out or Path(f"study_theta_{args.angle:g}")
+    times = study.study_times(args.t_end)
+    ref, cached = study.get_time_reference(params, times, _cache(args))
+
+    def report(point):
+        if not args.quiet:
+            err = f"err Vs {point.error('Vs'):.2e}" if point.ok else point.status
+            print(f"  {point.method:>10} {point.setting:<12} {point.seconds:8.3g} s  {err}",
+                  file=sys.stderr, flush=True)
+
+    points = study.run_study(params, times, ref, adaptive=adaptive, fixed=fixed,
+                             tolerances=tolerances, steps=dts, repeats=args.repeats,
+                             progress=report)
+    summary = summarise(points)
+    tmp = out.with_name(f".{out.name}.partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    write_csv(points, tmp / "work_precision.csv")
+    title = (f"{params.angle_deg:g} deg, grid {params.cells_y}x{params.cells_z}, "
+             f"delta {params.delta:g}, t = 0..{args.t_end:g}")
+    plot(points, tmp / "work_precision.png", title, ref)
+    (tmp / "work_precision.md").write_text(
+        f"# Work-precision study: {title}\n\n"
+        f"Error: max over the output times {', '.join(f'{t:g}' for t in times[1:])} of the "
+        f"relative error against the time reference (CVODE rtol {ref.how['rtol']:g}, "
+        f"estimated error Vs {ref.estimated_error['Vs']:.1e}); rms: the root mean square of "
+        f"the same. Solve time: minimum of up to {args.repeats} runs while a run takes < 2 s.\n\n"
+        + "\n".join(summary["lines"]) + "\n\n" + markdown_table(points) + "\n")
+    write_json(points, ref, tmp / "work_precision.json",
+               {"command": command, "scene": params.describe(), "times": list(times),
+                "summary": summary["targets"], "versions": _versions()})
+    if out.exists():
+        shutil.rmtree(out)
+    tmp.rename(out)
+    print("\n".join(summary["lines"]))
+    print(f"outputs in {out}")
+    return 0
+
+
+def summarise(points) -> dict:
+    """For each target error of Vs: the fastest adaptive and fixed-step
+    settings that reach it, and the ratio of their times."""
+    lines, targets = [], {}
+    for target in TARGETS:
+        best = {kind: fastest_within(points, target, fixed=kind) for kind in (False, True)}
+        entry = {}
+        for kind, p in best.items():
+            label = "fixed-step" if kind else "adaptive"
+            entry[label] = None if p is None else {"method": p.method, "setting": p.setting,
+                                                   "seconds": p.seconds,
+                                                   "error_Vs": p.error("Vs")}
+        a, f = best[False], best[True]
+        ratio = f.seconds / a.seconds if a and f else None
+        entry["ratio_fixed_over_adaptive"] = ratio
+        targets[f"{target:g}"] = entry
+        describe = lambda p: "none reaches it" if p is None else (  # noqa: E731
+            f"{p.method} {p.setting}, {p.seconds:.3g} s (error {p.error('Vs'):.1e})")
+        lines.append(f"- target error {target:g} in Vs: fastest adaptive {describe(a)}; fastest "
+                     f"fixed-step {describe(f)}"
+                     + (f"; ratio {ratio:.1f}" if ratio else ""))
+    return {"lines": lines, "targets": targets}
+
+

@@ -1,0 +1,98 @@
+"""References (made once, cached, with their own error) and the
+work-precision study, end to end on a tiny grid."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+
+import numpy as np
+import pytest
+
+from mol.accuracy import ReferenceCache, relative_errors
+from problems.granular import ChannelParams
+from problems.granular.cli import main
+from problems.granular.study import get_refinement_reference, get_time_reference, study_times
+
+TINY = ["--grid", "4x20", "--t-end", "10"]
+
+
+def test_error_norms():
+    errors = relative_errors([0.0, 1.1, 2.0, 2.7], [0.0, 1.0, 2.0, 3.0])
+    assert errors["max_rel"] == pytest.approx(0.1)
+    assert errors["rms_rel"] == pytest.approx(np.sqrt((0.01 + 0 + 0.01) / 3))
+
+
+def test_time_reference_is_cached_and_estimates_its_own_error(tmp_path):
+    params = ChannelParams(28).with_(ny=4, nz=20)
+    times = study_times(10)
+    cache = ReferenceCache(tmp_path)
+    ref, cached = get_time_reference(params, times, cache)
+    assert not cached and ref.how["rtol"] == 1e-10 and ref.how["check_rtol"] == pytest.approx(1e-11)
+    # The estimate is the difference of two tight runs: tiny, but not zero.
+    assert 0 < ref.estimated_error["Vs"] < 1e-8 and 0 < ref.estimated_error["Q"] < 1e-8
+    again, cached = get_time_reference(params, times, cache)
+    assert cached and np.array_equal(again["Vs"], ref["Vs"])
+    # Another scene is another reference.
+    _, cached = get_time_reference(params.with_(delta=1e-6), times, cache)
+    assert not cached
+    assert len(list(tmp_path.glob("*.npz"))) == 2
+
+
+def test_refinement_reference_measures_the_grid_error(tmp_path):
+    params = ChannelParams(28).with_(ny=4, nz=20)
+    ref, _ = get_refinement_reference(params, study_times(10), ReferenceCache(tmp_path))
+    assert ref.how["grid"] == "8x40" and ref.how["delta"] == pytest.approx(1e-8)
+    # A 4.75 d x 1.75 d grid is coarse: its error is percent-sized, far above
+    # the time reference's, and is what the estimate reports.
+    assert 1e-3 < ref.estimated_error["Vs"] < 0.3
+
+
+def test_study_writes_every_output_and_keeps_failures(tmp_path, capsys):
+    out = tmp_path / "study"
+    code = main(["study", "--angle", "28", "--out", str(out), "--cache", str(tmp_path / "c"),
+                 "--methods", "cvode", "ida", "--tolerances", "1e-5", "1e-7",
+                 "--fixed", "bdf2", "euler", "--dts", "0.2", "0.1", "--repeats", "1",
+                 "--quiet"] + TINY)
+    assert code == 0
+    assert {p.name for p in out.iterdir()} == {"work_precision.csv", "work_precision.png",
+                                               "work_precision.md", "work_precision.json"}
+    rows = list(csv.DictReader(open(out / "work_precision.csv")))
+    assert list(rows[0]) == ["method", "setting", "error_Vs", "error_Q", "seconds", "steps",
+                             "rhs_evals", "jac_evals", "status"]
+    by = {(r["method"], r["setting"]): r for r in rows}
+    assert len(rows) == 2 * 2 + 2 * 2
+    # Adaptive error falls with the tolerance; BDF2's with the step, at order ~2.
+    for m in ("cvode", "ida"):
+        assert float(by[m, "rtol=1e-07"]["error_Vs"]) < float(by[m, "rtol=1e-05"]["error_Vs"])
+    ratio = float(by["bdf2", "dt=0.2"]["error_Vs"]) / float(by["bdf2", "dt=0.1"]["error_Vs"])
+    assert 2.8 < ratio < 5.5
+    # The unstable explicit runs are rows with their status, and no error.
+    for dt in ("0.2", "0.1"):
+        row = by["euler", f"dt={dt}"]
+        assert row["status"].startswith("failed") and "unstable" in row["status"]
+        assert row["error_Vs"] == ""
+    record = json.loads((out / "work_precision.json").read_text())
+    assert set(record["norms"]) == {"max_rel", "rms_rel"}
+    assert record["summary"]["0.001"]["adaptive"]["error_Vs"] <= 1e-3
+    text = (out / "work_precision.md").read_text()
+    assert "target error 0.0001 in Vs: fastest adaptive" in text
+
+
+def test_bad_study_input_exits_2_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    for args, name in ((["--methods", "euler"], "methods"), (["--fixed", "cvode"], "fixed"),
+                       (["--tolerances", "2"], "tolerances"), (["--dts", "-1"], "dts"),
+                       (["--delta", "0"], "delta")):
+        with pytest.raises(SystemExit) as info:
+            main(["study", "--angle", "28", "--cache", str(tmp_path / "c")] + args + TINY)
+        assert info.value.code == 2
+        err = capsys.readouterr().err
+        assert name in err and "allowed" in err
+    assert os.listdir(tmp_path) == []
+
+
+def test_reference_command_reports_both_estimates(tmp_path, capsys):
+    assert main(["reference", "--angle", "28", "--cache", str(tmp_path)] + TINY) == 0
+    out = capsys.readouterr().out
+    assert "time reference" in out and "refinement reference" in out and "8x40" in out
