@@ -245,16 +245,22 @@ def plot(points, path, title: str, reference: Reference | None = None, key: str 
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 5))
+    never = []
     for method in dict.fromkeys(p.method for p in points):
-        good = sorted((p for p in points if p.method == method and p.ok and p.error(key) > 0),
-                      key=lambda p: p.seconds)
-        if good:
+        # In the order of the settings (tolerance or step ladder), not of time.
+        good = [p for p in points if p.method == method and p.ok and p.error(key) > 0]
+        if not good:
+            never.append(method)
+        else:
             fixed = _base(method) in FIXED_STEP_METHODS
             ax.loglog([p.seconds for p in good], [p.error(key) for p in good],
                       "s--" if fixed else "o-", label=method + (" (fixed step)" if fixed else ""))
     if reference is not None and reference.estimated_error.get(key, 0) > 0:
         ax.axhline(reference.estimated_error[key], color="grey", lw=0.8, ls=":",
                    label="reference's own error")
+    if never:
+        ax.text(0.02, 0.02, "no successful setting: " + ", ".join(never), fontsize=8,
+                transform=ax.transAxes)
     ax.set_xlabel("solve time [s]")
     ax.set_ylabel(f"max relative error of {key}(t)")
     ax.set_title(title)

@@ -96,3 +96,23 @@ def test_reference_command_reports_both_estimates(tmp_path, capsys):
     assert main(["reference", "--angle", "28", "--cache", str(tmp_path)] + TINY) == 0
     out = capsys.readouterr().out
     assert "time reference" in out and "refinement reference" in out and "8x40" in out
+
+
+def test_error_budget_measures_each_source(tmp_path, capsys):
+    out = tmp_path / "b"
+    assert main(["budget", "--angle", "28", "--out", str(out), "--cache", str(tmp_path / "c")]
+                + TINY) == 0
+    record = json.loads((out / "error_budget.json").read_text())["budget"]
+    # The regularisation error is linear in delta: dividing delta by 10
+    # divides the change by about 10.
+    for k in ("Vs", "Q"):
+        assert 5 < record["regularisation"]["linear_ratio"][k] < 20
+    # On this coarse grid space dominates time integration at rtol 1e-6 by far.
+    assert record["time"]["scene_error"]["Vs"] < 1e-4
+    assert record["space"]["scene_error"]["Vs"] > 100 * record["time"]["scene_error"]["Vs"]
+    # The time errors fall with rtol where the runs finish.
+    ladder = [r["error"]["Vs"] for r in record["time"]["ladder"] if r["success"]]
+    assert ladder[-1] < ladder[0]
+    text = (out / "error_budget.md").read_text()
+    for source in ("time", "space", "regularisation", "depth"):
+        assert f"| {source} |" in text

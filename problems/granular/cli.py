@@ -138,6 +138,14 @@ def build_parser() -> argparse.ArgumentParser:
                        help="reference cache folder (default ~/.cache/granular-mol/references)")
     study.add_argument("--quiet", action="store_true", help="no progress lines")
     _add_scene_args(study)
+    budget = sub.add_parser("budget", help="error budget of a scene: time, space, "
+                                           "regularisation, depth, each measured")
+    budget.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
+    budget.add_argument("--out", type=Path, default=None,
+                        help="output folder (default: a new folder budget_theta_<angle> here)")
+    budget.add_argument("--cache", type=Path, default=None,
+                        help="reference cache folder (default ~/.cache/granular-mol/references)")
+    _add_scene_args(budget)
     return parser
 
 
@@ -248,10 +256,10 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(_attach_petsc_value(argv))
     command = ["granular-flow"] + argv
-    if args.command in ("reference", "study"):
-        from .study_cli import reference_command, study_command
+    if args.command in ("reference", "study", "budget"):
+        from . import study_cli
 
-        handler = reference_command if args.command == "reference" else study_command
+        handler = getattr(study_cli, f"{args.command}_command")
         try:
             return handler(args, command)
         except InputError as exc:

@@ -39,6 +39,10 @@ ADAPTIVE = ("cvode", "ida", "petsc", "scipy-bdf")
 FIXED = ("beuler", "bdf2", "trbdf2", "cn", "euler", "rk4")
 #: Newton tolerance of the fixed-step methods: far below their truncation error.
 FIXED_NEWTON_RTOL = 1e-9
+#: Step limit of the adaptive methods: 5x what the rtol 1e-10 reference needs
+#: on the default scene (3964), so that a method crawling at tiny steps (CVODE
+#: at rtol 1e-3) is a failure row instead of a run of hours.
+ADAPTIVE_MAX_STEPS = 20_000
 
 
 def study_times(t_end: float) -> np.ndarray:
@@ -122,7 +126,8 @@ def run_study(params: ChannelParams, times, reference: Reference, *, adaptive=AD
                 points.append(_unavailable(spec, setting))
                 continue
             points.append(work_point(make, times, method, setting, reference, KEYS, rtol=rtol,
-                                     atol=rtol * 1e-4, repeats=repeats, **extra))
+                                     atol=rtol * 1e-4, repeats=repeats,
+                                     max_steps=ADAPTIVE_MAX_STEPS, **extra))
             if progress:
                 progress(points[-1])
     for method in fixed:

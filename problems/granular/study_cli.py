@@ -2,6 +2,7 @@
 side of :mod:`problems.granular.study`."""
 from __future__ import annotations
 
+import json
 import math
 import shutil
 import sys
@@ -11,7 +12,7 @@ import mol
 from mol.accuracy import (ReferenceCache, fastest_within, markdown_table, plot, write_csv,
                           write_json)
 
-from . import study
+from . import budget, study
 from .cli import InputError, scene_params
 from .runner import _versions
 
@@ -132,3 +133,31 @@ def summarise(points) -> dict:
     return {"lines": lines, "targets": targets}
 
 
+
+
+def budget_command(args, command) -> int:
+    (params,) = scene_params(args, [args.angle])
+    out = args.out or Path(f"budget_theta_{args.angle:g}")
+    times = study.study_times(args.t_end)
+    ref, _ = study.get_time_reference(params, times, _cache(args))
+    result = budget.error_budget(params, times, ref)
+    title = (f"{params.angle_deg:g} deg, grid {params.cells_y}x{params.cells_z}, H = "
+             f"{params.H:g} d, delta = eps = {params.delta:g}, t = 0..{args.t_end:g}")
+    table = budget.markdown(result, params)
+    tmp = out.with_name(f".{out.name}.partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    (tmp / "error_budget.md").write_text(
+        f"# Error budget: {title}\n\nError: max over the output times "
+        f"{', '.join(f'{t:g}' for t in times[1:])} of the relative error.\n\n{table}\n")
+    (tmp / "error_budget.json").write_text(json.dumps(
+        {"command": command, "scene": params.describe(), "times": list(times),
+         "budget": budget.as_plain(result), "versions": _versions()},
+        indent=2, default=str) + "\n")
+    if out.exists():
+        shutil.rmtree(out)
+    tmp.rename(out)
+    print(table)
+    print(f"outputs in {out}")
+    return 0

@@ -1,0 +1,168 @@
+"""The error budget of a scene: each source of error in ``Vs(t)`` and
+``Q(t)`` measured on its own, and the setting each needs for a target error.
+
+* time integration: CVODE at a ladder of rtol against the scene's time
+  reference (same grid, same regularisation);
+* space: the scene at spacings 2h, h, h/2 (h the scene's), Richardson's
+  estimate of the error at h from the observed order;
+* regularisation: delta = eps at 10x, 1x and 1/10 of the scene's; the error
+  is linear in delta (measured), so the scene's error is the difference
+  from delta/10 times 10/9;
+* domain depth: H doubled.
+
+Every error is the max over the study's output times of the relative error
+(``mol.accuracy.relative_errors``).  The runs other than the time ladder use
+rtol 1e-8, far below the errors they measure.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+import mol
+from mol.accuracy import relative_errors
+
+from .channel import GranularChannel
+from .params import ChannelParams
+from .study import KEYS
+
+BUDGET_RTOL = 1e-8
+TIME_LADDER = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
+TARGETS = (1e-3, 1e-4)
+
+
+def _run(params: ChannelParams, times, rtol=BUDGET_RTOL):
+    sol = mol.solve(GranularChannel(params), times, rtol=rtol, atol=rtol * 1e-4)
+    if not sol.success:
+        raise RuntimeError(f"budget run failed ({params.cells_y}x{params.cells_z}, delta "
+                           f"{params.delta:g}, rtol {rtol:g}): {sol.message}")
+    return sol
+
+
+def _err(a, b) -> dict:
+    return {k: relative_errors(a[k], b[k])["max_rel"] for k in KEYS}
+
+
+def time_part(params, times, reference) -> dict:
+    """CVODE errors against the time reference over :data:`TIME_LADDER`;
+    the setting for a target is the largest rtol of the ladder that meets it."""
+    rows = []
+    for rtol in TIME_LADDER:
+        sol = mol.solve(GranularChannel(params), times, rtol=rtol, atol=rtol * 1e-4)
+        rows.append({"rtol": rtol, "success": sol.success,
+                     "error": _err(sol, reference) if sol.success else None,
+                     "seconds": sol.stats.wall_time})
+    need = {}
+    for target in TARGETS:
+        ok = [r["rtol"] for r in rows if r["success"] and max(r["error"].values()) <= target]
+        need[f"{target:g}"] = f"rtol {max(ok):g}" if ok else "below the ladder"
+    default = next((r for r in rows if r["rtol"] == 1e-6), None)
+    return {"ladder": rows, "scene_error": default["error"] if default else None, "need": need}
+
+
+def space_part(params, times) -> dict:
+    """Spacings 2h, h, h/2; Richardson's estimate of the error at h.  Where
+    the differences do not shrink (order below 0.5), the difference h - h/2
+    is reported as a lower bound."""
+    grids = [(max(2, params.cells_y // 2), max(2, params.cells_z // 2)),
+             (params.cells_y, params.cells_z), (2 * params.cells_y, 2 * params.cells_z)]
+    sols = [_run(params.with_(ny=ny, nz=nz), times) for ny, nz in grids]
+    out = {"grids": [f"{ny}x{nz}" for ny, nz in grids], "seconds": [s.stats.wall_time for s in sols]}
+    spacing = params.width / (2 * params.cells_y if not params.full_channel else 2 * params.cells_y)
+    for k in KEYS:
+        d_coarse = relative_errors(sols[0][k], sols[1][k])["max_rel"]
+        d_fine = relative_errors(sols[1][k], sols[2][k])["max_rel"]
+        order = math.log2(d_coarse / d_fine) if d_fine > 0 else math.inf
+        if order >= 0.5:
+            err, kind = d_fine / (1 - 2 ** -order), "Richardson"
+        else:
+            err, kind = d_fine, "lower bound (differences not shrinking)"
+        end = [abs(a[k][-1] - b[k][-1]) / abs(b[k][-1]) for a, b in zip(sols, sols[1:])]
+        out[k] = {"diff_2h_h": d_coarse, "diff_h_h2": d_fine, "order": order,
+                  "scene_error": err, "estimate": kind,
+                  "at_t_end": {"diff_2h_h": end[0], "diff_h_h2": end[1],
+                               "order": math.log2(end[0] / end[1]) if end[1] > 0 else math.inf}}
+    out["scene_error"] = {k: out[k]["scene_error"] for k in KEYS}
+    half_width = params.width if params.full_channel else params.width / 2
+    spacing = max(half_width / params.cells_y, params.H / params.cells_z)
+    out["spacing"], out["need"] = spacing, {}
+    asymptotic = all(out[k]["order"] >= 0.5 for k in KEYS)
+    for target in TARGETS:
+        if all(out[k]["scene_error"] <= target for k in KEYS):
+            need = f"spacing {spacing:g} d (the scene's)"
+        elif not asymptotic:
+            need = "not extrapolable (an order < 0.5): finer grids needed to tell"
+        else:
+            # Refinement each observable needs at its observed order.
+            factor = min((target / out[k]["scene_error"]) ** (1 / out[k]["order"]) for k in KEYS)
+            need = f"spacing {spacing * factor:.2g} d (extrapolated)"
+        out["need"][f"{target:g}"] = need
+    return out
+
+
+def regularisation_part(params, times, scene_solution) -> dict:
+    coarse = _run(params.with_(delta=params.delta * 10, eps=params.eps * 10), times)
+    fine = _run(params.with_(delta=params.delta / 10, eps=params.eps / 10), times)
+    d_coarse, d_fine = _err(coarse, scene_solution), _err(scene_solution, fine)
+    out = {"delta": params.delta, "diff_10x": d_coarse, "diff_tenth": d_fine,
+           "linear_ratio": {k: d_coarse[k] / d_fine[k] for k in KEYS},
+           "scene_error": {k: d_fine[k] * 10 / 9 for k in KEYS}}
+    worst = max(out["scene_error"].values())
+    out["need"] = {f"{t:g}": f"delta = eps = {params.delta * min(1.0, t / worst):.1g}"
+                   for t in TARGETS}
+    return out
+
+
+def depth_part(params, times, scene_solution) -> dict:
+    deep = _run(params.with_(depth=2 * params.H, nz=2 * params.cells_z), times)
+    err = _err(scene_solution, deep)
+    worst = max(err.values())
+    return {"H": params.H, "scene_error": err,
+            "need": {f"{t:g}": (f"H = {params.H:g} d (the scene's)" if worst <= t else
+                                f"H > {params.H:g} d") for t in TARGETS}}
+
+
+def params_t_end(budget: dict) -> str:
+    return f"{budget['t_end']:g}"
+
+
+def error_budget(params: ChannelParams, times, reference) -> dict:
+    scene = _run(params, times)
+    return {"t_end": float(times[-1]),
+            "time": time_part(params, times, reference), "space": space_part(params, times),
+            "regularisation": regularisation_part(params, times, scene),
+            "depth": depth_part(params, times, scene)}
+
+
+def markdown(budget: dict, params: ChannelParams) -> str:
+    rows = ["| source | how measured | error Vs | error Q | setting for 1e-3 | setting for 1e-4 |",
+            "|---|---|---|---|---|---|"]
+    t, s, r, d = (budget[k] for k in ("time", "space", "regularisation", "depth"))
+    desc = {
+        "time": "CVODE rtol 1e-6 against the same-grid reference (rtol 1e-10)",
+        "space": f"grids {', '.join(s['grids'])}; observed orders Vs {s['Vs']['order']:.2g}, "
+                 f"Q {s['Q']['order']:.2g}: {s['Vs']['estimate']} (Vs), {s['Q']['estimate']} "
+                 f"(Q); at t = {params_t_end(budget)}: differences h - h/2 Vs "
+                 f"{s['Vs']['at_t_end']['diff_h_h2']:.1e}, Q {s['Q']['at_t_end']['diff_h_h2']:.1e}, "
+                 f"orders {s['Vs']['at_t_end']['order']:.2g}, {s['Q']['at_t_end']['order']:.2g}",
+        "regularisation": f"delta = eps = {params.delta * 10:g}, {params.delta:g}, "
+                          f"{params.delta / 10:g}; ratio of differences Vs "
+                          f"{r['linear_ratio']['Vs']:.3g}, Q {r['linear_ratio']['Q']:.3g} "
+                          f"(10 = linear)",
+        "depth": f"H = {d['H']:g} d against {2 * d['H']:g} d"}
+    for name, part in (("time", t), ("space", s), ("regularisation", r), ("depth", d)):
+        err = part["scene_error"] or {"Vs": math.nan, "Q": math.nan}
+        rows.append(f"| {name} | {desc[name]} | {err['Vs']:.1e} | {err['Q']:.1e} | "
+                    f"{part['need']['0.001']} | {part['need']['0.0001']} |")
+    return "\n".join(rows)
+
+
+def as_plain(obj):
+    if isinstance(obj, dict):
+        return {k: as_plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [as_plain(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
