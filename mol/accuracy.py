@@ -162,7 +162,9 @@ def work_point(make_system, times, method: str, setting: str, reference: Referen
         status = "ok"
     else:
         where = f" at t = {sol.t_fail:.4g}" if sol.t_fail is not None else ""
-        why = f" ({sol.stats.reason})" if sol.stats.reason else ""
+        limit = sol.info.get("stability_limit_dt")
+        why = (f" ({sol.stats.reason}" + (f"; stability limit dt {limit:.2g}" if limit else "")
+               + ")") if sol.stats.reason else ""
         errors, status = {}, f"failed{where}{why}"
     return WorkPoint(method=method, setting=setting, errors=errors, seconds=best,
                      setup_seconds=setup, repeats=n, steps=sol.stats.n_steps,
