@@ -49,9 +49,10 @@ class Reference:
 
 def time_reference(make_system, times, keys, *, method: str = "cvode", rtol: float = 1e-10,
                    atol: float = 1e-14, check_factor: float = 10.0, **options) -> Reference:
-    """Integrate at ``rtol`` (the reference) and again at ``rtol /
-    check_factor``; the difference of the two is the reference's estimated
-    time-integration error.  Raises if either run fails."""
+    """Integrate at ``rtol`` and at ``rtol / check_factor``; the tighter run
+    is the reference, and the difference of the two its estimated
+    time-integration error (an upper estimate: the difference is mostly the
+    looser run's error).  Raises if either run fails."""
     runs, seconds = [], []
     for tol in (rtol, rtol / check_factor):
         sol = solve(make_system(), times, method=method, rtol=tol, atol=atol / (rtol / tol),
@@ -60,14 +61,14 @@ def time_reference(make_system, times, keys, *, method: str = "cvode", rtol: flo
             raise RuntimeError(f"the reference run ({method}, rtol {tol:g}) failed: {sol.message}")
         runs.append(sol)
         seconds.append(sol.stats.wall_time)
-    ref, check = runs
+    check, ref = runs
     return Reference(
         times=np.asarray(times, float), values={k: np.array(ref[k]) for k in keys},
-        estimated_error={k: relative_errors(ref[k], check[k])["max_rel"] for k in keys},
-        how={"kind": "time", "method": method, "rtol": rtol, "atol": atol,
-             "check_rtol": rtol / check_factor, "options": options, "seconds": seconds,
-             "steps": [r.stats.n_steps for r in runs],
-             "estimate": "max_rel difference from the run at check_rtol"})
+        estimated_error={k: relative_errors(check[k], ref[k])["max_rel"] for k in keys},
+        how={"kind": "time", "method": method, "rtol": rtol / check_factor,
+             "atol": atol / check_factor, "check_rtol": rtol, "options": options,
+             "seconds": seconds, "steps": [r.stats.n_steps for r in runs],
+             "estimate": "max_rel difference from the run at check_rtol (an upper estimate)"})
 
 
 class ReferenceCache:

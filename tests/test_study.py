@@ -28,7 +28,7 @@ def test_time_reference_is_cached_and_estimates_its_own_error(tmp_path):
     times = study_times(10)
     cache = ReferenceCache(tmp_path)
     ref, cached = get_time_reference(params, times, cache)
-    assert not cached and ref.how["rtol"] == 1e-10 and ref.how["check_rtol"] == pytest.approx(1e-11)
+    assert not cached and ref.how["rtol"] == pytest.approx(1e-11) and ref.how["check_rtol"] == pytest.approx(1e-10)
     # The estimate is the difference of two tight runs: tiny, but not zero.
     assert 0 < ref.estimated_error["Vs"] < 1e-8 and 0 < ref.estimated_error["Q"] < 1e-8
     again, cached = get_time_reference(params, times, cache)

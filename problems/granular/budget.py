@@ -140,7 +140,7 @@ def markdown(budget: dict, params: ChannelParams) -> str:
             "|---|---|---|---|---|---|"]
     t, s, r, d = (budget[k] for k in ("time", "space", "regularisation", "depth"))
     desc = {
-        "time": "CVODE rtol 1e-6 against the same-grid reference (rtol 1e-10)",
+        "time": "CVODE rtol 1e-6 against the same-grid reference (rtol 1e-11)",
         "space": f"grids {', '.join(s['grids'])}; observed orders Vs {s['Vs']['order']:.2g}, "
                  f"Q {s['Q']['order']:.2g}: {s['Vs']['estimate']} (Vs), {s['Q']['estimate']} "
                  f"(Q); at t = {params_t_end(budget)}: differences h - h/2 Vs "

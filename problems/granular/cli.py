@@ -114,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     ref = sub.add_parser("reference", help="compute and cache the reference solutions of a scene")
     ref.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
     ref.add_argument("--kind", choices=("time", "refinement", "both"), default="both",
-                     help="time: same grid, CVODE rtol 1e-10 checked against 1e-11; refinement: "
+                     help="time: same grid, CVODE rtol 1e-11 checked against 1e-10; refinement: "
                           "grid x2 both ways, delta and eps / 10 (default both)")
     ref.add_argument("--cache", type=Path, default=None,
                      help="reference cache folder (default ~/.cache/granular-mol/references)")

@@ -1,8 +1,9 @@
 """Reference solutions and the work-precision study of the channel model.
 
 * The *time reference* of a scene integrates the same semi-discrete system
-  (same grid, same regularisation) with CVODE at rtol 1e-10 and checks it
-  against rtol 1e-11; the difference is its estimated error.
+  (same grid, same regularisation) with CVODE at rtol 1e-11, a decade below
+  the study's tightest tolerance, and checks it against rtol 1e-10; the
+  difference is its (upper) estimated error.
 * The *refinement reference* integrates the scene on the grid refined by 2 in
   both directions with delta and eps divided by 10; its difference from the
   time reference estimates the space + regularisation error of the scene.
@@ -30,8 +31,10 @@ from .params import ChannelParams
 from .runner import KEY_TIMES
 
 KEYS = ("Vs", "Q")
-REFERENCE_RTOL = 1e-10
-REFERENCE_ATOL = 1e-14
+#: The time reference is CVODE at rtol 1e-11, a decade below the study's
+#: tightest setting, checked against rtol 1e-10.
+REFERENCE_RTOL = 1e-11
+REFERENCE_ATOL = 1e-15
 #: Tolerance ladder of the adaptive methods and step ladder of the fixed-step ones.
 TOLERANCES = tuple(10.0 ** -k for k in range(3, 11))
 STEPS = (0.2, 0.1, 0.05, 0.025, 0.0125)
@@ -64,7 +67,8 @@ def get_time_reference(params: ChannelParams, times, cache: ReferenceCache):
     ``(reference, was_cached)``."""
     definition = _definition(params, times, "time", rtol=REFERENCE_RTOL, atol=REFERENCE_ATOL)
     return cache.get(definition, lambda: time_reference(
-        lambda: GranularChannel(params), times, KEYS, rtol=REFERENCE_RTOL, atol=REFERENCE_ATOL))
+        lambda: GranularChannel(params), times, KEYS, rtol=10 * REFERENCE_RTOL,
+        atol=10 * REFERENCE_ATOL))
 
 
 def refined(params: ChannelParams) -> ChannelParams:
