@@ -146,6 +146,15 @@ def build_parser() -> argparse.ArgumentParser:
     budget.add_argument("--cache", type=Path, default=None,
                         help="reference cache folder (default ~/.cache/granular-mol/references)")
     _add_scene_args(budget)
+    rep = sub.add_parser("reproduce", help="the paper's figures and its claims about the model, "
+                                           "from the model")
+    rep.add_argument("--out", type=Path, default=Path("reproduce"),
+                     help="output folder (default reproduce)")
+    rep.add_argument("--quick", action="store_true",
+                     help="a 1 d grid (seconds) instead of the default 0.25 d grid (minutes)")
+    rep.add_argument("--backend", default="ida",
+                     help="adaptive integrator of the runs (default ida, on the ODE form)")
+    rep.add_argument("--quiet", action="store_true", help="no progress lines")
     return parser
 
 
@@ -256,7 +265,7 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(_attach_petsc_value(argv))
     command = ["granular-flow"] + argv
-    if args.command in ("reference", "study", "budget"):
+    if args.command in ("reference", "study", "budget", "reproduce"):
         from . import study_cli
 
         handler = getattr(study_cli, f"{args.command}_command")
