@@ -172,7 +172,10 @@ def reproduce_command(args, command) -> int:
         allowed = [m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS]
         raise InputError(f"--backend {args.backend!r} is not an adaptive method: allowed "
                          f"{', '.join(allowed)}")
-    spacing = reproduce.QUICK_SPACING_D if args.quick else reproduce.DEFAULT_SPACING_D
+    spacing = args.spacing or (reproduce.QUICK_SPACING_D if args.quick else
+                               reproduce.DEFAULT_SPACING_D)
+    if not (math.isfinite(spacing) and 0.01 <= spacing <= 5):
+        raise InputError(f"--spacing = {spacing!r} is invalid: allowed 0.01 <= spacing <= 5 (d)")
 
     def report(angle, run):
         if not args.quiet:
