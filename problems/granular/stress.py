@@ -1,0 +1,289 @@
+"""``granular-flow stress``: the stiff and extreme cases where method-of-lines
+solvers break, run on every available backend, each in a fresh process so
+that its peak memory is its own.
+
+A case is a named scene (angle, regularisation, walls, grid, a piecewise-
+constant inclination schedule, a start state) with a check of its own
+physics; every (case, backend) gives one row: finished or failed (and why),
+the error of ``Vs`` against a tight reference of the same case where one is
+made, steps, failures, wall time, peak memory, and what the case's check
+found.
+"""
+from __future__ import annotations
+
+import math
+import resource
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import mol
+
+from .channel import GranularChannel
+from .params import ChannelParams
+from .runner import output_times
+
+ADAPTIVE = ("cvode", "ida", "petsc", "scipy-bdf")
+#: Step limit per run: a backend crawling at tiny steps fails instead of hanging.
+MAX_STEPS = 50_000
+
+
+@dataclass(frozen=True)
+class Case:
+    """One stress case.
+
+    ``schedule``: ``((t1, angle1), (t2, angle2), ...)``: the inclination
+    jumps to ``angle_k`` at ``t_k`` (``params.angle_deg`` holds before
+    ``t1``).  ``start``: ``None`` (rest) or the name of a start field
+    (:func:`start_state`).  ``check``: the name of the physics check
+    (:data:`CHECKS`).  ``reference``: integrate the case once more with IDA
+    at rtol 1e-9 and report each backend's error against it.
+    """
+
+    name: str
+    group: str
+    params: ChannelParams
+    t_end: float
+    check: str
+    schedule: tuple = ()
+    start: str | None = None
+    reference: bool = True
+    methods: tuple = ADAPTIVE
+    options: dict = field(default_factory=dict, hash=False, compare=False)
+
+
+def _angle_times(case: Case) -> list[tuple[float, float, float]]:
+    """Segments ``(t_start, t_stop, angle)`` of the schedule."""
+    edges = [(0.0, case.params.angle_deg)] + list(case.schedule)
+    out = []
+    for (t0, a), nxt in zip(edges, edges[1:] + [(case.t_end, None)]):
+        if nxt[0] > t0:
+            out.append((t0, min(nxt[0], case.t_end), a))
+    return out
+
+
+def start_state(case: Case, system: GranularChannel) -> np.ndarray:
+    """The case's initial field: rest, or ``"discontinuous"``: 1 sqrt(g d)
+    above z = 5 d in the outer half of the channel, 0 elsewhere (a jump in
+    both directions)."""
+    if case.start is None:
+        return system.initial_state()
+    if case.start == "discontinuous":
+        g = system.grid
+        zz, yy = np.meshgrid(g.z_centres, g.y_centres, indexing="ij")
+        return np.where((zz < 5.0) & (yy > 0.25 * case.params.width), 1.0, 0.0).ravel()
+    raise ValueError(f"unknown start {case.start!r}")
+
+
+def integrate(case: Case, method: str, rtol: float, atol: float, **options) -> dict:
+    """Integrate ``case`` with ``method`` over its schedule (one solve per
+    segment, each restarted from the last state: the jumps of the angle are
+    not smoothed over).  Returns the stacked series and the summed stats."""
+    segments = _angle_times(case)
+    base = case.params
+    t_all, obs_all, stats = [], [], []
+    state, message, success, t_fail = None, "reached the final time", True, None
+    for t0, t1, angle in segments:
+        system = GranularChannel(base.with_(angle_deg=angle))
+        if state is None:
+            state = start_state(case, system)
+        times = output_times(case.t_end)
+        times = np.unique(np.concatenate([[t0], times[(times > t0) & (times < t1)], [t1]]))
+        sol = mol.solve(system, times, method=method, rtol=rtol, atol=atol, u0=state,
+                        keep_fields=True, max_steps=MAX_STEPS, **options) \
+            if method not in mol.FIXED_STEP_METHODS else \
+            mol.solve(system, times, method=method, rtol=rtol, atol=atol, u0=state,
+                      keep_fields=True, **options)
+        skip = 1 if t_all else 0
+        t_all.append(sol.t[skip:])
+        obs_all.append({k: np.asarray(sol[k])[skip:] for k in ("Vs", "Q", "h")})
+        stats.append(sol)
+        if not sol.success:
+            success, message, t_fail = False, sol.message, sol.t_fail
+            break
+        state = sol.fields[-1]
+    series = {k: np.concatenate([o[k] for o in obs_all]) for k in ("Vs", "Q", "h")}
+    return {"t": np.concatenate(t_all), **series, "success": success, "message": message,
+            "t_fail": t_fail, "last_state": state, "last_system": system,
+            "steps": _sum(s.stats.n_steps for s in stats),
+            "failures": _sum((s.stats.n_err_test_fails or 0) + (s.stats.n_nonlin_fails or 0)
+                             for s in stats)
+            if any(s.stats.n_err_test_fails is not None or s.stats.n_nonlin_fails is not None
+                   for s in stats) else None,
+            "rhs": sum(s.stats.n_rhs for s in stats), "jac": sum(s.stats.n_jac for s in stats),
+            "seconds": sum(s.stats.wall_time for s in stats),
+            "reason": stats[-1].stats.reason, "info": stats[-1].info}
+
+
+def _sum(values):
+    values = list(values)
+    return None if any(v is None for v in values) else int(sum(values))
+
+
+# ------------------------------------------------------------------- checks
+def check_no_flow(case, run) -> tuple[bool, str]:
+    creep = GranularChannel(case.params).flow_threshold
+    vmax = float(np.max(run["Vs"]))
+    return vmax <= creep, f"max Vs = {vmax:.2e} against the creep level {creep:.2e}"
+
+
+def check_slow_flow(case, run) -> tuple[bool, str]:
+    creep = GranularChannel(case.params).flow_threshold
+    vs = run["Vs"]
+    return bool(vs[-1] > creep), (f"Vs(t_end = {run['t'][-1]:g}) = {vs[-1]:.3e} (creep level "
+                                  f"{creep:.1e}); Vs(t_end/2) = {vs[np.searchsorted(run['t'], run['t'][-1] / 2)]:.3e}")
+
+
+def check_accelerating(case, run) -> tuple[bool, str]:
+    """Above mu_2: no steady state; Vs keeps growing to the end."""
+    t, vs = run["t"], run["Vs"]
+    j = int(np.searchsorted(t, 0.8 * t[-1]))
+    growth = (vs[-1] - vs[j]) / vs[-1]
+    final_angle = case.schedule[-1][1] if case.schedule else case.params.angle_deg
+    steady = case.params.with_(angle_deg=final_angle).has_steady_state
+    return (not steady) and growth > 2e-3, (f"Vs grew by {100 * growth:.1f} % over the last fifth "
+                                            f"(to {vs[-1]:.3g}); tan(theta) > mu_2: no steady "
+                                            f"state exists")
+
+
+def check_bagnold(case, run) -> tuple[bool, str]:
+    """The steady centre-line profile against Bagnold's (2-D -> 1-D as the
+    walls vanish).  The steady state comes from Newton from the last state."""
+    from problems.verification.bagnold import bagnold_profile
+
+    system = run["last_system"]
+    steady = mol.steady_state(system, run["last_state"])
+    if not steady.converged:
+        return False, f"the steady-state Newton did not converge (residual {steady.residual:.1e})"
+    p = case.params
+    z = system.grid.z_centres
+    exact = bagnold_profile(z, p.H, p.angle_deg, p.mu_s, p.mu_2, p.I0, p.phi)
+    centre = system.observables(0.0, steady.u)["V_centre"]
+    err = float(np.max(np.abs(centre - exact)) / np.max(exact))
+    return err < 0.05, f"steady centre-line profile within {100 * err:.2f} % of Bagnold's (max over z / max V)"
+
+
+def check_stops(case, run) -> tuple[bool, str]:
+    """After the step down below the threshold the flow must stop."""
+    t_step = case.schedule[-1][0]
+    creep = GranularChannel(case.params).flow_threshold
+    after = run["t"] > t_step
+    stopped = np.flatnonzero(after & (run["Vs"] <= creep))
+    if stopped.size == 0:
+        return False, f"Vs still {run['Vs'][-1]:.3e} at t = {run['t'][-1]:g} (creep level {creep:.1e})"
+    t_stop = float(run["t"][stopped[0]])
+    return True, f"stopped (Vs <= {creep:.1e}) at t = {t_stop:.4g}, {t_stop - t_step:.4g} after the step"
+
+
+def check_decelerates(case, run) -> tuple[bool, str]:
+    t_step = case.schedule[-1][0]
+    j = int(np.searchsorted(run["t"], t_step))
+    before, end = run["Vs"][j], run["Vs"][-1]
+    creep = GranularChannel(case.params).flow_threshold
+    return bool(creep < end < before), (f"Vs from {before:.3g} at the step to {end:.3g} at "
+                                        f"t = {run['t'][-1]:g}: still flowing, slower")
+
+
+def check_finishes(case, run) -> tuple[bool, str]:
+    return run["success"], f"Vs(t_end) = {run['Vs'][-1]:.4g}, Q(t_end) = {run['Q'][-1]:.4g}"
+
+
+def check_unstable_detected(case, run) -> tuple[bool, str]:
+    limit = run["info"].get("stability_limit_dt")
+    detected = (not run["success"]) and run["reason"] in ("unstable", "blow-up")
+    return detected, (f"stopped as {run['reason']}; estimated limit dt = {limit:.2g}"
+                      if limit else run["message"])
+
+
+CHECKS = {"no_flow": check_no_flow, "slow_flow": check_slow_flow,
+          "accelerating": check_accelerating, "bagnold": check_bagnold, "stops": check_stops,
+          "decelerates": check_decelerates, "finishes": check_finishes,
+          "unstable_detected": check_unstable_detected}
+
+
+# -------------------------------------------------------------------- cases
+def _coarse(angle, **kw) -> ChannelParams:
+    p = ChannelParams(angle, **kw)
+    return p.with_(ny=10, nz=max(3, math.ceil(p.H)))
+
+
+def cases(quick: bool = False) -> list[Case]:
+    """Every stress case; ``quick`` gives the fast ones on coarse grids."""
+    out = []
+    deltas = (1e-3, 1e-5, 1e-7) if quick else tuple(10.0 ** -k for k in range(3, 11))
+    for d in deltas:
+        p = ChannelParams(28.0, delta=d, eps=d)
+        out.append(Case(f"delta=eps={d:.0e}", "regularisation", _coarse(28.0, delta=d, eps=d)
+                        if quick else p, 200.0, "finishes"))
+    for angle, check in ((20.5, "no_flow"), (20.9, "no_flow"), (21.0, "slow_flow"),
+                         (21.5, "slow_flow")):
+        t_end = 500.0 if quick else 5000.0
+        p = _coarse(angle) if quick else ChannelParams(angle)
+        out.append(Case(f"{angle:g} deg", "near the threshold", p, t_end, check,
+                        reference=check == "slow_flow"))
+    for angle in (33.0, 36.0, 40.0):
+        out.append(Case(f"{angle:g} deg", "above mu_2", _coarse(angle) if quick else
+                        ChannelParams(angle), 200.0, "accelerating"))
+    for label, kw in (("mu_w = 0, H = 20 d", dict(mu_w=0.0, depth=20.0)),
+                      ("W = 100 d, H = 20 d", dict(width=100.0, depth=20.0, ny=20)),
+                      ("W = 1000 d, H = 20 d", dict(width=1000.0, depth=20.0, ny=20))):
+        p = ChannelParams(28.0, **kw)
+        p = p.with_(nz=20 if quick else 40, ny=kw.get("ny", 4 if quick else 10))
+        out.append(Case(label, "walls vanish", p, 200.0, "bagnold", reference=False))
+    if not quick:
+        fine = ChannelParams(28.0)
+        out.append(Case("spacing 0.1 d", "fine grid and long time",
+                        fine.with_(ny=95, nz=350), 200.0, "finishes"))
+        out.append(Case("t = 5000", "fine grid and long time", ChannelParams(28.0), 5000.0,
+                        "finishes"))
+    for method, dt in (("euler", 1e-3), ("rk4", 1e-3)):
+        out.append(Case(f"{method} dt = {dt:g}", "explicit past its limit", _coarse(28.0), 10.0,
+                        "unstable_detected", reference=False, methods=(method,),
+                        options={"dt": dt}))
+    base = _coarse(28.0, depth=84.0) if quick else ChannelParams(28.0, depth=84.0)
+    out += [Case("28 -> 22 deg at t = 200", "inclination steps", base, 400.0, "decelerates",
+                 schedule=((200.0, 22.0),)),
+            Case("28 -> 20 deg at t = 200", "inclination steps", base, 400.0, "stops",
+                 schedule=((200.0, 20.0),)),
+            Case("rest -> 40 deg at t = 10", "inclination steps", base.with_(angle_deg=20.0),
+                 210.0, "accelerating", schedule=((10.0, 40.0),))]
+    out.append(Case("discontinuous start", "non-smooth start",
+                    _coarse(28.0) if quick else ChannelParams(28.0), 50.0, "finishes",
+                    start="discontinuous"))
+    return out
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process so far, in MB (Linux: KB units)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def run_case(case: Case, method: str, reference: dict | None = None) -> dict:
+    """One row of the report.  Never raises for a solver failure."""
+    start = _time.perf_counter()
+    try:
+        run = integrate(case, method, rtol=1e-6, atol=1e-10, **case.options)
+    except mol.BackendUnavailableError as exc:
+        return {"case": case.name, "group": case.group, "backend": method,
+                "status": f"unavailable: {exc}", "check": "", "check_ok": None}
+    wall = _time.perf_counter() - start
+    ok, finding = CHECKS[case.check](case, run)
+    err = None
+    if reference is not None and run["success"]:
+        m = reference["t"] > 0
+        rt, rv = reference["t"][m], reference["Vs"][m]
+        vs = np.interp(rt, run["t"], run["Vs"])
+        err = float(np.max(np.abs(vs - rv) / np.maximum(np.abs(rv), 1e-300)))
+    status = "finished" if run["success"] else f"failed: {run['message']}"
+    return {"case": case.name, "group": case.group, "backend": method, "status": status,
+            "error_Vs": err, "steps": run["steps"], "failures": run["failures"],
+            "rhs": run["rhs"], "jac": run["jac"], "seconds": run["seconds"],
+            "wall_seconds": wall, "peak_mb": peak_rss_mb(), "check": finding, "check_ok": ok}
+
+
+def reference_run(case: Case) -> dict | None:
+    if not case.reference:
+        return None
+    run = integrate(case, "ida", rtol=1e-9, atol=1e-13)
+    return run if run["success"] else None
