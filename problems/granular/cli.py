@@ -157,6 +157,16 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--backend", default="ida",
                      help="adaptive integrator of the runs (default ida, on the ODE form)")
     rep.add_argument("--quiet", action="store_true", help="no progress lines")
+    st = sub.add_parser("stress", help="the stiff and extreme cases on every backend")
+    st.add_argument("--out", type=Path, default=Path("stress"), help="output folder (default stress)")
+    st.add_argument("--quick", action="store_true", help="the fast cases on coarse grids")
+    st.add_argument("--cases", nargs="+", default=None, metavar="TEXT",
+                    help="only cases whose name or group contains one of these")
+    st.add_argument("--backends", nargs="+", default=None, metavar="METHOD",
+                    help="adaptive backends (default: cvode ida petsc scipy-bdf)")
+    st.add_argument("--jobs", type=int, default=1,
+                    help="parallel processes (default 1, so the times do not compete)")
+    st.add_argument("--quiet", action="store_true", help="no progress lines")
     return parser
 
 
@@ -267,10 +277,11 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(_attach_petsc_value(argv))
     command = ["granular-flow"] + argv
-    if args.command in ("reference", "study", "budget", "reproduce"):
-        from . import study_cli
+    if args.command in ("reference", "study", "budget", "reproduce", "stress"):
+        from . import stress_report, study_cli
 
-        handler = getattr(study_cli, f"{args.command}_command")
+        module = stress_report if args.command == "stress" else study_cli
+        handler = getattr(module, f"{args.command}_command")
         try:
             return handler(args, command)
         except InputError as exc:

@@ -50,6 +50,7 @@ class Case:
     start: str | None = None
     reference: bool = True
     methods: tuple = ADAPTIVE
+    tolerance: float | None = None   # the check's bound, where it has one
     options: dict = field(default_factory=dict, hash=False, compare=False)
 
 
@@ -122,17 +123,25 @@ def _sum(values):
 
 
 # ------------------------------------------------------------------- checks
-def check_no_flow(case, run) -> tuple[bool, str]:
+def check_no_flow(case, run) -> tuple[bool | None, str]:
     creep = GranularChannel(case.params).flow_threshold
     vmax = float(np.max(run["Vs"]))
     return vmax <= creep, f"max Vs = {vmax:.2e} against the creep level {creep:.2e}"
 
 
 def check_slow_flow(case, run) -> tuple[bool, str]:
-    creep = GranularChannel(case.params).flow_threshold
+    """Just above the threshold a layer of depth about z_c flows; where z_c is
+    thinner than a grid row the grid cannot carry it."""
+    system = GranularChannel(case.params)
+    creep, dz = system.flow_threshold, system.grid.dz
+    zc = case.params.flowing_depth_estimate
     vs = run["Vs"]
-    return bool(vs[-1] > creep), (f"Vs(t_end = {run['t'][-1]:g}) = {vs[-1]:.3e} (creep level "
-                                  f"{creep:.1e}); Vs(t_end/2) = {vs[np.searchsorted(run['t'], run['t'][-1] / 2)]:.3e}")
+    half = vs[np.searchsorted(run["t"], run["t"][-1] / 2)]
+    text = (f"Vs(t_end = {run['t'][-1]:g}) = {vs[-1]:.3e}, Vs(t_end/2) = {half:.3e} (creep "
+            f"level {creep:.1e}); z_c = {zc:.2g} d, row height {dz:.2g} d")
+    if zc < dz:
+        return None, text + ": the flowing layer is thinner than a row, unresolved here"
+    return bool(vs[-1] > creep), text
 
 
 def check_accelerating(case, run) -> tuple[bool, str]:
@@ -161,7 +170,11 @@ def check_bagnold(case, run) -> tuple[bool, str]:
     exact = bagnold_profile(z, p.H, p.angle_deg, p.mu_s, p.mu_2, p.I0, p.phi)
     centre = system.observables(0.0, steady.u)["V_centre"]
     err = float(np.max(np.abs(centre - exact)) / np.max(exact))
-    return err < 0.05, f"steady centre-line profile within {100 * err:.2f} % of Bagnold's (max over z / max V)"
+    text = (f"steady centre-line profile differs from Bagnold's by {100 * err:.2f} % "
+            f"(max over z / max V); z_c = {p.flowing_depth_estimate:.3g} d against H = {p.H:g} d")
+    if case.tolerance is None:
+        return None, text + " (measured, no bound: the walls still reach the centre)"
+    return err < case.tolerance, text + f" (bound {100 * case.tolerance:g} %)"
 
 
 def check_stops(case, run) -> tuple[bool, str]:
@@ -225,16 +238,19 @@ def cases(quick: bool = False) -> list[Case]:
     for angle in (33.0, 36.0, 40.0):
         out.append(Case(f"{angle:g} deg", "above mu_2", _coarse(angle) if quick else
                         ChannelParams(angle), 200.0, "accelerating"))
-    for label, kw in (("mu_w = 0, H = 20 d", dict(mu_w=0.0, depth=20.0)),
-                      ("W = 100 d, H = 20 d", dict(width=100.0, depth=20.0, ny=20)),
-                      ("W = 1000 d, H = 20 d", dict(width=1000.0, depth=20.0, ny=20))):
+    for label, kw, tol in (("mu_w = 0, H = 20 d", dict(mu_w=0.0, depth=20.0), 0.01),
+                           ("W = 100 d, H = 20 d", dict(width=100.0, depth=20.0, ny=20), None),
+                           ("W = 1000 d, H = 20 d", dict(width=1000.0, depth=20.0, ny=20), 0.01)):
         p = ChannelParams(28.0, **kw)
         p = p.with_(nz=20 if quick else 40, ny=kw.get("ny", 4 if quick else 10))
-        out.append(Case(label, "walls vanish", p, 200.0, "bagnold", reference=False))
+        out.append(Case(label, "walls vanish", p, 200.0, "bagnold", reference=False,
+                        tolerance=tol))
     if not quick:
         fine = ChannelParams(28.0)
+        # No reference: one more run at rtol 1e-9 on 33,250 unknowns would cost
+        # more than the four backends together; the backends are compared instead.
         out.append(Case("spacing 0.1 d", "fine grid and long time",
-                        fine.with_(ny=95, nz=350), 200.0, "finishes"))
+                        fine.with_(ny=95, nz=350), 200.0, "finishes", reference=False))
         out.append(Case("t = 5000", "fine grid and long time", ChannelParams(28.0), 5000.0,
                         "finishes"))
     for method, dt in (("euler", 1e-3), ("rk4", 1e-3)):

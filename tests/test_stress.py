@@ -1,0 +1,68 @@
+"""The fast stress cases: no flow below the threshold, acceleration without a
+steady state above mu_2, the Bagnold limit when the walls vanish, the stop
+after a step down of the inclination, and the suite's report."""
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from problems.granular import stress
+from problems.granular.cli import main
+
+QUICK = {c.name: c for c in stress.cases(quick=True)}
+
+
+@pytest.mark.parametrize("name", ["20.5 deg", "20.9 deg"])
+def test_no_flow_below_the_threshold(name):
+    row = stress.run_case(QUICK[name], "ida")
+    assert row["status"] == "finished" and row["check_ok"] is True, row["check"]
+
+
+@pytest.mark.parametrize("name", ["36 deg", "rest -> 40 deg at t = 10"])
+def test_acceleration_without_steady_state_above_mu_2(name):
+    case = QUICK[name]
+    run = stress.integrate(case, "ida", rtol=1e-6, atol=1e-10)
+    ok, finding = stress.check_accelerating(case, run)
+    assert run["success"] and ok, finding
+    # Vs grows over the whole run: no output is a maximum before the end.
+    assert np.argmax(run["Vs"]) == run["Vs"].size - 1
+
+
+def test_bagnold_limit_when_the_walls_vanish():
+    for name in ("mu_w = 0, H = 20 d", "W = 1000 d, H = 20 d"):
+        row = stress.run_case(QUICK[name], "ida")
+        assert row["check_ok"] is True, row["check"]
+    # At W = 100 d the walls still reach the centre (z_c > H): far from Bagnold.
+    row = stress.run_case(QUICK["W = 100 d, H = 20 d"], "ida")
+    assert row["check_ok"] is None and "differs from Bagnold's by 1" in row["check"]
+
+
+def test_flow_stops_after_a_step_down_below_the_threshold():
+    case = QUICK["28 -> 20 deg at t = 200"]
+    run = stress.integrate(case, "ida", rtol=1e-6, atol=1e-10)
+    ok, finding = stress.check_stops(case, run)
+    assert ok, finding
+    t_stop = float(finding.split("at t = ")[1].split(",")[0])
+    assert 200 < t_stop < 400
+    # ... and a step down above the threshold only slows it.
+    case = QUICK["28 -> 22 deg at t = 200"]
+    run = stress.integrate(case, "ida", rtol=1e-6, atol=1e-10)
+    assert stress.check_decelerates(case, run)[0]
+
+
+def test_schedule_segments_restart_at_the_jumps():
+    case = QUICK["28 -> 20 deg at t = 200"]
+    assert stress._angle_times(case) == [(0.0, 200.0, 28.0), (200.0, 400.0, 20.0)]
+
+
+def test_stress_command_writes_the_report(tmp_path):
+    out = tmp_path / "s"
+    assert main(["stress", "--quick", "--quiet", "--cases", "20.5", "euler", "--backends", "ida",
+                 "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out / "stress.csv")))
+    assert [r["backend"] for r in rows] == ["ida", "euler"]
+    assert rows[0]["check_ok"] == "True" and float(rows[0]["peak_mb"]) > 10
+    assert rows[1]["status"].startswith("failed: euler is unstable") and rows[1]["check_ok"] == "True"
+    assert "| near the threshold | 20.5 deg | ida | finished |" in (out / "stress.md").read_text()
