@@ -66,3 +66,15 @@ def test_stress_command_writes_the_report(tmp_path):
     assert rows[0]["check_ok"] == "True" and float(rows[0]["peak_mb"]) > 10
     assert rows[1]["status"].startswith("failed: euler is unstable") and rows[1]["check_ok"] == "True"
     assert "| near the threshold | 20.5 deg | ida | finished |" in (out / "stress.md").read_text()
+
+
+def test_a_crashing_run_is_a_row_not_the_end_of_the_suite():
+    import os
+    from concurrent.futures.process import BrokenProcessPool
+
+    from problems.granular.stress_report import _crash_row, _isolated
+
+    with pytest.raises(BrokenProcessPool):
+        _isolated(os._exit, 3)            # a library that kills its process
+    row = _crash_row(QUICK["20.5 deg"], "cvode", BrokenProcessPool("gone"))
+    assert row["status"].startswith("failed: the process crashed") and row["check_ok"] is False

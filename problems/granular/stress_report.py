@@ -9,8 +9,10 @@ import math
 import multiprocessing
 import shutil
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
+
+import numpy as np
 
 from . import stress
 
@@ -20,30 +22,66 @@ COLUMNS = ("group", "case", "backend", "status", "error_Vs", "steps", "failures"
 
 def _reference_task(case):
     ref = stress.reference_run(case)
-    return None if ref is None else {"t": ref["t"], "Vs": ref["Vs"]}
+    return None if ref is None else {"t": ref["t"], "Vs": ref["Vs"], "steps": ref["steps"],
+                                     "seconds": ref["seconds"]}
 
 
 def _case_task(case, method, reference):
     return stress.run_case(case, method, reference)
 
 
-def run_suite(cases, jobs: int, methods=None, progress=None) -> list[dict]:
-    """References first, then every (case, backend), each task in a process
-    of its own (spawned, one task per process)."""
+def _isolated(fn, *args):
+    """``fn(*args)`` in a spawned process of its own, so that its peak memory
+    is its own and a crash of a library takes down only that run."""
     ctx = multiprocessing.get_context("spawn")
-    rows = []
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, max_tasks_per_child=1) as pool:
-        refs = list(pool.map(_reference_task, cases))
-        futures = []
-        for case, ref in zip(cases, refs):
-            for method in case.methods:
-                if methods and method not in methods and method not in ("euler", "rk4"):
-                    continue
-                futures.append(pool.submit(_case_task, case, method, ref))
-        for fut in futures:
-            rows.append(fut.result())
-            if progress:
-                progress(rows[-1])
+    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+        return pool.submit(fn, *args).result()
+
+
+def _crash_row(case, method, exc) -> dict:
+    return {"case": case.name, "group": case.group, "backend": method,
+            "status": f"failed: the process crashed ({type(exc).__name__}: {exc})",
+            "check": "no result", "check_ok": False}
+
+
+def run_suite(cases, jobs: int, methods=None, progress=None) -> list[dict]:
+    """References first, then every (case, backend), each in a process of its
+    own, ``jobs`` at a time; rows in the order of the cases."""
+    def reference(case):
+        try:
+            return _isolated(_reference_task, case)
+        except Exception:             # noqa: BLE001 - a crashed reference is no reference
+            return None
+
+    def one(case, method, ref):
+        try:
+            row = _isolated(_case_task, case, method, ref)
+        except Exception as exc:      # noqa: BLE001 - BrokenProcessPool and the like
+            row = _crash_row(case, method, exc)
+        if progress:
+            progress(row)
+        return row
+
+    with ThreadPoolExecutor(max_workers=jobs) as threads:
+        refs = list(threads.map(reference, cases))
+        tasks = [(case, m, ref) for case, ref in zip(cases, refs) for m in case.methods
+                 if not methods or m in methods or m in ("euler", "rk4")]
+        return list(threads.map(lambda task: one(*task), tasks)), refs
+
+
+def regularisation_convergence(cases, refs) -> list[str]:
+    """Markdown rows: how much Vs(t) and the cost of the reference run change
+    from one delta to the next (from the IDA rtol 1e-9 references)."""
+    rows, previous = [], None
+    for case, ref in zip(cases, refs):
+        if case.group != "regularisation" or ref is None:
+            continue
+        m = ref["t"] >= 0.5
+        if previous is not None:
+            prev = np.interp(ref["t"][m], previous["t"], previous["Vs"])
+            change = float(np.max(np.abs(ref["Vs"][m] - prev) / ref["Vs"][m]))
+            rows.append(f"| {previous['name']} -> {case.name} | {change:.1e} |")
+        previous = {**ref, "name": case.name}
     return rows
 
 
@@ -55,7 +93,7 @@ def _fmt(v):
     return str(v)
 
 
-def write(rows, out: Path, header: str) -> None:
+def write(rows, out: Path, header: str, convergence=()) -> None:
     with open(out / "stress.csv", "w", newline="") as fh:
         wr = csv.writer(fh)
         wr.writerow(COLUMNS)
@@ -72,6 +110,10 @@ def write(rows, out: Path, header: str) -> None:
                      f"{_fmt(r.get('steps')) or '—'} | {_fmt(r.get('failures')) or '—'} | "
                      f"{_fmt(r.get('rhs'))} | {_fmt(r.get('jac'))} | {_fmt(r.get('seconds'))} | "
                      f"{_fmt(r.get('peak_mb'))} | {verdict[r.get('check_ok')]} | {r['check']} |")
+    if convergence:
+        lines += ["", "Convergence as delta = eps falls (IDA at rtol 1e-9; max over t >= 0.5 of "
+                  "the relative change of Vs(t)):", "", "| from -> to | change of Vs |",
+                  "|---|---|", *convergence]
     (out / "stress.md").write_text("\n".join(lines) + "\n")
     (out / "stress.json").write_text(json.dumps(rows, indent=2, default=str) + "\n")
 
@@ -99,7 +141,7 @@ def stress_command(args, command) -> int:
             print(f"  {row['group']:>24} | {row['case']:<26} | {row['backend']:<9} | "
                   f"{row['status'][:60]} | {row['check'][:70]}", file=sys.stderr, flush=True)
 
-    rows = run_suite(cases, args.jobs, methods, progress=report)
+    rows, refs = run_suite(cases, args.jobs, methods, progress=report)
     out = args.out
     tmp = out.with_name(f".{out.name}.partial")
     if tmp.exists():
@@ -110,7 +152,7 @@ def stress_command(args, command) -> int:
               f"its own; `peak RSS` is that process's peak resident memory (interpreter and "
               f"libraries included). `err Vs`: max relative error of Vs(t) against IDA at rtol "
               f"1e-9 on the same case (where made). `check`: the case's own physics criterion.")
-    write(rows, tmp, header)
+    write(rows, tmp, header, regularisation_convergence(cases, refs))
     if out.exists():
         shutil.rmtree(out)
     tmp.rename(out)
