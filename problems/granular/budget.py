@@ -123,10 +123,6 @@ def depth_part(params, times, scene_solution) -> dict:
                                 f"H > {params.H:g} d") for t in TARGETS}}
 
 
-def params_t_end(budget: dict) -> str:
-    return f"{budget['t_end']:g}"
-
-
 def error_budget(params: ChannelParams, times, reference) -> dict:
     scene = _run(params, times)
     return {"t_end": float(times[-1]),
@@ -143,7 +139,7 @@ def markdown(budget: dict, params: ChannelParams) -> str:
         "time": "CVODE rtol 1e-6 against the same-grid reference (rtol 1e-11)",
         "space": f"grids {', '.join(s['grids'])}; observed orders Vs {s['Vs']['order']:.2g}, "
                  f"Q {s['Q']['order']:.2g}: {s['Vs']['estimate']} (Vs), {s['Q']['estimate']} "
-                 f"(Q); at t = {params_t_end(budget)}: differences h - h/2 Vs "
+                 f"(Q); at t = {budget['t_end']:g}: differences h - h/2 Vs "
                  f"{s['Vs']['at_t_end']['diff_h_h2']:.1e}, Q {s['Q']['at_t_end']['diff_h_h2']:.1e}, "
                  f"orders {s['Vs']['at_t_end']['order']:.2g}, {s['Q']['at_t_end']['order']:.2g}",
         "regularisation": f"delta = eps = {params.delta * 10:g}, {params.delta:g}, "

@@ -91,11 +91,11 @@ def integrate(case: Case, method: str, rtol: float, atol: float, **options) -> d
             state = start_state(case, system)
         times = output_times(case.t_end)
         times = np.unique(np.concatenate([[t0], times[(times > t0) & (times < t1)], [t1]]))
+        # A fixed-step method's max_steps refuses a grid; only the adaptive
+        # ones get the crawl limit.
+        limit = {} if method in mol.FIXED_STEP_METHODS else {"max_steps": MAX_STEPS}
         sol = mol.solve(system, times, method=method, rtol=rtol, atol=atol, u0=state,
-                        keep_fields=True, max_steps=MAX_STEPS, **options) \
-            if method not in mol.FIXED_STEP_METHODS else \
-            mol.solve(system, times, method=method, rtol=rtol, atol=atol, u0=state,
-                      keep_fields=True, **options)
+                        keep_fields=True, **limit, **options)
         skip = 1 if t_all else 0
         t_all.append(sol.t[skip:])
         obs_all.append({k: np.asarray(sol[k])[skip:] for k in ("Vs", "Q", "h")})
