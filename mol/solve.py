@@ -231,3 +231,69 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
     if throw and not sol.success:
         raise SolverFailure(sol)
     return sol
+
+
+def solve_piecewise(segments, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, *,
+                    u0=None, keep_fields: bool = False, observers: Sequence = (),
+                    **options) -> Solution:
+    """Integrate through parameters that jump in time: ``segments`` is a list
+    of ``(system, t_stop)`` with increasing ``t_stop`` (the last one at
+    ``times[-1]``), every system with the same unknowns.  Each segment is a
+    :func:`solve` restarted from the state where the previous one stopped, so
+    no integrator steps across a jump.  Returns one :class:`Solution` over
+    ``times`` (plus each jump time) with the counters summed; it stops at the
+    first failing segment, keeping what was computed."""
+    times = np.asarray(times, dtype=float)
+    if not segments or segments[-1][1] != times[-1]:
+        raise ValueError("the last segment must stop at times[-1]")
+    stops = [float(t) for _, t in segments]
+    if any(b <= a for a, b in zip([times[0]] + stops, stops)):
+        raise ValueError("segment stop times must increase from times[0]")
+    state = u0
+    parts, t0 = [], float(times[0])
+    last = _LastState()
+    for system, t_stop in segments:
+        inner = times[(times > t0) & (times < t_stop)]
+        seg_times = np.concatenate([[t0], inner, [t_stop]])
+        sol = solve(system, seg_times, method=method, rtol=rtol, atol=atol, u0=state,
+                    keep_fields=keep_fields, observers=[*observers, last], **options)
+        parts.append(sol)
+        if not sol.success:
+            break
+        state, t0 = last.u, float(t_stop)
+    return _joined(parts, keep_fields)
+
+
+class _LastState:
+    """Observer keeping the state of the latest output (the restart point)."""
+
+    u = None
+
+    def on_output(self, t, u, observables) -> bool:
+        self.u = np.array(u)
+        return False
+
+
+def _joined(parts, keep_fields: bool) -> Solution:
+    """One solution from consecutive segments (each segment's first output is
+    the previous one's last, and is kept once)."""
+    first, last = parts[0], parts[-1]
+    keys = first.observables.keys()
+    cut = [slice(None)] + [slice(1, None)] * (len(parts) - 1)
+    t = np.concatenate([p.t[c] for p, c in zip(parts, cut)])
+    observables = {k: np.concatenate([np.asarray(p.observables[k])[c] for p, c in zip(parts, cut)])
+                   for k in keys}
+    fields = np.concatenate([p.fields[c] for p, c in zip(parts, cut)]) if keep_fields else None
+
+    def total(name):
+        values = [getattr(p.stats, name) for p in parts]
+        return None if any(v is None for v in values) else sum(values)
+
+    stats = SolverStats(**{name: total(name) for name in
+                           ("n_steps", "n_rhs", "n_jac", "n_lin_setups", "n_err_test_fails",
+                            "n_nonlin_fails", "n_nonlin_iters", "n_lin_iters", "wall_time")},
+                        reason=last.stats.reason)
+    return Solution(t=t, observables=observables, fields=fields, success=last.success,
+                    status=last.status, message=last.message, stats=stats, method=last.method,
+                    options=last.options, t_fail=last.t_fail, last_step=last.last_step,
+                    info={**last.info, "segments": len(parts)})

@@ -69,6 +69,9 @@ BAD = [
     (["--angle", "28", "--backend", "bdf2", "--dt", "0"], "dt"),
     (["--angle", "28", "--backend", "bdf2", "--dt", "500"], "dt"),
     (["--angle", "28", "--dt", "0.1"], "dt"),
+    (["--angle", "28", "--angle-step", "5"], "angle-step"),
+    (["--angle", "28", "--angle-step", "500:20"], "angle-step"),
+    (["--angle", "28", "--angle-step", "5:95"], "angle-step"),
 ]
 
 
@@ -114,3 +117,22 @@ def test_fixed_step_run_records_its_step_and_an_unstable_one_fails(tmp_path, cap
     assert "stability limit" in capsys.readouterr().err
     record = json.loads((bad / "run.json").read_text())
     assert not record["success"] and record["backend_info"]["stability_limit_dt"] < 1e-6
+
+
+def test_angle_step_down_below_the_threshold_stops_the_flow(tmp_path):
+    out = tmp_path / "step"
+    assert main(["run", "--angle", "28", "--angle-step", "2:20", "--out", str(out),
+                 "--no-plots"] + SMALL + ["--t-end", "10"]) == 0
+    record = json.loads((out / "run.json").read_text())
+    assert record["angle_schedule"] == [[2.0, 20.0]] and record["system"]["params"]["angle_deg"] == 20
+    assert record["verdict"].startswith("the flow stopped at t = ")
+    t_stop = float(record["verdict"].split("t = ")[1].split(" ")[0])
+    assert 2 < t_stop < 10
+    rows = list(csv.reader(open(out / "timeseries.csv")))[1:]
+    assert 2.0 in {float(r[0]) for r in rows}               # the jump is an output time
+    # Stopped too early to tell: the verdict says so instead.
+    early = tmp_path / "early"
+    assert main(["run", "--angle", "28", "--angle-step", "2:20", "--out", str(early),
+                 "--no-plots"] + SMALL + ["--t-end", f"{(2 + t_stop) / 2:.3f}"]) == 0
+    assert json.loads((early / "run.json").read_text())["verdict"].startswith(
+        "the flow has not stopped by t = ")

@@ -109,3 +109,19 @@ def test_failure_reports_where_and_keeps_the_data(method):
     with pytest.raises(mol.SolverFailure) as info:
         mol.solve(_Decay(), times, method=method, max_steps=15, throw=True)
     assert info.value.solution.t.size >= 1
+
+
+def test_solve_piecewise_restarts_at_each_jump():
+    """u' = -k u with k jumping from 1 to 10 at t = 1: exact exp(-t), then
+    exp(-1) exp(-10 (t - 1)); the jump time is an output and counters add up."""
+    times = np.linspace(0, 2, 9)
+    sol = mol.solve_piecewise([(_Decay(k=(1.0,)), 1.0), (_Decay(k=(10.0,)), 2.0)], times,
+                              rtol=1e-9, atol=1e-13)
+    assert sol.success and sol.info["segments"] == 2
+    assert sol.t.tolist() == times.tolist()            # 1.0 is already an output time
+    exact = np.where(times <= 1, np.exp(-times), np.exp(-1) * np.exp(-10 * (times - 1)))
+    np.testing.assert_allclose(sol["u"][:, 0], exact, rtol=1e-6)
+    one = mol.solve(_Decay(k=(1.0,)), times[times <= 1], rtol=1e-9, atol=1e-13)
+    assert sol.stats.n_rhs > one.stats.n_rhs
+    with pytest.raises(ValueError, match="last segment"):
+        mol.solve_piecewise([(_Decay(), 1.0)], times)

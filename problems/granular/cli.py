@@ -41,6 +41,16 @@ def _grid(text: str) -> tuple[int, int]:
     return int(m.group(1)), int(m.group(2))
 
 
+def _angle_step(text: str) -> tuple[float, float]:
+    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*:\s*([0-9.eE+-]+)\s*", text)
+    try:
+        t, deg = float(m.group(1)), float(m.group(2))
+    except (AttributeError, ValueError):
+        raise argparse.ArgumentTypeError(
+            f"--angle-step {text!r} is malformed: expected T:DEG, e.g. 200:20") from None
+    return t, deg
+
+
 def _option(text: str) -> tuple[str, object]:
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"--option {text!r} is malformed: expected KEY=VALUE")
@@ -104,6 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
     run.add_argument("--out", type=Path, default=None,
                      help="output folder (default: a new folder theta_<angle> here)")
+    run.add_argument("--angle-step", type=_angle_step, action="append", default=[],
+                     metavar="T:DEG", help="at time T (sqrt(d/g)) the inclination jumps to DEG "
+                                           "degrees; repeatable, increasing T")
     _add_model_args(run)
     sweep = sub.add_parser("sweep", help="run several angles and plot them together")
     sweep.add_argument("--angles", type=float, nargs="+", default=list(PAPER_ANGLES),
@@ -217,6 +230,16 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
         raise InputError(f"{flag}: {exc}") from None
     except mol.BackendUnavailableError as exc:
         raise InputError(f"--backend {args.backend}: {exc}") from None
+    steps = getattr(args, "angle_step", [])
+    times = [t for t, _ in steps]
+    if steps and not (all(0 < t < args.t_end for t in times)
+                      and all(b > a for a, b in zip(times, times[1:]))):
+        raise InputError(f"--angle-step times {times}: allowed increasing times in "
+                         f"(0, t-end = {args.t_end:g})")
+    for _, deg in steps:
+        if not 0 < deg < 90:
+            raise InputError(f"--angle-step angle {deg!r} is invalid: allowed degrees in the "
+                             f"open interval (0, 90)")
     return scene_params(args, angles), options
 
 
@@ -248,7 +271,8 @@ def _run_one(params: ChannelParams, args_dict: dict, out: Path, command: list[st
 
     result = run(params, backend=args_dict["backend"], rtol=args_dict["rtol"],
                  atol=args_dict["atol"], t_end=args_dict["t_end"],
-                 options=args_dict["options"], progress=progress, form=args_dict["form"])
+                 options=args_dict["options"], progress=progress, form=args_dict["form"],
+                 schedule=tuple(args_dict.get("schedule", ())))
     tmp = out.with_name(f".{out.name}.partial")
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -294,7 +318,8 @@ def main(argv=None) -> int:
     except InputError as exc:
         parser.error(str(exc))          # exit status 2, nothing written
     settings = {"backend": args.backend, "form": args.form, "rtol": args.rtol, "atol": args.atol,
-                "t_end": args.t_end, "options": options, "no_plots": args.no_plots}
+                "t_end": args.t_end, "options": options, "no_plots": args.no_plots,
+                "schedule": getattr(args, "angle_step", [])}
     progress = not args.quiet and sys.stderr.isatty()
 
     if args.command == "run":

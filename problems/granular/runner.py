@@ -59,6 +59,7 @@ class RunResult:
     system: GranularChannel | GranularChannelDAE
     solution: mol.Solution
     verdict: str
+    schedule: tuple = ()
 
 
 def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -> str:
@@ -83,24 +84,53 @@ def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -
 
 def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
         atol: float = 1e-10, t_end: float = 200.0, options: dict | None = None,
-        progress: bool = False, times=None, form: str | None = None) -> RunResult:
+        progress: bool = False, times=None, form: str | None = None,
+        schedule=()) -> RunResult:
     """Integrate the channel from rest and return solution and verdict.
 
     ``form`` is ``"ode"`` (wall-face velocities from the closure inside the
     RHS) or ``"dae"`` (wall-face velocities as algebraic unknowns); the
-    default is ``"dae"`` for IDA and ``"ode"`` for every other backend."""
+    default is ``"dae"`` for IDA and ``"ode"`` for every other backend.
+    ``schedule``: ``((t1, angle1), ...)``, the inclination jumps to
+    ``angle_k`` (degrees) at ``t_k``; each jump restarts the integration from
+    the state reached (:func:`mol.solve_piecewise`).  The depth (if not
+    given) is then the default depth of the steepest angle, for every
+    segment."""
     form = form or default_form(backend)
     if form not in FORMS:
         raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
-    system = GranularChannelDAE(params) if form == "dae" else GranularChannel(params)
+    build = GranularChannelDAE if form == "dae" else GranularChannel
     times = output_times(t_end) if times is None else np.asarray(times, float)
+    angles = [params.angle_deg] + [a for _, a in schedule]
+    if schedule and params.depth is None:
+        params = params.with_(depth=max(params.with_(angle_deg=a).H for a in angles))
+    stops = [float(t) for t, _ in schedule if t < times[-1]] + [float(times[-1])]
+    segments = [(build(params.with_(angle_deg=a)), t) for a, t in zip(angles, stops)]
+    times = np.unique(np.concatenate([times, stops]))
     bar = Progress(float(times[-1]), f"theta={params.angle_deg:g}", progress)
     try:
-        sol = mol.solve(system, times, method=backend, rtol=rtol, atol=atol,
-                        observers=[bar], **(options or {}))
+        sol = mol.solve_piecewise(segments, times, method=backend, rtol=rtol, atol=atol,
+                                  observers=[bar], **(options or {}))
     finally:
         bar.close()
-    return RunResult(params, system, sol, verdict(params, system, sol))
+    final = params.with_(angle_deg=angles[len(segments) - 1])
+    system = segments[-1][0]
+    said = verdict(final, system, sol)
+    if len(segments) > 1 and final.below_threshold:
+        said = stopping_verdict(final, stops[-2], system, sol)
+    return RunResult(final, system, sol, said, tuple(schedule))
+
+
+def stopping_verdict(params: ChannelParams, t_step: float, system, sol) -> str:
+    """After a step down below the threshold: when the flow stopped (Vs back
+    at the creep level), or that it has not yet."""
+    after = np.flatnonzero((sol.t > t_step) & (sol["Vs"] <= system.flow_threshold))
+    if after.size:
+        t_stop = float(sol.t[after[0]])
+        return (f"the flow stopped at t = {t_stop:.4g} ({t_stop - t_step:.4g} after the step to "
+                f"{params.angle_deg:g} deg, below the threshold tan(theta) <= mu_s)")
+    return (f"the flow has not stopped by t = {sol.t[-1]:.4g} after the step to "
+            f"{params.angle_deg:g} deg (below the threshold): Vs = {sol['Vs'][-1]:.3g}")
 
 
 FORMS = ("ode", "dae")
@@ -151,6 +181,7 @@ def write_outputs(result: RunResult, out: Path, *, backend: str, rtol: float, at
         "success": sol.success, "status": sol.status, "message": sol.message,
         "t_reached": float(sol.t[-1]), "t_fail": sol.t_fail, "last_step": sol.last_step,
         "verdict": result.verdict, "stats": sol.stats.as_dict(),
+        "angle_schedule": [[t, a] for t, a in result.schedule],
         "backend_info": _jsonable(sol.info),
         "wall_time_s": sol.stats.wall_time, "versions": _versions(),
         "units": {"length": "d", "time": "sqrt(d/g)", "velocity": "sqrt(g d)",

@@ -77,49 +77,41 @@ def start_state(case: Case, system: GranularChannel) -> np.ndarray:
     raise ValueError(f"unknown start {case.start!r}")
 
 
+class _Last:
+    """Observer keeping the latest output state."""
+
+    u = None
+
+    def on_output(self, t, u, observables) -> bool:
+        self.u = np.array(u)
+        return False
+
+
 def integrate(case: Case, method: str, rtol: float, atol: float, **options) -> dict:
-    """Integrate ``case`` with ``method`` over its schedule (one solve per
-    segment, each restarted from the last state: the jumps of the angle are
-    not smoothed over).  Returns the stacked series and the summed stats."""
-    segments = _angle_times(case)
-    base = case.params
-    t_all, obs_all, stats = [], [], []
-    state, message, success, t_fail = None, "reached the final time", True, None
-    for t0, t1, angle in segments:
-        system = GranularChannel(base.with_(angle_deg=angle))
-        if state is None:
-            state = start_state(case, system)
-        times = output_times(case.t_end)
-        times = np.unique(np.concatenate([[t0], times[(times > t0) & (times < t1)], [t1]]))
-        # A fixed-step method's max_steps refuses a grid; only the adaptive
-        # ones get the crawl limit.
-        limit = {} if method in mol.FIXED_STEP_METHODS else {"max_steps": MAX_STEPS}
-        sol = mol.solve(system, times, method=method, rtol=rtol, atol=atol, u0=state,
-                        keep_fields=True, **limit, **options)
-        skip = 1 if t_all else 0
-        t_all.append(sol.t[skip:])
-        obs_all.append({k: np.asarray(sol[k])[skip:] for k in ("Vs", "Q", "h")})
-        stats.append(sol)
-        if not sol.success:
-            success, message, t_fail = False, sol.message, sol.t_fail
-            break
-        state = sol.fields[-1]
-    series = {k: np.concatenate([o[k] for o in obs_all]) for k in ("Vs", "Q", "h")}
-    return {"t": np.concatenate(t_all), **series, "success": success, "message": message,
-            "t_fail": t_fail, "last_state": state, "last_system": system,
-            "steps": _sum(s.stats.n_steps for s in stats),
-            "failures": _sum((s.stats.n_err_test_fails or 0) + (s.stats.n_nonlin_fails or 0)
-                             for s in stats)
-            if any(s.stats.n_err_test_fails is not None or s.stats.n_nonlin_fails is not None
-                   for s in stats) else None,
-            "rhs": sum(s.stats.n_rhs for s in stats), "jac": sum(s.stats.n_jac for s in stats),
-            "seconds": sum(s.stats.wall_time for s in stats),
-            "reason": stats[-1].stats.reason, "info": stats[-1].info}
-
-
-def _sum(values):
-    values = list(values)
-    return None if any(v is None for v in values) else int(sum(values))
+    """Integrate ``case`` with ``method`` over its schedule
+    (:func:`mol.solve_piecewise`: each jump of the angle restarts the solve
+    from the state reached, so it is not smoothed over).  Returns the series
+    of Vs, Q, h and the stats."""
+    spans = _angle_times(case)
+    segments = [(GranularChannel(case.params.with_(angle_deg=a)), t1) for _, t1, a in spans]
+    times = output_times(case.t_end)
+    times = np.unique(np.concatenate([times, [t1 for _, t1, _ in spans]]))
+    # A fixed-step method's max_steps refuses a grid; only the adaptive ones
+    # get the crawl limit.
+    limit = {} if method in mol.FIXED_STEP_METHODS else {"max_steps": MAX_STEPS}
+    last = _Last()
+    sol = mol.solve_piecewise(segments, times, method=method, rtol=rtol, atol=atol,
+                              u0=start_state(case, segments[0][0]), observers=[last],
+                              **limit, **options)
+    st = sol.stats
+    failures = None if st.n_err_test_fails is None and st.n_nonlin_fails is None else \
+        (st.n_err_test_fails or 0) + (st.n_nonlin_fails or 0)
+    return {"t": sol.t, **{k: np.asarray(sol[k]) for k in ("Vs", "Q", "h")},
+            "success": sol.success, "message": sol.message, "t_fail": sol.t_fail,
+            "last_state": last.u, "last_system": segments[min(sol.info.get("segments", 1),
+                                                               len(segments)) - 1][0],
+            "steps": st.n_steps, "failures": failures, "rhs": st.n_rhs, "jac": st.n_jac,
+            "seconds": st.wall_time, "reason": st.reason, "info": sol.info}
 
 
 # ------------------------------------------------------------------- checks
