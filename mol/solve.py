@@ -242,7 +242,8 @@ def solve_piecewise(segments, times, method: str = "cvode", rtol: float = 1e-6, 
     :func:`solve` restarted from the state where the previous one stopped, so
     no integrator steps across a jump.  Returns one :class:`Solution` over
     ``times`` (plus each jump time) with the counters summed; it stops at the
-    first failing segment, keeping what was computed."""
+    first segment that fails or that an observer stops, keeping what was
+    computed."""
     times = np.asarray(times, dtype=float)
     if not segments or segments[-1][1] != times[-1]:
         raise ValueError("the last segment must stop at times[-1]")
@@ -258,7 +259,7 @@ def solve_piecewise(segments, times, method: str = "cvode", rtol: float = 1e-6, 
         sol = solve(system, seg_times, method=method, rtol=rtol, atol=atol, u0=state,
                     keep_fields=keep_fields, observers=[*observers, last], **options)
         parts.append(sol)
-        if not sol.success:
+        if sol.status != 0:               # failed, or stopped by an observer
             break
         state, t0 = last.u, float(t_stop)
     return _joined(parts, keep_fields)

@@ -41,3 +41,38 @@ def steady_state(system, u0, *, t: float = 0.0, tol: float = 1e-11,
             lam *= 0.5
         u, f, norm = trial, f_trial, n_trial
     return SteadyResult(u, norm, max_iters, norm <= target)
+
+
+class SteadyStop:
+    """Observer of :func:`mol.solve` that stops the integration at a steady
+    state: when, over the last ``window`` time units of outputs, every
+    observable in ``keys`` changed at a relative rate ``|dx/dt| / |x|`` of at
+    most ``rel_rate`` (per time unit) between consecutive outputs.
+
+    After the stop, ``t_steady`` is the output time at which the criterion
+    first held (``None`` if it never did)."""
+
+    def __init__(self, keys=("Vs", "Q"), rel_rate: float = 1e-4, window: float = 20.0) -> None:
+        if not (rel_rate > 0 and window > 0):
+            raise ValueError("rel_rate and window must be > 0")
+        self.keys, self.rel_rate, self.window = tuple(keys), float(rel_rate), float(window)
+        self.t: list[float] = []
+        self.x: list[np.ndarray] = []
+        self.t_steady: float | None = None
+
+    def on_output(self, t, u, observables) -> bool:
+        self.t.append(float(t))
+        self.x.append(np.array([float(observables[k]) for k in self.keys]))
+        start = float(t) - self.window
+        if self.t[0] > start:
+            return False                      # not a full window of history yet
+        j = max(i for i, ti in enumerate(self.t) if ti <= start)
+        ts, xs = np.array(self.t[j:]), np.array(self.x[j:])
+        scale = np.abs(xs[1:])
+        if np.any(scale == 0):
+            return False
+        rates = np.abs(np.diff(xs, axis=0)) / (np.diff(ts)[:, None] * scale)
+        if np.all(rates <= self.rel_rate):
+            self.t_steady = float(t)
+            return True
+        return False

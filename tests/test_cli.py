@@ -136,3 +136,17 @@ def test_angle_step_down_below_the_threshold_stops_the_flow(tmp_path):
                  "--no-plots"] + SMALL + ["--t-end", f"{(2 + t_stop) / 2:.3f}"]) == 0
     assert json.loads((early / "run.json").read_text())["verdict"].startswith(
         "the flow has not stopped by t = ")
+
+
+def test_stop_steady_ends_the_run_at_the_steady_state(tmp_path):
+    out = tmp_path / "steady"
+    assert main(["run", "--angle", "26.1", "--stop-steady", "1e-3", "--steady-window", "10",
+                 "--out", str(out), "--no-plots", "--grid", "4x20", "--quiet",
+                 "--t-end", "1000"]) == 0
+    record = json.loads((out / "run.json").read_text())
+    assert record["success"] and record["verdict"].startswith("steady state reached at t = ")
+    assert 20 < record["t_reached"] < 1000
+    for bad in (["--stop-steady", "0"], ["--stop-steady", "1e-4", "--steady-window", "5000"]):
+        with pytest.raises(SystemExit) as info:
+            main(["run", "--angle", "26.1", "--out", str(tmp_path / "x")] + bad + SMALL)
+        assert info.value.code == 2

@@ -125,3 +125,32 @@ def test_solve_piecewise_restarts_at_each_jump():
     assert sol.stats.n_rhs > one.stats.n_rhs
     with pytest.raises(ValueError, match="last segment"):
         mol.solve_piecewise([(_Decay(), 1.0)], times)
+
+
+class _Relax(_Decay):
+    """u' = 1 - u from u = 0: relative rate e^-t / (1 - e^-t)."""
+
+    def __init__(self):
+        super().__init__(k=(1.0,))
+
+    def rhs(self, t, u):
+        return 1.0 - u
+
+    def initial_state(self):
+        return np.zeros(1)
+
+    def observables(self, t, u):
+        return {"u": float(u[0])}
+
+
+def test_steady_stop_ends_the_run_when_the_rates_fall_below_the_bound():
+    stopper = mol.SteadyStop(keys=("u",), rel_rate=1e-4, window=2.0)
+    times = np.linspace(0, 50, 501)
+    sol = mol.solve(_Relax(), times, rtol=1e-10, atol=1e-12, observers=[stopper])
+    assert sol.success and sol.status == 1
+    # The rate e^-t/(1-e^-t) falls to 1e-4 at t = ln(1e4 + 1) = 9.21; the stop
+    # comes once the whole window of 2 behind the output is below it, i.e.
+    # near 11.21 (within an output spacing of 0.1, the rates being differences).
+    assert 11.21 - 0.1 < stopper.t_steady <= 11.21 + 0.1 and sol.t[-1] == stopper.t_steady
+    with pytest.raises(ValueError):
+        mol.SteadyStop(rel_rate=0)

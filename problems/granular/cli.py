@@ -117,6 +117,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--angle-step", type=_angle_step, action="append", default=[],
                      metavar="T:DEG", help="at time T (sqrt(d/g)) the inclination jumps to DEG "
                                            "degrees; repeatable, increasing T")
+    run.add_argument("--stop-steady", type=float, nargs="?", const=1e-4, default=None,
+                     metavar="RATE", help="stop once Vs and Q change at relative rates below "
+                                          "RATE per time unit (default 1e-4) over the last "
+                                          "--steady-window")
+    run.add_argument("--steady-window", type=float, default=20.0,
+                     help="time window of --stop-steady in sqrt(d/g) (default 20)")
     _add_model_args(run)
     sweep = sub.add_parser("sweep", help="run several angles and plot them together")
     sweep.add_argument("--angles", type=float, nargs="+", default=list(PAPER_ANGLES),
@@ -230,6 +236,12 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
         raise InputError(f"{flag}: {exc}") from None
     except mol.BackendUnavailableError as exc:
         raise InputError(f"--backend {args.backend}: {exc}") from None
+    rate = getattr(args, "stop_steady", None)
+    if rate is not None and not (math.isfinite(rate) and 0 < rate < 1):
+        raise InputError(f"--stop-steady = {rate!r} is invalid: allowed 0 < RATE < 1")
+    window = getattr(args, "steady_window", 20.0)
+    if rate is not None and not (math.isfinite(window) and 0 < window < args.t_end):
+        raise InputError(f"--steady-window = {window!r} is invalid: allowed 0 < window < t-end")
     steps = getattr(args, "angle_step", [])
     times = [t for t, _ in steps]
     if steps and not (all(0 < t < args.t_end for t in times)
@@ -272,7 +284,8 @@ def _run_one(params: ChannelParams, args_dict: dict, out: Path, command: list[st
     result = run(params, backend=args_dict["backend"], rtol=args_dict["rtol"],
                  atol=args_dict["atol"], t_end=args_dict["t_end"],
                  options=args_dict["options"], progress=progress, form=args_dict["form"],
-                 schedule=tuple(args_dict.get("schedule", ())))
+                 schedule=tuple(args_dict.get("schedule", ())),
+                 stop_steady=args_dict.get("stop_steady"))
     tmp = out.with_name(f".{out.name}.partial")
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -319,7 +332,9 @@ def main(argv=None) -> int:
         parser.error(str(exc))          # exit status 2, nothing written
     settings = {"backend": args.backend, "form": args.form, "rtol": args.rtol, "atol": args.atol,
                 "t_end": args.t_end, "options": options, "no_plots": args.no_plots,
-                "schedule": getattr(args, "angle_step", [])}
+                "schedule": getattr(args, "angle_step", []),
+                "stop_steady": (args.stop_steady, args.steady_window)
+                if getattr(args, "stop_steady", None) is not None else None}
     progress = not args.quiet and sys.stderr.isatty()
 
     if args.command == "run":

@@ -85,7 +85,7 @@ def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -
 def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
         atol: float = 1e-10, t_end: float = 200.0, options: dict | None = None,
         progress: bool = False, times=None, form: str | None = None,
-        schedule=()) -> RunResult:
+        schedule=(), stop_steady: tuple[float, float] | None = None) -> RunResult:
     """Integrate the channel from rest and return solution and verdict.
 
     ``form`` is ``"ode"`` (wall-face velocities from the closure inside the
@@ -95,7 +95,9 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     ``angle_k`` (degrees) at ``t_k``; each jump restarts the integration from
     the state reached (:func:`mol.solve_piecewise`).  The depth (if not
     given) is then the default depth of the steepest angle, for every
-    segment."""
+    segment.  ``stop_steady = (rel_rate, window)`` stops the run once Vs and
+    Q change at relative rates below ``rel_rate`` per time unit over the last
+    ``window`` (:class:`mol.SteadyStop`)."""
     form = form or default_form(backend)
     if form not in FORMS:
         raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
@@ -108,9 +110,11 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     segments = [(build(params.with_(angle_deg=a)), t) for a, t in zip(angles, stops)]
     times = np.unique(np.concatenate([times, stops]))
     bar = Progress(float(times[-1]), f"theta={params.angle_deg:g}", progress)
+    stopper = mol.SteadyStop(("Vs", "Q"), *stop_steady) if stop_steady else None
     try:
         sol = mol.solve_piecewise(segments, times, method=backend, rtol=rtol, atol=atol,
-                                  observers=[bar], **(options or {}))
+                                  observers=[bar] + ([stopper] if stopper else []),
+                                  **(options or {}))
     finally:
         bar.close()
     final = params.with_(angle_deg=angles[len(segments) - 1])
@@ -118,6 +122,10 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     said = verdict(final, system, sol)
     if len(segments) > 1 and final.below_threshold:
         said = stopping_verdict(final, stops[-2], system, sol)
+    if stopper is not None and stopper.t_steady is not None:
+        said = (f"steady state reached at t = {stopper.t_steady:.4g}: Vs and Q changed at "
+                f"relative rates below {stopper.rel_rate:g} per time unit over the last "
+                f"{stopper.window:g}; the run stopped there")
     return RunResult(final, system, sol, said, tuple(schedule))
 
 
