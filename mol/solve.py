@@ -252,7 +252,7 @@ def solve_piecewise(segments, times, method: str = "cvode", rtol: float = 1e-6, 
         raise ValueError("segment stop times must increase from times[0]")
     state = u0
     parts, t0 = [], float(times[0])
-    last = _LastState()
+    last = LastState()
     for system, t_stop in segments:
         inner = times[(times > t0) & (times < t_stop)]
         seg_times = np.concatenate([[t0], inner, [t_stop]])
@@ -265,8 +265,9 @@ def solve_piecewise(segments, times, method: str = "cvode", rtol: float = 1e-6, 
     return _joined(parts, keep_fields)
 
 
-class _LastState:
-    """Observer keeping the state of the latest output (the restart point)."""
+class LastState:
+    """Observer of :func:`solve` keeping the state of the latest output
+    (``u``; the restart point of :func:`solve_piecewise`)."""
 
     u = None
 

@@ -19,6 +19,14 @@ from problems.granular import ChannelParams, GranularChannel
 KEYS = ("Vs", "Q", "h")
 
 
+def solved(params, times, atol: float, label: str):
+    """The scene at rtol 1e-8, with a line on its cost."""
+    s = mol.solve(GranularChannel(params), times, rtol=1e-8, atol=atol)
+    assert s.success, s.message
+    print(f"{label}: {s.stats.wall_time:.1f} s, {s.stats.n_steps} steps, {s.stats.n_rhs} RHS")
+    return s
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--angle", type=float, default=28.0)
@@ -27,13 +35,9 @@ def main() -> None:
     times = np.array([0, 0.5, 1, 2, 5, 10, 20, 40, 100, 200])
     times = times[times <= args.t_end]
     base = ChannelParams(args.angle)
-    sols = []
-    for spacing in (1.0, 0.5, 0.25):
-        p = base.with_(ny=int(round(base.width / 2 / spacing)), nz=int(round(base.H / spacing)))
-        s = mol.solve(GranularChannel(p), times, rtol=1e-8, atol=1e-12)
-        assert s.success, s.message
-        sols.append(s)
-        print(f"grid {p.cells_y}x{p.cells_z}: {s.stats.wall_time:.1f} s, {s.stats.n_steps} steps")
+    grids = [base.with_(ny=int(round(base.width / 2 / h)), nz=int(round(base.H / h)))
+             for h in (1.0, 0.5, 0.25)]
+    sols = [solved(p, times, 1e-12, f"grid {p.cells_y}x{p.cells_z}") for p in grids]
     print("\n| t | obs | 1 d | 0.5 d | 0.25 d | observed order |")
     print("|---|---|---|---|---|---|")
     for j in range(1, times.size):
@@ -44,12 +48,7 @@ def main() -> None:
             print(f"| {times[j]:g} | {key} | {v[0]:.5f} | {v[1]:.5f} | {v[2]:.5f} | {order:.2f} |")
     print("\nregularisation (default grid):")
     regs = (1e-6, 1e-7, 1e-8)
-    rs = []
-    for r in regs:
-        s = mol.solve(GranularChannel(base.with_(delta=r, eps=r)), times, rtol=1e-8, atol=1e-13)
-        assert s.success, s.message
-        rs.append(s)
-        print(f"delta = eps = {r:g}: {s.stats.wall_time:.1f} s, {s.stats.n_steps} steps, {s.stats.n_rhs} RHS")
+    rs = [solved(base.with_(delta=r, eps=r), times, 1e-13, f"delta = eps = {r:g}") for r in regs]
     print("\n| t | obs | 1e-6 vs 1e-7 | 1e-7 vs 1e-8 |")
     print("|---|---|---|---|")
     for j in range(1, times.size):

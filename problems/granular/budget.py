@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 import mol
 from mol.accuracy import relative_errors
 
@@ -152,13 +150,3 @@ def markdown(budget: dict, params: ChannelParams) -> str:
         rows.append(f"| {name} | {desc[name]} | {err['Vs']:.1e} | {err['Q']:.1e} | "
                     f"{part['need']['0.001']} | {part['need']['0.0001']} |")
     return "\n".join(rows)
-
-
-def as_plain(obj):
-    if isinstance(obj, dict):
-        return {k: as_plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [as_plain(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj

@@ -202,7 +202,8 @@ def _params(args, angle: float) -> ChannelParams:
 
 def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
     """Every check that can fail on input, before anything is written."""
-    for name, value in (("rtol", args.rtol), ("atol", args.atol), ("t-end", args.t_end)):
+    params = scene_params(args, angles)
+    for name, value in (("rtol", args.rtol), ("atol", args.atol)):
         if not (math.isfinite(value) and value > 0):
             raise InputError(f"--{name} = {value!r} is invalid: allowed a finite number > 0")
     if args.rtol >= 1:
@@ -252,7 +253,7 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
         if not 0 < deg < 90:
             raise InputError(f"--angle-step angle {deg!r} is invalid: allowed degrees in the "
                              f"open interval (0, 90)")
-    return scene_params(args, angles), options
+    return params, options
 
 
 def scene_params(args, angles) -> list[ChannelParams]:

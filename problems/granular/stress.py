@@ -77,16 +77,6 @@ def start_state(case: Case, system: GranularChannel) -> np.ndarray:
     raise ValueError(f"unknown start {case.start!r}")
 
 
-class _Last:
-    """Observer keeping the latest output state."""
-
-    u = None
-
-    def on_output(self, t, u, observables) -> bool:
-        self.u = np.array(u)
-        return False
-
-
 def integrate(case: Case, method: str, rtol: float, atol: float, **options) -> dict:
     """Integrate ``case`` with ``method`` over its schedule
     (:func:`mol.solve_piecewise`: each jump of the angle restarts the solve
@@ -99,7 +89,7 @@ def integrate(case: Case, method: str, rtol: float, atol: float, **options) -> d
     # A fixed-step method's max_steps refuses a grid; only the adaptive ones
     # get the crawl limit.
     limit = {} if method in mol.FIXED_STEP_METHODS else {"max_steps": MAX_STEPS}
-    last = _Last()
+    last = mol.LastState()
     sol = mol.solve_piecewise(segments, times, method=method, rtol=rtol, atol=atol,
                               u0=start_state(case, segments[0][0]), observers=[last],
                               **limit, **options)

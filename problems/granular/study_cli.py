@@ -15,10 +15,11 @@ from mol.accuracy import (ReferenceCache, fastest_within, markdown_table, plot, 
 
 from . import budget, study
 from .cli import InputError, scene_params
-from .runner import _versions
+from .runner import _jsonable, _versions
 
 #: Target errors of the study's summary (max relative error of Vs).
 TARGETS = (1e-3, 1e-4)
+ADAPTIVE_METHODS = tuple(m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS)
 
 
 def _cache(args) -> ReferenceCache:
@@ -43,15 +44,19 @@ def reference_command(args, command) -> int:
     return 0
 
 
+def _check_adaptive(flag: str, spec: str) -> None:
+    """``spec`` (``name`` or ``petsc:OPTIONS``) must name an adaptive method."""
+    if spec.split(":", 1)[0] not in ADAPTIVE_METHODS:
+        raise InputError(f"{flag} {spec!r} is not an adaptive method: allowed "
+                         f"{', '.join(ADAPTIVE_METHODS)}"
+                         + (" (petsc:OPTIONS for PETSc options)" if flag == "--methods" else ""))
+
+
 def _check_study_args(args) -> tuple[list, list, list, list]:
     adaptive = list(args.methods) if args.methods is not None else list(study.ADAPTIVE)
     fixed = list(args.fixed) if args.fixed is not None else list(study.FIXED)
     for spec in adaptive:
-        name = spec.split(":", 1)[0]
-        if name not in mol.METHODS or name in mol.FIXED_STEP_METHODS:
-            allowed = [m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS]
-            raise InputError(f"--methods {spec!r} is not an adaptive method: allowed "
-                             f"{', '.join(allowed)} (petsc:OPTIONS for PETSc options)")
+        _check_adaptive("--methods", spec)
     for name in fixed:
         if name not in mol.FIXED_STEP_METHODS:
             raise InputError(f"--fixed {name!r} is not a fixed-step method: allowed "
@@ -154,7 +159,7 @@ def budget_command(args, command) -> int:
         f"{', '.join(f'{t:g}' for t in times[1:])} of the relative error.\n\n{table}\n")
     (tmp / "error_budget.json").write_text(json.dumps(
         {"command": command, "scene": params.describe(), "times": list(times),
-         "budget": budget.as_plain(result), "versions": _versions()},
+         "budget": _jsonable(result), "versions": _versions()},
         indent=2, default=str) + "\n")
     if out.exists():
         shutil.rmtree(out)
@@ -168,10 +173,7 @@ def reproduce_command(args, command) -> int:
     from . import reproduce
     from .reproduce_plots import all_figures
 
-    if args.backend not in mol.METHODS or args.backend in mol.FIXED_STEP_METHODS:
-        allowed = [m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS]
-        raise InputError(f"--backend {args.backend!r} is not an adaptive method: allowed "
-                         f"{', '.join(allowed)}")
+    _check_adaptive("--backend", args.backend)
     spacing = args.spacing or (reproduce.QUICK_SPACING_D if args.quick else
                                reproduce.DEFAULT_SPACING_D)
     if not (math.isfinite(spacing) and 0.01 <= spacing <= 5):
