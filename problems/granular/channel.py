@@ -33,7 +33,7 @@ import scipy.sparse as sp
 
 from mol import FluxJacobian, Grid2D, SemiDiscreteSystem, SparsityPattern
 
-from .observables import wall_observables
+from .observables import OBSERVABLE_NAMES, selected_observables, wall_observables
 from .params import ChannelParams
 from .rheology import shear_stress, wall_face_velocity
 
@@ -72,10 +72,12 @@ class GranularChannel(SemiDiscreteSystem):
         Extra outward wall stress (manufactured solutions).
     """
 
-    observable_names = ("Vs", "Q", "h", "lambda", "V_wall", "V_centre", "z_front")
+    observable_names = OBSERVABLE_NAMES
 
-    def __init__(self, params: ChannelParams, body_source=None, wall_source=None) -> None:
+    def __init__(self, params: ChannelParams, body_source=None, wall_source=None,
+                 observables=None) -> None:
         self.params = p = params
+        self.select_observables(observables)
         half_width = 0.5 * p.width
         ny = p.cells_y * (2 if p.full_channel else 1)
         y_lo = -half_width if p.full_channel else 0.0
@@ -240,6 +242,11 @@ class GranularChannel(SemiDiscreteSystem):
         gy, gz = self.Dy_cell @ u, self.Dz_cell @ u
         return np.hypot(gy, gz).reshape(self.grid.nz, self.grid.ny)
 
+    def select_observables(self, names=None) -> None:
+        """Compute only ``names`` (plus ``Vs`` and ``Q``, which every verdict
+        needs) at each output; ``None`` computes all of :data:`OBSERVABLE_NAMES`."""
+        self.observable_names = selected_observables(names)
+
     def observables(self, t: float, u: np.ndarray) -> dict:
         return self.observables_from(u, self.wall_velocity(u))
 
@@ -249,16 +256,21 @@ class GranularChannel(SemiDiscreteSystem):
         g = self.grid
         w = np.asarray(wall)[: g.nz]                   # east wall
         V = np.asarray(u).reshape(g.nz, g.ny)
-        if self.params.full_channel:
+        if g.ny == 1:                                  # the 1-D column
+            centre = V[:, 0]
+        elif self.params.full_channel:
             m = g.ny // 2                              # centre is the face between m-1 and m
             centre = (-V[:, m - 2] + 9 * V[:, m - 1] + 9 * V[:, m] - V[:, m + 1]) / 16
         else:
             centre = (9 * V[:, 0] - V[:, 1]) / 8       # even extrapolation to y = 0
-        obs = wall_observables(w, g.z_centres, g.dz, self.flow_threshold)
+        want = self.observable_names
+        obs = wall_observables(w, g.z_centres, g.dz, self.flow_threshold,
+                               with_tail="lambda" in want)
         obs["V_wall"] = w
         obs["V_centre"] = centre
-        obs["z_front"] = front_depth(self.shear_rate_cells(u), g.z_centres)
-        return obs
+        if "z_front" in want:
+            obs["z_front"] = front_depth(self.shear_rate_cells(u), g.z_centres)
+        return {k: obs[k] for k in want}
 
     @property
     def flow_threshold(self) -> float:

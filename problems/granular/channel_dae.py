@@ -38,10 +38,9 @@ class GranularChannelDAE(SemiDiscreteSystem):
     wall faces)``; see the module docstring.  Same parameters as
     :class:`GranularChannel`, whose operators it reuses."""
 
-    observable_names = GranularChannel.observable_names
-
-    def __init__(self, params: ChannelParams, body_source=None, wall_source=None) -> None:
-        self.ode = ode = GranularChannel(params, body_source, wall_source)
+    def __init__(self, params: ChannelParams, body_source=None, wall_source=None,
+                 observables=None) -> None:
+        self.ode = ode = GranularChannel(params, body_source, wall_source, observables)
         self.params = params
         self.grid = ode.grid
         self.n_cells, self.n_wall = ode.n, ode.n_wall
@@ -130,6 +129,13 @@ class GranularChannelDAE(SemiDiscreteSystem):
         return np.zeros(self.n)
 
     # -------------------------------------------------------- observables
+    @property
+    def observable_names(self) -> tuple[str, ...]:
+        return self.ode.observable_names
+
+    def select_observables(self, names=None) -> None:
+        self.ode.select_observables(names)
+
     def observables(self, t: float, y: np.ndarray) -> dict:
         V, w = self.split(y)
         return self.ode.observables_from(V, w)

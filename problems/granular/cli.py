@@ -11,7 +11,6 @@ import ast
 import math
 import multiprocessing
 import re
-import shutil
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -20,7 +19,9 @@ import numpy as np
 
 import mol
 
+from .observables import OBSERVABLE_NAMES, selected_observables
 from .params import DEFAULT_DELTA, DEFAULT_EPS, ChannelParams, ParameterError
+from .scene import FORMATS, SceneError, read_scene
 
 PAPER_ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15)
 
@@ -62,7 +63,42 @@ def _option(text: str) -> tuple[str, object]:
     return key.strip(), parsed
 
 
+def _add_output_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scene", nargs="?", default=None,
+                   help="a scene file (TOML), or the name of a shipped scene (granular-flow "
+                        "scenes); flags override its keys")
+    p.add_argument("--observables", nargs="+", default=None, metavar="NAME",
+                   help=f"observables to compute and keep (default all: {' '.join(OBSERVABLE_NAMES)}; "
+                        f"Vs and Q always)")
+    p.add_argument("--fields", type=_fields, default="none", metavar="none|all|T,T,...",
+                   help="keep the full field V(y, z): never (default), at every output, or at "
+                        "the listed times")
+    p.add_argument("--formats", nargs="+", choices=FORMATS, default=list(FORMATS),
+                   help="output formats beside run.json (default: csv netcdf)")
+    p.add_argument("--force", action="store_true",
+                   help="integrate even below the threshold tan(theta) <= mu_s (default: answer "
+                        "'no flow' at once)")
+    p.add_argument("--reduce", action=argparse.BooleanOptionalAction, default=True,
+                   help="build the 1-D column when the walls carry no friction (default; "
+                        "--no-reduce keeps the 2-D grid)")
+    p.set_defaults(times=None, scene_name=None, scene_description=None)
+
+
+def _fields(text: str):
+    if text in ("none", "all"):
+        return text
+    try:
+        times = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--fields {text!r} is malformed: expected none, all or times T,T,...") from None
+    if any(not (math.isfinite(t) and t >= 0) for t in times):
+        raise argparse.ArgumentTypeError(f"--fields {text!r}: allowed times >= 0")
+    return sorted(set(times))
+
+
 def _add_model_args(p: argparse.ArgumentParser) -> None:
+    _add_output_args(p)
     p.add_argument("--backend", default="cvode",
                    help=f"integrator: {', '.join(mol.METHODS)} (default cvode)")
     p.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
@@ -84,7 +120,12 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mu-s", type=float, default=None, help="static friction mu_s (default tan 20.9 deg)")
     p.add_argument("--mu-2", type=float, default=None, help="limit friction mu_2 (default tan 32.76 deg)")
     p.add_argument("--mu-w", type=float, default=None, help="wall friction mu_w (default tan 13.1 deg)")
-    p.add_argument("--full-channel", action="store_true", help="discretise the full width (no symmetry)")
+    p.add_argument("--I0", type=float, default=None, help="mu(I) constant I0 (default 0.279)")
+    p.add_argument("--phi", type=float, default=None, help="volume fraction phi (default 0.6)")
+    p.add_argument("--walls", action=argparse.BooleanOptionalAction, default=True,
+                   help="side walls with Coulomb friction (--no-walls: none, i.e. mu_w = 0)")
+    p.add_argument("--full-channel", action=argparse.BooleanOptionalAction, default=False,
+                   help="discretise the full width instead of the half channel (default half)")
 
 
 def _add_solver_args(p: argparse.ArgumentParser) -> None:
@@ -111,7 +152,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "(mu(I) rheology, Coulomb side walls), integrated by the method of lines.")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run one inclination angle")
-    run.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
+    run.add_argument("--angle", type=float, default=None,
+                     help="inclination in degrees, in (0, 90) (required without a scene)")
     run.add_argument("--out", type=Path, default=None,
                      help="output folder (default: a new folder theta_<angle> here)")
     run.add_argument("--angle-step", type=_angle_step, action="append", default=[],
@@ -186,14 +228,60 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--jobs", type=int, default=1,
                     help="parallel processes (default 1, so the times do not compete)")
     st.add_argument("--quiet", action="store_true", help="no progress lines")
+    sc = sub.add_parser("scenes", help="list the shipped scenes, or print one")
+    sc.add_argument("name", nargs="?", default=None, help="print this scene's file")
+    parser.subcommands = sub.choices
     return parser
+
+
+def _explicit_dests(argv: list[str]) -> set[str]:
+    """The argument names the command line set itself (not by default): a
+    second parse with every default suppressed."""
+    parser = build_parser()
+    for sp in parser.subcommands.values():
+        for action in sp._actions:
+            action.default = argparse.SUPPRESS
+    return set(vars(parser.parse_args(argv)))
+
+
+def _apply_scene(args, explicit: set[str]) -> None:
+    """Fill ``args`` from the scene file where the command line said nothing;
+    ``args.labels`` records where each value came from, for error messages."""
+    args.labels = {}
+    if args.scene is None:
+        return
+    try:
+        scene = read_scene(args.scene)
+    except SceneError as exc:
+        raise InputError(str(exc)) from None
+    values = dict(scene.values)
+    if "plots" in values and "no_plots" not in explicit:
+        args.no_plots = not values.pop("plots")
+    values.pop("plots", None)
+    stop, rate = values.pop("stop", None), values.pop("steady_rate", None)
+    if stop is not None and "stop_steady" not in explicit:
+        args.stop_steady = (rate if rate is not None else 1e-4) if stop == "steady" else None
+        args.labels["stop_steady"] = scene.labels["stop"]
+    if "option" in values:                       # merged key by key, flags win
+        values["option"] = list({**dict(values["option"]), **dict(args.option)}.items())
+        explicit = explicit - {"option"}
+    for dest, value in values.items():
+        if dest not in explicit:
+            setattr(args, dest, value)
+            args.labels[dest] = scene.labels[dest]
 
 
 def _params(args, angle: float) -> ChannelParams:
     extra = {}
-    for name in ("mu_s", "mu_2", "mu_w"):
-        if getattr(args, name) is not None:
+    for name in ("mu_s", "mu_2", "mu_w", "I0", "phi"):
+        if getattr(args, name, None) is not None:
             extra[name] = getattr(args, name)
+    if not getattr(args, "walls", True):
+        if extra.get("mu_w", 0) != 0:
+            raise InputError(f"{_name(args, 'mu_w', '--mu-w')} = {extra['mu_w']!r} with "
+                             f"{_name(args, 'walls', '--no-walls')}: allowed mu_w = 0 or none "
+                             f"(no walls, no wall friction)")
+        extra["mu_w"] = 0.0
     ny, nz = args.grid if args.grid else (None, None)
     return ChannelParams(angle_deg=angle, width=args.width, depth=args.depth,
                          delta=args.delta, eps=args.eps, ny=ny, nz=nz,
@@ -201,58 +289,76 @@ def _params(args, angle: float) -> ChannelParams:
 
 
 def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
-    """Every check that can fail on input, before anything is written."""
+    """Every check that can fail on input, before anything is written.  An
+    error names the flag, or the scene key when the value came from the scene."""
+    def name(dest, flag):
+        return _name(args, dest, flag)
+
     params = scene_params(args, angles)
-    for name, value in (("rtol", args.rtol), ("atol", args.atol)):
+    for dest, value in (("rtol", args.rtol), ("atol", args.atol)):
         if not (math.isfinite(value) and value > 0):
-            raise InputError(f"--{name} = {value!r} is invalid: allowed a finite number > 0")
+            raise InputError(f"{name(dest, '--' + dest)} = {value!r} is invalid: allowed a finite "
+                             f"number > 0")
     if args.rtol >= 1:
-        raise InputError(f"--rtol = {args.rtol!r} is invalid: allowed 0 < rtol < 1")
+        raise InputError(f"{name('rtol', '--rtol')} = {args.rtol!r} is invalid: allowed 0 < rtol < 1")
+    backend = name("backend", "--backend")
     if args.backend not in mol.METHODS:
-        raise InputError(f"--backend {args.backend!r} is unknown: allowed {', '.join(mol.METHODS)}")
+        raise InputError(f"{backend} {args.backend!r} is unknown: allowed {', '.join(mol.METHODS)}")
     options = dict(args.option)
     if args.form == "dae" and args.backend not in ("ida", "petsc"):
-        raise InputError(f"--form dae needs an implicit DAE solver: allowed --backend ida or "
-                         f"petsc (got {args.backend})")
+        raise InputError(f"{name('form', '--form')} dae needs an implicit DAE solver: allowed "
+                         f"backend ida or petsc (got {backend} {args.backend})")
+    t_end = f"t-end ({args.t_end:g}, {name('t_end', '--t-end')})"
     if args.dt is not None:
         if args.backend not in mol.FIXED_STEP_METHODS:
-            raise InputError(f"--dt is allowed only with a fixed-step backend "
-                             f"({', '.join(mol.FIXED_STEP_METHODS)}); --backend {args.backend} "
+            raise InputError(f"{name('dt', '--dt')} is allowed only with a fixed-step backend "
+                             f"({', '.join(mol.FIXED_STEP_METHODS)}); {backend} {args.backend} "
                              f"chooses its own steps")
         if not (math.isfinite(args.dt) and 0 < args.dt <= args.t_end):
-            raise InputError(f"--dt = {args.dt!r} is invalid: allowed 0 < dt <= t-end "
-                             f"({args.t_end:g})")
+            raise InputError(f"{name('dt', '--dt')} = {args.dt!r} is invalid: allowed "
+                             f"0 < dt <= {t_end}")
         options["dt"] = args.dt
     elif args.backend in mol.FIXED_STEP_METHODS and "dt" not in options:
-        raise InputError(f"--backend {args.backend} is a fixed-step method: --dt is required, "
-                         f"allowed 0 < dt <= t-end")
+        raise InputError(f"{backend} {args.backend} is a fixed-step method: --dt (or [numerics] "
+                         f"dt) is required, allowed 0 < dt <= t-end")
     if args.petsc is not None:
         if args.backend != "petsc":
-            raise InputError(f"--petsc is only for --backend petsc (got --backend {args.backend})")
+            raise InputError(f"{name('petsc', '--petsc')} is only for --backend petsc (got "
+                             f"{backend} {args.backend})")
         options["petsc"] = args.petsc
     try:
         mol.check_options(args.backend, options)
     except mol.UnknownOptionError as exc:
-        flag = "--petsc" if "PETSc" in str(exc) else "--option"
+        flag = name("petsc", "--petsc") if "PETSc" in str(exc) else name("option", "--option")
         raise InputError(f"{flag}: {exc}") from None
     except mol.BackendUnavailableError as exc:
-        raise InputError(f"--backend {args.backend}: {exc}") from None
+        raise InputError(f"{backend} {args.backend}: {exc}") from None
     rate = getattr(args, "stop_steady", None)
     if rate is not None and not (math.isfinite(rate) and 0 < rate < 1):
-        raise InputError(f"--stop-steady = {rate!r} is invalid: allowed 0 < RATE < 1")
+        raise InputError(f"{name('stop_steady', '--stop-steady')} = {rate!r} is invalid: "
+                         f"allowed 0 < RATE < 1")
     window = getattr(args, "steady_window", 20.0)
     if rate is not None and not (math.isfinite(window) and 0 < window < args.t_end):
-        raise InputError(f"--steady-window = {window!r} is invalid: allowed 0 < window < t-end")
+        raise InputError(f"{name('steady_window', '--steady-window')} = {window!r} is invalid: "
+                         f"allowed 0 < window < {t_end}")
     steps = getattr(args, "angle_step", [])
     times = [t for t, _ in steps]
     if steps and not (all(0 < t < args.t_end for t in times)
                       and all(b > a for a, b in zip(times, times[1:]))):
-        raise InputError(f"--angle-step times {times}: allowed increasing times in "
-                         f"(0, t-end = {args.t_end:g})")
+        raise InputError(f"{name('angle_step', '--angle-step')} times {times}: allowed "
+                         f"increasing times in (0, {t_end})")
     for _, deg in steps:
         if not 0 < deg < 90:
-            raise InputError(f"--angle-step angle {deg!r} is invalid: allowed degrees in the "
-                             f"open interval (0, 90)")
+            raise InputError(f"{name('angle_step', '--angle-step')} angle {deg!r} is invalid: "
+                             f"allowed degrees in the open interval (0, 90)")
+    for dest, flag in (("times", "[output] times"), ("fields", "--fields")):
+        listed = getattr(args, dest, None)
+        if isinstance(listed, list) and listed and max(listed) > args.t_end:
+            raise InputError(f"{name(dest, flag)} = {listed}: allowed times in [0, {t_end}]")
+    try:
+        selected_observables(getattr(args, "observables", None))
+    except ValueError as exc:
+        raise InputError(f"{name('observables', '--observables')}: {exc}") from None
     return params, options
 
 
@@ -264,12 +370,19 @@ def scene_params(args, angles) -> list[ChannelParams]:
     try:
         return [_params(args, a) for a in angles]
     except ParameterError as exc:
+        dest = "grid" if exc.name in ("ny", "nz") else exc.name
         flag = _FLAG_OF_PARAMETER.get(exc.name, exc.name.replace("_", "-"))
-        raise InputError(f"--{flag}: {exc}") from None
+        raise InputError(f"{_name(args, dest, '--' + flag)}: {exc}") from None
 
 
-def _new_folder(angle: float) -> Path:
-    base = Path(f"theta_{angle:g}")
+def _name(args, dest: str, flag: str) -> str:
+    """How to name an input in an error: its scene key if the scene set it,
+    else its flag."""
+    return getattr(args, "labels", {}).get(dest, flag)
+
+
+def _new_folder(base_name: str) -> Path:
+    base = Path(base_name)
     path, j = base, 2
     while path.exists():
         path = Path(f"{base}-{j}")
@@ -277,27 +390,125 @@ def _new_folder(angle: float) -> Path:
     return path
 
 
-def _run_one(params: ChannelParams, args_dict: dict, out: Path, command: list[str],
-             progress: bool) -> tuple[float, bool, str, str, np.ndarray]:
-    """Run, write into a temporary folder, move it into place."""
-    from .runner import run, write_outputs
+def _output_times(settings: dict) -> np.ndarray:
+    """The scene's output times (or the default set), with 0, t_end and any
+    field times added."""
+    from .runner import output_times
 
-    result = run(params, backend=args_dict["backend"], rtol=args_dict["rtol"],
-                 atol=args_dict["atol"], t_end=args_dict["t_end"],
-                 options=args_dict["options"], progress=progress, form=args_dict["form"],
-                 schedule=tuple(args_dict.get("schedule", ())),
-                 stop_steady=args_dict.get("stop_steady"))
-    tmp = out.with_name(f".{out.name}.partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    write_outputs(result, tmp, backend=args_dict["backend"], rtol=args_dict["rtol"],
-                  atol=args_dict["atol"], command=command, plots=not args_dict["no_plots"])
-    if out.exists():
-        shutil.rmtree(out)
-    tmp.rename(out)
+    t_end = settings["t_end"]
+    listed = settings["times"]
+    times = output_times(t_end) if listed is None else np.asarray(listed, float)
+    fields = settings["fields"]
+    extra = [0.0, t_end] + (list(fields) if isinstance(fields, list) else [])
+    return np.unique(np.concatenate([times, extra]))
+
+
+class _Interrupt:
+    """First Ctrl-C: the writer asks the solve to stop at the next output
+    (everything so far is kept); a second Ctrl-C raises KeyboardInterrupt."""
+
+    def __init__(self, writer) -> None:
+        self.writer = writer
+        self.previous = None
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        import signal
+
+        if self.writer.interrupted:
+            raise KeyboardInterrupt
+        self.writer.interrupted = True
+        print("\ngranular-flow: interrupted; stopping at the next output time "
+              "(Ctrl-C again to abort at once)", file=sys.stderr)
+        signal.signal(signal.SIGINT, self._handle)
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+        return False
+
+
+def _run_one(params: ChannelParams, settings: dict, out: Path, command: list[str],
+             progress: bool) -> tuple[float, str, str, str, np.ndarray]:
+    """Run one scene, streaming its outputs into ``out``.  Returns the angle,
+    the run's state (finished, failed, interrupted, not integrated), the
+    message, the verdict and the (t, Vs, Q, h) series."""
+    from .outputs import RunWriter
+    from .runner import build_system, default_form, run, run_header, run_record
+    from .scene import to_toml
+
+    times = _output_times(settings)
+    form = settings["form"] or default_form(settings["backend"])
+    system = build_system(params, form, observables=settings["observables"],
+                          reduce=settings["reduce"])
+    header = run_header(system, backend=settings["backend"], rtol=settings["rtol"],
+                        atol=settings["atol"], command=command)
+    scene = settings["scene"]
+    header.update(scene=scene, scene_toml=to_toml(scene))
+    writer = RunWriter(out, system, header, fields=settings["fields"],
+                       formats=settings["formats"]).open()
+    angles = [params.angle_deg] + [a for _, a in settings["schedule"]]
+    static = not settings["force"] and all(params.with_(angle_deg=a).below_threshold
+                                           for a in angles)
+    if static:
+        return _answer_no_flow(params, system, writer, times)
+    (out / "scene.toml").write_text(header["scene_toml"])
+    result = None
+    try:
+        with _Interrupt(writer):
+            result = run(params, backend=settings["backend"], rtol=settings["rtol"],
+                         atol=settings["atol"], options=settings["options"], progress=progress,
+                         times=times, form=settings["form"],
+                         schedule=tuple(settings["schedule"]), stop_steady=settings["stop_steady"],
+                         observables=settings["observables"], reduce=settings["reduce"],
+                         observers=[writer])
+    except BaseException as exc:
+        state = "interrupted" if isinstance(exc, KeyboardInterrupt) else "crashed"
+        writer.close({"state": state, "success": False, "integrated": True,
+                      "message": f"{state} at t = {writer.t[-1] if writer.t else 0:.6g}: "
+                                 f"{type(exc).__name__}: {exc}",
+                      "t_reached": writer.t[-1] if writer.t else 0.0})
+        raise
+    record = run_record(result)
     sol = result.solution
-    series = np.array([sol.t, sol["Vs"], sol["Q"], sol["h"]])
-    return params.angle_deg, sol.success, sol.message, result.verdict, series
+    if writer.interrupted:
+        record.update(state="interrupted", success=False,
+                      message=f"interrupted at t = {sol.t[-1]:.6g} (Ctrl-C); outputs up to "
+                              f"there are kept")
+        record["verdict"] = f"interrupted at t = {sol.t[-1]:.6g}"
+    writer.close(record)
+    if not settings["no_plots"] and "csv" in settings["formats"]:
+        from .plots import plot_run
+
+        plot_run(sol, system.grid.z_centres, out, result.params.angle_deg)
+    nan = np.full(sol.t.size, np.nan)
+    series = np.array([sol.t, sol["Vs"], sol["Q"], sol.observables.get("h", nan)])
+    return params.angle_deg, record["state"], record["message"], record["verdict"], series
+
+
+def _answer_no_flow(params: ChannelParams, system, writer, times):
+    """Below the threshold the pile stays at rest (SPEC known answer 2):
+    the outputs are the rest state at the output times, not integrated."""
+    rest = np.zeros(system.n)
+    for t in times:
+        writer.on_output(float(t), rest, system.observables(float(t), rest))
+    said = (f"no flow: tan(theta) = {math.tan(params.theta):.4f} <= mu_s = {params.mu_s:.4f}, "
+            f"so the pile stays at rest; answered without integrating (--force integrates "
+            f"the regularised model, which creeps at the scale delta H + eps)")
+    message = "not integrated: below the threshold angle"
+    writer.close({"state": "not integrated", "integrated": False, "success": True, "status": 0,
+                  "message": message, "verdict": said, "t_reached": float(times[-1])})
+    zeros = np.zeros(times.size)
+    return params.angle_deg, "not integrated", message, said, np.array([times, zeros, zeros, zeros])
 
 
 def _attach_petsc_value(argv: list[str]) -> list[str]:
@@ -324,26 +535,48 @@ def main(argv=None) -> int:
             return handler(args, command)
         except InputError as exc:
             parser.error(str(exc))      # exit status 2, nothing written
-    angles = [args.angle] if args.command == "run" else list(args.angles)
+    if args.command == "scenes":
+        return _scenes_command(args)
     try:
+        _apply_scene(args, _explicit_dests(_attach_petsc_value(argv)))
+        if args.command == "run" and args.angle is None:
+            raise InputError("--angle is required: allowed degrees in (0, 90), or a scene file "
+                             "that sets [inclination] angle")
+        angles = [args.angle] if args.command == "run" else list(args.angles)
         if args.command == "sweep" and args.jobs < 1:
             raise InputError(f"--jobs = {args.jobs} is invalid: allowed an integer >= 1")
         params, options = _validate(args, angles)
     except InputError as exc:
         parser.error(str(exc))          # exit status 2, nothing written
+    from .scene import resolved_scene
+
     settings = {"backend": args.backend, "form": args.form, "rtol": args.rtol, "atol": args.atol,
                 "t_end": args.t_end, "options": options, "no_plots": args.no_plots,
                 "schedule": getattr(args, "angle_step", []),
                 "stop_steady": (args.stop_steady, args.steady_window)
-                if getattr(args, "stop_steady", None) is not None else None}
+                if getattr(args, "stop_steady", None) is not None else None,
+                "observables": args.observables, "fields": args.fields, "formats": args.formats,
+                "force": args.force, "reduce": args.reduce, "times": args.times}
     progress = not args.quiet and sys.stderr.isatty()
 
+    def scene_of(p):
+        one = argparse.Namespace(**{**vars(args), "angle": p.angle_deg})
+        return {**settings, "scene": resolved_scene(one, p)}
+
     if args.command == "run":
-        out = args.out or _new_folder(args.angle)
-        angle, ok, message, verdict, _ = _run_one(params[0], settings, out, command, progress)
+        out = args.out or _new_folder(args.scene_name or f"theta_{args.angle:g}")
+        try:
+            angle, state, message, verdict, _ = _run_one(params[0], scene_of(params[0]), out,
+                                                         command, progress)
+        except KeyboardInterrupt:
+            print(f"granular-flow: aborted; outputs up to there kept in {out}", file=sys.stderr)
+            return 130
         print(f"theta = {angle:g} deg: {message}; {verdict}")
         print(f"outputs in {out}")
-        if not ok:
+        if state == "interrupted":
+            print(f"granular-flow: interrupted: {message} (outputs kept in {out})", file=sys.stderr)
+            return 130
+        if state == "failed":
             print(f"granular-flow: integration failed: {message} (partial outputs kept in {out})",
                   file=sys.stderr)
             return 1
@@ -359,14 +592,14 @@ def main(argv=None) -> int:
     # spawn, not fork: forking a process whose BLAS or SuperLU threads hold
     # locks can deadlock the children.
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(_run_one, p, settings, out / f"theta_{p.angle_deg:g}", command, False)
-                   for p in params]
+        futures = [pool.submit(_run_one, p, scene_of(p), out / f"theta_{p.angle_deg:g}",
+                               command, False) for p in params]
         for fut in tqdm(as_completed(futures), total=len(futures), desc="angles",
                         disable=not progress, file=sys.stderr):
-            angle, ok, message, verdict, data = fut.result()
+            angle, state, message, verdict, data = fut.result()
             series[angle] = data
             print(f"theta = {angle:g} deg: {message}; {verdict}")
-            if not ok:
+            if state == "failed":
                 failures.append(angle)
     if not args.no_plots:
         plot_sweep(series, out)
@@ -375,6 +608,26 @@ def main(argv=None) -> int:
         print(f"granular-flow: integration failed at {', '.join(f'{a:g}' for a in failures)} deg",
               file=sys.stderr)
         return 1
+    return 0
+
+
+def _scenes_command(args) -> int:
+    """List the shipped scenes, or print one."""
+    from .scene import shipped_scenes
+
+    scenes = shipped_scenes()
+    if args.name is not None:
+        if args.name not in scenes:
+            print(f"granular-flow scenes: {args.name!r} is not a shipped scene: allowed "
+                  f"{', '.join(scenes)}", file=sys.stderr)
+            return 2
+        print(scenes[args.name].read_text(), end="")
+        return 0
+    print(f"{'scene':<14} {'angle':>7}  description")
+    for name, path in scenes.items():
+        scene = read_scene(path)
+        print(f"{name:<14} {scene.values['angle']:>7g}  {scene.values.get('scene_description', '')}")
+    print("\nrun one with: granular-flow run NAME [flags]; print it with: granular-flow scenes NAME")
     return 0
 
 

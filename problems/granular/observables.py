@@ -8,6 +8,24 @@ from __future__ import annotations
 
 import numpy as np
 
+#: Every observable a channel run can record, in output order.
+OBSERVABLE_NAMES = ("Vs", "Q", "h", "lambda", "V_wall", "V_centre", "z_front")
+#: The observables every run computes: the verdict and the steady stop read them.
+ALWAYS_OBSERVED = ("Vs", "Q")
+
+
+def selected_observables(names=None) -> tuple[str, ...]:
+    """``names`` with :data:`ALWAYS_OBSERVED` added, in :data:`OBSERVABLE_NAMES`
+    order; ``None`` is all of them.  An unknown name is a ``ValueError``."""
+    if names is None:
+        return OBSERVABLE_NAMES
+    unknown = sorted(set(names) - set(OBSERVABLE_NAMES))
+    if unknown:
+        raise ValueError(f"unknown observable {unknown[0]!r}: allowed {', '.join(OBSERVABLE_NAMES)}")
+    wanted = set(names) | set(ALWAYS_OBSERVED)
+    return tuple(k for k in OBSERVABLE_NAMES if k in wanted)
+
+
 #: Band of the tail fitted for lambda (SPEC's choice): 0.01 Vs <= V_wall <= 0.1 Vs.
 TAIL_BAND = (0.01, 0.1)
 
@@ -31,7 +49,8 @@ def tail_length(w: np.ndarray, z: np.ndarray, vs: float) -> float:
     return float(-1.0 / slope) if slope < 0 else float("nan")
 
 
-def wall_observables(w: np.ndarray, z: np.ndarray, dz: float, flow_threshold: float) -> dict:
+def wall_observables(w: np.ndarray, z: np.ndarray, dz: float, flow_threshold: float,
+                     with_tail: bool = True) -> dict:
     """``Vs``, ``Q``, ``h = Q / Vs`` and ``lambda`` from the wall profile.
 
     Parameters
@@ -43,9 +62,13 @@ def wall_observables(w: np.ndarray, z: np.ndarray, dz: float, flow_threshold: fl
         bottom).
     flow_threshold : float
         ``Vs`` at or below it is creep: ``h`` and ``lambda`` are then 0 and nan.
+    with_tail : bool
+        Fit ``lambda`` (the only costly one); ``False`` leaves it out.
     """
     vs = surface_value(w)
     q = float(w.sum() * dz)
     flowing = vs > flow_threshold
-    return {"Vs": vs, "Q": q, "h": q / vs if flowing else 0.0,
-            "lambda": tail_length(w, z, vs) if flowing else float("nan")}
+    obs = {"Vs": vs, "Q": q, "h": q / vs if flowing else 0.0}
+    if with_tail:
+        obs["lambda"] = tail_length(w, z, vs) if flowing else float("nan")
+    return obs

@@ -21,6 +21,8 @@ def plot_run(sol, z: np.ndarray, out: Path, angle: float) -> None:
     plt = _plt()
     labels = {"Vs": r"$V_s$ [$\sqrt{gd}$]", "Q": r"$Q$ [$d\sqrt{gd}$]", "h": r"$\langle h\rangle$ [d]"}
     for key, label in labels.items():
+        if key not in sol.observables:
+            continue
         fig, ax = plt.subplots(figsize=(5, 3.6))
         ax.plot(sol.t, sol[key], "-")
         ax.set_xlabel(r"$t$ [$\sqrt{d/g}$]")
@@ -30,6 +32,8 @@ def plot_run(sol, z: np.ndarray, out: Path, angle: float) -> None:
         fig.tight_layout()
         fig.savefig(out / f"{key}.png", dpi=120)
         plt.close(fig)
+    if "V_wall" not in sol.observables:
+        return
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 4))
     for tp in PROFILE_TIMES:
         j = int(np.argmin(np.abs(sol.t - tp)))

@@ -2,13 +2,10 @@
 verdict on flow and steady state, and the output files."""
 from __future__ import annotations
 
-import csv
-import json
 import math
 import platform
 import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -16,6 +13,8 @@ import mol
 
 from .channel import GranularChannel
 from .channel_dae import GranularChannelDAE
+from .column import GranularColumn
+from .outputs import _jsonable
 from .params import TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams
 
 #: Output times the paper's figures need (t in sqrt(d/g)).
@@ -60,6 +59,7 @@ class RunResult:
     solution: mol.Solution
     verdict: str
     schedule: tuple = ()
+    t_steady: float | None = None
 
 
 def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -> str:
@@ -85,7 +85,8 @@ def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -
 def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
         atol: float = 1e-10, t_end: float = 200.0, options: dict | None = None,
         progress: bool = False, times=None, form: str | None = None,
-        schedule=(), stop_steady: tuple[float, float] | None = None) -> RunResult:
+        schedule=(), stop_steady: tuple[float, float] | None = None,
+        observables=None, reduce: bool = True, observers=()) -> RunResult:
     """Integrate the channel from rest and return solution and verdict.
 
     ``form`` is ``"ode"`` (wall-face velocities from the closure inside the
@@ -97,11 +98,18 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     given) is then the default depth of the steepest angle, for every
     segment.  ``stop_steady = (rel_rate, window)`` stops the run once Vs and
     Q change at relative rates below ``rel_rate`` per time unit over the last
-    ``window`` (:class:`mol.SteadyStop`)."""
+    ``window`` (:class:`mol.SteadyStop`).  ``observables``: the names to
+    compute and keep (``None``: all; ``Vs`` and ``Q`` always).  ``reduce``:
+    build the 1-D column when the walls carry no friction (``mu_w = 0``);
+    ``False`` keeps the 2-D grid (to check the reduction).  ``observers`` are
+    passed on to the solve (e.g. an output writer)."""
     form = form or default_form(backend)
     if form not in FORMS:
         raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
-    build = GranularChannelDAE if form == "dae" else GranularChannel
+
+    def build(p):
+        return build_system(p, form, observables=observables, reduce=reduce)
+
     times = output_times(t_end) if times is None else np.asarray(times, float)
     angles = [params.angle_deg] + [a for _, a in schedule]
     if schedule and params.depth is None:
@@ -113,7 +121,7 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     stopper = mol.SteadyStop(("Vs", "Q"), *stop_steady) if stop_steady else None
     try:
         sol = mol.solve_piecewise(segments, times, method=backend, rtol=rtol, atol=atol,
-                                  observers=[bar] + ([stopper] if stopper else []),
+                                  observers=[bar] + ([stopper] if stopper else []) + list(observers),
                                   **(options or {}))
     finally:
         bar.close()
@@ -126,7 +134,8 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
         said = (f"steady state reached at t = {stopper.t_steady:.4g}: Vs and Q changed at "
                 f"relative rates below {stopper.rel_rate:g} per time unit over the last "
                 f"{stopper.window:g}; the run stopped there")
-    return RunResult(final, system, sol, said, tuple(schedule))
+    return RunResult(final, system, sol, said, tuple(schedule),
+                     stopper.t_steady if stopper is not None else None)
 
 
 def stopping_verdict(params: ChannelParams, t_step: float, system, sol) -> str:
@@ -142,6 +151,17 @@ def stopping_verdict(params: ChannelParams, t_step: float, system, sol) -> str:
 
 
 FORMS = ("ode", "dae")
+
+
+def build_system(params: ChannelParams, form: str = "ode", *, observables=None,
+                 reduce: bool = True):
+    """The smallest system that represents the scene: the 1-D column when the
+    walls carry no friction and ``reduce`` is set (there is nothing algebraic
+    then, so ``form`` does not apply), else the 2-D channel in ``form``."""
+    if reduce and params.mu_w == 0:
+        return GranularColumn(params, observables=observables)
+    build = GranularChannelDAE if form == "dae" else GranularChannel
+    return build(params, observables=observables)
 
 
 def default_form(backend: str) -> str:
@@ -161,55 +181,35 @@ def _versions() -> dict:
     return out
 
 
-def write_outputs(result: RunResult, out: Path, *, backend: str, rtol: float, atol: float,
-                  command: list[str], plots: bool = True) -> None:
-    """timeseries.csv, profiles.csv/.npz, run.json and the PNG plots into ``out``."""
-    sol, system = result.solution, result.system
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / "timeseries.csv", "w", newline="") as fh:
-        wr = csv.writer(fh)
-        wr.writerow(["t", "Vs", "Q", "h", "lambda"])
-        for j, t in enumerate(sol.t):
-            wr.writerow([f"{t:.10g}"] + [f"{sol[k][j]:.10g}" for k in ("Vs", "Q", "h", "lambda")])
-    z = system.grid.z_centres
-    np.savez_compressed(out / "profiles.npz", t=sol.t, z=z, V_wall=sol["V_wall"],
-                        V_centre=sol["V_centre"], y=system.grid.y_centres,
-                        z_front=sol["z_front"])
-    with open(out / "profiles.csv", "w", newline="") as fh:
-        wr = csv.writer(fh)
-        wr.writerow(["t", "z", "V_wall", "V_centre"])
-        for j, t in enumerate(sol.t):
-            for k in range(z.size):
-                wr.writerow([f"{t:.10g}", f"{z[k]:.10g}", f"{sol['V_wall'][j, k]:.10g}",
-                             f"{sol['V_centre'][j, k]:.10g}"])
-    record = {
-        "command": command, "backend": backend, "backend_options": _jsonable(sol.options),
+def run_header(system, *, backend: str, rtol: float, atol: float, command: list[str]) -> dict:
+    """What ``run.json`` records before the first step: how the run is set up."""
+    return {
+        "command": command, "backend": backend, "rtol": rtol, "atol": atol,
         "form": "dae" if isinstance(system, GranularChannelDAE) else "ode",
-        "rtol": rtol, "atol": atol, "system": _jsonable(system.describe()),
-        "success": sol.success, "status": sol.status, "message": sol.message,
-        "t_reached": float(sol.t[-1]), "t_fail": sol.t_fail, "last_step": sol.last_step,
-        "verdict": result.verdict, "stats": sol.stats.as_dict(),
-        "angle_schedule": [[t, a] for t, a in result.schedule],
-        "backend_info": _jsonable(sol.info),
-        "wall_time_s": sol.stats.wall_time, "versions": _versions(),
+        "build": build_name(system), "system": _jsonable(system.describe()),
+        "observables": list(system.observable_names), "versions": _versions(),
         "units": {"length": "d", "time": "sqrt(d/g)", "velocity": "sqrt(g d)",
                   "time_unit_s": TIME_UNIT_S, "velocity_unit_m_s": VELOCITY_UNIT_M_S},
     }
-    (out / "run.json").write_text(json.dumps(record, indent=2, allow_nan=False, default=str) + "\n")
-    if plots:
-        from .plots import plot_run
-
-        plot_run(sol, z, out, result.params.angle_deg)
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
+def run_record(result: RunResult) -> dict:
+    """What ``run.json`` adds at the end: the outcome, the verdict, the counters."""
+    sol = result.solution
+    return {
+        "state": "finished" if sol.success else "failed",
+        "integrated": True, "backend_options": _jsonable(sol.options),
+        "success": sol.success, "status": sol.status, "message": sol.message,
+        "t_reached": float(sol.t[-1]), "t_fail": sol.t_fail, "last_step": sol.last_step,
+        "verdict": result.verdict, "t_steady": result.t_steady, "stats": sol.stats.as_dict(),
+        "angle_schedule": [[t, a] for t, a in result.schedule],
+        "system": _jsonable(result.system.describe()),
+        "backend_info": _jsonable(sol.info), "wall_time_s": sol.stats.wall_time,
+    }
+
+
+def build_name(system) -> str:
+    """``column`` (1-D, no wall friction), ``half channel`` or ``full channel``."""
+    if isinstance(system, GranularColumn):
+        return "column"
+    return "full channel" if system.params.full_channel else "half channel"

@@ -1,0 +1,226 @@
+"""The outputs of one run, written as the run goes.
+
+:class:`RunWriter` is an observer of the solve.  It writes ``run.json`` with
+``"state": "running"`` before the first step, appends a row to
+``timeseries.csv`` (and ``profiles.csv``) at every output time and flushes it,
+and at the end, however the run ended (finished, failed, interrupted, or a
+crash), writes ``profiles.npz``, ``run.nc`` (NetCDF-4 through xarray) and the
+final ``run.json`` from what it has.  So an interrupted run keeps every output
+time it reached, and ``run.json`` says where it stopped; a process killed
+outright keeps the CSV rows and a ``run.json`` that still says ``running``.
+
+Units (dimensionless, as in :mod:`problems.granular.params`): lengths in d,
+times in sqrt(d/g), velocities in sqrt(g d), flow rate in d sqrt(g d).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from .params import GRAIN_DIAMETER_M as D_M, TIME_UNIT_S, VELOCITY_UNIT_M_S
+from .scene import FORMATS
+
+#: Scalar observables (one number per output time), in column order.
+SCALARS = ("Vs", "Q", "h", "lambda")
+#: Depth profiles (one value per row of cells).
+PROFILES = ("V_wall", "V_centre")
+
+#: (units, SI scale, SI units, long name) of every variable written.
+VARIABLES = {
+    "t": ("sqrt(d/g)", TIME_UNIT_S, "s", "time since release from rest"),
+    "z": ("d", D_M, "m", "depth below the free surface (cell centres)"),
+    "y": ("d", D_M, "m", "distance from the channel centre (cell centres)"),
+    "Vs": ("sqrt(g d)", VELOCITY_UNIT_M_S, "m/s", "surface velocity at the side wall"),
+    "Q": ("d sqrt(g d)", VELOCITY_UNIT_M_S * D_M, "m^2/s",
+          "flow rate per unit width at the side wall, integral of V_wall over z"),
+    "h": ("d", D_M, "m", "mean flowing depth <h> = Q / Vs"),
+    "lambda": ("d", D_M, "m", "e-folding length of the wall profile's tail"),
+    "V_wall": ("sqrt(g d)", VELOCITY_UNIT_M_S, "m/s", "velocity profile at the side wall"),
+    "V_centre": ("sqrt(g d)", VELOCITY_UNIT_M_S, "m/s", "velocity profile at the channel centre"),
+    "z_front": ("d", D_M, "m", "depth of the flowing/static frontier across the channel"),
+    "V": ("sqrt(g d)", VELOCITY_UNIT_M_S, "m/s", "downslope velocity field V(y, z)"),
+}
+
+
+def _fmt(x) -> str:
+    return f"{float(x):.10g}"
+
+
+class RunWriter:
+    """Streams one run's outputs into ``out`` (an observer of
+    :func:`mol.solve`; see the module docstring).
+
+    Parameters
+    ----------
+    out : Path
+        Output folder; created (an existing one is replaced).
+    system : the channel system (its grid and ``observable_names``).
+    header : dict
+        What ``run.json`` says from the start (command, scene, backend, ...).
+    fields : "none", "all" or a sequence of times
+        When to keep the full field ``V(y, z)`` (memory grows only with these).
+    formats : sequence from :data:`~problems.granular.scene.FORMATS`
+    """
+
+    def __init__(self, out: Path, system, header: dict, fields="none",
+                 formats=FORMATS) -> None:
+        self.out = Path(out)
+        self.system = system
+        self.names = tuple(system.observable_names)
+        self.header = dict(header)
+        self.formats = tuple(formats)
+        self.field_times = None if isinstance(fields, str) else np.asarray(fields, float)
+        self.keep_all_fields = fields == "all"
+        self.t: list[float] = []
+        self.rows: dict[str, list] = {k: [] for k in self.names}
+        self.field_t: list[float] = []
+        self.fields: list[np.ndarray] = []
+        self.interrupted = False
+        self._files: list = []
+        self._series = self._profiles = None
+
+    # ------------------------------------------------------------ streaming
+    def open(self) -> "RunWriter":
+        if self.out.exists():
+            import shutil
+
+            shutil.rmtree(self.out)
+        self.out.mkdir(parents=True)
+        self._write_json({**self.header, "state": "running", "started": _now()})
+        if "csv" in self.formats:
+            self._series = self._csv("timeseries.csv", ["t"] + [k for k in SCALARS if k in self.names])
+            if any(k in self.names for k in PROFILES):
+                self._profiles = self._csv("profiles.csv",
+                                           ["t", "z"] + [k for k in PROFILES if k in self.names])
+        return self
+
+    def _csv(self, name: str, header: list[str]):
+        fh = open(self.out / name, "w", newline="")
+        self._files.append(fh)
+        wr = csv.writer(fh)
+        wr.writerow(header)
+        return fh, wr
+
+    def on_output(self, t: float, u: np.ndarray, obs: dict) -> bool:
+        """Record and write one output time; ``True`` (stop) once interrupted."""
+        if self.t and t <= self.t[-1]:          # a restart repeats its first output
+            return self.interrupted
+        self.t.append(float(t))
+        for k in self.names:
+            self.rows[k].append(np.array(obs[k], dtype=float))
+        if self._series is not None:
+            fh, wr = self._series
+            wr.writerow([_fmt(t)] + [_fmt(obs[k]) for k in SCALARS if k in self.names])
+            fh.flush()
+        if self._profiles is not None:
+            fh, wr = self._profiles
+            cols = [obs[k] for k in PROFILES if k in self.names]
+            z = self.system.grid.z_centres
+            wr.writerows([_fmt(t), _fmt(z[j])] + [_fmt(c[j]) for c in cols] for j in range(z.size))
+            fh.flush()
+        if self.keep_all_fields or (self.field_times is not None and
+                                    np.any(np.isclose(self.field_times, t, rtol=0, atol=1e-9))):
+            g = self.system.grid
+            self.field_t.append(float(t))
+            self.fields.append(np.array(u[: g.n]).reshape(g.nz, g.ny))
+        return self.interrupted
+
+    # --------------------------------------------------------------- ending
+    def close(self, record: dict) -> None:
+        """Write the end-of-run files and the final ``run.json`` (``record`` is
+        merged into the header; it must hold ``state``)."""
+        for fh in self._files:
+            fh.close()
+        self._files = []
+        final = {**self.header, **record, "finished": _now(), "outputs_written": len(self.t)}
+        g = self.system.grid
+        arrays = {k: np.array(v) for k, v in self.rows.items()}
+        if "csv" in self.formats and any(k in self.names for k in PROFILES + ("z_front",)):
+            np.savez_compressed(self.out / "profiles.npz", t=np.array(self.t), z=g.z_centres,
+                                y=g.y_centres, **{k: arrays[k] for k in
+                                                  PROFILES + ("z_front",) if k in arrays})
+        if "netcdf" in self.formats:
+            write_netcdf(self.out / "run.nc", np.array(self.t), arrays, g,
+                         np.array(self.field_t), self.fields, final)
+        self._write_json(final)
+
+    def _write_json(self, record: dict) -> None:
+        tmp = self.out / ".run.json.tmp"
+        tmp.write_text(json.dumps(_jsonable(record), indent=2, allow_nan=False, default=str) + "\n")
+        os.replace(tmp, self.out / "run.json")
+
+
+def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dict) -> None:
+    """``run.nc``: the time series, profiles and fields with their units, and
+    the scene and provenance as global attributes."""
+    import xarray as xr
+
+    def var(dims, data, name):
+        units, si, si_units, long_name = VARIABLES[name]
+        return (dims, data, {"units": units, "long_name": long_name,
+                             "si_scale": si, "si_units": si_units})
+
+    data = {}
+    for k, a in arrays.items():
+        dims = ("time",) if k in SCALARS else ("time", "z") if k in PROFILES else ("time", "y")
+        data[k] = var(dims, a.reshape(len(t), -1) if dims != ("time",) else a, k)
+    coords = {"time": var(("time",), t, "t"), "z": var(("z",), grid.z_centres, "z"),
+              "y": var(("y",), grid.y_centres, "y")}
+    if fields:
+        coords["field_time"] = var(("field_time",), field_t, "t")
+        data["V"] = var(("field_time", "z", "y"), np.array(fields), "V")
+    attrs = {"title": "granular channel flow: mu(I) rheology, Coulomb side walls",
+             "scene": record.get("scene_toml", ""),
+             "command": " ".join(record.get("command", [])),
+             "date": record.get("finished", _now()),
+             "version": _package_version(),
+             "versions": json.dumps(_jsonable(record.get("versions", {}))),
+             "state": record.get("state", ""), "verdict": str(record.get("verdict", "")),
+             "message": str(record.get("message", "")), "backend": str(record.get("backend", "")),
+             "t_reached": float(t[-1]) if len(t) else 0.0,
+             "length_unit": "d (grain diameter, 0.53 mm)", "time_unit": "sqrt(d/g)",
+             "velocity_unit": "sqrt(g d)"}
+    for section, table in (record.get("scene") or {}).items():
+        if isinstance(table, dict):
+            for key, value in table.items():
+                if isinstance(value, (bool, int, float, str)):
+                    attrs[f"scene_{section}_{key}"] = (str(value).lower()
+                                                       if isinstance(value, bool) else value)
+    ds = xr.Dataset({k: v for k, v in data.items()}, coords=coords, attrs=attrs)
+    tmp = path.with_name(f".{path.name}.tmp")
+    ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
+    os.replace(tmp, path)
+
+
+def _package_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("granular-mol")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    return obj

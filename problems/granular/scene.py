@@ -1,0 +1,420 @@
+"""Scenes: one configured run described in a TOML file.
+
+A scene file has the sections below; every key is optional (its default is
+the command line's) and an unknown section or key is an error that names it.
+Lengths are in grain diameters d, times in sqrt(d/g) (see ``params.py``)::
+
+    name = "paper-28.0"
+    description = "Fig. 3 of the paper: 28 degrees"
+
+    [geometry]
+    width = 19.0            # W in d
+    depth = "auto"          # H in d, or "auto": max(2 z_c + 10, 20) from the scene
+    channel = "half"        # "half" (symmetric walls, y in [0, W/2]) or "full"
+
+    [walls]
+    present = true          # false: no side walls (a 1-D column in z)
+    mu_w = 0.2327           # Coulomb friction on the glass
+
+    [material]
+    mu_s = 0.3819
+    mu_2 = 0.6436
+    I0 = 0.279
+    phi = 0.6
+
+    [inclination]
+    angle = 28.0            # degrees
+    steps = [[100.0, 20.0]] # the angle jumps to 20 deg at t = 100
+
+    [numerics]
+    grid = "auto"           # or [ny, nz]: cells across the half channel, over the depth
+    delta = 1e-7
+    eps = 1e-7
+    backend = "cvode"
+    form = "auto"           # "ode", "dae" or "auto"
+    rtol = 1e-6
+    atol = 1e-10
+    options = { max_order = 5 }
+    reduce = true           # build the 1-D column without wall friction
+
+    [output]
+    t_end = 200.0
+    times = "auto"          # or a list of output times
+    observables = ["Vs", "Q", "h", "lambda", "V_wall", "V_centre", "z_front"]
+    fields = false          # true: V(y, z) at every output time; or a list of times
+    stop = "end"            # or "steady"
+    steady_rate = 1e-4      # per time unit, with stop = "steady"
+    steady_window = 20.0
+    formats = ["csv", "netcdf"]
+    plots = true
+    force = false           # integrate even below the threshold tan(theta) <= mu_s
+
+A scene resolves into the command line's argument names (``dest``); the
+command line then overrides it key by key.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Callable
+
+from .observables import OBSERVABLE_NAMES
+
+#: Output formats a run can write beside run.json.
+FORMATS = ("csv", "netcdf")
+
+
+class SceneError(ValueError):
+    """A scene file that cannot be read, or a key with a value out of range;
+    the message names the file and the key."""
+
+
+class _Bad(ValueError):
+    """A value rejected by a converter (the message says what is allowed)."""
+
+
+# ------------------------------------------------------------------ converters
+def _number(v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise _Bad("a finite number")
+    return float(v)
+
+
+def _positive(v) -> float:
+    if _number_or_none(v) is None or v <= 0:
+        raise _Bad("a finite number > 0")
+    return float(v)
+
+
+def _number_or_none(v):
+    try:
+        return _number(v)
+    except _Bad:
+        return None
+
+
+def _non_negative(v) -> float:
+    if _number_or_none(v) is None or v < 0:
+        raise _Bad("a finite number >= 0")
+    return float(v)
+
+
+def _angle(v) -> float:
+    if _number_or_none(v) is None or not 0 < v < 90:
+        raise _Bad("degrees in the open interval (0, 90)")
+    return float(v)
+
+
+def _unit_open(v) -> float:
+    if _number_or_none(v) is None or not 0 < v < 1:
+        raise _Bad("a number in the open interval (0, 1)")
+    return float(v)
+
+
+def _auto_or(convert, allowed):
+    def conv(v):
+        if v == "auto":
+            return None
+        try:
+            return convert(v)
+        except _Bad:
+            raise _Bad(f'"auto" or {allowed}') from None
+    return conv
+
+
+def _bool(v) -> bool:
+    if not isinstance(v, bool):
+        raise _Bad("true or false")
+    return v
+
+
+def _choice(*names, mapping=None):
+    def conv(v):
+        if v not in names:
+            raise _Bad(" or ".join(f'"{n}"' for n in names))
+        return mapping[v] if mapping else v
+    return conv
+
+
+def _string(v) -> str:
+    if not isinstance(v, str):
+        raise _Bad("a string")
+    return v
+
+
+def _backend(v) -> str:
+    import mol
+
+    if v not in mol.METHODS:
+        raise _Bad(", ".join(f'"{m}"' for m in mol.METHODS))
+    return v
+
+
+def _grid(v):
+    if v == "auto":
+        return None
+    if (isinstance(v, list) and len(v) == 2 and all(isinstance(x, int) and not isinstance(x, bool)
+                                                    for x in v) and v[0] >= 2 and v[1] >= 3):
+        return (v[0], v[1])
+    raise _Bad('"auto" or [ny, nz], integers with ny >= 2 and nz >= 3')
+
+
+def _steps(v):
+    allowed = "a list of [time, degrees] pairs, times > 0 increasing, degrees in (0, 90)"
+    if not isinstance(v, list):
+        raise _Bad(allowed)
+    out = []
+    for pair in v:
+        if not (isinstance(pair, list) and len(pair) == 2):
+            raise _Bad(allowed)
+        t, deg = (_number_or_none(x) for x in pair)
+        if t is None or deg is None or t <= 0 or not 0 < deg < 90 or (out and t <= out[-1][0]):
+            raise _Bad(allowed)
+        out.append((t, deg))
+    return out
+
+
+def _times(v):
+    if v == "auto":
+        return None
+    allowed = '"auto" or a list of increasing times >= 0'
+    if not isinstance(v, list) or not v:
+        raise _Bad(allowed)
+    out = [_number_or_none(x) for x in v]
+    if any(x is None or x < 0 for x in out) or any(b <= a for a, b in zip(out, out[1:])):
+        raise _Bad(allowed)
+    return out
+
+
+def _observables(v):
+    allowed = f"a list of names from {', '.join(OBSERVABLE_NAMES)}"
+    if not isinstance(v, list) or not all(isinstance(x, str) and x in OBSERVABLE_NAMES for x in v):
+        raise _Bad(allowed)
+    return list(v)
+
+
+def _fields(v):
+    if isinstance(v, bool):
+        return "all" if v else "none"
+    try:
+        return _times(v)
+    except _Bad:
+        raise _Bad("true, false or a list of increasing times >= 0") from None
+
+
+def _formats(v):
+    if not isinstance(v, list) or not v or not all(x in FORMATS for x in v):
+        raise _Bad(f"a non-empty list from {', '.join(FORMATS)}")
+    return list(dict.fromkeys(v))
+
+
+def _options(v):
+    if not isinstance(v, dict):
+        raise _Bad("a table of backend options, e.g. { max_order = 2 }")
+    return list(v.items())
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scene key: where it lives, the argument it sets, how it is read."""
+
+    section: str            # "" for the top level
+    name: str
+    dest: str               # the command line's argument name
+    convert: Callable
+    flag: str | None = None  # the command-line flag that overrides it
+
+    @property
+    def label(self) -> str:
+        return f"[{self.section}] {self.name}" if self.section else self.name
+
+
+KEYS = (
+    Key("", "name", "scene_name", _string),
+    Key("", "description", "scene_description", _string),
+    Key("geometry", "width", "width", _positive, "--width"),
+    Key("geometry", "depth", "depth", _auto_or(_positive, "a finite number > 0"), "--depth"),
+    Key("geometry", "channel", "full_channel",
+        _choice("half", "full", mapping={"half": False, "full": True}), "--full-channel"),
+    Key("walls", "present", "walls", _bool, "--walls"),
+    Key("walls", "mu_w", "mu_w", _non_negative, "--mu-w"),
+    Key("material", "mu_s", "mu_s", _positive, "--mu-s"),
+    Key("material", "mu_2", "mu_2", _positive, "--mu-2"),
+    Key("material", "I0", "I0", _positive, "--I0"),
+    Key("material", "phi", "phi", _positive, "--phi"),
+    Key("inclination", "angle", "angle", _angle, "--angle"),
+    Key("inclination", "steps", "angle_step", _steps, "--angle-step"),
+    Key("numerics", "grid", "grid", _grid, "--grid"),
+    Key("numerics", "delta", "delta", _positive, "--delta"),
+    Key("numerics", "eps", "eps", _positive, "--eps"),
+    Key("numerics", "backend", "backend", _backend, "--backend"),
+    Key("numerics", "form", "form", _choice("auto", "ode", "dae",
+                                            mapping={"auto": None, "ode": "ode", "dae": "dae"}),
+        "--form"),
+    Key("numerics", "rtol", "rtol", _unit_open, "--rtol"),
+    Key("numerics", "atol", "atol", _positive, "--atol"),
+    Key("numerics", "dt", "dt", _positive, "--dt"),
+    Key("numerics", "options", "option", _options, "--option"),
+    Key("numerics", "petsc", "petsc", _string, "--petsc"),
+    Key("numerics", "reduce", "reduce", _bool, "--reduce"),
+    Key("output", "t_end", "t_end", _positive, "--t-end"),
+    Key("output", "times", "times", _times),
+    Key("output", "observables", "observables", _observables, "--observables"),
+    Key("output", "fields", "fields", _fields, "--fields"),
+    Key("output", "stop", "stop", _choice("end", "steady"), "--stop-steady"),
+    Key("output", "steady_rate", "steady_rate", _unit_open, "--stop-steady"),
+    Key("output", "steady_window", "steady_window", _positive, "--steady-window"),
+    Key("output", "formats", "formats", _formats, "--formats"),
+    Key("output", "plots", "plots", _bool, "--no-plots"),
+    Key("output", "force", "force", _bool, "--force"),
+)
+SECTIONS = tuple(dict.fromkeys(k.section for k in KEYS if k.section))
+KEY_OF_DEST = {k.dest: k for k in KEYS}
+
+
+@dataclass
+class Scene:
+    """A scene read from ``source``: ``values`` maps argument names to
+    converted values, ``labels`` maps them to ``"[section] key in FILE"``."""
+
+    source: str
+    values: dict
+    labels: dict
+
+
+def read_scene(path_or_name: str | Path) -> Scene:
+    """Read a scene file, or a shipped scene by name (see :func:`shipped_scenes`).
+    Raises :class:`SceneError` naming the file and the key on any problem."""
+    path = resolve_scene_path(path_or_name)
+    source = str(path_or_name)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"scene {source}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"scene {source}: cannot be read: {exc}") from None
+    return parse_scene(data, source)
+
+
+def parse_scene(data: dict, source: str = "scene") -> Scene:
+    """Convert a parsed TOML table into a :class:`Scene` (see the module
+    docstring for the keys)."""
+    values, labels = {}, {}
+    by_place = {(k.section, k.name): k for k in KEYS}
+    for top, value in data.items():
+        if isinstance(value, dict) and top in SECTIONS:
+            items = [(top, name, v) for name, v in value.items()]
+        elif ("", top) in by_place:
+            items = [("", top, value)]
+        else:
+            allowed = ", ".join([f"[{s}]" for s in SECTIONS] + ["name", "description"])
+            raise SceneError(f"scene {source}: {top!r} is not a scene section or key: allowed {allowed}")
+        for section, name, v in items:
+            key = by_place.get((section, name))
+            if key is None:
+                names = ", ".join(k.name for k in KEYS if k.section == section)
+                raise SceneError(f"scene {source}: [{section}] {name} is not a scene key: allowed {names}")
+            try:
+                values[key.dest] = key.convert(v)
+            except _Bad as exc:
+                raise SceneError(f"scene {source}: {key.label} = {v!r} is invalid: allowed {exc}") from None
+            labels[key.dest] = f"{key.label} (scene {source})"
+    if values.get("walls") is False and values.get("mu_w", 0) != 0:
+        raise SceneError(f"scene {source}: [walls] mu_w = {values['mu_w']!r} with present = false: "
+                         f"allowed mu_w = 0 or no mu_w (a scene without walls has no wall friction)")
+    return Scene(source, values, labels)
+
+
+# ----------------------------------------------------------- shipped scenes
+def _scene_dir() -> Path:
+    return Path(str(resources.files("problems.granular") / "scenes"))
+
+
+def shipped_scenes() -> dict[str, Path]:
+    """The scenes shipped with the package (the paper's seven angles), by name."""
+    paths = _scene_dir().glob("*.toml")
+    return {p.stem: p for p in sorted(paths, key=lambda p: (len(p.stem.split("-")), _angle_of(p)))}
+
+
+def _angle_of(path: Path) -> float:
+    try:
+        return float(path.stem.rsplit("-", 1)[-1])
+    except ValueError:
+        return math.inf
+
+
+def resolve_scene_path(path_or_name: str | Path) -> Path:
+    path = Path(path_or_name)
+    if path.is_file():
+        return path
+    shipped = shipped_scenes()
+    if str(path_or_name) in shipped:
+        return shipped[str(path_or_name)]
+    raise SceneError(f"scene {str(path_or_name)!r}: no such file, and not a shipped scene: "
+                     f"allowed a path or one of {', '.join(shipped)}")
+
+
+# ---------------------------------------------------------- resolved scene
+def resolved_scene(args, params) -> dict:
+    """The scene as it ran (every key, ``auto`` values resolved where the
+    run fixed them), as a TOML-ready nested dict."""
+    grid = [params.cells_y, params.cells_z]
+    fields = args.fields
+    rate = getattr(args, "stop_steady", None)
+    stop = "steady" if rate is not None else "end"
+    output = {"t_end": args.t_end, "times": "auto" if args.times is None else list(args.times),
+              "observables": list(args.observables or OBSERVABLE_NAMES),
+              "fields": {"all": True, "none": False}.get(fields, fields) if isinstance(fields, str)
+              else list(fields),
+              "stop": stop, "formats": list(args.formats), "plots": not args.no_plots,
+              "force": args.force}
+    if stop == "steady":
+        output.update(steady_rate=rate, steady_window=args.steady_window)
+    numerics = {"grid": grid, "delta": params.delta, "eps": params.eps, "backend": args.backend,
+                "form": args.form or "auto", "rtol": args.rtol, "atol": args.atol,
+                "reduce": args.reduce}
+    if args.dt is not None:
+        numerics["dt"] = args.dt
+    if args.option:
+        numerics["options"] = dict(args.option)
+    if args.petsc is not None:
+        numerics["petsc"] = args.petsc
+    inclination = {"angle": args.angle}
+    if getattr(args, "angle_step", None):
+        inclination["steps"] = [[t, a] for t, a in args.angle_step]
+    scene = {"name": args.scene_name or f"theta_{args.angle:g}"}
+    if args.scene_description:
+        scene["description"] = args.scene_description
+    scene.update({
+        "geometry": {"width": params.width, "depth": params.H,
+                     "channel": "full" if params.full_channel else "half"},
+        "walls": {"present": params.mu_w > 0 or args.walls, "mu_w": params.mu_w},
+        "material": {"mu_s": params.mu_s, "mu_2": params.mu_2, "I0": params.I0, "phi": params.phi},
+        "inclination": inclination, "numerics": numerics, "output": output})
+    return scene
+
+
+def to_toml(scene: dict) -> str:
+    """TOML text of a scene dict (the types a scene holds: strings, numbers,
+    booleans, lists of them, one level of sections, inline tables)."""
+    def value(v) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(v) if isinstance(v, int) or math.isfinite(v) else str(v)
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
+        raise TypeError(f"cannot write {type(v).__name__} to a scene")
+
+    lines = [f"{k} = {value(v)}" for k, v in scene.items() if not isinstance(v, dict)]
+    for section, table in scene.items():
+        if isinstance(table, dict):
+            lines += ["", f"[{section}]"] + [f"{k} = {value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
