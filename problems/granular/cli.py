@@ -238,10 +238,13 @@ def _explicit_dests(argv: list[str]) -> set[str]:
     """The argument names the command line set itself (not by default): a
     second parse with every default suppressed."""
     parser = build_parser()
+    dests = set()
     for sp in parser.subcommands.values():
         for action in sp._actions:
             action.default = argparse.SUPPRESS
-    return set(vars(parser.parse_args(argv)))
+            dests.add(action.dest)
+    # set_defaults() values (times, scene_name, ...) are not flags: only actions count
+    return set(vars(parser.parse_args(argv))) & dests
 
 
 def _apply_scene(args, explicit: set[str]) -> None:
