@@ -75,7 +75,7 @@ class GranularChannel(SemiDiscreteSystem):
     observable_names = OBSERVABLE_NAMES
 
     def __init__(self, params: ChannelParams, body_source=None, wall_source=None,
-                 observables=None) -> None:
+                 observables=None, ramp=None) -> None:
         self.params = p = params
         self.select_observables(observables)
         half_width = 0.5 * p.width
@@ -91,6 +91,9 @@ class GranularChannel(SemiDiscreteSystem):
                          else np.asarray(wall_source, float))
         self._gravity = math.sin(p.theta)
         self._w_guess = None
+        self.ramp = ramp                 # theta(t), an AngleRamp, or None: constant
+        if ramp is not None:
+            ramp.attach(self, self.P_face)
 
     # ------------------------------------------------------------ operators
     def _build_operators(self) -> None:
@@ -206,11 +209,15 @@ class GranularChannel(SemiDiscreteSystem):
 
     def rhs(self, t: float, u: np.ndarray) -> np.ndarray:
         """``dV/dt`` in ``sqrt(g d) / sqrt(d/g)``, shape ``(n,)``."""
+        if self.ramp is not None:
+            self.ramp.apply(self, t)
         flux, _ = self._fluxes(np.asarray(u, dtype=float), False)
         return self._gravity + self.D @ flux + self.body
 
     def jacobian(self, t: float, u: np.ndarray) -> np.ndarray:
         """Exact ``d rhs / dV`` as CSC values in :attr:`pattern` order."""
+        if self.ramp is not None:
+            self.ramp.apply(self, t)
         _, _, dgn, dgt = self._fluxes(np.asarray(u, dtype=float), True)
         return self._jac.values([dgn, dgt])
 
@@ -248,6 +255,8 @@ class GranularChannel(SemiDiscreteSystem):
         self.observable_names = selected_observables(names)
 
     def observables(self, t: float, u: np.ndarray) -> dict:
+        if self.ramp is not None:
+            self.ramp.apply(self, t)
         return self.observables_from(u, self.wall_velocity(u))
 
     def observables_from(self, u: np.ndarray, wall: np.ndarray) -> dict:
@@ -281,7 +290,8 @@ class GranularChannel(SemiDiscreteSystem):
 
     def describe(self) -> dict:
         return {"model": "granular channel, mu(I) rheology, Coulomb side walls",
-                "params": self.params.describe(), "grid": self.grid.describe(),
+                "params": self.params.describe(),
+                "angle_ramp": None if self.ramp is None else self.ramp.describe(), "grid": self.grid.describe(),
                 "n": self.n, "nnz": self.pattern.nnz,
                 "flow_threshold": self.flow_threshold,
                 "front_shear_rate_threshold": FRONT_SHEAR_RATE}

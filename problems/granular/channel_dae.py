@@ -39,8 +39,8 @@ class GranularChannelDAE(SemiDiscreteSystem):
     :class:`GranularChannel`, whose operators it reuses."""
 
     def __init__(self, params: ChannelParams, body_source=None, wall_source=None,
-                 observables=None) -> None:
-        self.ode = ode = GranularChannel(params, body_source, wall_source, observables)
+                 observables=None, ramp=None) -> None:
+        self.ode = ode = GranularChannel(params, body_source, wall_source, observables, ramp)
         self.params = params
         self.grid = ode.grid
         self.n_cells, self.n_wall = ode.n, ode.n_wall
@@ -95,12 +95,14 @@ class GranularChannelDAE(SemiDiscreteSystem):
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         """Cells: ``dV/dt`` (``sqrt(g d) / sqrt(d/g)``); wall faces: the flux
         balance residual (stress, ``rho_s g d``).  Shape ``(n,)``."""
+        self._follow(t)
         (tau_i, _, _), _, (flux_w, balance, _) = self._terms(y)
         cells = self.ode._gravity + self.ode.D @ np.concatenate([tau_i, flux_w]) + self.ode.body
         return np.concatenate([cells, balance])
 
     def jacobian(self, t: float, y: np.ndarray) -> np.ndarray:
         """Exact ``d rhs / dy`` as CSC values in :attr:`pattern` order."""
+        self._follow(t)
         (_, dtn_i, dtt_i), (_, dtn_w, dtt_w), (_, _, dfric) = self._terms(y)
         n_int = dtn_i.size
         zeros_i, zeros_w = np.zeros(n_int), np.zeros(self.n_wall)
@@ -108,6 +110,10 @@ class GranularChannelDAE(SemiDiscreteSystem):
         d_gt = np.concatenate([dtt_i, zeros_w, dtt_w])
         d_sw = np.concatenate([zeros_i, -dfric, dfric])
         return self._jac.values([d_gn, d_gt, d_sw])
+
+    def _follow(self, t: float) -> None:
+        if self.ode.ramp is not None:
+            self.ode.ramp.apply(self.ode, t)
 
     # ------------------------------------------------------- consistency
     def constraint_residual(self, y: np.ndarray) -> np.ndarray:
@@ -137,6 +143,7 @@ class GranularChannelDAE(SemiDiscreteSystem):
         self.ode.select_observables(names)
 
     def observables(self, t: float, y: np.ndarray) -> dict:
+        self._follow(t)
         V, w = self.split(y)
         return self.ode.observables_from(V, w)
 

@@ -159,6 +159,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--angle-step", type=_angle_step, action="append", default=[],
                      metavar="T:DEG", help="at time T (sqrt(d/g)) the inclination jumps to DEG "
                                            "degrees; repeatable, increasing T")
+    run.add_argument("--angle-ramp", type=_angle_step, action="append", default=[],
+                     metavar="T:DEG", help="the inclination goes linearly from --angle at t = 0 "
+                                           "to DEG degrees at time T, then on to the next "
+                                           "T:DEG; repeatable, increasing T; not with "
+                                           "--angle-step")
     run.add_argument("--stop-steady", type=float, nargs="?", const=1e-4, default=None,
                      metavar="RATE", help="stop once Vs and Q change at relative rates below "
                                           "RATE per time unit (default 1e-4) over the last "
@@ -344,16 +349,21 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
     if rate is not None and not (math.isfinite(window) and 0 < window < args.t_end):
         raise InputError(f"{name('steady_window', '--steady-window')} = {window!r} is invalid: "
                          f"allowed 0 < window < {t_end}")
-    steps = getattr(args, "angle_step", [])
-    times = [t for t, _ in steps]
-    if steps and not (all(0 < t < args.t_end for t in times)
-                      and all(b > a for a, b in zip(times, times[1:]))):
-        raise InputError(f"{name('angle_step', '--angle-step')} times {times}: allowed "
-                         f"increasing times in (0, {t_end})")
-    for _, deg in steps:
-        if not 0 < deg < 90:
-            raise InputError(f"{name('angle_step', '--angle-step')} angle {deg!r} is invalid: "
-                             f"allowed degrees in the open interval (0, 90)")
+    if getattr(args, "angle_step", []) and getattr(args, "angle_ramp", []):
+        raise InputError(f"{name('angle_step', '--angle-step')} and "
+                         f"{name('angle_ramp', '--angle-ramp')}: allowed one of them (the "
+                         f"inclination either jumps or ramps)")
+    for dest, flag in (("angle_step", "--angle-step"), ("angle_ramp", "--angle-ramp")):
+        steps = getattr(args, dest, [])
+        times = [t for t, _ in steps]
+        if steps and not (all(0 < t < args.t_end for t in times)
+                          and all(b > a for a, b in zip(times, times[1:]))):
+            raise InputError(f"{name(dest, flag)} times {times}: allowed increasing times in "
+                             f"(0, {t_end})")
+        for _, deg in steps:
+            if not 0 < deg < 90:
+                raise InputError(f"{name(dest, flag)} angle {deg!r} is invalid: allowed "
+                                 f"degrees in the open interval (0, 90)")
     for dest, flag in (("times", "[output] times"), ("fields", "--fields")):
         listed = getattr(args, dest, None)
         if isinstance(listed, list) and listed and max(listed) > args.t_end:
@@ -459,7 +469,7 @@ def _run_one(params: ChannelParams, settings: dict, out: Path, command: list[str
     header.update(scene=scene, scene_toml=to_toml(scene))
     writer = RunWriter(out, system, header, fields=settings["fields"],
                        formats=settings["formats"]).open()
-    angles = [params.angle_deg] + [a for _, a in settings["schedule"]]
+    angles = [params.angle_deg] + [a for _, a in settings["schedule"] + settings["ramp"]]
     static = not settings["force"] and all(params.with_(angle_deg=a).below_threshold
                                            for a in angles)
     if static:
@@ -471,7 +481,8 @@ def _run_one(params: ChannelParams, settings: dict, out: Path, command: list[str
             result = run(params, backend=settings["backend"], rtol=settings["rtol"],
                          atol=settings["atol"], options=settings["options"], progress=progress,
                          times=times, form=settings["form"],
-                         schedule=tuple(settings["schedule"]), stop_steady=settings["stop_steady"],
+                         schedule=tuple(settings["schedule"]), ramp=tuple(settings["ramp"]),
+                         stop_steady=settings["stop_steady"],
                          observables=settings["observables"], reduce=settings["reduce"],
                          observers=[writer])
     except BaseException as exc:
@@ -556,6 +567,7 @@ def main(argv=None) -> int:
     settings = {"backend": args.backend, "form": args.form, "rtol": args.rtol, "atol": args.atol,
                 "t_end": args.t_end, "options": options, "no_plots": args.no_plots,
                 "schedule": getattr(args, "angle_step", []),
+                "ramp": getattr(args, "angle_ramp", []),
                 "stop_steady": (args.stop_steady, args.steady_window)
                 if getattr(args, "stop_steady", None) is not None else None,
                 "observables": args.observables, "fields": args.fields, "formats": args.formats,

@@ -30,7 +30,7 @@ class GranularColumn(SemiDiscreteSystem):
     """``dV/dt = sin(theta) + (1/phi) d tau_xz / dz`` on ``nz`` cells of ``[0, H]``
     (free surface at ``z = 0``, no slip at ``z = H``).  Needs ``params.mu_w == 0``."""
 
-    def __init__(self, params: ChannelParams, observables=None) -> None:
+    def __init__(self, params: ChannelParams, observables=None, ramp=None) -> None:
         if params.mu_w != 0:
             raise ValueError(f"a 1-D column needs walls without friction (mu_w = 0), got "
                              f"mu_w = {params.mu_w:g}")
@@ -59,17 +59,24 @@ class GranularColumn(SemiDiscreteSystem):
         self._gravity = math.sin(p.theta)
         self._zero = np.zeros(nz)
         self._jac = FluxJacobian(self.pattern, self.D, [self.Gn])
+        self.ramp = ramp                 # theta(t), an AngleRamp, or None: constant
+        if ramp is not None:
+            ramp.attach(self, self.P_face)
 
     def select_observables(self, names=None) -> None:
         self.observable_names = selected_observables(names)
 
     def rhs(self, t: float, u: np.ndarray) -> np.ndarray:
         """``dV/dt`` in ``sqrt(g d) / sqrt(d/g)``, shape ``(nz,)``."""
+        if self.ramp is not None:
+            self.ramp.apply(self, t)
         tau, _, _ = shear_stress(self.Gn @ u, self._zero, self.P_face, *self._stress_args)
         return self._gravity + self.D @ tau
 
     def jacobian(self, t: float, u: np.ndarray) -> np.ndarray:
         """Exact ``d rhs / dV`` as CSC values in :attr:`pattern` order."""
+        if self.ramp is not None:
+            self.ramp.apply(self, t)
         _, dtn, _ = shear_stress(self.Gn @ u, self._zero, self.P_face, *self._stress_args)
         return self._jac.values([dtn])
 
@@ -102,7 +109,8 @@ class GranularColumn(SemiDiscreteSystem):
 
     def describe(self) -> dict:
         return {"model": "granular column (no side-wall friction): mu(I) rheology in z only",
-                "params": self.params.describe(), "grid": self.grid.describe(),
-                "n": self.n, "nnz": self.pattern.nnz,
+                "params": self.params.describe(),
+                "angle_ramp": None if self.ramp is None else self.ramp.describe(),
+                "grid": self.grid.describe(), "n": self.n, "nnz": self.pattern.nnz,
                 "flow_threshold": self.flow_threshold,
                 "front_shear_rate_threshold": FRONT_SHEAR_RATE}

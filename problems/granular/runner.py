@@ -14,6 +14,7 @@ import mol
 from .channel import GranularChannel
 from .channel_dae import GranularChannelDAE
 from .column import GranularColumn
+from .inclination import AngleRamp
 from .outputs import _jsonable
 from .params import TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams
 
@@ -86,7 +87,7 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
         atol: float = 1e-10, t_end: float = 200.0, options: dict | None = None,
         progress: bool = False, times=None, form: str | None = None,
         schedule=(), stop_steady: tuple[float, float] | None = None,
-        observables=None, reduce: bool = True, observers=()) -> RunResult:
+        observables=None, reduce: bool = True, observers=(), ramp=()) -> RunResult:
     """Integrate the channel from rest and return solution and verdict.
 
     ``form`` is ``"ode"`` (wall-face velocities from the closure inside the
@@ -102,20 +103,32 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     compute and keep (``None``: all; ``Vs`` and ``Q`` always).  ``reduce``:
     build the 1-D column when the walls carry no friction (``mu_w = 0``);
     ``False`` keeps the 2-D grid (to check the reduction).  ``observers`` are
-    passed on to the solve (e.g. an output writer)."""
+    passed on to the solve (e.g. an output writer).  ``ramp``: ``((t1,
+    angle1), ...)``, the inclination goes linearly from ``params.angle_deg``
+    at t = 0 through ``angle_k`` at ``t_k`` and stays at the last one
+    (:class:`~problems.granular.inclination.AngleRamp`); the solve restarts
+    at each knot.  ``schedule`` and ``ramp`` exclude each other."""
     form = form or default_form(backend)
     if form not in FORMS:
         raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
+    if schedule and ramp:
+        raise ValueError("an inclination schedule has steps or a ramp, not both")
 
-    def build(p):
-        return build_system(p, form, observables=observables, reduce=reduce)
+    def build(p, theta_of_t=None):
+        return build_system(p, form, observables=observables, reduce=reduce, ramp=theta_of_t)
 
     times = output_times(t_end) if times is None else np.asarray(times, float)
-    angles = [params.angle_deg] + [a for _, a in schedule]
-    if schedule and params.depth is None:
+    changes = schedule or ramp
+    angles = [params.angle_deg] + [a for _, a in changes]
+    if changes and params.depth is None:
         params = params.with_(depth=max(params.with_(angle_deg=a).H for a in angles))
-    stops = [float(t) for t, _ in schedule if t < times[-1]] + [float(times[-1])]
-    segments = [(build(params.with_(angle_deg=a)), t) for a, t in zip(angles, stops)]
+    stops = [float(t) for t, _ in changes if t < times[-1]] + [float(times[-1])]
+    if ramp:
+        theta_of_t = AngleRamp([(0.0, params.angle_deg), *ramp])
+        system = build(params, theta_of_t)
+        segments = [(system, t) for t in stops]
+    else:
+        segments = [(build(params.with_(angle_deg=a)), t) for a, t in zip(angles, stops)]
     times = np.unique(np.concatenate([times, stops]))
     bar = Progress(float(times[-1]), f"theta={params.angle_deg:g}", progress)
     stopper = mol.SteadyStop(("Vs", "Q"), *stop_steady) if stop_steady else None
@@ -125,11 +138,18 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
                                   **(options or {}))
     finally:
         bar.close()
-    final = params.with_(angle_deg=angles[len(segments) - 1])
-    system = segments[-1][0]
+    reached = min(int(np.searchsorted(stops, sol.t[-1])), len(segments) - 1)
+    if ramp:
+        final = params.with_(angle_deg=theta_of_t.degrees(float(sol.t[-1])))
+        t_below = theta_of_t.first_time_at_or_below(math.degrees(math.atan(params.mu_s)))
+    else:
+        final = params.with_(angle_deg=angles[reached])
+        t_below = stops[reached - 1] if reached > 0 else None
+    system = segments[reached][0]
     said = verdict(final, system, sol)
-    if len(segments) > 1 and final.below_threshold:
-        said = stopping_verdict(final, stops[-2], system, sol)
+    if not params.below_threshold and final.below_threshold and t_below is not None:
+        said = stopping_verdict(final, t_below, system, sol,
+                                cause="theta(t) fell to the threshold" if ramp else None)
     if stopper is not None and stopper.t_steady is not None:
         said = (f"steady state reached at t = {stopper.t_steady:.4g}: Vs and Q changed at "
                 f"relative rates below {stopper.rel_rate:g} per time unit over the last "
@@ -138,14 +158,16 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
                      stopper.t_steady if stopper is not None else None)
 
 
-def stopping_verdict(params: ChannelParams, t_step: float, system, sol) -> str:
+def stopping_verdict(params: ChannelParams, t_step: float, system, sol,
+                     cause: str | None = None) -> str:
     """After a step down below the threshold: when the flow stopped (Vs back
     at the creep level), or that it has not yet."""
     after = np.flatnonzero((sol.t > t_step) & (sol["Vs"] <= system.flow_threshold))
     if after.size:
         t_stop = float(sol.t[after[0]])
-        return (f"the flow stopped at t = {t_stop:.4g} ({t_stop - t_step:.4g} after the step to "
-                f"{params.angle_deg:g} deg, below the threshold tan(theta) <= mu_s)")
+        cause = cause or f"the step to {params.angle_deg:g} deg"
+        return (f"the flow stopped at t = {t_stop:.4g} ({t_stop - t_step:.4g} after {cause} at "
+                f"t = {t_step:.4g}; below the threshold tan(theta) <= mu_s)")
     return (f"the flow has not stopped by t = {sol.t[-1]:.4g} after the step to "
             f"{params.angle_deg:g} deg (below the threshold): Vs = {sol['Vs'][-1]:.3g}")
 
@@ -154,14 +176,14 @@ FORMS = ("ode", "dae")
 
 
 def build_system(params: ChannelParams, form: str = "ode", *, observables=None,
-                 reduce: bool = True):
+                 reduce: bool = True, ramp=None):
     """The smallest system that represents the scene: the 1-D column when the
     walls carry no friction and ``reduce`` is set (there is nothing algebraic
     then, so ``form`` does not apply), else the 2-D channel in ``form``."""
     if reduce and params.mu_w == 0:
-        return GranularColumn(params, observables=observables)
+        return GranularColumn(params, observables=observables, ramp=ramp)
     build = GranularChannelDAE if form == "dae" else GranularChannel
-    return build(params, observables=observables)
+    return build(params, observables=observables, ramp=ramp)
 
 
 def default_form(backend: str) -> str:

@@ -25,6 +25,7 @@ Lengths are in grain diameters d, times in sqrt(d/g) (see ``params.py``)::
     [inclination]
     angle = 28.0            # degrees
     steps = [[100.0, 20.0]] # the angle jumps to 20 deg at t = 100
+    ramp = [[50.0, 30.0]]   # or: linear from `angle` at t = 0 to 30 deg at t = 50
 
     [numerics]
     grid = "auto"           # or [ny, nz]: cells across the half channel, over the depth
@@ -247,6 +248,7 @@ KEYS = (
     Key("material", "phi", "phi", _positive, "--phi"),
     Key("inclination", "angle", "angle", _angle, "--angle"),
     Key("inclination", "steps", "angle_step", _steps, "--angle-step"),
+    Key("inclination", "ramp", "angle_ramp", _steps, "--angle-ramp"),
     Key("numerics", "grid", "grid", _grid, "--grid"),
     Key("numerics", "delta", "delta", _positive, "--delta"),
     Key("numerics", "eps", "eps", _positive, "--eps"),
@@ -385,6 +387,8 @@ def resolved_scene(args, params) -> dict:
     inclination = {"angle": args.angle}
     if getattr(args, "angle_step", None):
         inclination["steps"] = [[t, a] for t, a in args.angle_step]
+    if getattr(args, "angle_ramp", None):
+        inclination["ramp"] = [[t, a] for t, a in args.angle_ramp]
     scene = {"name": args.scene_name or f"theta_{args.angle:g}"}
     if args.scene_description:
         scene["description"] = args.scene_description

@@ -1,0 +1,61 @@
+"""An inclination that varies in time: ``theta(t)`` piecewise linear.
+
+The angle enters the model in two places: the driving ``sin(theta)`` and the
+lithostatic pressure ``P = phi cos(theta) z``.  A system built with a ramp
+sets both from ``theta(t)`` before every evaluation at time ``t``
+(:meth:`AngleRamp.apply`), so the integrators see a smooth, non-autonomous
+right-hand side; the solve restarts at the ramp's knots, where ``theta`` has
+a kink.  Steps (jumps) are :func:`mol.solve_piecewise` segments instead.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class AngleRamp:
+    """``theta(t)`` in degrees through the knots ``((t_0, deg_0), (t_1, deg_1), ...)``
+    (times increasing, in sqrt(d/g)), linear between them, constant before the
+    first and after the last."""
+
+    def __init__(self, knots) -> None:
+        knots = [(float(t), float(a)) for t, a in knots]
+        if not knots:
+            raise ValueError("a ramp needs at least one (time, degrees) knot")
+        t = np.array([k[0] for k in knots])
+        if np.any(np.diff(t) <= 0):
+            raise ValueError(f"ramp times must increase, got {t.tolist()}")
+        self.knots = tuple(knots)
+        self.times = t
+        self.angles = np.array([k[1] for k in knots])
+
+    def degrees(self, t: float) -> float:
+        return float(np.interp(t, self.times, self.angles))
+
+    def first_time_at_or_below(self, deg: float) -> float | None:
+        """The first time ``theta(t) <= deg`` after being above it, or None."""
+        above = self.angles > deg
+        for k in range(1, self.times.size):
+            if above[k - 1] and not above[k]:
+                a0, a1 = self.angles[k - 1], self.angles[k]
+                frac = (a0 - deg) / (a0 - a1)
+                return float(self.times[k - 1] + frac * (self.times[k] - self.times[k - 1]))
+        return None
+
+    def attach(self, system, P_face: np.ndarray) -> None:
+        """Make ``system`` follow the ramp: it keeps the pressure per unit
+        ``cos(theta)`` and gets ``_gravity`` and ``P_face`` set per time."""
+        system._P_per_cos = P_face / math.cos(system.params.theta)
+        system._ramp_deg = None
+
+    def apply(self, system, t: float) -> None:
+        deg = self.degrees(t)
+        if deg != system._ramp_deg:
+            theta = math.radians(deg)
+            system._gravity = math.sin(theta)
+            system.P_face = system._P_per_cos * math.cos(theta)
+            system._ramp_deg = deg
+
+    def describe(self) -> list:
+        return [list(k) for k in self.knots]
