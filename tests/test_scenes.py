@@ -295,3 +295,16 @@ def test_the_readme_scene_example_is_a_valid_scene():
     scene = parse_scene(tomllib.loads(block), "README")
     assert scene.values["walls"] is False and scene.values["angle_step"] == [(100.0, 22.0)]
     assert scene.values["fields"] == [100.0, 400.0] and scene.values["stop"] == "steady"
+
+
+def test_the_automatic_depth_matches_a_deep_box():
+    """H = max(2 z_c + 10, 20) = 35 d at 28 deg against a 100 d box, on a 1 d
+    grid: the bottom does not reach the flow (measured 8e-5 on the default grid)."""
+    auto = ChannelParams(angle_deg=28.0, ny=10)
+    deep = auto.with_(depth=100.0)
+    a = run(auto.with_(nz=int(auto.H)), t_end=50.0, rtol=1e-8, atol=1e-12).solution
+    b = run(deep.with_(nz=100), t_end=50.0, rtol=1e-8, atol=1e-12).solution
+    assert auto.H == 35.0
+    sel = a.t >= 0.5
+    for key in ("Vs", "Q"):
+        np.testing.assert_allclose(a[key][sel], b[key][sel], rtol=3e-4)
