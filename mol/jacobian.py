@@ -33,28 +33,20 @@ class FluxJacobian:
 
     def __init__(self, pattern: SparsityPattern, divergence, gradients: Sequence) -> None:
         self.pattern = pattern
-        d = sp.csc_matrix(divergence)
+        d = sp.csc_matrix(divergence)            # column f: the cells face f feeds
+        face_of_d = np.repeat(np.arange(d.shape[1]), np.diff(d.indptr))
         self._terms = []
         for g in gradients:
-            g = sp.csr_matrix(g)
-            slots, faces, weights = [], [], []
-            for f in range(d.shape[1]):
-                d_rows = d.indices[d.indptr[f]:d.indptr[f + 1]]
-                d_vals = d.data[d.indptr[f]:d.indptr[f + 1]]
-                g_cols = g.indices[g.indptr[f]:g.indptr[f + 1]]
-                g_vals = g.data[g.indptr[f]:g.indptr[f + 1]]
-                if d_rows.size == 0 or g_cols.size == 0:
-                    continue
-                rr, cc = np.meshgrid(d_rows, g_cols, indexing="ij")
-                slots.append(np.stack([rr.ravel(), cc.ravel()]))
-                weights.append(np.outer(d_vals, g_vals).ravel())
-                faces.append(np.full(rr.size, f))
-            if slots:
-                rc = np.concatenate(slots, axis=1)
-                self._terms.append((pattern.slots(rc[0], rc[1]),
-                                    np.concatenate(faces), np.concatenate(weights)))
-            else:
-                self._terms.append((np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)))
+            g = sp.csr_matrix(g)                 # row f: the cells face f reads
+            # Every (D entry, G entry) pair on the same face, vectorised: D
+            # entry e is repeated once per G entry of its face, and the k-th
+            # copy takes that face's k-th G entry.
+            per_d = np.diff(g.indptr)[face_of_d]
+            e = np.repeat(np.arange(d.nnz), per_d)
+            first = np.repeat(np.cumsum(per_d) - per_d, per_d)
+            gi = g.indptr[face_of_d[e]] + (np.arange(e.size) - first)
+            slots = pattern.slots(d.indices[e], g.indices[gi])
+            self._terms.append((slots, face_of_d[e], d.data[e] * g.data[gi]))
 
     def values(self, dflux: Sequence[np.ndarray]) -> np.ndarray:
         """CSC values of the Jacobian given ``dF/dg_j`` per face (one array per
