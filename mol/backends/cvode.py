@@ -1,6 +1,13 @@
-"""SUNDIALS CVODE (variable-order BDF) through scikit-sundae, with the sparse
-direct solver SuperLU_MT and the system's analytic Jacobian in its fixed CSC
-pattern.
+"""SUNDIALS CVODE (variable-order BDF) through scikit-sundae, with a direct
+linear solver and the system's analytic Jacobian in its fixed CSC pattern.
+
+The linear solver (option ``linear_solver``): ``band`` (SUNDIALS' band LU) or
+``sparse`` (SuperLU_MT).  ``auto`` takes band when the pattern is narrow
+(bandwidth at most a quarter of the unknowns) and there are at most
+``band_max_unknowns`` unknowns, else sparse.  Band is measured 2.7 times faster
+per run on the default channel grid (README "Speed"): SuperLU_MT redoes its
+column ordering at every factorisation.  scikit-sundae hands a band Jacobian
+over as a dense ``n x n`` array, so band costs ``8 n^2`` bytes; hence the limit.
 
 CVODE is driven one internal step at a time (``onestep``) so that steps are
 counted and observers see them; each output time is then reached by CVODE's
@@ -24,19 +31,68 @@ OPTIONS = {
     "min_step": 0.0,
     "max_steps": 500_000,    # total internal steps before giving up
     "nthreads": 1,           # SuperLU_MT threads
+    "linear_solver": "auto",  # "auto", "band" or "sparse" (see the module docstring)
+    "band_max_unknowns": 6000,
 }
+LINEAR_SOLVERS = ("auto", "band", "sparse")
+
+
+def validate(options) -> None:
+    """The linear-solver options' values (before a run writes anything)."""
+    from ..solve import UnknownOptionError
+
+    if options["linear_solver"] not in LINEAR_SOLVERS:
+        raise UnknownOptionError(f"linear_solver = {options['linear_solver']!r} is invalid: "
+                                 f"allowed {', '.join(LINEAR_SOLVERS)}")
+    limit = options["band_max_unknowns"]
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        raise UnknownOptionError(f"band_max_unknowns = {limit!r} is invalid: allowed an "
+                                 f"integer >= 1")
+
+
+def linear_solver(pattern, options) -> tuple[str, int, int]:
+    """``(kind, lower, upper)``: the direct solver for ``pattern`` under the
+    ``linear_solver`` option, with the pattern's bandwidths."""
+    choice = options["linear_solver"]
+    if choice not in LINEAR_SOLVERS:
+        raise ValueError(f"linear_solver must be one of {', '.join(LINEAR_SOLVERS)}, got {choice!r}")
+    lower, upper = pattern.bandwidths()
+    if choice == "auto":
+        narrow = lower + upper + 1 <= max(pattern.n // 4, 3)
+        choice = "band" if narrow and pattern.n <= options["band_max_unknowns"] else "sparse"
+    return choice, lower, upper
+
+
+def linear_solver_args(pattern, kind: str, lower: int, upper: int,
+                       nthreads: int) -> tuple[dict, object]:
+    """scikit-sundae's linear-solver arguments, and ``fill(JJ, values)``
+    writing CSC values in ``pattern`` order into the solver's Jacobian array
+    (dense ``n x n`` for band, the CSC value array for sparse)."""
+    if kind == "band":
+        rows, cols = pattern.indices, pattern.cols
+
+        def fill(JJ, values):
+            JJ[rows, cols] = values
+        return {"linsolver": "band", "lband": lower, "uband": upper}, fill
+
+    def fill(jj, values):
+        jj[:] = values
+    return {"linsolver": "sparse", "sparsity": pattern.to_csc(np.ones(pattern.nnz)),
+            "nthreads": nthreads}, fill
 
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     import sksundae as sun
 
     pattern = system.system.pattern
+    kind, lower, upper = linear_solver(pattern, options)
+    solver_args, fill = linear_solver_args(pattern, kind, lower, upper, int(options["nthreads"]))
 
     def rhsfn(t, u, du):
         du[:] = system.rhs(t, u)
 
     def jacfn(t, u, du, jj):
-        jj[:] = system.jacobian(t, u)
+        fill(jj, system.jacobian(t, u))
 
     order = int(options["max_order"])
     if not 1 <= order <= 5:
@@ -44,21 +100,21 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     with warnings.catch_warnings():
         # scikit-sundae warns that its own sparse FD Jacobian is unused: intended.
         warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
-        solver = _make(sun, rhsfn, jacfn, pattern, rtol, atol, order, options)
-    return drive(solver, times, lambda: solver.init_step(float(times[0]), u0), options,
-                 recorder, "CVODE")
+        solver = _make(sun, rhsfn, jacfn, solver_args, rtol, atol, order, options)
+    outcome = drive(solver, times, lambda: solver.init_step(float(times[0]), u0), options,
+                    recorder, "CVODE")
+    outcome.extra["linear_solver"] = f"{kind} (bandwidths {lower}, {upper})"
+    return outcome
 
 
-def _make(sun, rhsfn, jacfn, pattern, rtol, atol, order, options):
+def _make(sun, rhsfn, jacfn, solver_args, rtol, atol, order, options):
     return sun.cvode.CVODE(
-        rhsfn, method="BDF", linsolver="sparse", jacfn=jacfn,
-        sparsity=pattern.to_csc(np.ones(pattern.nnz)),
+        rhsfn, method="BDF", jacfn=jacfn, **solver_args,
         rtol=rtol, atol=atol, max_order=order,
         max_nonlin_iters=int(options["max_nonlin_iters"]),
         max_conv_fails=int(options["max_conv_fails"]),
         first_step=float(options["first_step"]), max_step=float(options["max_step"]),
         min_step=float(options["min_step"]), max_num_steps=1_000_000,
-        nthreads=int(options["nthreads"]),
     )
 
 

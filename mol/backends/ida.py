@@ -25,7 +25,8 @@ import warnings
 import numpy as np
 
 from ..solve import BackendOutcome
-from .cvode import drive
+from .cvode import drive, linear_solver, linear_solver_args
+from .cvode import validate as _validate_linear_solver
 
 OPTIONS = {
     "max_order": 5,          # BDF order limit, 1..5
@@ -37,8 +38,14 @@ OPTIONS = {
     "max_steps": 500_000,
     "nthreads": 1,
     "calc_ic": "auto",       # "auto", "always" or "never"
+    "linear_solver": "auto",  # "auto", "band" or "sparse", as for CVODE
+    "band_max_unknowns": 6000,
 }
 CALC_IC = ("auto", "always", "never")
+
+
+def validate(options) -> None:
+    _validate_linear_solver(options)
 
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
@@ -61,10 +68,13 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     def resfn(t, y, yp, res):
         res[:] = mass * yp - system.rhs(t, y)
 
+    kind, lower, upper = linear_solver(pattern, options)
+    solver_args, fill = linear_solver_args(pattern, kind, lower, upper, int(options["nthreads"]))
+
     def jacfn(t, y, yp, res, cj, jj):
         vals = -system.jacobian(t, y)
         vals[diag] += cj * mass
-        jj[:] = vals
+        fill(jj, vals)
 
     t0 = float(times[0])
     f0 = system.rhs(t0, u0)
@@ -75,8 +85,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
         solver = sun.ida.IDA(
-            resfn, linsolver="sparse", jacfn=jacfn,
-            sparsity=pattern.to_csc(np.ones(pattern.nnz)),
+            resfn, jacfn=jacfn, **solver_args,
             rtol=rtol, atol=atol, max_order=order,
             algebraic_idx=[int(i) for i in np.flatnonzero(algebraic)] or None,
             calc_initcond="yp0" if calc else None,
@@ -84,9 +93,8 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
             max_nonlin_iters=int(options["max_nonlin_iters"]),
             max_conv_fails=int(options["max_conv_fails"]),
             first_step=float(options["first_step"]), max_step=float(options["max_step"]),
-            min_step=float(options["min_step"]), max_num_steps=1_000_000,
-            nthreads=int(options["nthreads"]))
-    info = {"calc_ic": calc, "initial_algebraic_residual": float(np.max(np.abs(f0[algebraic]),
+            min_step=float(options["min_step"]), max_num_steps=1_000_000)
+    info = {"linear_solver": f"{kind} (bandwidths {lower}, {upper})", "calc_ic": calc, "initial_algebraic_residual": float(np.max(np.abs(f0[algebraic]),
                                                                      initial=0.0))}
 
     def start():

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import wall_kernel
+
 #: Newton iterations allowed for the wall-face velocity; the safeguarded
 #: iteration converges in a handful, this only bounds a pathological case.
 WALL_NEWTON_MAX_ITERS = 100
@@ -50,7 +52,7 @@ def coulomb_sign(v, eps: float):
 
 
 def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
-                       stress_args: tuple, guess=None):
+                       stress_args: tuple, guess=None, compiled: bool = True):
     """Velocity at the wall face from the Coulomb flux balance, and the
     resulting outward wall flux with its derivatives.
 
@@ -75,6 +77,9 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
         ``(mu_s, mu_2, I0, delta)`` for :func:`shear_stress`.
     guess : ndarray, optional
         Starting point (e.g. the previous solution); used when inside the bracket.
+    compiled : bool
+        Use the numba kernel (:mod:`~problems.granular.wall_kernel`) when
+        there is no source; ``False`` forces the numpy iteration.
 
     Returns
     -------
@@ -85,6 +90,15 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
     gt = np.broadcast_to(np.asarray(gt, dtype=float), a1.shape)
     P = np.broadcast_to(np.asarray(P, dtype=float), a1.shape)
     source = np.broadcast_to(np.asarray(source, dtype=float), a1.shape)
+    if compiled and wall_kernel.AVAILABLE and not np.any(source):
+        w, flux, d_a1, d_gt, failed = wall_kernel.wall_newton(
+            a1, np.ascontiguousarray(gt), np.ascontiguousarray(P), float(c), float(mu_w),
+            float(eps), *(float(x) for x in stress_args),
+            a1 if guess is None else np.asarray(guess, dtype=float), guess is not None,
+            WALL_NEWTON_MAX_ITERS)
+        if failed >= 0:
+            raise FloatingPointError("wall-face velocity: Newton did not converge")
+        return w, flux, d_a1, d_gt
 
     def balance(w, idx):
         tau, dtn, _ = shear_stress(c * w + a1[idx], gt[idx], P[idx], *stress_args)
@@ -139,7 +153,12 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
             break
     else:
         raise FloatingPointError("wall-face velocity: Newton did not converge")
+    return _wall_flux(w, a1, gt, P, c, mu_w, eps, source, stress_args)
 
+
+def _wall_flux(w, a1, gt, P, c, mu_w, eps, source, stress_args):
+    """The outward wall flux at the root ``w`` and its derivatives (implicit
+    function theorem)."""
     tau, dtn, dtt = shear_stress(c * w + a1, gt, P, *stress_args)
     s, ds = coulomb_sign(w, eps)
     dg_dw = c * dtn + mu_w * P * ds

@@ -1,0 +1,98 @@
+"""The wall-face Newton iteration compiled with numba: one scalar loop per
+wall face instead of a dozen numpy operations per iteration on short arrays.
+
+It solves the same safeguarded Newton iteration as the numpy path in
+:func:`problems.granular.rheology.wall_face_velocity` (same bracket, same
+steps, same stopping tests), for the case without a manufactured wall source.
+On the default grid it is what the right-hand side spent most of its time in
+(0.5 s of a 1.3 s run; see README "Speed").  ``AVAILABLE`` is False where
+numba cannot be imported; the numpy path is then used.
+
+Units as in :mod:`problems.granular.rheology`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:
+    from numba import njit
+    AVAILABLE = True
+except ImportError:                       # pragma: no cover - numba is a dependency
+    AVAILABLE = False
+
+    def njit(*args, **kwargs):
+        return lambda f: f
+
+
+@njit(cache=True, nogil=True)
+def wall_newton(a1, gt, P, c, mu_w, eps, mu_s, mu_2, I0, delta, guess, use_guess, max_iters):
+    """Root ``w`` of ``tau_n(c w + a1, gt) + mu_w P w / sqrt(w^2 + eps^2) = 0``
+    per face, the outward wall flux ``-mu_w P sign_eps(w)`` there and its
+    derivatives in ``a1`` and ``gt`` (implicit-function theorem).  Returns
+    ``(w, flux, dflux_da1, dflux_dgt, j)``: ``j = -1`` on success, else the
+    first face whose iteration did not converge within ``max_iters``."""
+    m = a1.size
+    w = np.empty(m)
+    flux = np.empty(m)
+    d_a1 = np.empty(m)
+    d_gt = np.empty(m)
+    ulp = 2.220446049250313e-16
+    for j in range(m):
+        w0 = -a1[j] / c
+        lo = min(0.0, w0)
+        hi = max(0.0, w0)
+        x = 0.5 * (lo + hi)
+        if use_guess and lo <= guess[j] <= hi:
+            x = guess[j]
+        p = P[j]
+        a = I0 * math.sqrt(p)
+        t2 = gt[j] * gt[j] + delta * delta
+        noise = 8.0 * ulp * p * (mu_2 + mu_w)
+        done = False
+        for _ in range(max_iters):
+            gn = c * x + a1[j]
+            gr = math.sqrt(gn * gn + t2)
+            mu = mu_s + (mu_2 - mu_s) * gr / (a + gr)
+            dmu = (mu_2 - mu_s) * a / ((a + gr) * (a + gr))
+            mm = mu / gr
+            dm = (dmu - mm) / gr
+            r = math.sqrt(x * x + eps * eps)
+            g = p * mm * gn + mu_w * p * x / r
+            dg = c * p * (mm + dm * gn * gn / gr) + mu_w * p * eps * eps / (r * r * r)
+            if g < 0.0:
+                lo = x
+            else:
+                hi = x
+            if g == 0.0:
+                xn = x
+            else:
+                xn = x - g / dg
+                if not (lo <= xn <= hi):
+                    xn = 0.5 * (lo + hi)
+            scale = abs(xn) + eps
+            done = (abs(xn - x) <= 5e-14 * scale or hi - lo <= 5e-14 * scale
+                    or abs(g) <= noise)
+            x = xn
+            if done:
+                break
+        if not done:
+            return w, flux, d_a1, d_gt, j
+        # flux and derivatives at the root
+        gn = c * x + a1[j]
+        gr = math.sqrt(gn * gn + t2)
+        mu = mu_s + (mu_2 - mu_s) * gr / (a + gr)
+        dmu = (mu_2 - mu_s) * a / ((a + gr) * (a + gr))
+        mm = mu / gr
+        dm = (dmu - mm) / gr
+        dtn = p * (mm + dm * gn * gn / gr)
+        dtt = p * dm * gn * gt[j] / gr
+        r = math.sqrt(x * x + eps * eps)
+        dfric = mu_w * p * eps * eps / (r * r * r)        # d(mu_w P sign_eps)/dw
+        dg_dw = c * dtn + dfric
+        w[j] = x
+        flux[j] = -mu_w * p * x / r
+        d_a1[j] = dfric * dtn / dg_dw
+        d_gt[j] = dfric * dtt / dg_dw
+    return w, flux, d_a1, d_gt, -1

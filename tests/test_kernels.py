@@ -1,0 +1,58 @@
+"""The numba wall-face kernel against the numpy iteration it replaces."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from problems.granular import wall_kernel
+from problems.granular.params import ChannelParams
+from problems.granular.rheology import wall_face_velocity
+
+
+@pytest.mark.skipif(not wall_kernel.AVAILABLE, reason="numba not importable")
+@pytest.mark.parametrize("seed", range(4))
+def test_the_compiled_wall_newton_equals_the_numpy_one(seed):
+    """Sliding and stuck faces (a1 over nine decades), with and without a warm
+    guess: root, flux and both derivatives agree to round-off."""
+    p = ChannelParams(28.0)
+    args = (p.mu_s, p.mu_2, p.I0, p.delta)
+    rng = np.random.default_rng(seed)
+    m = 200
+    a1 = rng.normal(size=m) * 10.0 ** rng.uniform(-8, 1, m)
+    gt = rng.normal(size=m) * 0.1
+    P = rng.uniform(1e-3, 30, m)
+    for guess in (None, rng.normal(size=m)):
+        ref = wall_face_velocity(a1, gt, P, 16 / 3, p.mu_w, p.eps, 0.0, args, guess=guess,
+                                 compiled=False)
+        got = wall_face_velocity(a1, gt, P, 16 / 3, p.mu_w, p.eps, 0.0, args, guess=guess,
+                                 compiled=True)
+        for r, g in zip(ref, got):
+            np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-300)
+
+
+# ------------------------------------------------ band and sparse LU
+@pytest.mark.parametrize("method", ["cvode", "ida"])
+def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
+    import mol
+    from problems.granular.channel import GranularChannel
+    from problems.granular.channel_dae import GranularChannelDAE
+    from problems.granular.runner import output_times
+
+    params = ChannelParams(28.0, ny=6, nz=30)
+    times = output_times(20.0)
+    runs = {kind: mol.solve(GranularChannel(params), times, method=method, rtol=1e-8,
+                            atol=1e-12, linear_solver=kind)
+            for kind in ("auto", "band", "sparse")}
+    assert runs["band"].info["linear_solver"] == "band (bandwidths 7, 7)"
+    assert runs["sparse"].info["linear_solver"].startswith("sparse")
+    assert runs["auto"].info["linear_solver"].startswith("band")     # ny + 1 = 7 << 180
+    for key in ("Vs", "Q"):
+        np.testing.assert_allclose(runs["band"][key], runs["sparse"][key], rtol=2e-6, atol=1e-10)
+    small = mol.solve(GranularChannel(params), times[:20], method=method,
+                      linear_solver="auto", band_max_unknowns=100)
+    assert small.info["linear_solver"].startswith("sparse")          # 180 > 100 unknowns
+    if method == "ida":                                              # wall unknowns last: wide
+        dae = mol.solve(GranularChannelDAE(params), times[:20], method="ida")
+        assert dae.info["linear_solver"].startswith("sparse")
+    with pytest.raises(mol.UnknownOptionError, match="linear_solver"):
+        mol.check_options(method, {"linear_solver": "lapack"})
