@@ -78,8 +78,8 @@ def main() -> None:
     ]
     print(f"t = 0..{args.t_end:g}, CVODE rtol 1e-6, {times.size} output times, "
           f"min of {args.repeats} runs")
-    print(f"| scene pair | unknowns | solve s | peak traced MB | stored kB | "
-          f"time saved | memory saved | max rel diff Vs, Q |")
+    print("| scene pair | unknowns | solve s | peak traced MB | stored kB | "
+          "time saved | memory saved | max rel diff Vs, Q |")
     print("|---|---|---|---|---|---|---|---|")
     for label, (p_small, kw_small), (p_full, kw_full) in pairs:
         small = measure(p_small, times, args.repeats, **kw_small)
