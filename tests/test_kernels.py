@@ -4,12 +4,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from problems.granular import wall_kernel
+from problems.granular import kernels
 from problems.granular.params import ChannelParams
 from problems.granular.rheology import wall_face_velocity
 
 
-@pytest.mark.skipif(not wall_kernel.AVAILABLE, reason="numba not importable")
+@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba not importable")
 @pytest.mark.parametrize("seed", range(4))
 def test_the_compiled_wall_newton_equals_the_numpy_one(seed):
     """Sliding and stuck faces (a1 over nine decades), with and without a warm
@@ -56,3 +56,17 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
         assert dae.info["linear_solver"].startswith("sparse")
     with pytest.raises(mol.UnknownOptionError, match="linear_solver"):
         mol.check_options(method, {"linear_solver": "lapack"})
+
+
+@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba not importable")
+def test_the_compiled_face_stress_equals_the_numpy_one():
+    from problems.granular.rheology import shear_stress
+
+    p = ChannelParams(28.0)
+    rng = np.random.default_rng(7)
+    gn = rng.normal(size=5000) * 10.0 ** rng.uniform(-9, 1, 5000)
+    gt = rng.normal(size=5000) * 10.0 ** rng.uniform(-9, 1, 5000)
+    P = rng.uniform(0, 30, 5000)
+    args = (p.mu_s, p.mu_2, p.I0, p.delta)
+    np.testing.assert_allclose(kernels.face_stress(gn, gt, P, *args),
+                               shear_stress(gn, gt, P, *args)[0], rtol=1e-13, atol=1e-300)

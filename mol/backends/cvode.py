@@ -32,7 +32,7 @@ OPTIONS = {
     "max_steps": 500_000,    # total internal steps before giving up
     "nthreads": 1,           # SuperLU_MT threads
     "linear_solver": "auto",  # "auto", "band" or "sparse" (see the module docstring)
-    "band_max_unknowns": 6000,
+    "band_max_unknowns": 3000,
 }
 LINEAR_SOLVERS = ("auto", "band", "sparse")
 

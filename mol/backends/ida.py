@@ -39,7 +39,7 @@ OPTIONS = {
     "nthreads": 1,
     "calc_ic": "auto",       # "auto", "always" or "never"
     "linear_solver": "auto",  # "auto", "band" or "sparse", as for CVODE
-    "band_max_unknowns": 6000,
+    "band_max_unknowns": 3000,
 }
 CALC_IC = ("auto", "always", "never")
 

@@ -35,6 +35,7 @@ from mol import FluxJacobian, Grid2D, SemiDiscreteSystem, SparsityPattern
 
 from .observables import OBSERVABLE_NAMES, selected_observables, wall_observables
 from .params import ChannelParams
+from . import kernels
 from .rheology import shear_stress, wall_face_velocity
 
 
@@ -197,7 +198,10 @@ class GranularChannel(SemiDiscreteSystem):
         p = self.params
         gn, gt = self.Gn @ u, self.Gt @ u
         si, sw = self.sl_interior, self.sl_wall
-        tau, dtn, dtt = shear_stress(gn[si], gt[si], self.P_face[si], *self._stress_args)
+        if with_derivatives or not kernels.AVAILABLE:
+            tau, dtn, dtt = shear_stress(gn[si], gt[si], self.P_face[si], *self._stress_args)
+        else:
+            tau = kernels.face_stress(gn[si], gt[si], self.P_face[si], *self._stress_args)
         w, fw, dfw_a, dfw_t = wall_face_velocity(
             gn[sw], gt[sw], self.P_face[sw], self.wall_c, p.mu_w, p.eps, self.wall_src,
             self._stress_args, guess=self._w_guess)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import wall_kernel
+from . import kernels
 
 #: Newton iterations allowed for the wall-face velocity; the safeguarded
 #: iteration converges in a handful, this only bounds a pathological case.
@@ -78,7 +78,7 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
     guess : ndarray, optional
         Starting point (e.g. the previous solution); used when inside the bracket.
     compiled : bool
-        Use the numba kernel (:mod:`~problems.granular.wall_kernel`) when
+        Use the numba kernel (:mod:`~problems.granular.kernels`) when
         there is no source; ``False`` forces the numpy iteration.
 
     Returns
@@ -90,8 +90,8 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
     gt = np.broadcast_to(np.asarray(gt, dtype=float), a1.shape)
     P = np.broadcast_to(np.asarray(P, dtype=float), a1.shape)
     source = np.broadcast_to(np.asarray(source, dtype=float), a1.shape)
-    if compiled and wall_kernel.AVAILABLE and not np.any(source):
-        w, flux, d_a1, d_gt, failed = wall_kernel.wall_newton(
+    if compiled and kernels.AVAILABLE and not np.any(source):
+        w, flux, d_a1, d_gt, failed = kernels.wall_newton(
             a1, np.ascontiguousarray(gt), np.ascontiguousarray(P), float(c), float(mu_w),
             float(eps), *(float(x) for x in stress_args),
             a1 if guess is None else np.asarray(guess, dtype=float), guess is not None,

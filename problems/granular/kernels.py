@@ -1,5 +1,6 @@
-"""The wall-face Newton iteration compiled with numba: one scalar loop per
-wall face instead of a dozen numpy operations per iteration on short arrays.
+"""Compiled kernels of the right-hand side (numba): the wall-face Newton
+iteration, one scalar loop per wall face instead of a dozen numpy operations
+per iteration on short arrays, and the face stress without derivatives.
 
 It solves the same safeguarded Newton iteration as the numpy path in
 :func:`problems.granular.rheology.wall_face_velocity` (same bracket, same
@@ -96,3 +97,19 @@ def wall_newton(a1, gt, P, c, mu_w, eps, mu_s, mu_2, I0, delta, guess, use_guess
         d_a1[j] = dfric * dtn / dg_dw
         d_gt[j] = dfric * dtt / dg_dw
     return w, flux, d_a1, d_gt, -1
+
+
+@njit(cache=True, nogil=True)
+def face_stress(gn, gt, P, mu_s, mu_2, I0, delta):
+    """``tau_n = mu(I) P g_n / |gdot|_r`` per face, as
+    :func:`~problems.granular.rheology.shear_stress` without its derivatives
+    (the right-hand side needs none)."""
+    m = gn.size
+    tau = np.empty(m)
+    d2 = delta * delta
+    for j in range(m):
+        gr = math.sqrt(gn[j] * gn[j] + gt[j] * gt[j] + d2)
+        a = I0 * math.sqrt(P[j])
+        mu = mu_s + (mu_2 - mu_s) * gr / (a + gr)
+        tau[j] = P[j] * mu * gn[j] / gr
+    return tau

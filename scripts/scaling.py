@@ -1,0 +1,154 @@
+"""Cost against grid size: wall time, peak memory and the share of time spent
+in Python, from 2k to 128k unknowns, with the fitted exponent of time against
+unknowns.
+
+    .venv/bin/python scripts/scaling.py [--sizes 2000 8000 32000 128000]
+        [--configs cvode ida petsc petsc-gmres-ilu] [--t-end 20] [--wide]
+        [--budget 300] [--out docs/scaling]
+
+Scene: 28 deg, half channel (W = 19 d, H = 35 d; ``--wide``: W = 76 d,
+H = 108 d), from rest to ``--t-end``, rtol 1e-6, atol 1e-10.  The grid has
+the same spacing both ways.  Each run is its own spawned process, so its peak
+RSS is its own.  A configuration whose run took longer than ``--budget``
+seconds is not run at the next size.  ``python_share`` is the time inside the
+model's RHS, Jacobian and observables (measured by wrapping them) over the
+wall time of the solve.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import multiprocessing
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+#: name -> (method, options)
+CONFIGS = {
+    "cvode": ("cvode", {}),
+    "ida": ("ida", {}),
+    "petsc": ("petsc", {}),
+    "petsc-gmres-ilu": ("petsc", {"petsc": "-ksp_type gmres -pc_type ilu -pc_factor_levels 1"}),
+    "petsc-lu-nd": ("petsc", {"petsc": "-pc_factor_mat_ordering_type nd"}),
+}
+
+
+def grid_for(unknowns: int, width: float, depth: float) -> tuple[int, int]:
+    h = math.sqrt(0.5 * width * depth / unknowns)
+    return max(2, round(0.5 * width / h)), max(3, round(depth / h))
+
+
+def one_run(config: str, unknowns: int, t_end: float, wide: bool) -> dict:
+    import resource
+
+    import mol
+    from problems.granular import ChannelParams, GranularChannel
+    from problems.granular.runner import output_times
+
+    width = 76.0 if wide else 19.0
+    base = ChannelParams(28.0, width=width)
+    ny, nz = grid_for(unknowns, width, base.H)
+    system = GranularChannel(base.with_(ny=ny, nz=nz))
+    spent = [0.0]
+
+    def timed(fn):
+        def wrapped(*a):
+            start = time.perf_counter()
+            try:
+                return fn(*a)
+            finally:
+                spent[0] += time.perf_counter() - start
+        return wrapped
+
+    system.rhs, system.jacobian = timed(system.rhs), timed(system.jacobian)
+    system.observables = timed(system.observables)
+    method, options = CONFIGS[config]
+    times = output_times(t_end)
+    start = time.perf_counter()
+    sol = mol.solve(system, times, method=method, rtol=1e-6, atol=1e-10, **options)
+    wall = time.perf_counter() - start
+    return {"config": config, "width": width, "ny": ny, "nz": nz, "unknowns": system.n,
+            "ok": sol.success, "seconds": wall, "python_share": spent[0] / wall,
+            "steps": sol.stats.n_steps, "rhs": sol.stats.n_rhs, "jac": sol.stats.n_jac,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "Vs_end": float(sol["Vs"][-1]), "linear_solver": sol.info.get("linear_solver", ""),
+            "message": sol.message}
+
+
+def fitted_exponent(rows) -> float:
+    ok = [r for r in rows if r["ok"]]
+    if len(ok) < 2:
+        return float("nan")
+    n = np.log([r["unknowns"] for r in ok])
+    t = np.log([r["seconds"] for r in ok])
+    return float(np.polyfit(n, t, 1)[0])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[2000, 8000, 32000, 128000])
+    ap.add_argument("--configs", nargs="+", default=["cvode", "ida", "petsc", "petsc-gmres-ilu"],
+                    choices=list(CONFIGS))
+    ap.add_argument("--t-end", type=float, default=20.0)
+    ap.add_argument("--wide", action="store_true", help="W = 76 d instead of 19 d")
+    ap.add_argument("--budget", type=float, default=300.0)
+    ap.add_argument("--out", type=Path, default=Path("scaling"))
+    args = ap.parse_args()
+    ctx = multiprocessing.get_context("spawn")
+    rows, skipped = [], set()
+    print(f"28 deg, W = {76 if args.wide else 19} d, t = 0..{args.t_end:g}, rtol 1e-6", flush=True)
+    for size in args.sizes:
+        for config in args.configs:
+            if config in skipped:
+                continue
+            # a fresh process per run (its own peak RSS), joined, not terminated
+            with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+                row = pool.submit(one_run, config, size, args.t_end, args.wide).result()
+            rows.append(row)
+            print(f"{config:16s} {row['unknowns']:7d} ({row['ny']}x{row['nz']}) "
+                  f"{row['seconds']:8.2f} s  python {100 * row['python_share']:4.1f} %  "
+                  f"rss {row['peak_rss_mb']:6.0f} MB  steps {row['steps']}  ok {row['ok']}  "
+                  f"{row['linear_solver']}", flush=True)
+            if row["seconds"] > args.budget or not row["ok"]:
+                skipped.add(config)
+    args.out.mkdir(parents=True, exist_ok=True)
+    tag = "wide" if args.wide else "default"
+    with open(args.out / f"scaling_{tag}.csv", "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        wr.writeheader()
+        wr.writerows(rows)
+    exponents = {c: fitted_exponent([r for r in rows if r["config"] == c]) for c in args.configs}
+    (args.out / f"scaling_{tag}.json").write_text(json.dumps(
+        {"rows": rows, "exponents": exponents, "command": sys.argv}, indent=2) + "\n")
+    for c, e in exponents.items():
+        print(f"exponent {c}: {e:.2f}")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for c in args.configs:
+        ok = [r for r in rows if r["config"] == c and r["ok"]]
+        if ok:
+            ax.loglog([r["unknowns"] for r in ok], [r["seconds"] for r in ok], "o-",
+                      label=f"{c} (exponent {exponents[c]:.2f})")
+    n = np.array([min(args.sizes), max(args.sizes)], float)
+    first = min((r for r in rows if r["ok"]), key=lambda r: r["unknowns"])
+    ax.loglog(n, first["seconds"] * (n / n[0]) ** 1.2, "k:", label="slope 1.2 (target)")
+    ax.set_xlabel("unknowns")
+    ax.set_ylabel(f"wall time, t = 0..{args.t_end:g} [s]")
+    ax.set_title(f"28 deg, W = {76 if args.wide else 19} d")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(args.out / f"scaling_{tag}.png", dpi=120)
+
+
+if __name__ == "__main__":
+    main()
