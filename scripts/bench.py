@@ -12,7 +12,10 @@
 All at rtol 1e-6, atol 1e-10, t = 0..200 on the default scene.  Each wall
 time is the minimum of ``--repeats`` runs (system set-up excluded).  Errors:
 max over the output times (t > 0) of the relative error of Vs and Q against
-CVODE at rtol 1e-10.  The last line is, for the default backend (CVODE):
+CVODE at rtol 1e-10.  A last table row gives CVODE at the loosest tighter
+rtol (1e-7, 1e-8, 1e-9; atol scaled alike) whose error in Vs is at most the
+baseline's: the comparison at equal error.  The last line is, for the
+default backend (CVODE) at rtol 1e-6:
 
     speedup_vs_handwritten=X error_Vs=E baseline_error_Vs=B
 """
@@ -52,9 +55,9 @@ def handwritten(params, times):
             "Q": np.array([o["Q"] for o in obs])}
 
 
-def ours(params, times, method, **options):
-    sol = mol.solve(GranularChannel(params), times, method=method, rtol=RTOL, atol=ATOL,
-                    **options)
+def ours(params, times, method, rtol=RTOL, **options):
+    sol = mol.solve(GranularChannel(params), times, method=method, rtol=rtol,
+                    atol=ATOL * rtol / RTOL, **options)
     return {"seconds": sol.stats.wall_time, "ok": sol.success, "steps": sol.stats.n_steps,
             "rhs": sol.stats.n_rhs, "jac": sol.stats.n_jac, "Vs": sol["Vs"], "Q": sol["Q"]}
 
@@ -104,6 +107,18 @@ def main() -> None:
               f"{best['jac']} | {error(best, ref, 'Vs'):.1e} | {error(best, ref, 'Q'):.1e} | "
               f"{base_s / best['seconds']:.2f} |", flush=True)
     a, c = results[rows[0][0]], results["(c) CVODE (default)"]
+    # At equal error: the loosest tighter tolerance at which the default's
+    # error in Vs is at most the baseline's.
+    for rtol in (1e-7, 1e-8, 1e-9):
+        if error(c, ref, "Vs") <= error(a, ref, "Vs"):
+            break
+        runs = [ours(params, times, "cvode", rtol=rtol) for _ in range(args.repeats)]
+        best = min(runs, key=lambda r: r["seconds"])
+        if best["ok"] and error(best, ref, "Vs") <= error(a, ref, "Vs"):
+            print(f"| (c) CVODE at rtol {rtol:g} (error <= the baseline's) | {best['seconds']:.3f} | "
+                  f"{best['steps']} | {best['rhs']} | {best['jac']} | {error(best, ref, 'Vs'):.1e} | "
+                  f"{error(best, ref, 'Q'):.1e} | {a['seconds'] / best['seconds']:.2f} |")
+            break
     print(f"speedup_vs_handwritten={a['seconds'] / c['seconds']:.3f} "
           f"error_Vs={error(c, ref, 'Vs'):.3e} baseline_error_Vs={error(a, ref, 'Vs'):.3e}")
 

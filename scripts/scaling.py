@@ -10,7 +10,9 @@ Scene: 28 deg, half channel (W = 19 d, H = 35 d; ``--wide``: W = 76 d,
 H = 108 d), from rest to ``--t-end``, rtol 1e-6, atol 1e-10.  The grid has
 the same spacing both ways.  Each run is its own spawned process, so its peak
 RSS is its own.  A configuration whose run took longer than ``--budget``
-seconds is not run at the next size.  ``python_share`` is the time inside the
+seconds, or whose time projected to the next size (by its exponent so far,
+at least 1.5) exceeds it, is not run at the next size.  Rows are written to
+the CSV as they come.  ``python_share`` is the time inside the
 model's RHS, Jacobian and observables (measured by wrapping them) over the
 wall time of the solve.
 """
@@ -50,6 +52,10 @@ def one_run(config: str, unknowns: int, t_end: float, wide: bool) -> dict:
     from problems.granular import ChannelParams, GranularChannel
     from problems.granular.runner import output_times
 
+    # warm up (imports, the numba cache, PETSc's first set-up) outside the timing
+    method, options = CONFIGS[config]
+    mol.solve(GranularChannel(ChannelParams(28.0, ny=4, nz=20)), np.array([0.0, 0.5]),
+              method=method, **options)
     width = 76.0 if wide else 19.0
     base = ChannelParams(28.0, width=width)
     ny, nz = grid_for(unknowns, width, base.H)
@@ -67,7 +73,6 @@ def one_run(config: str, unknowns: int, t_end: float, wide: bool) -> dict:
 
     system.rhs, system.jacobian = timed(system.rhs), timed(system.jacobian)
     system.observables = timed(system.observables)
-    method, options = CONFIGS[config]
     times = output_times(t_end)
     start = time.perf_counter()
     sol = mol.solve(system, times, method=method, rtol=1e-6, atol=1e-10, **options)
@@ -102,7 +107,11 @@ def main() -> None:
     ctx = multiprocessing.get_context("spawn")
     rows, skipped = [], set()
     print(f"28 deg, W = {76 if args.wide else 19} d, t = 0..{args.t_end:g}, rtol 1e-6", flush=True)
-    for size in args.sizes:
+    args.out.mkdir(parents=True, exist_ok=True)
+    tag = "wide" if args.wide else "default"
+    sink = open(args.out / f"scaling_{tag}.csv", "w", newline="")
+    writer = None
+    for k, size in enumerate(args.sizes):
         for config in args.configs:
             if config in skipped:
                 continue
@@ -114,14 +123,17 @@ def main() -> None:
                   f"{row['seconds']:8.2f} s  python {100 * row['python_share']:4.1f} %  "
                   f"rss {row['peak_rss_mb']:6.0f} MB  steps {row['steps']}  ok {row['ok']}  "
                   f"{row['linear_solver']}", flush=True)
-            if row["seconds"] > args.budget or not row["ok"]:
+            if writer is None:
+                writer = csv.DictWriter(sink, fieldnames=list(row))
+                writer.writeheader()
+            writer.writerow(row)
+            sink.flush()
+            mine = [r for r in rows if r["config"] == config]
+            slope = max(fitted_exponent(mine), 1.5) if len(mine) > 1 else 1.5
+            ahead = args.sizes[k + 1] / size if k + 1 < len(args.sizes) else 1.0
+            if not row["ok"] or row["seconds"] * ahead ** slope > args.budget:
                 skipped.add(config)
-    args.out.mkdir(parents=True, exist_ok=True)
-    tag = "wide" if args.wide else "default"
-    with open(args.out / f"scaling_{tag}.csv", "w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        wr.writeheader()
-        wr.writerows(rows)
+    sink.close()
     exponents = {c: fitted_exponent([r for r in rows if r["config"] == c]) for c in args.configs}
     (args.out / f"scaling_{tag}.json").write_text(json.dumps(
         {"rows": rows, "exponents": exponents, "command": sys.argv}, indent=2) + "\n")

@@ -27,6 +27,17 @@ except ImportError:                       # pragma: no cover - numba is a depend
         return lambda f: f
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _viscosity(gn, t2, a, mu_s, mu_2):
+    """``(|gdot|_r, m, dm/d|gdot|_r)`` with ``m = mu(I) / |gdot|_r`` (per unit
+    P), ``t2 = g_t^2 + delta^2`` and ``a = I0 sqrt(P)``."""
+    gr = math.sqrt(gn * gn + t2)
+    mu = mu_s + (mu_2 - mu_s) * gr / (a + gr)
+    dmu = (mu_2 - mu_s) * a / ((a + gr) * (a + gr))
+    m = mu / gr
+    return gr, m, (dmu - m) / gr
+
+
 @njit(cache=True, nogil=True)
 def wall_newton(a1, gt, P, c, mu_w, eps, mu_s, mu_2, I0, delta, guess, use_guess, max_iters):
     """Root ``w`` of ``tau_n(c w + a1, gt) + mu_w P w / sqrt(w^2 + eps^2) = 0``
@@ -54,11 +65,7 @@ def wall_newton(a1, gt, P, c, mu_w, eps, mu_s, mu_2, I0, delta, guess, use_guess
         done = False
         for _ in range(max_iters):
             gn = c * x + a1[j]
-            gr = math.sqrt(gn * gn + t2)
-            mu = mu_s + (mu_2 - mu_s) * gr / (a + gr)
-            dmu = (mu_2 - mu_s) * a / ((a + gr) * (a + gr))
-            mm = mu / gr
-            dm = (dmu - mm) / gr
+            gr, mm, dm = _viscosity(gn, t2, a, mu_s, mu_2)
             r = math.sqrt(x * x + eps * eps)
             g = p * mm * gn + mu_w * p * x / r
             dg = c * p * (mm + dm * gn * gn / gr) + mu_w * p * eps * eps / (r * r * r)
@@ -82,11 +89,7 @@ def wall_newton(a1, gt, P, c, mu_w, eps, mu_s, mu_2, I0, delta, guess, use_guess
             return w, flux, d_a1, d_gt, j
         # flux and derivatives at the root
         gn = c * x + a1[j]
-        gr = math.sqrt(gn * gn + t2)
-        mu = mu_s + (mu_2 - mu_s) * gr / (a + gr)
-        dmu = (mu_2 - mu_s) * a / ((a + gr) * (a + gr))
-        mm = mu / gr
-        dm = (dmu - mm) / gr
+        gr, mm, dm = _viscosity(gn, t2, a, mu_s, mu_2)
         dtn = p * (mm + dm * gn * gn / gr)
         dtt = p * dm * gn * gt[j] / gr
         r = math.sqrt(x * x + eps * eps)
