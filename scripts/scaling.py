@@ -30,12 +30,19 @@ from pathlib import Path
 
 import numpy as np
 
+#: PETSc's Jacobian and LU kept for 5 Newton iterations across steps
+#: (mol.backends.petsc_ts.LAGGED_JACOBIAN, spelt out so this file needs no PETSc).
+LAGGED = ("-snes_lag_jacobian 5 -snes_lag_jacobian_persists "
+          "-snes_lag_preconditioner 5 -snes_lag_preconditioner_persists")
 #: name -> (method, options)
 CONFIGS = {
     "cvode": ("cvode", {}),
     "ida": ("ida", {}),
     "petsc": ("petsc", {}),
     "petsc-gmres-ilu": ("petsc", {"petsc": "-ksp_type gmres -pc_type ilu -pc_factor_levels 1"}),
+    "petsc-lagged": ("petsc", {"petsc": LAGGED}),
+    "petsc-gmres-ilu-lagged": ("petsc", {"petsc": "-ksp_type gmres -pc_type ilu "
+                                                  "-pc_factor_levels 1 " + LAGGED}),
     "petsc-lu-nd": ("petsc", {"petsc": "-pc_factor_mat_ordering_type nd"}),
 }
 
@@ -103,7 +110,12 @@ def main() -> None:
     ap.add_argument("--wide", action="store_true", help="W = 76 d instead of 19 d")
     ap.add_argument("--budget", type=float, default=300.0)
     ap.add_argument("--out", type=Path, default=Path("scaling"))
+    ap.add_argument("--replot", type=Path, default=None, metavar="JSON",
+                    help="only redraw the plot of a finished study")
     args = ap.parse_args()
+    if args.replot is not None:
+        replot(args.replot)
+        return
     ctx = multiprocessing.get_context("spawn")
     rows, skipped = [], set()
     print(f"28 deg, W = {76 if args.wide else 19} d, t = 0..{args.t_end:g}, rtol 1e-6", flush=True)
@@ -139,27 +151,42 @@ def main() -> None:
         {"rows": rows, "exponents": exponents, "command": sys.argv}, indent=2) + "\n")
     for c, e in exponents.items():
         print(f"exponent {c}: {e:.2f}")
+    plot(rows, exponents, args.t_end, args.wide, args.out / f"scaling_{tag}.png")
+
+
+def plot(rows, exponents, t_end, wide, path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4.2))
-    for c in args.configs:
+    configs = list(dict.fromkeys(r["config"] for r in rows))
+    for c in configs:
         ok = [r for r in rows if r["config"] == c and r["ok"]]
         if ok:
             ax.loglog([r["unknowns"] for r in ok], [r["seconds"] for r in ok], "o-",
                       label=f"{c} (exponent {exponents[c]:.2f})")
-    n = np.array([min(args.sizes), max(args.sizes)], float)
-    first = min((r for r in rows if r["ok"]), key=lambda r: r["unknowns"])
+    sizes = sorted({r["unknowns"] for r in rows})
+    n = np.array([sizes[0], sizes[-1]], float)
+    first = min((r for r in rows if r["ok"]), key=lambda r: (r["unknowns"], r["seconds"]))
     ax.loglog(n, first["seconds"] * (n / n[0]) ** 1.2, "k:", label="slope 1.2 (target)")
     ax.set_xlabel("unknowns")
-    ax.set_ylabel(f"wall time, t = 0..{args.t_end:g} [s]")
-    ax.set_title(f"28 deg, W = {76 if args.wide else 19} d")
+    ax.set_ylabel(f"wall time, t = 0..{t_end:g} [s]")
+    ax.set_title(f"28 deg, W = {76 if wide else 19} d")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(args.out / f"scaling_{tag}.png", dpi=120)
+    fig.savefig(path, dpi=120)
+
+
+def replot(json_path: Path) -> None:
+    """Redraw the plot of a finished study from its JSON."""
+    data = json.loads(json_path.read_text())
+    args = data["command"]
+    wide = "--wide" in args
+    t_end = float(args[args.index("--t-end") + 1]) if "--t-end" in args else 20.0
+    plot(data["rows"], data["exponents"], t_end, wide, json_path.with_suffix(".png"))
 
 
 if __name__ == "__main__":

@@ -27,10 +27,9 @@ With no ``-ts_type`` the method is BDF of order 4 (:data:`DEFAULT_METHOD`).
 Defaults set before ``setFromOptions`` (so options override them): a direct
 LU solve (``-ksp_type preonly -pc_type lu``), no limit on nonlinear-solve
 failures (each one halves the step), at most 50 rejections per step, and a
-first step from a weighted norm of ``f(t0, u0)``; implicit methods keep the
-Jacobian and its LU for 5 Newton iterations across steps (:data:`DEFAULT_LAGGING`).
-rtol and atol go to
-``TSSetTolerances``.  Options are checked before a run by :func:`validate`.
+first step from a weighted norm of ``f(t0, u0)``.  rtol and atol go to
+``TSSetTolerances``.  :data:`LAGGED_JACOBIAN` is a measured speed option, not a
+default.  Options are checked before a run by :func:`validate`.
 """
 from __future__ import annotations
 
@@ -55,12 +54,12 @@ OPTIONS = {
 #: What a run with no -ts_type gets: BDF of order 4, the fastest and most
 #: accurate of the orders measured on the default scene (README table).
 DEFAULT_METHOD = [("ts_type", "bdf"), ("ts_bdf_order", "4")]
-#: What an implicit run gets unless it sets a -snes_lag_* option itself: the
-#: Jacobian and its LU kept for 5 Newton iterations, across steps (modified
-#: Newton, as CVODE does).  Measured on the default scene: 521 -> 190
-#: Jacobians and LU factorisations, 1.33 s -> 0.56 s, the same error.
-DEFAULT_LAGGING = [("snes_lag_jacobian", "5"), ("snes_lag_jacobian_persists", None),
-                   ("snes_lag_preconditioner", "5"), ("snes_lag_preconditioner_persists", None)]
+#: Options that keep the Jacobian and its LU for 5 Newton iterations across
+#: steps (modified Newton, as CVODE does).  Not a default: measured 2.4x faster
+#: on the default scene (521 -> 190 factorisations, the same error) but the DAE
+#: form at 31.2 deg then fails (the stale shift; step size down to 1e-45).
+LAGGED_JACOBIAN = ("-snes_lag_jacobian 5 -snes_lag_jacobian_persists "
+                   "-snes_lag_preconditioner 5 -snes_lag_preconditioner_persists")
 #: TS types that call only the right-hand side (explicit methods).
 EXPLICIT_TYPES = {"euler", "rk", "ssp"}
 #: Options PETSc reads from the global database, not from a solver's prefix.
@@ -100,14 +99,10 @@ def parse_options(text: str) -> list[tuple[str, str | None]]:
 
 def effective_options(text: str) -> list[tuple[str, str | None]]:
     """The options a run uses: the user's, after :data:`DEFAULT_METHOD`
-    when they name no ``-ts_type``, and :data:`DEFAULT_LAGGING` for an
-    implicit method unless they set a ``-snes_lag_*`` option."""
+    when they name no ``-ts_type``."""
     pairs = parse_options(text)
     if not any(name == "ts_type" for name, _ in pairs):
         pairs = DEFAULT_METHOD + pairs
-    if _ts_type(pairs) not in EXPLICIT_TYPES and not any(name.startswith("snes_lag")
-                                                          for name, _ in pairs):
-        pairs = pairs + DEFAULT_LAGGING
     return pairs
 
 
