@@ -308,3 +308,19 @@ def test_the_automatic_depth_matches_a_deep_box():
     sel = a.t >= 0.5
     for key in ("Vs", "Q"):
         np.testing.assert_allclose(a[key][sel], b[key][sel], rtol=3e-4)
+
+
+def test_the_resolved_scene_of_a_schedule_reruns_at_the_depth_that_ran(tmp_path):
+    """With steps and no depth, the run uses the steepest angle's default depth;
+    scene.toml must say so, or a rerun would use another box."""
+    out = tmp_path / "steps"
+    assert main(["run", "--angle", "26", "--angle-step", "1:30", "--grid", "4x20", "--t-end",
+                 "2", "--quiet", "--no-plots", "--out", str(out)]) == 0
+    record = json.loads((out / "run.json").read_text())
+    deepest = ChannelParams(30.0).H
+    assert deepest > ChannelParams(26.0).H
+    assert record["scene"]["geometry"]["depth"] == deepest
+    assert record["system"]["params"]["depth_used"] == deepest
+    still = tmp_path / "still"
+    assert main(["run", "--angle", "20", "--quiet", "--no-plots", "--out", str(still)]) == 0
+    assert tomllib.loads((still / "scene.toml").read_text())["inclination"]["angle"] == 20.0

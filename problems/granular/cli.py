@@ -470,11 +470,11 @@ def _run_one(params: ChannelParams, settings: dict, out: Path, command: list[str
     writer = RunWriter(out, system, header, fields=settings["fields"],
                        formats=settings["formats"]).open()
     angles = [params.angle_deg] + [a for _, a in settings["schedule"] + settings["ramp"]]
+    (out / "scene.toml").write_text(header["scene_toml"])
     static = not settings["force"] and all(params.with_(angle_deg=a).below_threshold
                                            for a in angles)
     if static:
         return _answer_no_flow(params, system, writer, times)
-    (out / "scene.toml").write_text(header["scene_toml"])
     result = None
     try:
         with _Interrupt(writer):
@@ -575,8 +575,11 @@ def main(argv=None) -> int:
     progress = not args.quiet and sys.stderr.isatty()
 
     def scene_of(p):
+        from .runner import with_schedule_depth
+
         one = argparse.Namespace(**{**vars(args), "angle": p.angle_deg})
-        return {**settings, "scene": resolved_scene(one, p)}
+        ran = with_schedule_depth(p, settings["schedule"] or settings["ramp"])
+        return {**settings, "scene": resolved_scene(one, ran)}
 
     if args.command == "run":
         out = args.out or _new_folder(args.scene_name or f"theta_{args.angle:g}")

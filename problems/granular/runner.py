@@ -120,8 +120,7 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     times = output_times(t_end) if times is None else np.asarray(times, float)
     changes = schedule or ramp
     angles = [params.angle_deg] + [a for _, a in changes]
-    if changes and params.depth is None:
-        params = params.with_(depth=max(params.with_(angle_deg=a).H for a in angles))
+    params = with_schedule_depth(params, changes)
     stops = [float(t) for t, _ in changes if t < times[-1]] + [float(times[-1])]
     if ramp:
         theta_of_t = AngleRamp([(0.0, params.angle_deg), *ramp])
@@ -173,6 +172,15 @@ def stopping_verdict(params: ChannelParams, t_step: float, system, sol,
 
 
 FORMS = ("ode", "dae")
+
+
+def with_schedule_depth(params: ChannelParams, changes) -> ChannelParams:
+    """With a schedule or ramp ``((t, degrees), ...)`` and no explicit depth:
+    the default depth of the steepest angle, for the whole run."""
+    if not changes or params.depth is not None:
+        return params
+    angles = [params.angle_deg] + [a for _, a in changes]
+    return params.with_(depth=max(params.with_(angle_deg=a).H for a in angles))
 
 
 def build_system(params: ChannelParams, form: str = "ode", *, observables=None,
