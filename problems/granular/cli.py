@@ -155,7 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--angle", type=float, default=None,
                      help="inclination in degrees, in (0, 90) (required without a scene)")
     run.add_argument("--out", type=Path, default=None,
-                     help="output folder (default: a new folder theta_<angle> here)")
+                     help="output folder (default: a new folder here named after the scene, "
+                          "or theta_<angle>)")
     run.add_argument("--angle-step", type=_angle_step, action="append", default=[],
                      metavar="T:DEG", help="at time T (sqrt(d/g)) the inclination jumps to DEG "
                                            "degrees; repeatable, increasing T")
