@@ -70,3 +70,18 @@ def test_the_compiled_face_stress_equals_the_numpy_one():
     args = (p.mu_s, p.mu_2, p.I0, p.delta)
     np.testing.assert_allclose(kernels.face_stress(gn, gt, P, *args),
                                shear_stress(gn, gt, P, *args)[0], rtol=1e-13, atol=1e-300)
+
+
+def test_front_depth_is_exact_for_an_exponential_shear_profile():
+    """ln |gdot| interpolation is exact when |gdot| = exp(-z): the frontier is
+    at z = ln(1 / FRONT_SHEAR_RATE); a rigid column gives 0, a column flowing
+    to the bottom gives the last centre."""
+    import math
+
+    from problems.granular.channel import FRONT_SHEAR_RATE, front_depth
+
+    z = np.arange(40) * 0.37 + 0.185
+    shear = np.stack([np.exp(-z), np.full_like(z, 1e-6), np.full_like(z, 1.0)], axis=1)
+    zf = front_depth(shear, z)
+    assert zf[0] == pytest.approx(math.log(1 / FRONT_SHEAR_RATE), rel=1e-12)
+    assert zf[1] == 0.0 and zf[2] == z[-1]

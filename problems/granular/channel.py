@@ -309,19 +309,19 @@ FRONT_SHEAR_RATE = 1e-3
 
 def front_depth(shear: np.ndarray, z: np.ndarray) -> np.ndarray:
     """Depth ``z_f(y)`` below which every cell has ``|gdot| < FRONT_SHEAR_RATE``,
-    linearly interpolated between the last flowing and first rigid centre
-    (0 where nothing flows).  ``shear`` has shape ``(nz, ny)``."""
+    linearly interpolated in ``ln |gdot|`` between the last flowing and the
+    first rigid centre (0 where nothing flows; ``z[-1]`` where the bottom row
+    still flows).  ``shear`` has shape ``(nz, ny)``; vectorised over columns."""
     nz, ny = shear.shape
     flowing = shear >= FRONT_SHEAR_RATE
     any_flow = flowing.any(axis=0)
-    deepest = nz - 1 - np.argmax(flowing[::-1], axis=0)
-    zf = np.zeros(ny)
-    for i in np.flatnonzero(any_flow):
-        k = deepest[i]
-        if k == nz - 1:
-            zf[i] = z[-1]
-            continue
-        s0, s1 = np.log(shear[k, i]), np.log(max(shear[k + 1, i], 1e-300))
-        frac = (s0 - math.log(FRONT_SHEAR_RATE)) / (s0 - s1) if s0 > s1 else 0.0
-        zf[i] = z[k] + frac * (z[k + 1] - z[k])
-    return zf
+    deepest = nz - 1 - np.argmax(flowing[::-1], axis=0)        # last flowing row
+    below = np.minimum(deepest + 1, nz - 1)
+    cols = np.arange(ny)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s0 = np.log(shear[deepest, cols])
+        s1 = np.log(np.maximum(shear[below, cols], 1e-300))
+        frac = np.where(s0 > s1, (s0 - math.log(FRONT_SHEAR_RATE)) / (s0 - s1), 0.0)
+    zf = z[deepest] + frac * (z[below] - z[deepest])
+    zf = np.where(deepest == nz - 1, z[-1], zf)
+    return np.where(any_flow, zf, 0.0)
