@@ -62,6 +62,31 @@ def ours(params, times, method, rtol=RTOL, **options):
             "rhs": sol.stats.n_rhs, "jac": sol.stats.n_jac, "Vs": sol["Vs"], "Q": sol["Q"]}
 
 
+def where_time_goes(params, times, method) -> dict:
+    """Split one solve's wall time: inside the model's RHS, Jacobian and
+    observables (Python with the numba kernels), and the rest (the
+    integrator, its linear solver and the callback glue, in C/Cython)."""
+    system = GranularChannel(params)
+    spent = {"rhs": 0.0, "jacobian": 0.0, "observables": 0.0}
+
+    def timed(name, fn):
+        def wrapped(*a):
+            start = time.perf_counter()
+            try:
+                return fn(*a)
+            finally:
+                spent[name] += time.perf_counter() - start
+        return wrapped
+
+    for name in spent:
+        setattr(system, name, timed(name, getattr(system, name)))
+    start = time.perf_counter()
+    sol = mol.solve(system, times, method=method, rtol=RTOL, atol=ATOL)
+    wall = time.perf_counter() - start
+    spent["integrator, linear solver, glue"] = wall - sum(spent.values())
+    return {"wall": wall, "calls": (sol.stats.n_rhs, sol.stats.n_jac, times.size), **spent}
+
+
 def error(run, ref, key) -> float:
     return float(np.max(np.abs(run[key][1:] - ref[key][1:]) / np.abs(ref[key][1:])))
 
@@ -119,6 +144,16 @@ def main() -> None:
                   f"{best['steps']} | {best['rhs']} | {best['jac']} | {error(best, ref, 'Vs'):.1e} | "
                   f"{error(best, ref, 'Q'):.1e} | {a['seconds'] / best['seconds']:.2f} |")
             break
+    print("\nwhere the time goes (one run each):")
+    print("| backend | wall [s] | RHS [s] | Jacobian [s] | observables [s] | integrator, "
+          "linear solver, glue [s] |")
+    print("|---|---|---|---|---|---|")
+    for method in ("cvode", "ida"):
+        w = where_time_goes(params, times, method)
+        n_rhs, n_jac, n_out = w["calls"]
+        print(f"| {method} | {w['wall']:.3f} | {w['rhs']:.3f} ({n_rhs} calls) | "
+              f"{w['jacobian']:.3f} ({n_jac}) | {w['observables']:.3f} ({n_out}) | "
+              f"{w['integrator, linear solver, glue']:.3f} |")
     print(f"speedup_vs_handwritten={a['seconds'] / c['seconds']:.3f} "
           f"error_Vs={error(c, ref, 'Vs'):.3e} baseline_error_Vs={error(a, ref, 'Vs'):.3e}")
 
