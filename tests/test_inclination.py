@@ -68,3 +68,12 @@ def test_a_ramp_below_the_threshold_stops_the_flow_and_says_when_it_crossed(tmp_
                   str(tmp_path / "x")] + bad)
         assert info.value.code == 2
     assert not (tmp_path / "x").exists()
+
+
+def test_the_ramp_crossing_times():
+    ramp = AngleRamp([(0.0, 28.0), (10.0, 20.0), (20.0, 28.0), (30.0, 20.0)])
+    assert ramp.last_fall_below(24.0, 100.0) == pytest.approx(25.0)
+    assert ramp.last_fall_below(24.0, 12.0) == pytest.approx(5.0)
+    assert ramp.last_fall_below(19.0, 100.0) is None
+    with pytest.raises(ValueError, match="increase"):
+        AngleRamp([(0.0, 28.0), (0.0, 20.0)])

@@ -33,15 +33,17 @@ class AngleRamp:
     def degrees(self, t: float) -> float:
         return float(np.interp(t, self.times, self.angles))
 
-    def first_time_at_or_below(self, deg: float) -> float | None:
-        """The first time ``theta(t) <= deg`` after being above it, or None."""
-        above = self.angles > deg
+    def last_fall_below(self, deg: float, t_max: float) -> float | None:
+        """The last time up to ``t_max`` at which ``theta(t)`` falls from above
+        ``deg`` to ``deg``, or None if it never does."""
+        found = None
         for k in range(1, self.times.size):
-            if above[k - 1] and not above[k]:
-                a0, a1 = self.angles[k - 1], self.angles[k]
-                frac = (a0 - deg) / (a0 - a1)
-                return float(self.times[k - 1] + frac * (self.times[k] - self.times[k - 1]))
-        return None
+            a0, a1 = self.angles[k - 1], self.angles[k]
+            if a0 > deg >= a1:
+                t = self.times[k - 1] + (a0 - deg) / (a0 - a1) * (self.times[k] - self.times[k - 1])
+                if t <= t_max:
+                    found = float(t)
+        return found
 
     def attach(self, system, P_face: np.ndarray) -> None:
         """Make ``system`` follow the ramp: it keeps the pressure per unit

@@ -140,13 +140,15 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     reached = min(int(np.searchsorted(stops, sol.t[-1])), len(segments) - 1)
     if ramp:
         final = params.with_(angle_deg=theta_of_t.degrees(float(sol.t[-1])))
-        t_below = theta_of_t.first_time_at_or_below(math.degrees(math.atan(params.mu_s)))
+        t_below = theta_of_t.last_fall_below(math.degrees(math.atan(params.mu_s)),
+                                             float(sol.t[-1]))
     else:
         final = params.with_(angle_deg=angles[reached])
         t_below = stops[reached - 1] if reached > 0 else None
     system = segments[reached][0]
     said = verdict(final, system, sol)
-    if not params.below_threshold and final.below_threshold and t_below is not None:
+    flowed = any(not params.with_(angle_deg=a).below_threshold for a in angles)
+    if flowed and final.below_threshold and t_below is not None:
         said = stopping_verdict(final, t_below, system, sol,
                                 cause="theta(t) fell to the threshold" if ramp else None)
     if stopper is not None and stopper.t_steady is not None:
