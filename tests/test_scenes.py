@@ -324,3 +324,20 @@ def test_the_resolved_scene_of_a_schedule_reruns_at_the_depth_that_ran(tmp_path)
     still = tmp_path / "still"
     assert main(["run", "--angle", "20", "--quiet", "--no-plots", "--out", str(still)]) == 0
     assert tomllib.loads((still / "scene.toml").read_text())["inclination"]["angle"] == 20.0
+
+
+def test_every_scene_choice_can_be_undone_from_the_command_line(tmp_path):
+    """--depth auto over a scene's depth, --no-stop-steady over stop = "steady"."""
+    scene = tmp_path / "s.toml"
+    scene.write_text('[geometry]\ndepth = 50.0\n[inclination]\nangle = 26.1\n'
+                     '[numerics]\ngrid = [4, 20]\n[output]\nt_end = 60.0\nstop = "steady"\n'
+                     'steady_rate = 0.5\nsteady_window = 2.0\nplots = false\n')
+    out = tmp_path / "o"
+    assert main(["run", str(scene), "--depth", "auto", "--no-stop-steady", "--quiet",
+                 "--out", str(out)]) == 0
+    record = json.loads((out / "run.json").read_text())
+    assert record["scene"]["geometry"]["depth"] == ChannelParams(26.1).H != 50.0
+    assert record["scene"]["output"]["stop"] == "end" and record["t_reached"] == 60.0
+    steady = tmp_path / "steady"
+    assert main(["run", str(scene), "--quiet", "--out", str(steady)]) == 0
+    assert json.loads((steady / "run.json").read_text())["t_reached"] < 60.0

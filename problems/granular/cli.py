@@ -42,6 +42,17 @@ def _grid(text: str) -> tuple[int, int]:
     return int(m.group(1)), int(m.group(2))
 
 
+def _depth(text: str):
+    """``--depth``: a number of grain diameters, or ``auto``."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--depth {text!r} is malformed: expected a number of d or auto") from None
+
+
 def _angle_step(text: str) -> tuple[float, float]:
     m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*:\s*([0-9.eE+-]+)\s*", text)
     try:
@@ -110,7 +121,9 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
 def _add_scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid", type=_grid, default=None, metavar="NYxNZ",
                    help="cells across the half channel x over the depth (default: spacing <= 0.5 d)")
-    p.add_argument("--depth", type=float, default=None, help="pile depth H in d (default from the scene)")
+    p.add_argument("--depth", type=_depth, default=None,
+                   help="pile depth H in d, or auto: max(2 z_c + 10, 20) d from the scene "
+                        "(the default)")
     p.add_argument("--width", type=float, default=19.0, help="channel width W in d (default 19)")
     p.add_argument("--t-end", type=float, default=200.0, help="final time in sqrt(d/g) (default 200)")
     p.add_argument("--delta", type=float, default=DEFAULT_DELTA,
@@ -169,6 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
                      metavar="RATE", help="stop once Vs and Q change at relative rates below "
                                           "RATE per time unit (default 1e-4) over the last "
                                           "--steady-window")
+    run.add_argument("--no-stop-steady", dest="stop_steady", action="store_const", const=None,
+                     help="run to t-end even if the scene says stop = \"steady\"")
     run.add_argument("--steady-window", type=float, default=20.0,
                      help="time window of --stop-steady in sqrt(d/g) (default 20)")
     _add_model_args(run)
