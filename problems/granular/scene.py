@@ -78,39 +78,33 @@ class _Bad(ValueError):
 
 
 # ------------------------------------------------------------------ converters
-def _number(v) -> float:
+def _finite(v) -> float | None:
+    """``v`` as a float if it is a finite TOML number (not a boolean), else None."""
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise _Bad("a finite number")
+        return None
     return float(v)
 
 
 def _positive(v) -> float:
-    if _number_or_none(v) is None or v <= 0:
+    if _finite(v) is None or v <= 0:
         raise _Bad("a finite number > 0")
     return float(v)
 
 
-def _number_or_none(v):
-    try:
-        return _number(v)
-    except _Bad:
-        return None
-
-
 def _non_negative(v) -> float:
-    if _number_or_none(v) is None or v < 0:
+    if _finite(v) is None or v < 0:
         raise _Bad("a finite number >= 0")
     return float(v)
 
 
 def _angle(v) -> float:
-    if _number_or_none(v) is None or not 0 < v < 90:
+    if _finite(v) is None or not 0 < v < 90:
         raise _Bad("degrees in the open interval (0, 90)")
     return float(v)
 
 
 def _unit_open(v) -> float:
-    if _number_or_none(v) is None or not 0 < v < 1:
+    if _finite(v) is None or not 0 < v < 1:
         raise _Bad("a number in the open interval (0, 1)")
     return float(v)
 
@@ -171,7 +165,7 @@ def _steps(v):
     for pair in v:
         if not (isinstance(pair, list) and len(pair) == 2):
             raise _Bad(allowed)
-        t, deg = (_number_or_none(x) for x in pair)
+        t, deg = (_finite(x) for x in pair)
         if t is None or deg is None or t <= 0 or not 0 < deg < 90 or (out and t <= out[-1][0]):
             raise _Bad(allowed)
         out.append((t, deg))
@@ -184,7 +178,7 @@ def _times(v):
     allowed = '"auto" or a list of increasing times >= 0'
     if not isinstance(v, list) or not v:
         raise _Bad(allowed)
-    out = [_number_or_none(x) for x in v]
+    out = [_finite(x) for x in v]
     if any(x is None or x < 0 for x in out) or any(b <= a for a, b in zip(out, out[1:])):
         raise _Bad(allowed)
     return out
