@@ -321,6 +321,8 @@ def test_the_resolved_scene_of_a_schedule_reruns_at_the_depth_that_ran(tmp_path)
     assert deepest > ChannelParams(26.0).H
     assert record["scene"]["geometry"]["depth"] == deepest
     assert record["system"]["params"]["depth_used"] == deepest
+    z = sorted({float(r["z"]) for r in csv.DictReader(open(out / "profiles.csv"))})
+    np.testing.assert_allclose(z, (np.arange(20) + 0.5) * deepest / 20)   # the run's grid
     still = tmp_path / "still"
     assert main(["run", "--angle", "20", "--quiet", "--no-plots", "--out", str(still)]) == 0
     assert tomllib.loads((still / "scene.toml").read_text())["inclination"]["angle"] == 20.0

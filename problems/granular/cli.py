@@ -472,9 +472,12 @@ def _run_one(params: ChannelParams, settings: dict, out: Path, command: list[str
     the run's state (finished, failed, interrupted, not integrated), the
     message, the verdict and the (t, Vs, Q, h) series."""
     from .outputs import RunWriter
-    from .runner import build_system, default_form, run, run_header, run_record
+    from .runner import (build_system, default_form, run, run_header, run_record,
+                         with_schedule_depth)
     from .scene import to_toml
 
+    # the depth a schedule or ramp runs at, so that the writer's grid is the run's
+    params = with_schedule_depth(params, settings["schedule"] or settings["ramp"])
     times = _output_times(settings)
     form = settings["form"] or default_form(settings["backend"])
     system = build_system(params, form, observables=settings["observables"],
