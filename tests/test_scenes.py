@@ -343,3 +343,14 @@ def test_every_scene_choice_can_be_undone_from_the_command_line(tmp_path):
     steady = tmp_path / "steady"
     assert main(["run", str(scene), "--quiet", "--out", str(steady)]) == 0
     assert json.loads((steady / "run.json").read_text())["t_reached"] < 60.0
+
+
+def test_a_writer_closed_before_any_output_still_writes_run_json(tmp_path):
+    from problems.granular.outputs import RunWriter
+
+    system = build_system(ChannelParams(28.0, ny=4, nz=20))
+    writer = RunWriter(tmp_path / "w", system, {"command": ["x"]}).open()
+    writer.close({"state": "crashed", "message": "before the first output"})
+    record = json.loads((tmp_path / "w" / "run.json").read_text())
+    assert record["state"] == "crashed" and record["outputs_written"] == 0
+    assert not (tmp_path / "w" / "run.nc").exists()

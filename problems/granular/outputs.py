@@ -141,6 +141,9 @@ class RunWriter:
         final = {**self.header, **record, "finished": _now(), "outputs_written": len(self.t)}
         g = self.system.grid
         arrays = {k: np.array(v) for k, v in self.rows.items()}
+        if not self.t:                      # ended before its first output: run.json only
+            self._write_json(final)
+            return
         if "csv" in self.formats and any(k in self.names for k in PROFILES + ("z_front",)):
             np.savez_compressed(self.out / "profiles.npz", t=np.array(self.t), z=g.z_centres,
                                 y=g.y_centres, **{k: arrays[k] for k in
