@@ -354,3 +354,27 @@ def test_a_writer_closed_before_any_output_still_writes_run_json(tmp_path):
     record = json.loads((tmp_path / "w" / "run.json").read_text())
     assert record["state"] == "crashed" and record["outputs_written"] == 0
     assert not (tmp_path / "w" / "run.nc").exists()
+
+
+def test_a_crash_keeps_the_outputs_and_says_where(tmp_path, monkeypatch):
+    """An exception inside the run (here from the observables at t > 1) ends
+    it: the rows written so far stay, run.json says crashed and where."""
+    from problems.granular.channel import GranularChannel
+
+    real = GranularChannel.observables
+
+    def failing(self, t, u):
+        if t > 1.0:
+            raise RuntimeError("injected fault")
+        return real(self, t, u)
+
+    monkeypatch.setattr(GranularChannel, "observables", failing)
+    out = tmp_path / "crash"
+    with pytest.raises(RuntimeError, match="injected fault"):
+        main(["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet", "--no-plots",
+              "--out", str(out)])
+    record = json.loads((out / "run.json").read_text())
+    rows = list(csv.reader(open(out / "timeseries.csv")))[1:]
+    assert record["state"] == "crashed" and "injected fault" in record["message"]
+    assert record["outputs_written"] == len(rows) > 10 and float(rows[-1][0]) <= 1.0
+    assert record["t_reached"] == float(rows[-1][0])
