@@ -9,7 +9,12 @@ from problems.granular.params import ChannelParams
 from problems.granular.rheology import wall_face_velocity
 
 
-@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba not importable")
+def test_numba_is_installed_so_the_compiled_kernels_run():
+    """numba is a dependency: without it the kernels would silently fall back
+    to numpy and the comparisons below would test nothing new.  Fail, never skip."""
+    assert kernels.AVAILABLE, "numba is not importable: install the project's dependencies"
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_the_compiled_wall_newton_equals_the_numpy_one(seed):
     """Sliding and stuck faces (a1 over nine decades), with and without a warm
@@ -58,7 +63,6 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
         mol.check_options(method, {"linear_solver": "lapack"})
 
 
-@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba not importable")
 def test_the_compiled_face_stress_equals_the_numpy_one():
     from problems.granular.rheology import shear_stress
 
