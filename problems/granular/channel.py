@@ -287,10 +287,8 @@ class GranularChannel(SemiDiscreteSystem):
 
     @property
     def flow_threshold(self) -> float:
-        """Surface velocity below which the pile counts as not flowing (creep):
-        100 times the creep scale ``delta H + eps`` set by the regularisation."""
-        p = self.params
-        return 100.0 * (p.delta * p.H + p.eps)
+        """:attr:`ChannelParams.flow_threshold` (creep level, sqrt(g d))."""
+        return self.params.flow_threshold
 
     def describe(self) -> dict:
         return {"model": "granular channel, mu(I) rheology, Coulomb side walls",

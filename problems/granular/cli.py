@@ -11,7 +11,9 @@ import ast
 import math
 import multiprocessing
 import re
+import signal
 import sys
+import threading
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
@@ -441,16 +443,11 @@ class _Interrupt:
         self.previous = None
 
     def __enter__(self):
-        import signal
-        import threading
-
         if threading.current_thread() is threading.main_thread():
             self.previous = signal.signal(signal.SIGINT, self._handle)
         return self
 
     def _handle(self, signum, frame):
-        import signal
-
         if self.writer.interrupted:
             raise KeyboardInterrupt
         self.writer.interrupted = True
@@ -459,8 +456,6 @@ class _Interrupt:
         signal.signal(signal.SIGINT, self._handle)
 
     def __exit__(self, *exc):
-        import signal
-
         if self.previous is not None:
             signal.signal(signal.SIGINT, self.previous)
         return False

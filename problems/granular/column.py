@@ -103,9 +103,8 @@ class GranularColumn(SemiDiscreteSystem):
 
     @property
     def flow_threshold(self) -> float:
-        """The channel's creep threshold, ``100 (delta H + eps)``."""
-        p = self.params
-        return 100.0 * (p.delta * p.H + p.eps)
+        """:attr:`ChannelParams.flow_threshold`, as for the channel."""
+        return self.params.flow_threshold
 
     def describe(self) -> dict:
         return {"model": "granular column (no side-wall friction): mu(I) rheology in z only",

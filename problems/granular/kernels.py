@@ -107,12 +107,9 @@ def face_stress(gn, gt, P, mu_s, mu_2, I0, delta):
     """``tau_n = mu(I) P g_n / |gdot|_r`` per face, as
     :func:`~problems.granular.rheology.shear_stress` without its derivatives
     (the right-hand side needs none)."""
-    m = gn.size
-    tau = np.empty(m)
+    tau = np.empty(gn.size)
     d2 = delta * delta
-    for j in range(m):
-        gr = math.sqrt(gn[j] * gn[j] + gt[j] * gt[j] + d2)
-        a = I0 * math.sqrt(P[j])
-        mu = mu_s + (mu_2 - mu_s) * gr / (a + gr)
-        tau[j] = P[j] * mu * gn[j] / gr
+    for j in range(gn.size):
+        _, m, _ = _viscosity(gn[j], gt[j] * gt[j] + d2, I0 * math.sqrt(P[j]), mu_s, mu_2)
+        tau[j] = P[j] * m * gn[j]
     return tau

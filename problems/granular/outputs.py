@@ -195,7 +195,7 @@ def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dic
                 if isinstance(value, (bool, int, float, str)):
                     attrs[f"scene_{section}_{key}"] = (str(value).lower()
                                                        if isinstance(value, bool) else value)
-    ds = xr.Dataset({k: v for k, v in data.items()}, coords=coords, attrs=attrs)
+    ds = xr.Dataset(data, coords=coords, attrs=attrs)
     tmp = path.with_name(f".{path.name}.tmp")
     ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
     os.replace(tmp, path)

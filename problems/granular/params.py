@@ -151,6 +151,12 @@ class ChannelParams:
         return math.tan(self.theta) <= self.mu_s
 
     @property
+    def flow_threshold(self) -> float:
+        """Surface velocity below which the pile counts as not flowing (creep):
+        100 times the creep scale ``delta H + eps`` set by the regularisation."""
+        return 100.0 * (self.delta * self.H + self.eps)
+
+    @property
     def has_steady_state(self) -> bool:
         """False above ``tan(theta) = mu_2``, where the surface layer keeps
         accelerating (SPEC known answer 6)."""
