@@ -4,10 +4,12 @@ linear solver and the system's analytic Jacobian in its fixed CSC pattern.
 The linear solver (option ``linear_solver``): ``band`` (SUNDIALS' band LU) or
 ``sparse`` (SuperLU_MT).  ``auto`` takes band when the pattern is narrow
 (bandwidth at most a quarter of the unknowns) and there are at most
-``band_max_unknowns`` unknowns, else sparse.  Band is measured 2.7 times faster
-per run on the default channel grid (README "Speed"): SuperLU_MT redoes its
-column ordering at every factorisation.  scikit-sundae hands a band Jacobian
-over as a dense ``n x n`` array, so band costs ``8 n^2`` bytes; hence the limit.
+``band_max_unknowns`` unknowns, else sparse.  Band is measured faster per run
+on the channel grids (README "Speed": 2.7 times at 1,330 unknowns, 1.6 times
+at 5,320, 1.08 times at 8,084): SuperLU_MT redoes its column ordering at every
+factorisation.  scikit-sundae hands a band Jacobian over as a dense ``n x n``
+array, so band costs ``8 n^2`` bytes (288 MB at the default limit of 6,000
+unknowns); hence the limit.
 
 CVODE is driven one internal step at a time (``onestep``) so that steps are
 counted and observers see them; each output time is then reached by CVODE's
@@ -23,7 +25,11 @@ import numpy as np
 from ..solve import BackendOutcome
 
 OPTIONS = {
-    "max_order": 5,          # BDF order limit, 1..5
+    # BDF order limit, 1..5.  3, not CVODE's 5: on the channel (a kink at
+    # every cell that starts or stops flowing) order 3 reaches an error of
+    # 1e-6 in Vs in 0.78 of the time of order 5, over the paper's seven angles
+    # (scripts/order_study.py, README "Speed").
+    "max_order": 3,
     "max_nonlin_iters": 3,   # Newton iterations per step (CVODE default 3)
     "max_conv_fails": 10,    # nonlinear convergence failures per step
     "first_step": 0.0,       # 0: CVODE estimates it
@@ -32,9 +38,13 @@ OPTIONS = {
     "max_steps": 500_000,    # total internal steps before giving up
     "nthreads": 1,           # SuperLU_MT threads
     "linear_solver": "auto",  # "auto", "band" or "sparse" (see the module docstring)
-    "band_max_unknowns": 3000,
+    "band_max_unknowns": 6000,
+    "max_restarts": 10,      # restarts from the last accepted step after a failed step (see drive)
 }
 LINEAR_SOLVERS = ("auto", "band", "sparse")
+#: SUNDIALS flags after which a restart from the last accepted step is tried:
+#: the error test (-3) or the corrector (-4) failed repeatedly in one step.
+RESTARTABLE = (-3, -4)
 
 
 def validate(options) -> None:
@@ -44,10 +54,10 @@ def validate(options) -> None:
     if options["linear_solver"] not in LINEAR_SOLVERS:
         raise UnknownOptionError(f"linear_solver = {options['linear_solver']!r} is invalid: "
                                  f"allowed {', '.join(LINEAR_SOLVERS)}")
-    limit = options["band_max_unknowns"]
-    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
-        raise UnknownOptionError(f"band_max_unknowns = {limit!r} is invalid: allowed an "
-                                 f"integer >= 1")
+    for key, low in (("band_max_unknowns", 1), ("max_restarts", 0)):
+        value = options.get(key, low)
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise UnknownOptionError(f"{key} = {value!r} is invalid: allowed an integer >= {low}")
 
 
 def linear_solver(pattern, options) -> tuple[str, int, int]:
@@ -102,7 +112,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
         warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
         solver = _make(sun, rhsfn, jacfn, solver_args, rtol, atol, order, options)
     outcome = drive(solver, times, lambda: solver.init_step(float(times[0]), u0), options,
-                    recorder, "CVODE")
+                    recorder, "CVODE", restart=solver.init_step)
     outcome.extra["linear_solver"] = f"{kind} (bandwidths {lower}, {upper})"
     return outcome
 
@@ -118,43 +128,66 @@ def _make(sun, rhsfn, jacfn, solver_args, rtol, atol, order, options):
     )
 
 
-def drive(solver, times, start, options, recorder, name: str) -> BackendOutcome:
+def drive(solver, times, start, options, recorder, name: str, restart=None) -> BackendOutcome:
     """Step a scikit-sundae solver (CVODE or IDA) one internal step at a time
-    and interpolate to each output time; ``start()`` initialises it."""
+    and interpolate to each output time; ``start()`` initialises it.
+
+    ``restart(t, y)``, when given, re-initialises the solver at an accepted
+    state (order 1, no history).  A step that fails by repeated error-test
+    or corrector-convergence failures (SUNDIALS status -3 or -4) is then
+    retried once from the last accepted step, at most ``max_restarts`` times
+    in the run; the restart times are returned in ``extra["restarts"]``.
+    A restart that fails again before taking a step is the failure reported."""
     res = start()
     if not res.success:
         return BackendOutcome(res.status, f"{name} could not start: {res.message}",
                               n_steps=0, t_fail=float(times[0]))
     t_cur, t_prev = float(times[0]), float(times[0])
+    y_cur = None
     steps = 0
+    restarts: list[float] = []
+    since_restart = 1
     t_end = float(times[-1])
+
+    def outcome(status, message, **kw):
+        out = BackendOutcome(status, message, n_steps=steps, **kw)
+        if restarts:
+            out.extra["restarts"] = restarts
+        return out
+
     for t_out in times[1:]:
         while t_cur < t_out:
             if steps >= options["max_steps"]:
-                return BackendOutcome(-1, f"{name} stopped at t = {t_cur:.6g} after "
-                                      f"max_steps = {steps} steps (last step "
-                                      f"{t_cur - t_prev:.3g})", n_steps=steps,
-                                      t_fail=t_cur, last_step=t_cur - t_prev)
+                return outcome(-1, f"{name} stopped at t = {t_cur:.6g} after "
+                               f"max_steps = {steps} steps (last step "
+                               f"{t_cur - t_prev:.3g})", t_fail=t_cur, last_step=t_cur - t_prev)
             res = solver.step(t_end, method="onestep", tstop=t_end)
             if not res.success:
-                return BackendOutcome(res.status, f"{name} failed after t = {t_cur:.6g} "
-                                      f"(last accepted step {t_cur - t_prev:.3g}, "
-                                      f"{steps} steps): {res.message}", n_steps=steps,
-                                      t_fail=t_cur, last_step=t_cur - t_prev)
+                if (restart is not None and res.status in RESTARTABLE and since_restart > 0
+                        and y_cur is not None and len(restarts) < options["max_restarts"]):
+                    restarts.append(t_cur)
+                    since_restart = 0
+                    restart(t_cur, y_cur)
+                    continue
+                tried = f" (after {len(restarts)} restarts)" if restarts else ""
+                return outcome(res.status, f"{name} failed after t = {t_cur:.6g} "
+                               f"(last accepted step {t_cur - t_prev:.3g}, "
+                               f"{steps} steps){tried}: {res.message}",
+                               t_fail=t_cur, last_step=t_cur - t_prev)
             if float(res.t) == t_cur:
                 # After a normal-mode (interpolated) return, SUNDIALS' next
                 # one-step call hands back the step it had already taken
                 # instead of taking a new one: not a step.
                 continue
             steps += 1
+            since_restart += 1
             t_prev, t_cur = t_cur, float(res.t)
+            y_cur = res.y
             recorder.step(t_cur)
         out = solver.step(float(t_out), method="normal")
         if not out.success:
-            return BackendOutcome(out.status, f"{name} interpolation to t = {t_out:.6g} "
-                                  f"failed: {out.message}", n_steps=steps, t_fail=t_cur)
+            return outcome(out.status, f"{name} interpolation to t = {t_out:.6g} "
+                           f"failed: {out.message}", t_fail=t_cur)
         if recorder.record(float(t_out), out.y):
-            return BackendOutcome(1, f"stopped by an observer at t = {t_out:.6g}",
-                                  n_steps=steps)
-    return BackendOutcome(0, "reached the final time", n_steps=steps,
-                          last_step=t_cur - t_prev)
+            return outcome(1, f"stopped by an observer at t = {t_out:.6g}")
+    return outcome(0, "reached the final time", last_step=t_cur - t_prev)

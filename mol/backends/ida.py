@@ -1,5 +1,6 @@
-"""SUNDIALS IDA (variable-order BDF for DAEs) through scikit-sundae, with the
-sparse direct solver SuperLU_MT and the analytic Jacobian.
+"""SUNDIALS IDA (variable-order BDF for DAEs) through scikit-sundae, with a
+direct linear solver (band LU or SuperLU_MT, chosen as for CVODE) and the
+analytic Jacobian.
 
 The system ``M y' = f(t, y)`` (``M`` the identity with zeros on the system's
 ``algebraic_mask``; an ODE system has no zeros) becomes the residual
@@ -39,7 +40,7 @@ OPTIONS = {
     "nthreads": 1,
     "calc_ic": "auto",       # "auto", "always" or "never"
     "linear_solver": "auto",  # "auto", "band" or "sparse", as for CVODE
-    "band_max_unknowns": 3000,
+    "band_max_unknowns": 6000,
 }
 CALC_IC = ("auto", "always", "never")
 

@@ -1,0 +1,104 @@
+"""CVODE restarts from the last accepted step after a step that failed by
+repeated error-test or corrector failures (mol.backends.cvode.drive)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mol
+from mol.backends.cvode import OPTIONS, drive
+from problems.granular import ChannelParams, GranularChannel
+from problems.granular.runner import output_times
+
+
+class _Result:
+    def __init__(self, t, y, success=True, status=0, message=""):
+        self.t, self.y, self.success, self.status, self.message = t, y, success, status, message
+
+
+class _StubSolver:
+    """Exact solution y = exp(-t) on steps of 0.1; the steps listed in
+    ``fail_at`` (counted from the last (re)start) fail with ``status``."""
+
+    def __init__(self, fail_at, status=-4):
+        self.fail_at, self.status = list(fail_at), status
+        self.t, self.count, self.inits = 0.0, 0, []
+
+    def init_step(self, t, y):
+        self.t, self.count = t, 0
+        self.inits.append((t, float(y[0])))
+        return _Result(t, y)
+
+    def step(self, t_target, method, tstop=None):
+        if method == "normal":
+            return _Result(t_target, np.array([np.exp(-t_target)]))
+        self.count += 1
+        if self.fail_at and self.count == self.fail_at[0]:
+            self.fail_at.pop(0)
+            return _Result(self.t, None, False, self.status, "the corrector convergence test failed")
+        self.t = round(self.t + 0.1, 12)
+        return _Result(self.t, np.array([np.exp(-self.t)]))
+
+
+class _Recorder:
+    def __init__(self):
+        self.outputs = []
+
+    def step(self, t):
+        pass
+
+    def record(self, t, y):
+        self.outputs.append((t, float(y[0])))
+        return False
+
+
+def _drive(solver, times, **options):
+    rec = _Recorder()
+    out = drive(solver, np.asarray(times, float), lambda: solver.init_step(0.0, np.ones(1)),
+                {**OPTIONS, **options}, rec, "CVODE", restart=solver.init_step)
+    return out, rec
+
+
+def test_a_failed_step_restarts_from_the_last_accepted_state():
+    solver = _StubSolver(fail_at=[4])             # the 4th step fails once
+    out, rec = _drive(solver, [0.0, 1.0])
+    assert out.status == 0
+    assert out.extra["restarts"] == [pytest.approx(0.3)]
+    # restarted at the last accepted step (t = 0.3) from its state, not from t = 0
+    assert solver.inits[-1] == (pytest.approx(0.3), pytest.approx(np.exp(-0.3)))
+    assert rec.outputs[-1] == (1.0, pytest.approx(np.exp(-1.0)))
+    assert out.n_steps == 10
+
+
+def test_a_restart_that_fails_again_at_once_is_the_reported_failure():
+    solver = _StubSolver(fail_at=[3, 1])          # fails, restarts, fails before any step
+    out, _ = _drive(solver, [0.0, 1.0])
+    assert out.status == -4
+    assert "failed after t = 0.2" in out.message and "after 1 restarts" in out.message
+    assert out.t_fail == pytest.approx(0.2) and out.extra["restarts"] == [pytest.approx(0.2)]
+
+
+def test_restarts_are_bounded_and_can_be_switched_off():
+    out, _ = _drive(_StubSolver(fail_at=[2, 2, 2]), [0.0, 1.0], max_restarts=2)
+    assert out.status == -4 and len(out.extra["restarts"]) == 2
+    out, _ = _drive(_StubSolver(fail_at=[2]), [0.0, 1.0], max_restarts=0)
+    assert out.status == -4 and "restarts" not in out.extra
+    # other failures (here a too-much-work flag) are not retried
+    out, _ = _drive(_StubSolver(fail_at=[2], status=-1), [0.0, 1.0])
+    assert out.status == -1 and "restarts" not in out.extra
+    with pytest.raises(mol.UnknownOptionError, match="max_restarts = -1 is invalid"):
+        mol.check_options("cvode", {"max_restarts": -1})
+
+
+def test_cvode_finishes_the_channel_at_delta_1e9_and_agrees_with_ida():
+    """At delta = eps = 1e-9 CVODE's corrector failed repeatedly near
+    t = 0.04 (measured, without restarts); the run must finish, whether or not
+    it needs restarts on this machine's round-off, and match IDA."""
+    params = ChannelParams(28.0, delta=1e-9, eps=1e-9)
+    times = output_times(200.0)
+    cv = mol.solve(GranularChannel(params), times, method="cvode")
+    assert cv.success, cv.message
+    ida = mol.solve(GranularChannel(params), times, method="ida", rtol=1e-9, atol=1e-13)
+    for key in ("Vs", "Q"):
+        err = np.max(np.abs(cv[key][1:] - ida[key][1:]) / np.abs(ida[key][1:]))
+        assert err < 2e-5, (key, err)
