@@ -10,7 +10,8 @@
     petsc4py is installed.
 
 All at rtol 1e-6, atol 1e-10, t = 0..200 on the default scene.  Each wall
-time is the minimum of ``--repeats`` runs (system set-up excluded).  Errors:
+time is the minimum of ``--repeats`` runs (system set-up excluded, the
+observables at the output times included for every solver).  Errors:
 max over the output times (t > 0) of the relative error of Vs and Q against
 CVODE at rtol 1e-10.  A last table row gives CVODE at the loosest tighter
 rtol (1e-7, 1e-8, 1e-9; atol scaled alike) whose error in Vs is at most the
@@ -48,8 +49,10 @@ def handwritten(params, times):
     start = time.perf_counter()
     res = solve_ivp(rhs, (times[0], times[-1]), system.initial_state(), method="BDF",
                     t_eval=times, rtol=RTOL, atol=ATOL, jac_sparsity=sparsity)
-    seconds = time.perf_counter() - start
+    # The observables count in the time, as they do in ours (computed at each
+    # output time during the solve).
     obs = [system.observables(t, res.y[:, j]) for j, t in enumerate(res.t)]
+    seconds = time.perf_counter() - start
     return {"seconds": seconds, "ok": res.status == 0, "steps": None, "rhs": calls[0],
             "jac": res.njev, "Vs": np.array([o["Vs"] for o in obs]),
             "Q": np.array([o["Q"] for o in obs])}
