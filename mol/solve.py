@@ -298,4 +298,10 @@ def _joined(parts, keep_fields: bool) -> Solution:
     return Solution(t=t, observables=observables, fields=fields, success=last.success,
                     status=last.status, message=last.message, stats=stats, method=last.method,
                     options=last.options, t_fail=last.t_fail, last_step=last.last_step,
-                    info={**last.info, "segments": len(parts)})
+                    info={**last.info, "segments": len(parts), **_restarts(parts)})
+
+
+def _restarts(parts) -> dict:
+    """The restart times of every segment (CVODE's ``info["restarts"]``), if any."""
+    times = [t for p in parts for t in p.info.get("restarts", [])]
+    return {"restarts": times} if times else {}

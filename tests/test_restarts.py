@@ -102,3 +102,14 @@ def test_cvode_finishes_the_channel_at_delta_1e9_and_agrees_with_ida():
     for key in ("Vs", "Q"):
         err = np.max(np.abs(cv[key][1:] - ida[key][1:]) / np.abs(ida[key][1:]))
         assert err < 2e-5, (key, err)
+
+
+def test_a_piecewise_solve_reports_the_restarts_of_every_segment():
+    from types import SimpleNamespace
+
+    from mol.solve import _restarts
+
+    parts = [SimpleNamespace(info={"restarts": [1.5]}), SimpleNamespace(info={}),
+             SimpleNamespace(info={"restarts": [7.0, 8.25]})]
+    assert _restarts(parts) == {"restarts": [1.5, 7.0, 8.25]}
+    assert _restarts(parts[1:2]) == {}

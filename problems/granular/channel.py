@@ -187,6 +187,9 @@ class GranularChannel(SemiDiscreteSystem):
         n_faces = face
         self.Gn = gn.matrix(n_faces)
         self.Gt = gt.matrix(n_faces)
+        # The wall rows alone: the observables need only the wall faces.
+        self._Gn_wall = self.Gn[self.sl_wall]
+        self._Gt_wall = self.Gt[self.sl_wall]
         D = sp.coo_matrix((np.concatenate(div_v), (np.concatenate(div_r), np.concatenate(div_c))),
                           shape=(g.n, n_faces)).tocsr()
         self.D = D / p.phi
@@ -228,7 +231,11 @@ class GranularChannel(SemiDiscreteSystem):
     def wall_velocity(self, u: np.ndarray) -> np.ndarray:
         """Wall-face velocity ``V_w`` of every wall face (east wall first), shape
         ``(n_wall,)``."""
-        _, w = self._fluxes(np.asarray(u, dtype=float), False)
+        u = np.asarray(u, dtype=float)
+        sw, p = self.sl_wall, self.params
+        w, _, _, _ = wall_face_velocity(
+            self._Gn_wall @ u, self._Gt_wall @ u, self.P_face[sw], self.wall_c, p.mu_w, p.eps,
+            self.wall_src, self._stress_args, guess=self._w_guess)
         return w
 
     def boundary_forces(self, u: np.ndarray) -> dict:

@@ -45,7 +45,9 @@ def tail_length(w: np.ndarray, z: np.ndarray, vs: float) -> float:
     sel = (w >= lo * vs) & (w <= hi * vs)
     if vs <= 0 or sel.sum() < 2:
         return float("nan")
-    slope = np.polyfit(z[sel], np.log(w[sel]), 1)[0]
+    zs, lw = z[sel], np.log(w[sel])
+    zc = zs - zs.mean()
+    slope = float(zc @ (lw - lw.mean()) / (zc @ zc))     # least squares, closed form
     return float(-1.0 / slope) if slope < 0 else float("nan")
 
 

@@ -276,6 +276,7 @@ def run_case(case: Case, method: str, reference: dict | None = None) -> dict:
     status = "finished" if run["success"] else f"failed: {run['message']}"
     return {"case": case.name, "group": case.group, "backend": method, "status": status,
             "error_Vs": err, "steps": run["steps"], "failures": run["failures"],
+            "restarts": len(run["info"]["restarts"]) if "restarts" in run["info"] else None,
             "rhs": run["rhs"], "jac": run["jac"], "seconds": run["seconds"],
             "wall_seconds": wall, "peak_mb": peak_rss_mb(), "check": finding, "check_ok": ok}
 

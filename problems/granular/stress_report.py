@@ -16,7 +16,7 @@ import numpy as np
 
 from . import stress
 
-COLUMNS = ("group", "case", "backend", "status", "error_Vs", "steps", "failures", "rhs", "jac",
+COLUMNS = ("group", "case", "backend", "status", "error_Vs", "steps", "failures", "restarts", "rhs", "jac",
            "seconds", "peak_mb", "check_ok", "check")
 
 
@@ -101,13 +101,14 @@ def write(rows, out: Path, header: str, convergence=()) -> None:
             wr.writerow([_fmt(r.get(c)) for c in COLUMNS])
     verdict = {True: "yes", False: "**no**", None: "measured"}
     lines = [f"# Stress suite\n\n{header}\n",
-             "| group | case | backend | outcome | err Vs | steps | failures | RHS | Jac | solve [s] "
-             "| peak RSS [MB] | check | what the check found |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| group | case | backend | outcome | err Vs | steps | failures | restarts | RHS | Jac "
+             "| solve [s] | peak RSS [MB] | check | what the check found |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         err = f"{r['error_Vs']:.1e}" if r.get("error_Vs") is not None else "—"
         lines.append(f"| {r['group']} | {r['case']} | {r['backend']} | {r['status']} | {err} | "
                      f"{_fmt(r.get('steps')) or '—'} | {_fmt(r.get('failures')) or '—'} | "
+                     f"{_fmt(r.get('restarts')) or '—'} | "
                      f"{_fmt(r.get('rhs'))} | {_fmt(r.get('jac'))} | {_fmt(r.get('seconds'))} | "
                      f"{_fmt(r.get('peak_mb'))} | {verdict[r.get('check_ok')]} | {r['check']} |")
     if convergence:
