@@ -14,7 +14,7 @@ time is the minimum of ``--repeats`` runs (system set-up excluded, the
 observables at the output times included for every solver).  Errors:
 max over the output times (t > 0) of the relative error of Vs and Q against
 CVODE at rtol 1e-10.  A last table row gives CVODE at the loosest tighter
-rtol (1e-7, 1e-8, 1e-9; atol scaled alike) whose error in Vs is at most the
+rtol (5e-7, 2e-7, 1e-7, 5e-8, 2e-8, 1e-8, 1e-9; atol scaled alike) whose error in Vs is at most the
 baseline's: the comparison at equal error.  The last line is, for the
 default backend (CVODE) at rtol 1e-6:
 
@@ -30,6 +30,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import mol
+from mol.backends.cvode import OPTIONS as CVODE_OPTIONS
 from problems.granular import ChannelParams, GranularChannel
 from problems.granular.runner import output_times
 
@@ -90,6 +91,36 @@ def where_time_goes(params, times, method) -> dict:
     return {"wall": wall, "calls": (sol.stats.n_rhs, sol.stats.n_jac, times.size), **spent}
 
 
+def integrator_floor(n: int, lower: int, upper: int, t_end: float = 200.0) -> dict:
+    """CVODE's own cost per step, apart from any model: a diagonal linear
+    system ``u' = -k u`` of the same size (k from 1 to 1e4, stiff), on the
+    band LU of the default run's bandwidths, with its exact Jacobian, rtol
+    1e-6, atol 1e-10.  What is left per step is SUNDIALS' vector operations,
+    its band factorisations and solves, and scikit-sundae's callbacks."""
+    import sksundae as sun
+
+    rate = np.linspace(1.0, 1e4, n)
+    diag = np.arange(n)
+
+    def rhsfn(t, u, du):
+        np.multiply(rate, u, out=du)
+        du *= -1.0
+
+    def jacfn(t, u, du, jj):
+        jj[diag, diag] = -rate
+
+    solver = sun.cvode.CVODE(rhsfn, method="BDF", jacfn=jacfn, linsolver="band", lband=lower,
+                             uband=upper, rtol=RTOL, atol=ATOL, max_order=CVODE_OPTIONS["max_order"],
+                             max_num_steps=1_000_000)
+    solver.init_step(0.0, np.ones(n))
+    steps, t = 0, 0.0
+    start = time.perf_counter()
+    while t < t_end:
+        t = float(solver.step(t_end, method="onestep", tstop=t_end).t)
+        steps += 1
+    return {"steps": steps, "per_step": (time.perf_counter() - start) / steps}
+
+
 def error(run, ref, key) -> float:
     return float(np.max(np.abs(run[key][1:] - ref[key][1:]) / np.abs(ref[key][1:])))
 
@@ -137,7 +168,7 @@ def main() -> None:
     a, c = results[rows[0][0]], results["(c) CVODE (default)"]
     # At equal error: the loosest tighter tolerance at which the default's
     # error in Vs is at most the baseline's.
-    for rtol in (1e-7, 1e-8, 1e-9):
+    for rtol in (5e-7, 2e-7, 1e-7, 5e-8, 2e-8, 1e-8, 1e-9):
         if error(c, ref, "Vs") <= error(a, ref, "Vs"):
             break
         runs = [ours(params, times, "cvode", rtol=rtol) for _ in range(args.repeats)]
@@ -157,6 +188,14 @@ def main() -> None:
         print(f"| {method} | {w['wall']:.3f} | {w['rhs']:.3f} ({n_rhs} calls) | "
               f"{w['jacobian']:.3f} ({n_jac}) | {w['observables']:.3f} ({n_out}) | "
               f"{w['integrator, linear solver, glue']:.3f} |")
+    lower, upper = GranularChannel(params).pattern.bandwidths()
+    if params.cells_y * params.cells_z <= 6000:      # CVODE's band limit (band_max_unknowns)
+        floor = integrator_floor(params.cells_y * params.cells_z, lower, upper)
+        print(f"\nCVODE's own cost per step (diagonal system of {params.cells_y * params.cells_z} "
+              f"unknowns, band LU with bandwidths {lower}, {upper}, trivial RHS): "
+              f"{floor['per_step'] * 1e6:.0f} us over {floor['steps']} steps; times the default "
+              f"run's {c['steps']} steps: {floor['per_step'] * c['steps']:.3f} s of its "
+              f"{c['seconds']:.3f} s")
     print(f"speedup_vs_handwritten={a['seconds'] / c['seconds']:.3f} "
           f"error_Vs={error(c, ref, 'Vs'):.3e} baseline_error_Vs={error(a, ref, 'Vs'):.3e}")
 
