@@ -44,6 +44,7 @@ CONFIGS = {
     "petsc-gmres-ilu-lagged": ("petsc", {"petsc": "-ksp_type gmres -pc_type ilu "
                                                   "-pc_factor_levels 1 " + LAGGED}),
     "petsc-lu-nd": ("petsc", {"petsc": "-pc_factor_mat_ordering_type nd"}),
+    "petsc-gmres-gamg": ("petsc", {"petsc": "-ksp_type gmres -pc_type gamg"}),
 }
 
 
