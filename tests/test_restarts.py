@@ -63,6 +63,7 @@ def test_a_failed_step_restarts_from_the_last_accepted_state():
     solver = _StubSolver(fail_at=[4])             # the 4th step fails once
     out, rec = _drive(solver, [0.0, 1.0])
     assert out.status == 0
+    assert out.message == "reached the final time (1 restart after failed steps, at t = 0.3)"
     assert out.extra["restarts"] == [pytest.approx(0.3)]
     # restarted at the last accepted step (t = 0.3) from its state, not from t = 0
     assert solver.inits[-1] == (pytest.approx(0.3), pytest.approx(np.exp(-0.3)))

@@ -150,6 +150,9 @@ def drive(solver, times, start, options, recorder, name: str, restart=None) -> B
     t_end = float(times[-1])
 
     def outcome(status, message, **kw):
+        if restarts and status >= 0:
+            message += (f" ({len(restarts)} restart{'s' * (len(restarts) > 1)} after failed "
+                        f"steps, at t = {', '.join(f'{t:.4g}' for t in restarts)})")
         out = BackendOutcome(status, message, n_steps=steps, **kw)
         if restarts:
             out.extra["restarts"] = restarts
