@@ -75,7 +75,8 @@ def test_a_restart_that_fails_again_at_once_is_the_reported_failure():
     solver = _StubSolver(fail_at=[3, 1])          # fails, restarts, fails before any step
     out, _ = _drive(solver, [0.0, 1.0])
     assert out.status == -4
-    assert "failed after t = 0.2" in out.message and "after 1 restarts" in out.message
+    assert "failed after t = 0.2" in out.message
+    assert out.message.endswith("; it had restarted 1 time after failed steps, at t = 0.2")
     assert out.t_fail == pytest.approx(0.2) and out.extra["restarts"] == [pytest.approx(0.2)]
 
 

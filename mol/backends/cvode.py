@@ -137,7 +137,8 @@ def drive(solver, times, start, options, recorder, name: str, restart=None) -> B
     or corrector-convergence failures (SUNDIALS status -3 or -4) is then
     retried once from the last accepted step, at most ``max_restarts`` times
     in the run; the restart times are returned in ``extra["restarts"]``.
-    A restart that fails again before taking a step is the failure reported."""
+    A restart that fails again before taking a step is the failure reported.
+    The message says how many restarts there were, and when."""
     res = start()
     if not res.success:
         return BackendOutcome(res.status, f"{name} could not start: {res.message}",
@@ -150,9 +151,13 @@ def drive(solver, times, start, options, recorder, name: str, restart=None) -> B
     t_end = float(times[-1])
 
     def outcome(status, message, **kw):
-        if restarts and status >= 0:
-            message += (f" ({len(restarts)} restart{'s' * (len(restarts) > 1)} after failed "
-                        f"steps, at t = {', '.join(f'{t:.4g}' for t in restarts)})")
+        if restarts:
+            at = ", ".join(f"{t:.4g}" for t in restarts)
+            many = "s" * (len(restarts) > 1)
+            message += (f" ({len(restarts)} restart{many} after failed steps, at t = {at})"
+                        if status >= 0 else
+                        f"; it had restarted {len(restarts)} time{many} after failed steps, "
+                        f"at t = {at}")
         out = BackendOutcome(status, message, n_steps=steps, **kw)
         if restarts:
             out.extra["restarts"] = restarts
@@ -172,10 +177,9 @@ def drive(solver, times, start, options, recorder, name: str, restart=None) -> B
                     since_restart = 0
                     restart(t_cur, y_cur)
                     continue
-                tried = f" (after {len(restarts)} restarts)" if restarts else ""
                 return outcome(res.status, f"{name} failed after t = {t_cur:.6g} "
                                f"(last accepted step {t_cur - t_prev:.3g}, "
-                               f"{steps} steps){tried}: {res.message}",
+                               f"{steps} steps): {res.message}",
                                t_fail=t_cur, last_step=t_cur - t_prev)
             if float(res.t) == t_cur:
                 # After a normal-mode (interpolated) return, SUNDIALS' next
