@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from time import perf_counter
 
 import numpy as np
 
@@ -16,6 +17,11 @@ class SolverStats:
     rejected by the error test, ``n_nonlin_fails`` failed nonlinear solves,
     ``n_nonlin_iters``/``n_lin_iters`` Newton and Krylov iterations, and
     ``reason`` is the library's own name for how the run ended.
+
+    ``rhs_time``, ``jac_time`` and ``observables_time`` are the seconds spent
+    inside the system's ``rhs``, ``jacobian`` and ``observables`` during the
+    solve (the model's own work, in Python and its compiled kernels); the rest
+    of ``wall_time`` is the integrator, its linear solver and the glue.
     """
 
     n_steps: int | None = None
@@ -28,18 +34,24 @@ class SolverStats:
     n_lin_iters: int | None = None
     reason: str | None = None
     wall_time: float = 0.0
+    rhs_time: float = 0.0
+    jac_time: float = 0.0
+    observables_time: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
 class CountingSystem:
-    """Wraps a system and counts ``rhs`` and ``jacobian`` calls."""
+    """Wraps a system and counts and times its ``rhs`` and ``jacobian`` calls
+    (seconds in ``rhs_time`` and ``jac_time``)."""
 
     def __init__(self, system) -> None:
         self.system = system
         self.n_rhs = 0
         self.n_jac = 0
+        self.rhs_time = 0.0
+        self.jac_time = 0.0
 
     def __getattr__(self, name):
         # Everything but the two counted calls is the wrapped system's own.
@@ -47,11 +59,19 @@ class CountingSystem:
 
     def rhs(self, t, u):
         self.n_rhs += 1
-        return self.system.rhs(t, u)
+        start = perf_counter()
+        try:
+            return self.system.rhs(t, u)
+        finally:
+            self.rhs_time += perf_counter() - start
 
     def jacobian(self, t, u):
         self.n_jac += 1
-        return self.system.jacobian(t, u)
+        start = perf_counter()
+        try:
+            return self.system.jacobian(t, u)
+        finally:
+            self.jac_time += perf_counter() - start
 
 
 @dataclass

@@ -92,12 +92,20 @@ class Recorder:
         self.t: list[float] = []
         self.obs: list[dict] = []
         self.fields: list[np.ndarray] = []
+        self.observables_time = 0.0      # seconds inside system.observables
+
+    def _observe(self, t: float, u: np.ndarray) -> dict:
+        start = _time.perf_counter()
+        try:
+            return self.system.observables(t, u)
+        finally:
+            self.observables_time += _time.perf_counter() - start
 
     def record(self, t: float, u: np.ndarray) -> bool:
         u = np.array(u, dtype=float)
         if not np.all(np.isfinite(u)):
             raise FloatingPointError(f"non-finite state at t = {t:.6g}")
-        obs = self.system.observables(t, u)
+        obs = self._observe(t, u)
         self.t.append(float(t))
         self.obs.append(obs)
         if self.keep_fields:
@@ -114,7 +122,7 @@ class Recorder:
         initial values, e.g. IDA's consistent initial conditions)."""
         u = np.array(u, dtype=float)
         self.t[0] = float(t)
-        self.obs[0] = self.system.observables(t, u)
+        self.obs[0] = self._observe(t, u)
         if self.keep_fields:
             self.fields[0] = u
 
@@ -207,6 +215,7 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
     counted = CountingSystem(system)
     recorder = Recorder(system, keep_fields, observers)
     recorder.record(times[0], u0)
+    recorder.observables_time = 0.0      # count only what happens during the solve
     start = _time.perf_counter()
     try:
         outcome = module.run(counted, times, u0, rtol, atol, opts, recorder)
@@ -220,7 +229,8 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
                         n_nonlin_fails=outcome.n_nonlin_fails,
                         n_nonlin_iters=outcome.n_nonlin_iters,
                         n_lin_iters=outcome.n_lin_iters, reason=outcome.reason,
-                        wall_time=wall)
+                        wall_time=wall, rhs_time=counted.rhs_time, jac_time=counted.jac_time,
+                        observables_time=recorder.observables_time)
     sol = Solution(t=np.array(recorder.t), observables=recorder.stacked(),
                    fields=np.array(recorder.fields) if keep_fields else None,
                    success=outcome.status >= 0, status=outcome.status,
@@ -293,7 +303,8 @@ def _joined(parts, keep_fields: bool) -> Solution:
 
     stats = SolverStats(**{name: total(name) for name in
                            ("n_steps", "n_rhs", "n_jac", "n_lin_setups", "n_err_test_fails",
-                            "n_nonlin_fails", "n_nonlin_iters", "n_lin_iters", "wall_time")},
+                            "n_nonlin_fails", "n_nonlin_iters", "n_lin_iters", "wall_time",
+                            "rhs_time", "jac_time", "observables_time")},
                         reason=last.stats.reason)
     return Solution(t=t, observables=observables, fields=fields, success=last.success,
                     status=last.status, message=last.message, stats=stats, method=last.method,

@@ -67,28 +67,14 @@ def ours(params, times, method, rtol=RTOL, **options):
 
 
 def where_time_goes(params, times, method) -> dict:
-    """Split one solve's wall time: inside the model's RHS, Jacobian and
-    observables (Python with the numba kernels), and the rest (the
-    integrator, its linear solver and the callback glue, in C/Cython)."""
-    system = GranularChannel(params)
-    spent = {"rhs": 0.0, "jacobian": 0.0, "observables": 0.0}
-
-    def timed(name, fn):
-        def wrapped(*a):
-            start = time.perf_counter()
-            try:
-                return fn(*a)
-            finally:
-                spent[name] += time.perf_counter() - start
-        return wrapped
-
-    for name in spent:
-        setattr(system, name, timed(name, getattr(system, name)))
-    start = time.perf_counter()
-    sol = mol.solve(system, times, method=method, rtol=RTOL, atol=ATOL)
-    wall = time.perf_counter() - start
-    spent["integrator, linear solver, glue"] = wall - sum(spent.values())
-    return {"wall": wall, "calls": (sol.stats.n_rhs, sol.stats.n_jac, times.size), **spent}
+    """Split one solve's wall time (``SolverStats``): inside the model's RHS,
+    Jacobian and observables (Python with the numba kernels), and the rest
+    (the integrator, its linear solver and the callback glue, in C/Cython)."""
+    sol = mol.solve(GranularChannel(params), times, method=method, rtol=RTOL, atol=ATOL)
+    st = sol.stats
+    spent = {"rhs": st.rhs_time, "jacobian": st.jac_time, "observables": st.observables_time}
+    spent["integrator, linear solver, glue"] = st.wall_time - sum(spent.values())
+    return {"wall": st.wall_time, "calls": (st.n_rhs, st.n_jac, times.size), **spent}
 
 
 def integrator_floor(n: int, lower: int, upper: int, t_end: float = 200.0) -> dict:

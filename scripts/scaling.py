@@ -12,9 +12,9 @@ the same spacing both ways.  Each run is its own spawned process, so its peak
 RSS is its own.  A configuration whose run took longer than ``--budget``
 seconds, or whose time projected to the next size (by its exponent so far,
 at least 1.5) exceeds it, is not run at the next size.  Rows are written to
-the CSV as they come.  ``python_share`` is the time inside the
-model's RHS, Jacobian and observables (measured by wrapping them) over the
-wall time of the solve.
+the CSV as they come.  ``python_share`` is the time inside the model's RHS,
+Jacobian and observables (SolverStats' rhs_time, jac_time and
+observables_time) over the wall time of the solve.
 """
 from __future__ import annotations
 
@@ -24,7 +24,6 @@ import json
 import math
 import multiprocessing
 import sys
-import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -68,25 +67,13 @@ def one_run(config: str, unknowns: int, t_end: float, wide: bool) -> dict:
     base = ChannelParams(28.0, width=width)
     ny, nz = grid_for(unknowns, width, base.H)
     system = GranularChannel(base.with_(ny=ny, nz=nz))
-    spent = [0.0]
-
-    def timed(fn):
-        def wrapped(*a):
-            start = time.perf_counter()
-            try:
-                return fn(*a)
-            finally:
-                spent[0] += time.perf_counter() - start
-        return wrapped
-
-    system.rhs, system.jacobian = timed(system.rhs), timed(system.jacobian)
-    system.observables = timed(system.observables)
     times = output_times(t_end)
-    start = time.perf_counter()
     sol = mol.solve(system, times, method=method, rtol=1e-6, atol=1e-10, **options)
-    wall = time.perf_counter() - start
+    st = sol.stats
+    wall = st.wall_time
+    in_model = st.rhs_time + st.jac_time + st.observables_time
     return {"config": config, "width": width, "ny": ny, "nz": nz, "unknowns": system.n,
-            "ok": sol.success, "seconds": wall, "python_share": spent[0] / wall,
+            "ok": sol.success, "seconds": wall, "python_share": in_model / wall,
             "steps": sol.stats.n_steps, "rhs": sol.stats.n_rhs, "jac": sol.stats.n_jac,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             "Vs_end": float(sol["Vs"][-1]), "linear_solver": sol.info.get("linear_solver", ""),

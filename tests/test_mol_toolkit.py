@@ -1,6 +1,8 @@
 """The generic toolkit: patterns, colouring, flux Jacobian assembly, front door."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -154,3 +156,34 @@ def test_steady_stop_ends_the_run_when_the_rates_fall_below_the_bound():
     assert 11.21 - 0.1 < stopper.t_steady <= 11.21 + 0.1 and sol.t[-1] == stopper.t_steady
     with pytest.raises(ValueError):
         mol.SteadyStop(rel_rate=0)
+
+
+class _SlowDecay(_Decay):
+    """_Decay whose callbacks take known minimum times (sleeps)."""
+
+    RHS_S, JAC_S, OBS_S = 2e-4, 1e-3, 3e-3
+
+    def rhs(self, t, u):
+        time.sleep(self.RHS_S)
+        return super().rhs(t, u)
+
+    def jacobian(self, t, u):
+        time.sleep(self.JAC_S)
+        return super().jacobian(t, u)
+
+    def observables(self, t, u):
+        time.sleep(self.OBS_S)
+        return super().observables(t, u)
+
+
+@pytest.mark.parametrize("method", ["cvode", "ida", "scipy-bdf", "bdf2"])
+def test_stats_time_the_model_callbacks_within_the_wall_time(method):
+    times = np.linspace(0, 1, 6)
+    extra = {"dt": 0.05} if method in mol.FIXED_STEP_METHODS else {}
+    st = mol.solve(_SlowDecay(), times, method=method, **extra).stats
+    assert st.n_rhs > 0 and st.n_jac > 0
+    assert st.rhs_time >= st.n_rhs * _SlowDecay.RHS_S
+    assert st.jac_time >= st.n_jac * _SlowDecay.JAC_S
+    # the 5 outputs after t0 (the initial one is recorded before the solve starts)
+    assert 5 * _SlowDecay.OBS_S <= st.observables_time < 6 * _SlowDecay.OBS_S + 0.05
+    assert st.rhs_time + st.jac_time + st.observables_time <= st.wall_time
