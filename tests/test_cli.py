@@ -8,6 +8,7 @@ import os
 import numpy as np
 import pytest
 
+from problems.granular import ChannelParams
 from problems.granular.cli import main
 
 SMALL = ["--grid", "4x20", "--t-end", "3", "--quiet"]
@@ -150,3 +151,17 @@ def test_stop_steady_ends_the_run_at_the_steady_state(tmp_path):
         with pytest.raises(SystemExit) as info:
             main(["run", "--angle", "26.1", "--out", str(tmp_path / "x")] + bad + SMALL)
         assert info.value.code == 2
+
+
+def test_the_run_reuses_the_system_built_for_the_writer():
+    """runner.run takes the caller's first-segment system instead of building
+    it again (the CLI builds one for its output writer)."""
+    from problems.granular.runner import build_system, run
+
+    params = ChannelParams(28.0, ny=4, nz=20)
+    built = build_system(params, "ode")
+    times = np.linspace(0.0, 1.0, 5)
+    reused = run(params, times=times, first_system=built)
+    fresh = run(params, times=times)
+    assert reused.system is built and fresh.system is not built
+    np.testing.assert_array_equal(reused.solution["Vs"], fresh.solution["Vs"])

@@ -498,7 +498,7 @@ def _run_one(params: ChannelParams, settings: dict, out: Path, command: list[str
                          schedule=tuple(settings["schedule"]), ramp=tuple(settings["ramp"]),
                          stop_steady=settings["stop_steady"],
                          observables=settings["observables"], reduce=settings["reduce"],
-                         observers=[writer])
+                         observers=[writer], first_system=system)
     except BaseException as exc:
         state = "interrupted" if isinstance(exc, KeyboardInterrupt) else "crashed"
         writer.close({"state": state, "success": False, "integrated": True,

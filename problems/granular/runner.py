@@ -87,7 +87,8 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
         atol: float = 1e-10, t_end: float = 200.0, options: dict | None = None,
         progress: bool = False, times=None, form: str | None = None,
         schedule=(), stop_steady: tuple[float, float] | None = None,
-        observables=None, reduce: bool = True, observers=(), ramp=()) -> RunResult:
+        observables=None, reduce: bool = True, observers=(), ramp=(),
+        first_system=None) -> RunResult:
     """Integrate the channel from rest and return solution and verdict.
 
     ``form`` is ``"ode"`` (wall-face velocities from the closure inside the
@@ -107,7 +108,11 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     angle1), ...)``, the inclination goes linearly from ``params.angle_deg``
     at t = 0 through ``angle_k`` at ``t_k`` and stays at the last one
     (:class:`~problems.granular.inclination.AngleRamp`); the solve restarts
-    at each knot.  ``schedule`` and ``ramp`` exclude each other."""
+    at each knot.  ``schedule`` and ``ramp`` exclude each other.
+    ``first_system``: the system of the first segment when the caller has
+    already built it with :func:`build_system` from the same arguments (the
+    CLI builds it for its output writer); ignored with a ramp, whose system
+    carries theta(t)."""
     form = form or default_form(backend)
     if form not in FORMS:
         raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
@@ -127,7 +132,9 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
         system = build(params, theta_of_t)
         segments = [(system, t) for t in stops]
     else:
-        segments = [(build(params.with_(angle_deg=a)), t) for a, t in zip(angles, stops)]
+        segments = [(first_system if k == 0 and first_system is not None
+                     else build(params.with_(angle_deg=a)), t)
+                    for k, (a, t) in enumerate(zip(angles, stops))]
     times = np.unique(np.concatenate([times, stops]))
     bar = Progress(float(times[-1]), f"theta={params.angle_deg:g}", progress)
     stopper = mol.SteadyStop(("Vs", "Q"), *stop_steady) if stop_steady else None
