@@ -27,7 +27,7 @@ from ..solve import BackendOutcome
 OPTIONS = {
     # BDF order limit, 1..5.  3, not CVODE's 5: on the channel (a kink at
     # every cell that starts or stops flowing) order 3 reaches an error of
-    # 1e-6 in Vs in 0.78 of the time of order 5, over the paper's seven angles
+    # 1e-6 in Vs in 0.79 of the time of order 5, over the paper's seven angles
     # (scripts/order_study.py, README "Speed").
     "max_order": 3,
     "max_nonlin_iters": 3,   # Newton iterations per step (CVODE default 3)
