@@ -80,13 +80,22 @@ def one_run(config: str, unknowns: int, t_end: float, wide: bool) -> dict:
             "message": sol.message}
 
 
-def fitted_exponent(rows) -> float:
+def fitted_exponent(rows, of=lambda r: r["seconds"]) -> float:
+    """Least-squares slope of ``log of(row)`` against log unknowns over the
+    finished rows (``of``: the wall time by default)."""
     ok = [r for r in rows if r["ok"]]
     if len(ok) < 2:
         return float("nan")
     n = np.log([r["unknowns"] for r in ok])
-    t = np.log([r["seconds"] for r in ok])
+    t = np.log([of(r) for r in ok])
     return float(np.polyfit(n, t, 1)[0])
+
+
+def exponent_split(rows) -> tuple[float, float]:
+    """The time exponent split into its two factors: the exponent of the
+    time per step (the linear algebra) and of the step count."""
+    return (fitted_exponent(rows, lambda r: r["seconds"] / r["steps"]),
+            fitted_exponent(rows, lambda r: r["steps"]))
 
 
 def main() -> None:
@@ -138,7 +147,8 @@ def main() -> None:
     (args.out / f"scaling_{tag}.json").write_text(json.dumps(
         {"rows": rows, "exponents": exponents, "command": sys.argv}, indent=2) + "\n")
     for c, e in exponents.items():
-        print(f"exponent {c}: {e:.2f}")
+        per_step, steps = exponent_split([r for r in rows if r["config"] == c])
+        print(f"exponent {c}: {e:.2f} (time per step {per_step:.2f}, steps {steps:.2f})")
     plot(rows, exponents, args.t_end, args.wide, args.out / f"scaling_{tag}.png")
 
 
@@ -169,8 +179,14 @@ def plot(rows, exponents, t_end, wide, path) -> None:
 
 
 def replot(json_path: Path) -> None:
-    """Redraw the plot of a finished study from its JSON."""
+    """Redraw the plot of a finished study from its JSON, and print its
+    exponents split into time per step and step count."""
     data = json.loads(json_path.read_text())
+    for c in data["exponents"]:
+        mine = [r for r in data["rows"] if r["config"] == c]
+        per_step, steps = exponent_split(mine)
+        print(f"exponent {c}: {fitted_exponent(mine):.2f} (time per step {per_step:.2f}, "
+              f"steps {steps:.2f})")
     args = data["command"]
     wide = "--wide" in args
     t_end = float(args[args.index("--t-end") + 1]) if "--t-end" in args else 20.0
