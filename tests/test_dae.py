@@ -158,14 +158,17 @@ def test_forms_are_one_discretisation_under_refinement():
     assert grid_change > 1e-3
 
 
-def test_cli_ida_writes_a_dae_run(tmp_path):
+def test_cli_ida_writes_a_dae_run_when_asked_and_the_ode_form_by_default(tmp_path):
     import json
 
     from problems.granular.cli import main
 
-    out = tmp_path / "d"
-    assert main(["run", "--angle", "28", "--out", str(out), "--grid", "4x20", "--t-end", "3",
-                 "--quiet", "--no-plots", "--backend", "ida"]) == 0
-    record = json.loads((out / "run.json").read_text())
+    args = ["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet", "--no-plots",
+            "--backend", "ida"]
+    assert main(args + ["--out", str(tmp_path / "d"), "--form", "dae"]) == 0
+    record = json.loads((tmp_path / "d" / "run.json").read_text())
     assert record["success"] and record["form"] == "dae"
     assert record["system"]["n_algebraic"] == 20
+    assert main(args + ["--out", str(tmp_path / "o")]) == 0
+    record = json.loads((tmp_path / "o" / "run.json").read_text())
+    assert record["success"] and record["form"] == "ode"

@@ -150,9 +150,9 @@ def _add_solver_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
                    help="backend option, repeatable (e.g. max_order=2)")
     p.add_argument("--form", choices=("ode", "dae"), default=None,
-                   help="ode: wall-face velocities from the closure inside the RHS; dae: "
-                        "wall-face velocities as algebraic unknowns (default dae for ida, "
-                        "ode otherwise; dae needs ida or petsc)")
+                   help="ode: wall-face velocities from the closure inside the RHS "
+                        "(default); dae: wall-face velocities as algebraic unknowns (needs "
+                        "ida or petsc)")
     p.add_argument("--petsc", default=None, metavar="OPTIONS",
                    help='PETSc options for --backend petsc, one quoted string, e.g. '
                         '"-ts_type rosw" or "-ts_type bdf -ts_bdf_order 3 -log_view"')

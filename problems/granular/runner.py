@@ -92,8 +92,8 @@ def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
     """Integrate the channel from rest and return solution and verdict.
 
     ``form`` is ``"ode"`` (wall-face velocities from the closure inside the
-    RHS) or ``"dae"`` (wall-face velocities as algebraic unknowns); the
-    default is ``"dae"`` for IDA and ``"ode"`` for every other backend.
+    RHS) or ``"dae"`` (wall-face velocities as algebraic unknowns, for IDA
+    and PETSc); the default is ``"ode"`` (:func:`default_form`).
     ``schedule``: ``((t1, angle1), ...)``, the inclination jumps to
     ``angle_k`` (degrees) at ``t_k``; each jump restarts the integration from
     the state reached (:func:`mol.solve_piecewise`).  The depth (if not
@@ -204,8 +204,13 @@ def build_system(params: ChannelParams, form: str = "ode", *, observables=None,
 
 
 def default_form(backend: str) -> str:
-    """IDA integrates the DAE form by default, every other backend the ODE."""
-    return "dae" if backend == "ida" else "ode"
+    """Every backend integrates the ODE form unless asked for the DAE form.
+    IDA used to default to the DAE form; since the compiled wall closure
+    and the band LU (issue 9) the ODE form under IDA is 1.9 times faster on
+    the default run at the same error, and finishes at every rtol from
+    1e-3 to 1e-8 where the DAE form fails at 1e-3 to 1e-5 (README "DAE
+    form")."""
+    return "ode"
 
 
 def _versions() -> dict:
