@@ -198,16 +198,13 @@ class GranularChannel(SemiDiscreteSystem):
 
     # ---------------------------------------------------------------- model
     def _fluxes(self, u: np.ndarray, with_derivatives: bool):
-        p = self.params
         gn, gt = self.Gn @ u, self.Gt @ u
         si, sw = self.sl_interior, self.sl_wall
         if with_derivatives or not kernels.AVAILABLE:
             tau, dtn, dtt = shear_stress(gn[si], gt[si], self.P_face[si], *self._stress_args)
         else:
             tau = kernels.face_stress(gn[si], gt[si], self.P_face[si], *self._stress_args)
-        w, fw, dfw_a, dfw_t = wall_face_velocity(
-            gn[sw], gt[sw], self.P_face[sw], self.wall_c, p.mu_w, p.eps, self.wall_src,
-            self._stress_args, guess=self._w_guess)
+        w, fw, dfw_a, dfw_t = self._wall_closure(gn[sw], gt[sw])
         self._w_guess = w
         flux = np.concatenate([tau, fw])
         if not with_derivatives:
@@ -232,11 +229,15 @@ class GranularChannel(SemiDiscreteSystem):
         """Wall-face velocity ``V_w`` of every wall face (east wall first), shape
         ``(n_wall,)``."""
         u = np.asarray(u, dtype=float)
-        sw, p = self.sl_wall, self.params
-        w, _, _, _ = wall_face_velocity(
-            self._Gn_wall @ u, self._Gt_wall @ u, self.P_face[sw], self.wall_c, p.mu_w, p.eps,
-            self.wall_src, self._stress_args, guess=self._w_guess)
-        return w
+        return self._wall_closure(self._Gn_wall @ u, self._Gt_wall @ u)[0]
+
+    def _wall_closure(self, a1: np.ndarray, gt: np.ndarray):
+        """The Coulomb balance at every wall face, from the cells' part of the
+        normal gradient ``a1`` and the tangential gradient ``gt`` there:
+        ``(w, flux, dflux_da1, dflux_dgt)``, started from the last RHS's root."""
+        p = self.params
+        return wall_face_velocity(a1, gt, self.P_face[self.sl_wall], self.wall_c, p.mu_w, p.eps,
+                                  self.wall_src, self._stress_args, guess=self._w_guess)
 
     def boundary_forces(self, u: np.ndarray) -> dict:
         """Integrated outward stresses (force per unit length in x, in
