@@ -48,9 +48,11 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
     runs = {kind: mol.solve(GranularChannel(params), times, method=method, rtol=1e-8,
                             atol=1e-12, linear_solver=kind)
             for kind in ("auto", "band", "sparse")}
-    assert runs["band"].info["linear_solver"] == "band (bandwidths 7, 7)"
+    # lower bandwidth ny + 2: the wall column's one-sided y-derivative reaches
+    # two columns in, one row up or down
+    assert runs["band"].info["linear_solver"] == "band (bandwidths 8, 7)"
     assert runs["sparse"].info["linear_solver"].startswith("sparse")
-    assert runs["auto"].info["linear_solver"].startswith("band")     # ny + 1 = 7 << 180
+    assert runs["auto"].info["linear_solver"].startswith("band")     # 8 << 180
     for key in ("Vs", "Q"):
         np.testing.assert_allclose(runs["band"][key], runs["sparse"][key], rtol=2e-6, atol=1e-10)
     small = mol.solve(GranularChannel(params), times[:20], method=method,

@@ -95,8 +95,9 @@ def test_restarts_are_bounded_and_can_be_switched_off():
 def test_cvode_finishes_the_channel_at_delta_1e9_and_agrees_with_ida():
     """At delta = eps = 1e-9 CVODE's corrector failed repeatedly near
     t = 0.04 (measured, without restarts); the run must finish, whether or not
-    it needs restarts on this machine's round-off, and match IDA."""
-    params = ChannelParams(28.0, delta=1e-9, eps=1e-9)
+    it needs restarts on the round-off at hand, and match IDA.  On the uniform
+    0.5 d grid (19 x 70), where the restarts were measured."""
+    params = ChannelParams(28.0, delta=1e-9, eps=1e-9, ny=19, nz=70)
     times = output_times(200.0)
     cv = mol.solve(GranularChannel(params), times, method="cvode")
     assert cv.success, cv.message

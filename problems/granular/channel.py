@@ -31,11 +31,12 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from mol import FluxJacobian, Grid2D, SemiDiscreteSystem, SparsityPattern
+from mol import FluxJacobian, SemiDiscreteSystem, SparsityPattern
 
 from .observables import OBSERVABLE_NAMES, selected_observables, wall_observables
-from .params import ChannelParams
+from .params import ChannelParams, channel_grid
 from . import kernels
+from .stencils import cell_derivatives, centre_weights, one_sided_gradient
 from .rheology import shear_stress, wall_face_velocity
 
 
@@ -79,13 +80,10 @@ class GranularChannel(SemiDiscreteSystem):
                  observables=None, ramp=None) -> None:
         self.params = p = params
         self.select_observables(observables)
-        half_width = 0.5 * p.width
-        ny = p.cells_y * (2 if p.full_channel else 1)
-        y_lo = -half_width if p.full_channel else 0.0
-        self.grid = g = Grid2D(ny, p.cells_z, y_lo, half_width, 0.0, p.H)
+        self.grid = g = channel_grid(p)
         self.n = g.n
-        self.pattern = SparsityPattern.box_stencil(g, 1)
         self._build_operators()
+        self._centre = centre_weights(self.grid.y_centres, p.full_channel)
         self._stress_args = (p.mu_s, p.mu_2, p.I0, p.delta)
         self.body = np.zeros(self.n) if body_source is None else np.asarray(body_source, float)
         self.wall_src = (np.zeros(self.n_wall) if wall_source is None
@@ -99,33 +97,11 @@ class GranularChannel(SemiDiscreteSystem):
     # ------------------------------------------------------------ operators
     def _build_operators(self) -> None:
         p, g = self.params, self.grid
-        ny, nz, dy, dz = g.ny, g.nz, g.dy, g.dz
+        ny, nz = g.ny, g.nz
         idx = np.arange(g.n).reshape(nz, ny)          # idx[k, i]
         pcos = p.phi * math.cos(p.theta)
-        z = g.z_centres
-
-        # Cell-centred derivatives, used for the tangential gradients.
-        dz_op = _Rows(g.n)
-        dz_op.add(idx[0], idx[1], 1 / dz)             # top row: one-sided
-        dz_op.add(idx[0], idx[0], -1 / dz)
-        dz_op.add(idx[1:-1], idx[2:], 0.5 / dz)
-        dz_op.add(idx[1:-1], idx[:-2], -0.5 / dz)
-        dz_op.add(idx[-1], idx[-2], -1 / (3 * dz))    # bottom row: uses V = 0 at z = H
-        dz_op.add(idx[-1], idx[-1], -1 / dz)
-        Dz = dz_op.matrix(g.n)
-
-        dy_op = _Rows(g.n)
-        dy_op.add(idx[:, 1:-1], idx[:, 2:], 0.5 / dy)
-        dy_op.add(idx[:, 1:-1], idx[:, :-2], -0.5 / dy)
-        dy_op.add(idx[:, -1], idx[:, -1], 1 / dy)     # wall column: one-sided
-        dy_op.add(idx[:, -1], idx[:, -2], -1 / dy)
-        if p.full_channel:
-            dy_op.add(idx[:, 0], idx[:, 1], 1 / dy)
-            dy_op.add(idx[:, 0], idx[:, 0], -1 / dy)
-        else:                                          # mirror ghost V(-dy/2) = V(dy/2)
-            dy_op.add(idx[:, 0], idx[:, 1], 0.5 / dy)
-            dy_op.add(idx[:, 0], idx[:, 0], -0.5 / dy)
-        Dy = dy_op.matrix(g.n)
+        yc, zc, hy, hz = g.y_centres, g.z_centres, g.y_widths, g.z_widths
+        Dy, Dz = cell_derivatives(g, p.full_channel)
         self.Dy_cell, self.Dz_cell = Dy, Dz
 
         gn, gt = _Rows(g.n), _Rows(g.n)
@@ -138,51 +114,68 @@ class GranularChannel(SemiDiscreteSystem):
             face += count
             return f
 
-        # interior y-faces between (i, k) and (i+1, k)
+        # interior y-faces between (i, k) and (i+1, k): two-point normal
+        # gradient; the tangential one interpolated from the two centres
         left, right = idx[:, :-1].ravel(), idx[:, 1:].ravel()
         f = new_faces(left.size)
-        gn.r += [f, f]; gn.c += [right, left]; gn.v += [np.full(f.size, 1 / dy), np.full(f.size, -1 / dy)]
-        tmp = (0.5 * (Dz[left] + Dz[right])).tocoo()
-        gt.r.append(f[tmp.row]); gt.c.append(tmp.col); gt.v.append(tmp.data)
-        pressure.append(pcos * np.repeat(z, ny - 1))
-        div_r += [left, right]; div_c += [f, f]; div_v += [np.full(f.size, 1 / dy), np.full(f.size, -1 / dy)]
+        h_l, h_r = np.tile(hy[:-1], nz), np.tile(hy[1:], nz)
+        inv = 1.0 / np.tile(np.diff(yc), nz)
+        gn.add(f, right, inv)
+        gn.add(f, left, -inv)
+        tmp = (sp.diags(h_r / (h_l + h_r)) @ Dz[left] + sp.diags(h_l / (h_l + h_r)) @ Dz[right]).tocoo()
+        gt.add(f[tmp.row], tmp.col, tmp.data)
+        pressure.append(pcos * np.repeat(zc, ny - 1))
+        div_r += [left, right]; div_c += [f, f]; div_v += [1 / h_l, -1 / h_r]
         self.sl_yfaces = slice(f[0], f[-1] + 1)
 
         # interior z-faces between (i, k) and (i, k+1)
         up, down = idx[:-1].ravel(), idx[1:].ravel()
         f = new_faces(up.size)
-        gn.r += [f, f]; gn.c += [down, up]; gn.v += [np.full(f.size, 1 / dz), np.full(f.size, -1 / dz)]
-        tmp = (0.5 * (Dy[up] + Dy[down])).tocoo()
-        gt.r.append(f[tmp.row]); gt.c.append(tmp.col); gt.v.append(tmp.data)
+        h_u, h_d = np.repeat(hz[:-1], ny), np.repeat(hz[1:], ny)
+        inv = 1.0 / np.repeat(np.diff(zc), ny)
+        gn.add(f, down, inv)
+        gn.add(f, up, -inv)
+        tmp = (sp.diags(h_d / (h_u + h_d)) @ Dy[up] + sp.diags(h_u / (h_u + h_d)) @ Dy[down]).tocoo()
+        gt.add(f[tmp.row], tmp.col, tmp.data)
         pressure.append(pcos * np.repeat(g.z_faces[1:-1], ny))
         self.sl_zfaces = slice(f[0], f[-1] + 1)
-        div_r += [up, down]; div_c += [f, f]; div_v += [np.full(f.size, 1 / dz), np.full(f.size, -1 / dz)]
+        div_r += [up, down]; div_c += [f, f]; div_v += [1 / h_u, -1 / h_d]
 
-        # bottom faces (outward +z), V = 0 on the face: g_n = (8*0 - 9 V1 + V2) / (3 dz)
+        # bottom faces (outward +z), V = 0 on the face: the quadratic through
+        # the face and the two cells above it (second order)
         c1, c2 = idx[-1], idx[-2]
         f = new_faces(ny)
-        gn.r += [f, f]; gn.c += [c1, c2]; gn.v += [np.full(ny, -3 / dz), np.full(ny, 1 / (3 * dz))]
+        c, w1, w2 = one_sided_gradient(hz[-1], hz[-2])
+        gn.add(f, c1, w1)
+        gn.add(f, c2, w2)
         pressure.append(np.full(ny, pcos * p.H))
-        div_r.append(c1); div_c.append(f); div_v.append(np.full(ny, 1 / dz))
+        div_r.append(c1); div_c.append(f); div_v.append(np.full(ny, 1 / hz[-1]))
         self.sl_bottom = slice(f[0], f[-1] + 1)
         self.sl_interior = slice(0, f[-1] + 1)
 
         # side-wall faces (outward normal), east first then west (full channel)
-        walls = [(idx[:, -1], idx[:, -2])]
+        walls = [(idx[:, -1], idx[:, -2], hy[-1], hy[-2])]
         if p.full_channel:
-            walls.append((idx[:, 0], idx[:, 1]))
-        wall_start = face
-        for c1, c2 in walls:
+            walls.append((idx[:, 0], idx[:, 1], hy[0], hy[1]))
+        wall_start, wall_c = face, []
+        for c1, c2, h1, h2 in walls:
             f = new_faces(nz)
-            # a1 = (-9 V1 + V2) / (3 dy): the cells' part of the outward gradient
-            gn.r += [f, f]; gn.c += [c1, c2]; gn.v += [np.full(nz, -3 / dy), np.full(nz, 1 / (3 * dy))]
-            tmp = Dz[c1].tocoo()
-            gt.r.append(f[tmp.row]); gt.c.append(tmp.col); gt.v.append(tmp.data)
-            pressure.append(pcos * z)
-            div_r.append(c1); div_c.append(f); div_v.append(np.full(nz, 1 / dy))
+            # g_n = c w + a1, a1 = w1 V1 + w2 V2: the cells' part of the
+            # outward gradient of the quadratic through w, V1 and V2
+            c, w1, w2 = one_sided_gradient(h1, h2)
+            gn.add(f, c1, w1)
+            gn.add(f, c2, w2)
+            wall_c.append(np.full(nz, c))
+            # tangential gradient at the face: the two columns' centred
+            # z-derivatives extrapolated linearly to the wall (second order)
+            d1, d2 = 0.5 * h1, h1 + 0.5 * h2
+            tmp = ((d2 / (d2 - d1)) * Dz[c1] - (d1 / (d2 - d1)) * Dz[c2]).tocoo()
+            gt.add(f[tmp.row], tmp.col, tmp.data)
+            pressure.append(pcos * zc)
+            div_r.append(c1); div_c.append(f); div_v.append(np.full(nz, 1 / h1))
         self.sl_wall = slice(wall_start, face)
         self.n_wall = face - wall_start
-        self.wall_c = 8.0 / (3.0 * dy)
+        self.wall_c = np.concatenate(wall_c)
 
         n_faces = face
         self.Gn = gn.matrix(n_faces)
@@ -194,6 +187,8 @@ class GranularChannel(SemiDiscreteSystem):
                           shape=(g.n, n_faces)).tocsr()
         self.D = D / p.phi
         self.P_face = np.concatenate(pressure)
+        structure = (abs(self.D) @ (abs(self.Gn) + abs(self.Gt)) + sp.identity(g.n)).tocoo()
+        self.pattern = SparsityPattern.from_coo(g.n, structure.row, structure.col)
         self._jac = FluxJacobian(self.pattern, self.D, [self.Gn, self.Gt])
 
     # ---------------------------------------------------------------- model
@@ -244,8 +239,8 @@ class GranularChannel(SemiDiscreteSystem):
         ``rho_s g d^2``): ``wall`` and ``bottom``."""
         g = self.grid
         flux, _ = self._fluxes(np.asarray(u, dtype=float), False)
-        bottom = flux[self.sl_bottom].sum() * g.dy
-        wall = flux[self.sl_wall].sum() * g.dz
+        bottom = flux[self.sl_bottom] @ g.y_widths
+        wall = flux[self.sl_wall] @ np.tile(g.z_widths, self.n_wall // g.nz)
         return {"wall": float(wall), "bottom": float(bottom)}
 
     def width_averaged_shear(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -254,7 +249,7 @@ class GranularChannel(SemiDiscreteSystem):
         g = self.grid
         flux, _ = self._fluxes(np.asarray(u, dtype=float), False)
         tz = flux[self.sl_zfaces].reshape(g.nz - 1, g.ny)
-        return g.z_faces[1:-1], tz.mean(axis=1)
+        return g.z_faces[1:-1], tz @ g.y_widths / g.y_widths.sum()
 
     def shear_rate_cells(self, u: np.ndarray) -> np.ndarray:
         """``|gdot|`` at cell centres (unregularised), shape ``(nz, ny)``."""
@@ -277,15 +272,10 @@ class GranularChannel(SemiDiscreteSystem):
         g = self.grid
         w = np.asarray(wall)[: g.nz]                   # east wall
         V = np.asarray(u).reshape(g.nz, g.ny)
-        if g.ny == 1:                                  # the 1-D column
-            centre = V[:, 0]
-        elif self.params.full_channel:
-            m = g.ny // 2                              # centre is the face between m-1 and m
-            centre = (-V[:, m - 2] + 9 * V[:, m - 1] + 9 * V[:, m] - V[:, m + 1]) / 16
-        else:
-            centre = (9 * V[:, 0] - V[:, 1]) / 8       # even extrapolation to y = 0
+        cols, weights = self._centre
+        centre = V[:, cols] @ weights
         want = self.observable_names
-        obs = wall_observables(w, g.z_centres, g.dz, self.flow_threshold,
+        obs = wall_observables(w, g.z_centres, g.z_widths, self.flow_threshold,
                                with_tail="lambda" in want)
         obs["V_wall"] = w
         obs["V_centre"] = centre

@@ -57,7 +57,7 @@ class GranularChannelDAE(SemiDiscreteSystem):
         w_cols = nc + np.arange(nw)
         select = sp.csr_matrix((np.ones(nw), (wall_faces, np.arange(nw))), shape=(n_faces, nw))
         zero = sp.csr_matrix((n_faces, nw))
-        gn = sp.hstack([ode.Gn, ode.wall_c * select]).tocsr()     # wall: a1 + c w
+        gn = sp.hstack([ode.Gn, select @ sp.diags(ode.wall_c)]).tocsr()     # wall: a1 + c w
         gt = sp.hstack([ode.Gt, zero]).tocsr()
         sw = sp.csr_matrix((np.ones(nw), (wall_faces, w_cols)), shape=(n_faces, self.n))
         self.Gn, self.Gt, self.Sw = gn, gt, sw

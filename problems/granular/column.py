@@ -24,6 +24,7 @@ from .channel import FRONT_SHEAR_RATE, front_depth
 from .observables import selected_observables, wall_observables
 from .params import ChannelParams
 from .rheology import shear_stress
+from .stencils import cell_derivatives, one_sided_gradient
 
 
 class GranularColumn(SemiDiscreteSystem):
@@ -37,23 +38,27 @@ class GranularColumn(SemiDiscreteSystem):
         self.params = p = params
         self.select_observables(observables)
         # one cell across: y spans the width only for the record
-        self.grid = g = Grid2D(1, p.cells_z, 0.0, 0.5 * p.width, 0.0, p.H)
+        self.grid = g = Grid2D.from_faces([0.0, 0.5 * p.width], p.z_faces())
         self.n = nz = g.n
         self.n_wall = 0
-        self.pattern = SparsityPattern.box_stencil(g, 1)
-        dz, pcos = g.dz, p.phi * math.cos(p.theta)
+        pcos = p.phi * math.cos(p.theta)
+        zc, hz = g.z_centres, g.z_widths
         k = np.arange(nz)
         # faces: the nz - 1 interior ones (between k and k + 1), then the bottom
+        # (V = 0 on it: the quadratic through it and the two cells above)
         faces = np.arange(nz)
+        _, b1, b2 = one_sided_gradient(hz[-1], hz[-2])
+        inv = 1.0 / np.diff(zc)
         rows = np.concatenate([faces[:-1], faces[:-1], [nz - 1, nz - 1]])
         cols = np.concatenate([k[1:], k[:-1], [nz - 1, nz - 2]])
-        vals = np.concatenate([np.full(nz - 1, 1 / dz), np.full(nz - 1, -1 / dz),
-                               [-3 / dz, 1 / (3 * dz)]])      # V = 0 on the bottom face
+        vals = np.concatenate([inv, -inv, [b1, b2]])
         self.Gn = sp.csr_matrix((vals, (rows, cols)), shape=(nz, nz))
         div_r = np.concatenate([k[:-1], k[1:], [nz - 1]])
         div_c = np.concatenate([faces[:-1], faces[:-1], [nz - 1]])
-        div_v = np.concatenate([np.full(nz - 1, 1 / dz), np.full(nz - 1, -1 / dz), [1 / dz]])
+        div_v = np.concatenate([1 / hz[:-1], -1 / hz[1:], [1 / hz[-1]]])
         self.D = sp.csr_matrix((div_v, (div_r, div_c)), shape=(nz, nz)) / p.phi
+        self.pattern = SparsityPattern.box_stencil(g, 1)
+        self._Dz = cell_derivatives(g, False)[1]
         self.P_face = pcos * np.concatenate([g.z_faces[1:-1], [p.H]])
         self._stress_args = (p.mu_s, p.mu_2, p.I0, p.delta)
         self._gravity = math.sin(p.theta)
@@ -83,7 +88,7 @@ class GranularColumn(SemiDiscreteSystem):
     def observables(self, t: float, u: np.ndarray) -> dict:
         g, want = self.grid, self.observable_names
         V = np.asarray(u, dtype=float)
-        obs = wall_observables(V, g.z_centres, g.dz, self.flow_threshold,
+        obs = wall_observables(V, g.z_centres, g.z_widths, self.flow_threshold,
                                with_tail="lambda" in want)
         obs["V_wall"] = obs["V_centre"] = V
         if "z_front" in want:
@@ -93,13 +98,7 @@ class GranularColumn(SemiDiscreteSystem):
     def shear_rate_cells(self, u: np.ndarray) -> np.ndarray:
         """``|dV/dz|`` at cell centres, shape ``(nz, 1)`` (the channel's
         cell-centred differences: one-sided at the top, V = 0 at the bottom)."""
-        V = np.asarray(u)
-        dz = self.grid.dz
-        gz = np.empty_like(V)
-        gz[0] = (V[1] - V[0]) / dz
-        gz[1:-1] = (V[2:] - V[:-2]) / (2 * dz)
-        gz[-1] = -(V[-1] + V[-2] / 3) / dz
-        return np.abs(gz)[:, None]
+        return np.abs(self._Dz @ np.asarray(u, dtype=float))[:, None]
 
     @property
     def flow_threshold(self) -> float:

@@ -41,7 +41,7 @@ def _viscosity(gn, t2, a, mu_s, mu_2):
 @njit(cache=True, nogil=True)
 def wall_newton(a1, gt, P, c, mu_w, eps, mu_s, mu_2, I0, delta, guess, use_guess, max_iters):
     """Root ``w`` of ``tau_n(c w + a1, gt) + mu_w P w / sqrt(w^2 + eps^2) = 0``
-    per face, the outward wall flux ``-mu_w P sign_eps(w)`` there and its
+    per face (``c`` per face too), the outward wall flux ``-mu_w P sign_eps(w)`` there and its
     derivatives in ``a1`` and ``gt`` (implicit-function theorem).  Returns
     ``(w, flux, dflux_da1, dflux_dgt, j)``: ``j = -1`` on success, else the
     first face whose iteration did not converge within ``max_iters``."""
@@ -52,7 +52,8 @@ def wall_newton(a1, gt, P, c, mu_w, eps, mu_s, mu_2, I0, delta, guess, use_guess
     d_gt = np.empty(m)
     ulp = 2.220446049250313e-16
     for j in range(m):
-        w0 = -a1[j] / c
+        cj = c[j]
+        w0 = -a1[j] / cj
         lo = min(0.0, w0)
         hi = max(0.0, w0)
         x = 0.5 * (lo + hi)
@@ -64,11 +65,11 @@ def wall_newton(a1, gt, P, c, mu_w, eps, mu_s, mu_2, I0, delta, guess, use_guess
         noise = 8.0 * ulp * p * (mu_2 + mu_w)
         done = False
         for _ in range(max_iters):
-            gn = c * x + a1[j]
+            gn = cj * x + a1[j]
             gr, mm, dm = _viscosity(gn, t2, a, mu_s, mu_2)
             r = math.sqrt(x * x + eps * eps)
             g = p * mm * gn + mu_w * p * x / r
-            dg = c * p * (mm + dm * gn * gn / gr) + mu_w * p * eps * eps / (r * r * r)
+            dg = cj * p * (mm + dm * gn * gn / gr) + mu_w * p * eps * eps / (r * r * r)
             if g < 0.0:
                 lo = x
             else:
@@ -88,13 +89,13 @@ def wall_newton(a1, gt, P, c, mu_w, eps, mu_s, mu_2, I0, delta, guess, use_guess
         if not done:
             return w, flux, d_a1, d_gt, j
         # flux and derivatives at the root
-        gn = c * x + a1[j]
+        gn = cj * x + a1[j]
         gr, mm, dm = _viscosity(gn, t2, a, mu_s, mu_2)
         dtn = p * (mm + dm * gn * gn / gr)
         dtt = p * dm * gn * gt[j] / gr
         r = math.sqrt(x * x + eps * eps)
         dfric = mu_w * p * eps * eps / (r * r * r)        # d(mu_w P sign_eps)/dw
-        dg_dw = c * dtn + dfric
+        dg_dw = cj * dtn + dfric
         w[j] = x
         flux[j] = -mu_w * p * x / r
         d_a1[j] = dfric * dtn / dg_dw

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .stencils import surface_weights
+
 #: Every observable a channel run can record, in output order.
 OBSERVABLE_NAMES = ("Vs", "Q", "h", "lambda", "V_wall", "V_centre", "z_front")
 #: The observables every run computes: the verdict and the steady stop read them.
@@ -30,10 +32,10 @@ def selected_observables(names=None) -> tuple[str, ...]:
 TAIL_BAND = (0.01, 0.1)
 
 
-def surface_value(w: np.ndarray) -> float:
-    """Value at ``z = 0`` from the first three cell-centre values (quadratic
-    extrapolation over half a cell, second order)."""
-    return float((15 * w[0] - 10 * w[1] + 3 * w[2]) / 8)
+def surface_value(w: np.ndarray, z: np.ndarray) -> float:
+    """Value at ``z = 0`` from the first three centre values ``w`` at depths
+    ``z`` (quadratic extrapolation, second order)."""
+    return float(w[:3] @ surface_weights(z))
 
 
 def tail_length(w: np.ndarray, z: np.ndarray, vs: float) -> float:
@@ -51,7 +53,7 @@ def tail_length(w: np.ndarray, z: np.ndarray, vs: float) -> float:
     return float(-1.0 / slope) if slope < 0 else float("nan")
 
 
-def wall_observables(w: np.ndarray, z: np.ndarray, dz: float, flow_threshold: float,
+def wall_observables(w: np.ndarray, z: np.ndarray, hz: np.ndarray, flow_threshold: float,
                      with_tail: bool = True) -> dict:
     """``Vs``, ``Q``, ``h = Q / Vs`` and ``lambda`` from the wall profile.
 
@@ -59,16 +61,16 @@ def wall_observables(w: np.ndarray, z: np.ndarray, dz: float, flow_threshold: fl
     ----------
     w : ndarray, shape ``(nz,)``
         Wall-face velocity at the cell-centre depths ``z``.
-    dz : float
-        Row height; ``Q`` is the midpoint rule over ``[0, H]`` (``V = 0`` at the
-        bottom).
+    hz : ndarray, shape ``(nz,)``
+        Row heights; ``Q`` is the midpoint rule over ``[0, H]`` (``V = 0`` at
+        the bottom), second order on a smoothly graded grid.
     flow_threshold : float
         ``Vs`` at or below it is creep: ``h`` and ``lambda`` are then 0 and nan.
     with_tail : bool
         Fit ``lambda`` (the only costly one); ``False`` leaves it out.
     """
-    vs = surface_value(w)
-    q = float(w.sum() * dz)
+    vs = surface_value(w, z)
+    q = float(w @ hz)
     flowing = vs > flow_threshold
     obs = {"Vs": vs, "Q": q, "h": q / vs if flowing else 0.0}
     if with_tail:

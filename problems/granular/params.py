@@ -8,6 +8,10 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, replace
 
+import numpy as np
+
+from mol.grid import Grid2D, graded_faces
+
 #: SI scales of the paper's glass beads, for dimensional output only.
 GRAIN_DIAMETER_M = 0.53e-3
 GRAVITY_M_S2 = 9.81
@@ -15,8 +19,25 @@ GRAIN_DENSITY_KG_M3 = 2450.0
 TIME_UNIT_S = math.sqrt(GRAIN_DIAMETER_M / GRAVITY_M_S2)
 VELOCITY_UNIT_M_S = math.sqrt(GRAVITY_M_S2 * GRAIN_DIAMETER_M)
 
-#: Largest grid spacing of the default grid, in d (issue: at most 0.5 d).
-DEFAULT_SPACING = 0.5
+#: The default grid, graded (README "Discretisation"; sizes in d).  In z: cells
+#: of DEFAULT_SURFACE_SPACING at the free surface, growing to DEFAULT_SPACING,
+#: which holds through the flowing layer (down to ``LAYER_DEPTH_FACTOR * z_c +
+#: LAYER_DEPTH_MARGIN``, where the yield front lives at every time), then
+#: growing to DEFAULT_BED_SPACING in the static bed.  In y: DEFAULT_WALL_SPACING
+#: at the side wall, growing to DEFAULT_CENTRE_SPACING toward the symmetry
+#: plane.  Neighbouring cells differ by at most DEFAULT_GROWTH.  Chosen by
+#: measurement against the converged solution: within 0.5 % in Vs and Q from
+#: t = 1 to 200 at the paper's seven angles at the lowest cost found.
+DEFAULT_SPACING = 0.125
+DEFAULT_SURFACE_SPACING = 0.05
+DEFAULT_WALL_SPACING = 0.1
+DEFAULT_CENTRE_SPACING = 0.75
+DEFAULT_BED_SPACING = 1.0
+DEFAULT_GROWTH = 1.2
+LAYER_DEPTH_FACTOR = 1.2
+LAYER_DEPTH_MARGIN = 2.0
+#: Sizes in d a graded grid's cells may have.
+SPACING_RANGE = (1e-3, 100.0)
 
 #: Default regularisation of the yield (delta, in 1/time units) and of the wall
 #: friction (eps, in velocity units).  Chosen by the measurement recorded in
@@ -72,8 +93,21 @@ class ChannelParams:
     eps : float
         Wall-friction regularisation, ``V/|V| -> V/sqrt(V^2 + eps^2)`` (velocity).
     ny, nz : int or None
-        Cells across the half channel and over the depth; ``None`` gives a
-        spacing of at most :data:`DEFAULT_SPACING`.
+        Cells across the half channel and over the depth of a uniform grid;
+        ``None`` builds the graded grid below in that direction.
+    spacing : float
+        Cell size of the graded grid through the flowing layer (z, down to
+        :attr:`layer_depth`), in d.
+    surface_spacing : float
+        Cell size at the free surface, in d (at most ``spacing`` is used).
+    wall_spacing, centre_spacing : float
+        Cell sizes across the width (y) at the side wall and toward the
+        symmetry plane, in d.
+    bed_spacing : float
+        Largest cell size in the static bed below the flowing layer, in d (at
+        least ``spacing`` is used).
+    growth : float
+        Largest ratio of neighbouring cell sizes of the graded grid, in [1, 1.5].
     full_channel : bool
         Discretise ``[-W/2, W/2]`` with ``2 ny`` cells instead of using symmetry.
     """
@@ -90,6 +124,12 @@ class ChannelParams:
     eps: float = DEFAULT_EPS
     ny: int | None = None
     nz: int | None = None
+    spacing: float = DEFAULT_SPACING
+    surface_spacing: float = DEFAULT_SURFACE_SPACING
+    wall_spacing: float = DEFAULT_WALL_SPACING
+    centre_spacing: float = DEFAULT_CENTRE_SPACING
+    bed_spacing: float = DEFAULT_BED_SPACING
+    growth: float = DEFAULT_GROWTH
     full_channel: bool = False
     extra: dict = field(default_factory=dict, compare=False)
 
@@ -105,6 +145,13 @@ class ChannelParams:
             positive(name)
         if self.depth is not None:
             positive("depth")
+        lo, hi = SPACING_RANGE
+        for name in ("spacing", "surface_spacing", "wall_spacing", "centre_spacing", "bed_spacing"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and lo <= v <= hi):
+                raise ParameterError(name, v, f"a cell size in [{lo:g}, {hi:g}] d")
+        if not (isinstance(self.growth, (int, float)) and 1 <= self.growth <= 1.5):
+            raise ParameterError("growth", self.growth, "a ratio in [1, 1.5]")
         if not (0 < self.phi <= 1):
             raise ParameterError("phi", self.phi, "a volume fraction in (0, 1]")
         if not (math.isfinite(self.mu_w) and self.mu_w >= 0):
@@ -133,13 +180,57 @@ class ChannelParams:
         """Cells across the half channel."""
         if self.ny is not None:
             return int(self.ny)
-        return max(2, math.ceil(0.5 * self.width / DEFAULT_SPACING - 1e-9))
+        return len(self.y_faces_half()) - 1
 
     @property
     def cells_z(self) -> int:
         if self.nz is not None:
             return int(self.nz)
-        return max(3, math.ceil(self.H / DEFAULT_SPACING - 1e-9))
+        return len(self.z_faces()) - 1
+
+    @property
+    def graded(self) -> bool:
+        """Whether the grid is graded in y or z (else uniform: ``ny`` and ``nz``
+        given)."""
+        return self.ny is None or self.nz is None
+
+    @property
+    def layer_depth(self) -> float:
+        """Depth (d) down to which the graded grid keeps cells of at most
+        ``spacing``: the flowing layer with a margin (``LAYER_DEPTH_FACTOR *
+        z_c + LAYER_DEPTH_MARGIN``; the whole pile without walls), at most ``H``."""
+        return min(self.H, LAYER_DEPTH_FACTOR * self.flowing_depth_estimate + LAYER_DEPTH_MARGIN)
+
+    def z_faces(self):
+        """Face depths, fine at the free surface (d), shape ``(cells_z + 1,)``."""
+        if self.nz is not None:
+            return np.linspace(0.0, self.H, int(self.nz) + 1)
+        return graded_faces(self.H, min(self.surface_spacing, self.spacing),
+                            max(self.bed_spacing, self.spacing), self.growth,
+                            layers=[(self.layer_depth, self.spacing)])
+
+    def y_faces_half(self):
+        """Face positions from the symmetry plane (0) to the wall (W/2), fine
+        at the wall (d)."""
+        if self.ny is not None:
+            return np.linspace(0.0, 0.5 * self.width, int(self.ny) + 1)
+        return graded_faces(0.5 * self.width, min(self.wall_spacing, self.centre_spacing),
+                            self.centre_spacing, self.growth, reverse=True)
+
+    def refined(self, factor: float) -> "ChannelParams":
+        """The same scene on a grid ``factor`` times finer: every cell size
+        divided by ``factor`` and the growth ratio raised to ``1 / factor`` (a
+        refinement of one smooth grid mapping); a uniform direction gets
+        ``factor`` times the cells."""
+        changes = dict(spacing=self.spacing / factor, surface_spacing=self.surface_spacing / factor,
+                       wall_spacing=self.wall_spacing / factor,
+                       centre_spacing=self.centre_spacing / factor,
+                       bed_spacing=self.bed_spacing / factor, growth=self.growth ** (1 / factor))
+        if self.ny is not None:
+            changes["ny"] = max(2, round(self.ny * factor))
+        if self.nz is not None:
+            changes["nz"] = max(3, round(self.nz * factor))
+        return replace(self, **changes)
 
     @property
     def flowing_depth_estimate(self) -> float:
@@ -168,6 +259,14 @@ class ChannelParams:
     def describe(self) -> dict:
         d = asdict(self)
         d.pop("extra")
-        d.update(depth_used=self.H, cells_y=self.cells_y, cells_z=self.cells_z,
+        d.update(depth_used=self.H, cells_y=self.cells_y, cells_z=self.cells_z, graded=self.graded,
                  flowing_depth_estimate=self.flowing_depth_estimate)
         return d
+
+
+def channel_grid(p: ChannelParams) -> Grid2D:
+    """The cell grid of ``p``: the half channel ``[0, W/2] x [0, H]`` (symmetry
+    plane at y = 0, wall at W/2), or ``[-W/2, W/2] x [0, H]`` mirrored."""
+    yh = p.y_faces_half()
+    yf = np.concatenate([-yh[::-1], yh[1:]]) if p.full_channel else yh
+    return Grid2D.from_faces(yf, p.z_faces())

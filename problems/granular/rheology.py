@@ -69,8 +69,8 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
     Parameters
     ----------
     a1, gt, P : ndarray, shape ``(m,)``
-    c : float
-        ``d g_n / d w`` (> 0).
+    c : float or ndarray, shape ``(m,)``
+        ``d g_n / d w`` (> 0), per face on a graded grid.
     source : ndarray or float
         Extra outward wall stress (manufactured solutions only; 0 otherwise).
     stress_args : tuple
@@ -89,10 +89,11 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
     a1 = np.asarray(a1, dtype=float)
     gt = np.broadcast_to(np.asarray(gt, dtype=float), a1.shape)
     P = np.broadcast_to(np.asarray(P, dtype=float), a1.shape)
+    c = np.ascontiguousarray(np.broadcast_to(np.asarray(c, dtype=float), a1.shape))
     source = np.broadcast_to(np.asarray(source, dtype=float), a1.shape)
     if compiled and kernels.AVAILABLE and not np.any(source):
         w, flux, d_a1, d_gt, failed = kernels.wall_newton(
-            a1, np.ascontiguousarray(gt), np.ascontiguousarray(P), float(c), float(mu_w),
+            a1, np.ascontiguousarray(gt), np.ascontiguousarray(P), c, float(mu_w),
             float(eps), *(float(x) for x in stress_args),
             a1 if guess is None else np.asarray(guess, dtype=float), guess is not None,
             WALL_NEWTON_MAX_ITERS)
@@ -101,9 +102,9 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
         return w, flux, d_a1, d_gt
 
     def balance(w, idx):
-        tau, dtn, _ = shear_stress(c * w + a1[idx], gt[idx], P[idx], *stress_args)
+        tau, dtn, _ = shear_stress(c[idx] * w + a1[idx], gt[idx], P[idx], *stress_args)
         s, ds = coulomb_sign(w, eps)
-        return tau + mu_w * P[idx] * s - source[idx], c * dtn + mu_w * P[idx] * ds
+        return tau + mu_w * P[idx] * s - source[idx], c[idx] * dtn + mu_w * P[idx] * ds
 
     # Bracket: w0 makes g_n = 0.  With no source the root lies between 0 and w0
     # (g(0) and g(w0) have opposite signs by construction); only a source can

@@ -61,18 +61,19 @@ class ManufacturedSolution:
         x, wq = np.polynomial.legendre.leggauss(_GAUSS_POINTS)
         yf, zf = grid.y_faces, grid.z_faces
         # points along each cell's z-extent and y-extent
-        zq = 0.5 * (zf[:-1, None] + zf[1:, None]) + 0.5 * grid.dz * x[None, :]   # (nz, q)
-        yq = 0.5 * (yf[:-1, None] + yf[1:, None]) + 0.5 * grid.dy * x[None, :]   # (ny, q)
+        hy, hz = grid.y_widths, grid.z_widths
+        zq = 0.5 * (zf[:-1, None] + zf[1:, None]) + 0.5 * hz[:, None] * x[None, :]   # (nz, q)
+        yq = 0.5 * (yf[:-1, None] + yf[1:, None]) + 0.5 * hy[:, None] * x[None, :]   # (ny, q)
         # y-faces: integral over z of tau_xy at each face y
         txy = self.stresses(yf[None, :, None], zq[:, None, :])[0]              # (nz, ny+1, q)
-        fy = 0.5 * grid.dz * np.einsum("kiq,q->ki", txy, wq)
+        fy = 0.5 * hz[:, None] * np.einsum("kiq,q->ki", txy, wq)
         # z-faces: integral over y of tau_xz at each face z (zero at z = 0, P = 0)
         zface = np.maximum(zf, 1e-300)
         txz = self.stresses(yq[None, :, :], zface[:, None, None])[1]            # (nz+1, ny, q)
-        fz = 0.5 * grid.dy * np.einsum("kiq,q->ki", txz, wq)
+        fz = 0.5 * hy[None, :] * np.einsum("kiq,q->ki", txz, wq)
         fz[0] = 0.0
         net = (fy[:, 1:] - fy[:, :-1]) + (fz[1:] - fz[:-1])
-        return net / (grid.dy * grid.dz)
+        return net / np.outer(hz, hy)
 
     def system(self) -> GranularChannel:
         """The channel with the sources that make ``velocity`` its steady state."""
