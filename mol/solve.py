@@ -153,18 +153,24 @@ def backend_options(method: str) -> dict:
     return {k: v for k, v in module.OPTIONS.items() if k not in fixed}
 
 
-def check_options(method: str, options) -> None:
+def check_options(method: str, options) -> dict:
     """Raise :class:`UnknownOptionError` if ``method`` does not accept every
-    name in ``options``."""
+    name in ``options``, or a value is outside what its spec allows
+    (``OPTION_SPECS`` of the backend, :mod:`mol.option_specs`).  Returns the
+    options with their values converted (``max_steps=1e6`` -> 1000000)."""
+    from .option_specs import checked
+
     allowed = backend_options(method)
     unknown = sorted(set(options) - set(allowed))
     if unknown:
         raise UnknownOptionError(f"unknown option(s) {', '.join(unknown)} for method "
                                  f"{method!r}; allowed: {', '.join(sorted(allowed)) or 'none'}")
     module, fixed = _lookup(method)
+    options = checked(getattr(module, "OPTION_SPECS", {}), dict(options), UnknownOptionError)
     validate = getattr(module, "validate", None)
     if validate is not None:
         validate({**module.OPTIONS, **options, **fixed})
+    return options
 
 
 def _lookup(method: str):
@@ -201,7 +207,7 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
         :class:`UnknownOptionError`.
     """
     module, fixed = _lookup(method)
-    check_options(method, options)
+    options = check_options(method, options)
     opts = {**module.OPTIONS, **options, **fixed}
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or times.size < 2 or not np.all(np.diff(times) > 0):

@@ -22,6 +22,7 @@ import warnings
 
 import numpy as np
 
+from ..option_specs import Choice, Integer, Real
 from ..solve import BackendOutcome
 
 OPTIONS = {
@@ -42,6 +43,21 @@ OPTIONS = {
     "max_restarts": 10,      # restarts from the last accepted step after a failed step (see drive)
 }
 LINEAR_SOLVERS = ("auto", "band", "sparse")
+#: Allowed values of every option (:mod:`mol.option_specs`); times in the
+#: system's time unit.
+OPTION_SPECS = {
+    "max_order": Integer(1, 5, "the BDF order limit"),
+    "max_nonlin_iters": Integer(1),
+    "max_conv_fails": Integer(1),
+    "first_step": Real(0.0, note="0: CVODE estimates it"),
+    "max_step": Real(0.0, note="0: unbounded"),
+    "min_step": Real(0.0),
+    "max_steps": Integer(1),
+    "nthreads": Integer(1, 1024),
+    "linear_solver": Choice(*LINEAR_SOLVERS),
+    "band_max_unknowns": Integer(1),
+    "max_restarts": Integer(0, note="0: no restart after a failed step"),
+}
 #: SUNDIALS flags after which a restart from the last accepted step is tried:
 #: the error test (-3) or the corrector (-4) failed repeatedly in one step.
 RESTARTABLE = (-3, -4)

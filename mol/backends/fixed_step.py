@@ -42,6 +42,7 @@ import math
 
 import numpy as np
 
+from ..option_specs import Choice, Integer, Real
 from ..solve import BackendOutcome, UnknownOptionError
 
 OPTIONS = {
@@ -70,6 +71,20 @@ IMPLICIT = ("beuler", "bdf2", "cn", "trbdf2")
 #: TR-BDF2's stage fraction, 2 - sqrt(2): both stages then share ``h gamma / 2``.
 TRBDF2_GAMMA = 2.0 - math.sqrt(2.0)
 SCHEMES = tuple(TABLEAUX) + IMPLICIT
+#: Allowed values of every option (:mod:`mol.option_specs`); ``dt`` in the
+#: system's time unit.
+OPTION_SPECS = {
+    "scheme": Choice(*SCHEMES),
+    "dt": Real(0.0, open_low=True, note="the step size"),
+    "max_newton": Integer(1),
+    "max_newton_full": Integer(1),
+    "newton_tol": Real(0.0, open_low=True),
+    "max_steps": Integer(1),
+    "startup_steps": Integer(0),
+    "blowup_factor": Real(0.0, open_low=True),
+    "power_iterations": Integer(1),
+    "stability_check_every": Integer(0, note="0: never"),
+}
 #: Observed order of each scheme (what the convergence tests check).
 ORDER = {"euler": 1, "rk4": 4, "beuler": 1, "bdf2": 2, "cn": 2, "trbdf2": 2}
 

@@ -26,6 +26,8 @@ import warnings
 import numpy as np
 
 from ..solve import BackendOutcome
+from ..option_specs import Choice, Real
+from .cvode import OPTION_SPECS as CVODE_SPECS
 from .cvode import drive, linear_solver, linear_solver_args
 from .cvode import validate as _validate_linear_solver
 
@@ -43,6 +45,12 @@ OPTIONS = {
     "band_max_unknowns": 6000,
 }
 CALC_IC = ("auto", "always", "never")
+#: Allowed values of every option (:mod:`mol.option_specs`), as for CVODE.
+OPTION_SPECS = {
+    **{k: v for k, v in CVODE_SPECS.items() if k in OPTIONS},
+    "first_step": Real(0.0, note="0: IDA estimates it"),
+    "calc_ic": Choice(*CALC_IC),
+}
 
 
 def validate(options) -> None:

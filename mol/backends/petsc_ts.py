@@ -42,6 +42,7 @@ import sys
 
 import numpy as np
 
+from ..option_specs import Choice, Integer, Real, Text
 from ..solve import BackendOutcome, BackendUnavailableError, UnknownOptionError
 
 OPTIONS = {
@@ -65,6 +66,14 @@ EXPLICIT_TYPES = {"euler", "rk", "ssp"}
 #: Options PETSc reads from the global database, not from a solver's prefix.
 GLOBAL_OPTIONS = {"log_view"}
 FORMS = ("auto", "implicit", "rhs")
+#: Allowed values of every option (:mod:`mol.option_specs`); the PETSc
+#: options themselves are checked by :func:`validate`.
+OPTION_SPECS = {
+    "petsc": Text(),
+    "form": Choice(*FORMS),
+    "first_step": Real(0.0, note="0: estimated from f(t0, u0)"),
+    "max_steps": Integer(1),
+}
 #: Options that set the (first) time step; -ts_dt is the spelling before 3.22.
 STEP_OPTIONS = {"ts_time_step", "ts_dt"}
 

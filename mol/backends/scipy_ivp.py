@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..option_specs import Choice, Integer, Real
 from ..solve import BackendOutcome
 
 OPTIONS = {
@@ -17,6 +18,13 @@ OPTIONS = {
     "first_step": None,
     "max_step": np.inf,
     "max_steps": 500_000,
+}
+#: Allowed values of every option (:mod:`mol.option_specs`).
+OPTION_SPECS = {
+    "method": Choice("BDF", "Radau", "LSODA"),
+    "first_step": Real(0.0, open_low=True, allow_none=True, note="None: scipy estimates it"),
+    "max_step": Real(0.0, open_low=True, allow_inf=True, note="inf: unbounded"),
+    "max_steps": Integer(1),
 }
 
 
