@@ -9,19 +9,14 @@ from __future__ import annotations
 import argparse
 import ast
 import math
-import multiprocessing
 import re
-import signal
 import sys
-import threading
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from pathlib import Path
-
-import numpy as np
 
 import mol
 
+from .errors import InputError
 from .observables import OBSERVABLE_NAMES, selected_observables
+from .output_folder import path_type
 from .params import DEFAULT_DELTA, DEFAULT_EPS, ChannelParams, ParameterError
 from .scene import FORMATS, SceneError, read_scene
 
@@ -32,8 +27,7 @@ PAPER_ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15)
 _FLAG_OF_PARAMETER = {"ny": "grid", "nz": "grid"}
 
 
-class InputError(ValueError):
-    pass
+# InputError is defined in .errors; importing it here keeps `cli.InputError`.
 
 
 def _grid(text: str) -> tuple[int, int]:
@@ -160,6 +154,20 @@ def _add_solver_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_out_args(p: argparse.ArgumentParser, default: str) -> None:
+    p.add_argument("--out", type=path_type("--out"), default=None, metavar="DIR",
+                   help=f"output folder, new or empty (default: {default}, with -2, -3, ... "
+                        f"if it exists)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="let --out be a folder that holds files: the files this command "
+                        "writes are replaced, every other file is kept")
+
+
+def _add_cache_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cache", type=path_type("--cache"), default=None, metavar="DIR",
+                   help="reference cache folder (default ~/.cache/granular-mol/references)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="granular-flow",
@@ -169,9 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run one inclination angle")
     run.add_argument("--angle", type=float, default=None,
                      help="inclination in degrees, in (0, 90) (required without a scene)")
-    run.add_argument("--out", type=Path, default=None,
-                     help="output folder (default: a new folder here named after the scene, "
-                          "or theta_<angle>)")
+    _add_out_args(run, "a new folder here named after the scene, or theta_<angle>")
     run.add_argument("--angle-step", type=_angle_step, action="append", default=[],
                      metavar="T:DEG", help="at time T (sqrt(d/g)) the inclination jumps to DEG "
                                            "degrees; repeatable, increasing T")
@@ -193,15 +199,14 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--angles", type=float, nargs="+", default=list(PAPER_ANGLES),
                        help="inclinations in degrees (default: the paper's seven)")
     sweep.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
-    sweep.add_argument("--out", type=Path, default=Path("sweep"), help="output folder (default sweep)")
+    _add_out_args(sweep, "a new folder sweep here")
     _add_model_args(sweep)
     ref = sub.add_parser("reference", help="compute and cache the reference solutions of a scene")
     ref.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
     ref.add_argument("--kind", choices=("time", "refinement", "both"), default="both",
                      help="time: same grid, CVODE rtol 1e-11 checked against 1e-10; refinement: "
                           "grid x2 both ways, delta and eps / 10 (default both)")
-    ref.add_argument("--cache", type=Path, default=None,
-                     help="reference cache folder (default ~/.cache/granular-mol/references)")
+    _add_cache_arg(ref)
     _add_scene_args(ref)
     study = sub.add_parser("study", help="work-precision study: error against run time per method")
     study.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
@@ -216,24 +221,19 @@ def build_parser() -> argparse.ArgumentParser:
                        help="step ladder of the fixed-step methods (default 0.2 0.1 0.05 0.025 0.0125)")
     study.add_argument("--repeats", type=int, default=3,
                        help="runs per setting while a run takes < 2 s; the minimum time counts (default 3)")
-    study.add_argument("--out", type=Path, default=None,
-                       help="output folder (default: a new folder study_theta_<angle> here)")
-    study.add_argument("--cache", type=Path, default=None,
-                       help="reference cache folder (default ~/.cache/granular-mol/references)")
+    _add_out_args(study, "a new folder study_theta_<angle> here")
+    _add_cache_arg(study)
     study.add_argument("--quiet", action="store_true", help="no progress lines")
     _add_scene_args(study)
     budget = sub.add_parser("budget", help="error budget of a scene: time, space, "
                                            "regularisation, depth, each measured")
     budget.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
-    budget.add_argument("--out", type=Path, default=None,
-                        help="output folder (default: a new folder budget_theta_<angle> here)")
-    budget.add_argument("--cache", type=Path, default=None,
-                        help="reference cache folder (default ~/.cache/granular-mol/references)")
+    _add_out_args(budget, "a new folder budget_theta_<angle> here")
+    _add_cache_arg(budget)
     _add_scene_args(budget)
     rep = sub.add_parser("reproduce", help="the paper's figures and its claims about the model, "
                                            "from the model")
-    rep.add_argument("--out", type=Path, default=Path("reproduce"),
-                     help="output folder (default reproduce)")
+    _add_out_args(rep, "a new folder reproduce here")
     rep.add_argument("--quick", action="store_true",
                      help="a 1 d grid (seconds) instead of the default 0.25 d grid (minutes)")
     rep.add_argument("--spacing", type=float, default=None,
@@ -242,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="adaptive integrator of the runs (default ida, on the ODE form)")
     rep.add_argument("--quiet", action="store_true", help="no progress lines")
     st = sub.add_parser("stress", help="the stiff and extreme cases on every backend")
-    st.add_argument("--out", type=Path, default=Path("stress"), help="output folder (default stress)")
+    _add_out_args(st, "a new folder stress here")
     st.add_argument("--quick", action="store_true", help="the fast cases on coarse grids")
     st.add_argument("--cases", nargs="+", default=None, metavar="TEXT",
                     help="only cases whose name or group contains one of these")
@@ -253,6 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--quiet", action="store_true", help="no progress lines")
     sc = sub.add_parser("scenes", help="list the shipped scenes, or print one")
     sc.add_argument("name", nargs="?", default=None, help="print this scene's file")
+    for p in sub.choices.values():
+        p.add_argument("--debug", action="store_true",
+                       help="show the Python traceback of an error (default: the message only)")
     parser.subcommands = sub.choices
     return parser
 
@@ -412,133 +415,6 @@ def _name(args, dest: str, flag: str) -> str:
     return getattr(args, "labels", {}).get(dest, flag)
 
 
-def _new_folder(base_name: str) -> Path:
-    base = Path(base_name)
-    path, j = base, 2
-    while path.exists():
-        path = Path(f"{base}-{j}")
-        j += 1
-    return path
-
-
-def _output_times(settings: dict) -> np.ndarray:
-    """The scene's output times (or the default set), with 0, t_end and any
-    field times added."""
-    from .runner import output_times
-
-    t_end = settings["t_end"]
-    listed = settings["times"]
-    times = output_times(t_end) if listed is None else np.asarray(listed, float)
-    fields = settings["fields"]
-    extra = [0.0, t_end] + (list(fields) if isinstance(fields, list) else [])
-    return np.unique(np.concatenate([times, extra]))
-
-
-class _Interrupt:
-    """First Ctrl-C: the writer asks the solve to stop at the next output
-    (everything so far is kept); a second Ctrl-C raises KeyboardInterrupt."""
-
-    def __init__(self, writer) -> None:
-        self.writer = writer
-        self.previous = None
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            self.previous = signal.signal(signal.SIGINT, self._handle)
-        return self
-
-    def _handle(self, signum, frame):
-        if self.writer.interrupted:
-            raise KeyboardInterrupt
-        self.writer.interrupted = True
-        print("\ngranular-flow: interrupted; stopping at the next output time "
-              "(Ctrl-C again to abort at once)", file=sys.stderr)
-        signal.signal(signal.SIGINT, self._handle)
-
-    def __exit__(self, *exc):
-        if self.previous is not None:
-            signal.signal(signal.SIGINT, self.previous)
-        return False
-
-
-def _run_one(params: ChannelParams, settings: dict, out: Path, command: list[str],
-             progress: bool) -> tuple[float, str, str, str, np.ndarray]:
-    """Run one scene, streaming its outputs into ``out``.  Returns the angle,
-    the run's state (finished, failed, interrupted, not integrated), the
-    message, the verdict and the (t, Vs, Q, h) series."""
-    from .outputs import RunWriter
-    from .runner import (build_system, default_form, run, run_header, run_record,
-                         with_schedule_depth)
-    from .scene import to_toml
-
-    # the depth a schedule or ramp runs at, so that the writer's grid is the run's
-    params = with_schedule_depth(params, settings["schedule"] or settings["ramp"])
-    times = _output_times(settings)
-    form = settings["form"] or default_form(settings["backend"])
-    system = build_system(params, form, observables=settings["observables"],
-                          reduce=settings["reduce"])
-    header = run_header(system, backend=settings["backend"], rtol=settings["rtol"],
-                        atol=settings["atol"], command=command)
-    scene = settings["scene"]
-    header.update(scene=scene, scene_toml=to_toml(scene))
-    writer = RunWriter(out, system, header, fields=settings["fields"],
-                       formats=settings["formats"]).open()
-    angles = [params.angle_deg] + [a for _, a in settings["schedule"] + settings["ramp"]]
-    (out / "scene.toml").write_text(header["scene_toml"])
-    static = not settings["force"] and all(params.with_(angle_deg=a).below_threshold
-                                           for a in angles)
-    if static:
-        return _answer_no_flow(params, system, writer, times)
-    result = None
-    try:
-        with _Interrupt(writer):
-            result = run(params, backend=settings["backend"], rtol=settings["rtol"],
-                         atol=settings["atol"], options=settings["options"], progress=progress,
-                         times=times, form=settings["form"],
-                         schedule=tuple(settings["schedule"]), ramp=tuple(settings["ramp"]),
-                         stop_steady=settings["stop_steady"],
-                         observables=settings["observables"], reduce=settings["reduce"],
-                         observers=[writer], first_system=system)
-    except BaseException as exc:
-        state = "interrupted" if isinstance(exc, KeyboardInterrupt) else "crashed"
-        writer.close({"state": state, "success": False, "integrated": True,
-                      "message": f"{state} at t = {writer.t[-1] if writer.t else 0:.6g}: "
-                                 f"{type(exc).__name__}: {exc}",
-                      "t_reached": writer.t[-1] if writer.t else 0.0})
-        raise
-    record = run_record(result)
-    sol = result.solution
-    if writer.interrupted:
-        record.update(state="interrupted", success=False,
-                      message=f"interrupted at t = {sol.t[-1]:.6g} (Ctrl-C); outputs up to "
-                              f"there are kept")
-        record["verdict"] = f"interrupted at t = {sol.t[-1]:.6g}"
-    writer.close(record)
-    if not settings["no_plots"] and "csv" in settings["formats"]:
-        from .plots import plot_run
-
-        plot_run(sol, system.grid.z_centres, out, result.params.angle_deg)
-    nan = np.full(sol.t.size, np.nan)
-    series = np.array([sol.t, sol["Vs"], sol["Q"], sol.observables.get("h", nan)])
-    return params.angle_deg, record["state"], record["message"], record["verdict"], series
-
-
-def _answer_no_flow(params: ChannelParams, system, writer, times):
-    """Below the threshold the pile stays at rest (SPEC known answer 2):
-    the outputs are the rest state at the output times, not integrated."""
-    rest = np.zeros(system.n)
-    for t in times:
-        writer.on_output(float(t), rest, system.observables(float(t), rest))
-    said = (f"no flow: tan(theta) = {math.tan(params.theta):.4f} <= mu_s = {params.mu_s:.4f}, "
-            f"so the pile stays at rest; answered without integrating (--force integrates "
-            f"the regularised model, which creeps at the scale delta H + eps)")
-    message = "not integrated: below the threshold angle"
-    writer.close({"state": "not integrated", "integrated": False, "success": True, "status": 0,
-                  "message": message, "verdict": said, "t_reached": float(times[-1])})
-    zeros = np.zeros(times.size)
-    return params.angle_deg, "not integrated", message, said, np.array([times, zeros, zeros, zeros])
-
-
 def _attach_petsc_value(argv: list[str]) -> list[str]:
     """``--petsc "-ts_type rosw"`` -> ``--petsc=-ts_type rosw``: argparse would
     take a value that starts with '-' for an option of its own."""
@@ -595,52 +471,25 @@ def main(argv=None) -> int:
         ran = with_schedule_depth(p, settings["schedule"] or settings["ramp"])
         return {**settings, "scene": resolved_scene(one, ran)}
 
-    if args.command == "run":
-        out = args.out or _new_folder(args.scene_name or f"theta_{args.angle:g}")
+    from .output_folder import claim_out, folder_label
+    from .run_command import exit_status_of, report_run, run_one, run_sweep
+
+    try:
+        if args.command == "sweep":
+            return run_sweep(args, params, scene_of, command, progress)
+        folder = claim_out(args.out, overwrite=args.overwrite,
+                           default=args.scene_name or f"theta_{folder_label(args.angle)}")
+    except InputError as exc:
+        parser.error(str(exc))          # exit status 2, nothing written
+    with folder:
+        folder.clear_known()
         try:
-            angle, state, message, verdict, _ = _run_one(params[0], scene_of(params[0]), out,
-                                                         command, progress)
-        except KeyboardInterrupt:
-            print(f"granular-flow: aborted; outputs up to there kept in {out}", file=sys.stderr)
-            return 130
-        print(f"theta = {angle:g} deg: {message}; {verdict}")
-        print(f"outputs in {out}")
-        if state == "interrupted":
-            print(f"granular-flow: interrupted: {message} (outputs kept in {out})", file=sys.stderr)
-            return 130
-        if state == "failed":
-            print(f"granular-flow: integration failed: {message} (partial outputs kept in {out})",
+            outcome = run_one(params[0], scene_of(params[0]), folder.path, command, progress)
+        except KeyboardInterrupt as exc:
+            print(f"granular-flow: aborted; outputs up to there kept in {folder.path}",
                   file=sys.stderr)
-            return 1
-        return 0
-
-    from tqdm import tqdm
-
-    from .plots import plot_sweep
-
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    series, failures = {}, []
-    # spawn, not fork: forking a process whose BLAS or SuperLU threads hold
-    # locks can deadlock the children.
-    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(_run_one, p, scene_of(p), out / f"theta_{p.angle_deg:g}",
-                               command, False) for p in params]
-        for fut in tqdm(as_completed(futures), total=len(futures), desc="angles",
-                        disable=not progress, file=sys.stderr):
-            angle, state, message, verdict, data = fut.result()
-            series[angle] = data
-            print(f"theta = {angle:g} deg: {message}; {verdict}")
-            if state == "failed":
-                failures.append(angle)
-    if not args.no_plots:
-        plot_sweep(series, out)
-    print(f"outputs in {out}")
-    if failures:
-        print(f"granular-flow: integration failed at {', '.join(f'{a:g}' for a in failures)} deg",
-              file=sys.stderr)
-        return 1
-    return 0
+            return exit_status_of(exc)
+    return report_run(folder.path, outcome)
 
 
 def _scenes_command(args) -> int:

@@ -59,7 +59,10 @@ class RunWriter:
     Parameters
     ----------
     out : Path
-        Output folder; created (an existing one is replaced).
+        Output folder; created if missing.  Nothing in it is removed: the
+        caller claims it (:mod:`problems.granular.output_folder`), so that it
+        is new or empty, or holds only an earlier run's files that
+        ``--overwrite`` replaces.
     system : the channel system (its grid and ``observable_names``).
     header : dict
         What ``run.json`` says from the start (command, scene, backend, ...).
@@ -82,16 +85,15 @@ class RunWriter:
         self.field_t: list[float] = []
         self.fields: list[np.ndarray] = []
         self.interrupted = False
+        #: The output time at which the writer asked the solve to stop
+        #: (``None``: it never did).
+        self.stopped_at: float | None = None
         self._files: list = []
         self._series = self._profiles = None
 
     # ------------------------------------------------------------ streaming
     def open(self) -> "RunWriter":
-        if self.out.exists():
-            import shutil
-
-            shutil.rmtree(self.out)
-        self.out.mkdir(parents=True)
+        self.out.mkdir(parents=True, exist_ok=True)
         self._write_json({**self.header, "state": "running", "started": _now()})
         if "csv" in self.formats:
             self._series = self._csv("timeseries.csv", ["t"] + [k for k in SCALARS if k in self.names])
@@ -129,6 +131,8 @@ class RunWriter:
             g = self.system.grid
             self.field_t.append(float(t))
             self.fields.append(np.array(u[: g.n]).reshape(g.nz, g.ny))
+        if self.interrupted and self.stopped_at is None:
+            self.stopped_at = float(t)
         return self.interrupted
 
     # --------------------------------------------------------------- ending

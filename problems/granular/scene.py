@@ -140,6 +140,18 @@ def _string(v) -> str:
     return v
 
 
+def _folder_name(v) -> str:
+    """A scene's ``name``: the default output folder, so a plain name, never
+    a path (no ``/`` or ``\\``, not ``.``, no ``..``, no control character,
+    at most 200 characters)."""
+    allowed = ("a plain folder name: 1 to 200 characters, no '/' or '\\', not '.', no '..', "
+               "no control character")
+    if (not isinstance(v, str) or not 0 < len(v) <= 200 or v == "." or ".." in v
+            or "/" in v or "\\" in v or any(ord(c) < 32 or 127 <= ord(c) < 160 for c in v)):
+        raise _Bad(allowed)
+    return v
+
+
 def _backend(v) -> str:
     import mol
 
@@ -228,7 +240,7 @@ class Key:
 
 
 KEYS = (
-    Key("", "name", "scene_name", _string),
+    Key("", "name", "scene_name", _folder_name),
     Key("", "description", "scene_description", _string),
     Key("geometry", "width", "width", _positive, "--width"),
     Key("geometry", "depth", "depth", _auto_or(_positive, "a finite number > 0"), "--depth"),
@@ -383,7 +395,9 @@ def resolved_scene(args, params) -> dict:
         inclination["steps"] = [[t, a] for t, a in args.angle_step]
     if getattr(args, "angle_ramp", None):
         inclination["ramp"] = [[t, a] for t, a in args.angle_ramp]
-    scene = {"name": args.scene_name or f"theta_{args.angle:g}"}
+    from .output_folder import folder_label
+
+    scene = {"name": args.scene_name or f"theta_{folder_label(args.angle)}"}
     if args.scene_description:
         scene["description"] = args.scene_description
     scene.update({

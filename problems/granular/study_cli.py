@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import sys
-from pathlib import Path
 
 import mol
 from mol.accuracy import (ReferenceCache, fastest_within, markdown_table, plot, write_csv,
@@ -15,15 +13,24 @@ from mol.accuracy import (ReferenceCache, fastest_within, markdown_table, plot, 
 
 from . import budget, study
 from .cli import InputError, scene_params
+from .output_folder import check_target, claim_out, folder_label
 from .runner import _jsonable, _versions
 
 #: Target errors of the study's summary (max relative error of Vs).
 TARGETS = (1e-3, 1e-4)
 ADAPTIVE_METHODS = tuple(m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS)
+#: The files each command writes into its --out folder (what --overwrite replaces).
+STUDY_FILES = ("work_precision.csv", "work_precision.png", "work_precision.md",
+               "work_precision.json")
+BUDGET_FILES = ("error_budget.md", "error_budget.json")
 
 
 def _cache(args) -> ReferenceCache:
-    return ReferenceCache(args.cache or study.default_cache())
+    """The reference cache, its folder checked before anything is computed
+    (it is created if missing; nothing in it is ever removed)."""
+    path = args.cache or study.default_cache()
+    check_target(path, "--cache")
+    return ReferenceCache(path)
 
 
 def reference_command(args, command) -> int:
@@ -75,9 +82,16 @@ def _check_study_args(args) -> tuple[list, list, list, list]:
 def study_command(args, command) -> int:
     (params,) = scene_params(args, [args.angle])
     adaptive, fixed, tolerances, dts = _check_study_args(args)
-    out = args.out or Path(f"study_theta_{args.angle:g}")
+    cache = _cache(args)
+    with claim_out(args.out, overwrite=args.overwrite, names=STUDY_FILES,
+                   default=f"study_theta_{folder_label(args.angle)}") as folder:
+        return _study(args, command, params, adaptive, fixed, tolerances, dts, cache, folder)
+
+
+def _study(args, command, params, adaptive, fixed, tolerances, dts, cache, folder) -> int:
+    out = folder.path
     times = study.study_times(args.t_end)
-    ref, cached = study.get_time_reference(params, times, _cache(args))
+    ref, cached = study.get_time_reference(params, times, cache)
 
     def report(point):
         if not args.quiet:
@@ -89,10 +103,14 @@ def study_command(args, command) -> int:
                              tolerances=tolerances, steps=dts, repeats=args.repeats,
                              progress=report)
     summary = summarise(points)
-    tmp = out.with_name(f".{out.name}.partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
+    with folder.staged() as tmp:
+        _write_study(args, command, params, points, summary, ref, times, tmp)
+    print("\n".join(summary["lines"]))
+    print(f"outputs in {out}")
+    return 0
+
+
+def _write_study(args, command, params, points, summary, ref, times, tmp) -> None:
     write_csv(points, tmp / "work_precision.csv")
     title = (f"{params.angle_deg:g} deg, grid {params.cells_y}x{params.cells_z}, "
              f"delta {params.delta:g}, t = 0..{args.t_end:g}")
@@ -107,12 +125,6 @@ def study_command(args, command) -> int:
     write_json(points, ref, tmp / "work_precision.json",
                {"command": command, "scene": params.describe(), "times": list(times),
                 "summary": summary["targets"], "versions": _versions()})
-    if out.exists():
-        shutil.rmtree(out)
-    tmp.rename(out)
-    print("\n".join(summary["lines"]))
-    print(f"outputs in {out}")
-    return 0
 
 
 def summarise(points) -> dict:
@@ -143,27 +155,28 @@ def summarise(points) -> dict:
 
 def budget_command(args, command) -> int:
     (params,) = scene_params(args, [args.angle])
-    out = args.out or Path(f"budget_theta_{args.angle:g}")
+    cache = _cache(args)
+    with claim_out(args.out, overwrite=args.overwrite, names=BUDGET_FILES,
+                   default=f"budget_theta_{folder_label(args.angle)}") as folder:
+        return _budget(args, command, params, cache, folder)
+
+
+def _budget(args, command, params, cache, folder) -> int:
+    out = folder.path
     times = study.study_times(args.t_end)
-    ref, _ = study.get_time_reference(params, times, _cache(args))
+    ref, _ = study.get_time_reference(params, times, cache)
     result = budget.error_budget(params, times, ref)
     title = (f"{params.angle_deg:g} deg, grid {params.cells_y}x{params.cells_z}, H = "
              f"{params.H:g} d, delta = eps = {params.delta:g}, t = 0..{args.t_end:g}")
     table = budget.markdown(result, params)
-    tmp = out.with_name(f".{out.name}.partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    (tmp / "error_budget.md").write_text(
-        f"# Error budget: {title}\n\nError: max over the output times "
-        f"{', '.join(f'{t:g}' for t in times[1:])} of the relative error.\n\n{table}\n")
-    (tmp / "error_budget.json").write_text(json.dumps(
-        {"command": command, "scene": params.describe(), "times": list(times),
-         "budget": _jsonable(result), "versions": _versions()},
-        indent=2, default=str) + "\n")
-    if out.exists():
-        shutil.rmtree(out)
-    tmp.rename(out)
+    with folder.staged() as tmp:
+        (tmp / "error_budget.md").write_text(
+            f"# Error budget: {title}\n\nError: max over the output times "
+            f"{', '.join(f'{t:g}' for t in times[1:])} of the relative error.\n\n{table}\n")
+        (tmp / "error_budget.json").write_text(json.dumps(
+            {"command": command, "scene": params.describe(), "times": list(times),
+             "budget": _jsonable(result), "versions": _versions()},
+            indent=2, default=str) + "\n")
     print(table)
     print(f"outputs in {out}")
     return 0
@@ -171,13 +184,21 @@ def budget_command(args, command) -> int:
 
 def reproduce_command(args, command) -> int:
     from . import reproduce
-    from .reproduce_plots import all_figures
 
     _check_adaptive("--backend", args.backend)
-    spacing = args.spacing or (reproduce.QUICK_SPACING_D if args.quick else
-                               reproduce.DEFAULT_SPACING_D)
+    if args.spacing is not None:
+        spacing = args.spacing
+    else:
+        spacing = reproduce.QUICK_SPACING_D if args.quick else reproduce.DEFAULT_SPACING_D
     if not (math.isfinite(spacing) and 0.01 <= spacing <= 5):
         raise InputError(f"--spacing = {spacing!r} is invalid: allowed 0.01 <= spacing <= 5 (d)")
+    with claim_out(args.out, overwrite=args.overwrite, names=(),
+                   default="reproduce") as folder:
+        return _reproduce(args, command, spacing, folder)
+
+
+def _reproduce(args, command, spacing, folder) -> int:
+    from . import reproduce
 
     def report(angle, run):
         if not args.quiet:
@@ -192,11 +213,19 @@ def reproduce_command(args, command) -> int:
             print(f"granular-flow: the run at {a:g} deg failed: {runs[a].solution.message}",
                   file=sys.stderr)
         return 1
-    out = args.out
-    tmp = out.with_name(f".{out.name}.partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
+    out = folder.path
+    with folder.staged() as tmp:
+        items = _write_reproduce(args, command, spacing, runs, tmp)
+    for j, item in enumerate(items, 1):
+        print(f"claim {j}: {'holds' if item['holds'] else 'does NOT hold'}: {item['claim']}")
+    print(f"outputs in {out}")
+    return 0
+
+
+def _write_reproduce(args, command, spacing, runs, tmp) -> list:
+    from . import reproduce
+    from .reproduce_plots import all_figures
+
     figures = all_figures(runs, tmp)
     items = reproduce.claims(runs)
     header = (f"Generated by `{' '.join(command)}` from the model runs of this folder: "
@@ -213,10 +242,4 @@ def reproduce_command(args, command) -> int:
                             "steady_converged": r.steady_converged}
                  for a, r in runs.items()},
         "versions": _versions()}, indent=2, default=str) + "\n")
-    if out.exists():
-        shutil.rmtree(out)
-    tmp.rename(out)
-    for j, item in enumerate(items, 1):
-        print(f"claim {j}: {'holds' if item['holds'] else 'does NOT hold'}: {item['claim']}")
-    print(f"outputs in {out}")
-    return 0
+    return items

@@ -1,0 +1,321 @@
+"""Output folders that never lose a user's files.
+
+The rules every command follows (README "Outputs"):
+
+* Nothing is deleted that the same invocation did not create, except that
+  ``--overwrite`` replaces the files of the command's own output set (the
+  known names it writes) in the folder given; every other file stays.
+* ``--out DIR`` must be a new or an empty folder, or, with ``--overwrite``,
+  any folder except the current directory and its parents.  A file, a
+  symbolic link, a path with a null byte, or a folder that cannot be
+  written is refused (exit 2) before anything is built or solved.
+* A command writes under an exclusive lock file (:data:`LOCK_NAME`, created
+  with ``O_EXCL`` and holding the process id), removed when it ends; so a
+  second run given the same folder is refused, naming the process that
+  holds it.
+* A default folder (``theta_28``, ``theta_28-2``, ...) is claimed with
+  ``os.mkdir``, which fails if the name exists; then the next suffix is
+  tried.  Two runs started together never share one.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+from .errors import InputError
+
+#: The lock file of a folder a command is writing into.
+LOCK_NAME = ".granular-flow.lock"
+
+#: Every file a run can write into its folder (``--overwrite`` replaces
+#: these and only these); the dot files are the temporary names of the
+#: files replaced atomically.
+RUN_FILES = ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "profiles.npz",
+             "run.nc", "Vs.png", "Q.png", "h.png", "wall_profiles.png", ".run.json.tmp",
+             ".run.nc.tmp")
+#: What a sweep writes beside its runs' folders.
+SWEEP_FILES = ("sweep_Vs.png", "sweep_Q.png", "sweep_h.png")
+#: Highest suffix tried for a default folder name (``theta_28-9999``).
+MAX_SUFFIX = 9999
+
+
+def folder_label(angle: float) -> str:
+    """An angle (degrees) as it appears in a folder name: the shortest
+    decimal that reads back as the same float, without a trailing ``.0``
+    (28 -> ``28``, 28.0000001 -> ``28.0000001``), so that distinct angles
+    never share a folder."""
+    text = repr(float(angle))
+    return text[:-2] if text.endswith(".0") else text
+
+
+def check_text(text: str, flag: str) -> None:
+    """A path as typed: not empty, no null byte."""
+    if text == "":
+        raise InputError(f"{flag} '' is empty: allowed a folder path (use . for the current "
+                         f"directory)")
+    if "\0" in text:
+        raise InputError(f"{flag} {text!r} contains a null byte: allowed a path without one")
+
+
+def path_type(flag: str):
+    """argparse ``type=`` of an output path: refuses ``''`` and a null byte
+    (an argparse error: exit 2, usage and message)."""
+    import argparse
+
+    def convert(text: str) -> Path:
+        try:
+            check_text(text, flag)
+        except InputError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        return Path(text)
+    return convert
+
+
+def _not_writable(path: Path) -> str:
+    """Why ``path`` (a folder) cannot be written, in words."""
+    try:
+        if os.statvfs(path).f_flag & os.ST_RDONLY:
+            return "it is on a read-only file system"
+    except OSError:
+        pass
+    mode = os.stat(path).st_mode
+    if not mode & (stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH):
+        return f"permission denied (mode {stat.filemode(mode)})"
+    return "writing is not permitted (permission denied, or an immutable folder)"
+
+
+def check_target(path: Path, flag: str) -> None:
+    """Refuse, without touching anything, an output folder that cannot be
+    used: a null byte, a symbolic link, a file, a folder that cannot be
+    written, or a missing folder whose nearest existing parent is not a
+    writable folder.  Raises :class:`InputError` naming ``flag``, the path
+    and the reason."""
+    text = os.fspath(path)
+    check_text(text, flag)
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:              # a parent is a file, a name too long, a loop ...
+        raise InputError(f"{flag} {text} cannot be used: {exc.strerror}") from None
+    if st is not None:
+        if stat.S_ISLNK(st.st_mode):
+            raise InputError(f"{flag} {text} is a symbolic link (to {os.readlink(path)}): "
+                             f"allowed a real folder (give the target itself if it is meant)")
+        if not stat.S_ISDIR(st.st_mode):
+            raise InputError(f"{flag} {text} is a file, not a folder: allowed a new or an "
+                             f"empty folder")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise InputError(f"{flag} {text} cannot be written: {_not_writable(path)}")
+        return
+    parent = Path(os.path.abspath(path)).parent
+    while not os.path.lexists(parent):
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{flag} {text} cannot be created: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{flag} {text} cannot be created in {parent}: "
+                         f"{_not_writable(parent)}")
+
+
+def _holder(lock: Path) -> str:
+    """Who holds a lock file, in words (its process id, and whether that
+    process still runs)."""
+    try:
+        pid = int(lock.read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return f"another run (lock file {lock})"
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return (f"process {pid}, which no longer runs (killed?): remove {lock} if no run "
+                f"writes there")
+    except PermissionError:
+        pass
+    return f"another run, process {pid} (lock file {lock})"
+
+
+class OutputFolder:
+    """An output folder held by this process while a command writes into it.
+
+    :meth:`claim` creates the folder if it is missing (remembering what it
+    created), takes the lock file, and checks that the folder holds nothing
+    else unless ``overwrite``; :meth:`release` removes the lock file, and the
+    folders it created if they are still empty.  ``names``: the files the
+    command writes there (what ``--overwrite`` may replace)."""
+
+    def __init__(self, path, *, flag: str = "--out", overwrite: bool = False,
+                 names=RUN_FILES) -> None:
+        self.path = Path(path)
+        self.flag = flag
+        self.overwrite = overwrite
+        self.names = tuple(names)
+        self._made: list[Path] = []
+        self._locked = False
+
+    # ----------------------------------------------------------- claiming
+    def claim(self) -> "OutputFolder":
+        check_target(self.path, self.flag)
+        if self.overwrite:
+            here = Path.cwd().resolve()
+            if self.path.exists() and here.is_relative_to(self.path.resolve()):
+                raise InputError(f"{self.flag} {self.path} with --overwrite: the current "
+                                 f"directory or one of its parents is never overwritten; "
+                                 f"allowed a folder below it")
+        if not self._made:
+            self._create()
+        self._lock()
+        try:
+            self._check_contents()
+        except BaseException:
+            self.release()
+            raise
+        return self
+
+    def _create(self) -> None:
+        missing, p = [], self.path
+        while not os.path.lexists(p):
+            missing.append(p)
+            p = p.parent
+        for d in reversed(missing):
+            try:
+                os.mkdir(d)
+            except FileExistsError:         # made meanwhile by another run: the lock decides
+                continue
+            except OSError as exc:
+                self.release()
+                raise InputError(f"{self.flag} {self.path} cannot be created: {exc.strerror} "
+                                 f"({d})") from None
+            self._made.append(d)
+
+    def _lock(self) -> None:
+        lock = self.path / LOCK_NAME
+        try:
+            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            self.release()
+            raise InputError(f"{self.flag} {self.path} is in use by {_holder(lock)}: allowed "
+                             f"a folder no other run is writing into") from None
+        except OSError as exc:
+            self.release()
+            raise InputError(f"{self.flag} {self.path} cannot be written: {exc.strerror}") \
+                from None
+        with os.fdopen(fd, "w") as fh:
+            fh.write(f"{os.getpid()}\n")
+        self._locked = True
+
+    def _check_contents(self) -> None:
+        others = sorted(e for e in os.listdir(self.path) if e != LOCK_NAME)
+        if others and not self.overwrite:
+            shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+            raise InputError(
+                f"{self.flag} {self.path} exists and is not empty ({len(others)} "
+                f"entr{'y' if len(others) == 1 else 'ies'}: {shown}): allowed a new or an "
+                f"empty folder; --overwrite replaces only the files a run writes there and "
+                f"keeps every other file")
+        for name in self.names:
+            p = self.path / name
+            if p.is_dir() and not p.is_symlink():
+                raise InputError(f"{self.flag} {self.path}: {p} is a folder where the command "
+                                 f"writes a file: allowed a folder without it")
+
+    # ------------------------------------------------------------ writing
+    def clear_known(self) -> list[str]:
+        """With ``overwrite``: remove the command's own files from an earlier
+        run (the known names only), so that none of them mixes with this
+        run's.  Returns the names removed."""
+        removed = []
+        if not self.overwrite:
+            return removed
+        for name in self.names:
+            p = self.path / name
+            if p.is_symlink() or p.is_file():
+                p.unlink()
+                removed.append(name)
+        return removed
+
+    @contextmanager
+    def staged(self):
+        """A fresh private folder inside this one to write the output set
+        into; when the block ends normally its files are moved into place
+        (each by one rename), else it is removed with what it holds (all of
+        it written by this invocation)."""
+        tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=self.path))
+        try:
+            yield tmp
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        self._publish(tmp)
+
+    def _publish(self, tmp: Path) -> None:
+        names = sorted(os.listdir(tmp))
+        taken = [n for n in names if os.path.lexists(self.path / n)]
+        if taken and not self.overwrite:
+            raise InputError(f"{self.flag} {self.path}: {', '.join(taken)} appeared there while "
+                             f"the command ran and is kept; the new outputs are in {tmp}")
+        for n in names:
+            os.replace(tmp / n, self.path / n)
+        tmp.rmdir()
+
+    # ------------------------------------------------------------- ending
+    def release(self) -> None:
+        """Remove the lock file, and the folders :meth:`claim` created if
+        nothing was written into them."""
+        if self._locked:
+            try:
+                (self.path / LOCK_NAME).unlink()
+            except FileNotFoundError:
+                pass
+            self._locked = False
+        for d in reversed(self._made):
+            try:
+                d.rmdir()               # only ever removes an empty folder
+            except OSError:
+                break
+        self._made = []
+
+    def __enter__(self) -> "OutputFolder":
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.release()
+        return False
+
+
+def claim_new(base, *, flag: str = "--out", names=RUN_FILES) -> OutputFolder:
+    """Claim a new default folder: ``base``, else ``base-2``, ``base-3``, ...,
+    each tried with ``os.mkdir`` (which fails if the name exists, so two
+    runs started together never get the same one)."""
+    base = Path(base)
+    check_target(base.parent if str(base.parent) else Path("."), flag)
+    for j in range(1, MAX_SUFFIX + 1):
+        path = base if j == 1 else Path(f"{base}-{j}")
+        try:
+            os.mkdir(path)
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise InputError(f"the output folder {path} cannot be created: {exc.strerror}; "
+                             f"give {flag} DIR") from None
+        folder = OutputFolder(path, flag=flag, names=names)
+        folder._made = [path]
+        return folder.claim()
+    raise InputError(f"{base}, {base}-2 ... {base}-{MAX_SUFFIX} all exist: give {flag} DIR")
+
+
+def claim_out(out, *, overwrite: bool, default, names=RUN_FILES,
+              flag: str = "--out") -> OutputFolder:
+    """The folder a command writes into: ``out`` as given (see
+    :meth:`OutputFolder.claim`), or without it a new default folder
+    (:func:`claim_new`)."""
+    if out is None:
+        if overwrite:
+            raise InputError(f"--overwrite goes with {flag} DIR: allowed only with a folder "
+                             f"given (a default folder is always new)")
+        return claim_new(default, flag=flag, names=names)
+    return OutputFolder(out, flag=flag, overwrite=overwrite, names=names).claim()
