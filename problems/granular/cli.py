@@ -7,7 +7,6 @@ say so), 2 bad input (nothing is written).
 from __future__ import annotations
 
 import argparse
-import ast
 import math
 import re
 import sys
@@ -17,7 +16,10 @@ import mol
 from .errors import InputError
 from .observables import OBSERVABLE_NAMES, selected_observables
 from .output_folder import path_type
+from .options import (check_backend_options, check_regularisation, check_tolerances,
+                      parse_option, warn_shallow)
 from .params import DEFAULT_DELTA, DEFAULT_EPS, ChannelParams, ParameterError
+from .size_guard import check_size
 from .scene import FORMATS, SceneError, read_scene
 
 PAPER_ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15)
@@ -57,17 +59,6 @@ def _angle_step(text: str) -> tuple[float, float]:
         raise argparse.ArgumentTypeError(
             f"--angle-step {text!r} is malformed: expected T:DEG, e.g. 200:20") from None
     return t, deg
-
-
-def _option(text: str) -> tuple[str, object]:
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"--option {text!r} is malformed: expected KEY=VALUE")
-    key, value = text.split("=", 1)
-    try:
-        parsed = ast.literal_eval(value)
-    except (ValueError, SyntaxError):
-        parsed = value
-    return key.strip(), parsed
 
 
 def _add_output_args(p: argparse.ArgumentParser) -> None:
@@ -135,13 +126,16 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
                    help="side walls with Coulomb friction (--no-walls: none, i.e. mu_w = 0)")
     p.add_argument("--full-channel", action=argparse.BooleanOptionalAction, default=False,
                    help="discretise the full width instead of the half channel (default half)")
+    p.add_argument("--max-unknowns", type=int, default=None, metavar="N",
+                   help="allow systems of up to N unknowns (default: as many as half the "
+                        "physical memory holds, by an upper estimate of the linear solver's)")
 
 
 def _add_solver_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=float, default=None,
                    help=f"step size in sqrt(d/g) for the fixed-step backends "
                         f"({', '.join(mol.FIXED_STEP_METHODS)}); required there")
-    p.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
+    p.add_argument("--option", type=parse_option, action="append", default=[], metavar="KEY=VALUE",
                    help="backend option, repeatable (e.g. max_order=2)")
     p.add_argument("--form", choices=("ode", "dae"), default=None,
                    help="ode: wall-face velocities from the closure inside the RHS "
@@ -324,12 +318,7 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
         return _name(args, dest, flag)
 
     params = scene_params(args, angles)
-    for dest, value in (("rtol", args.rtol), ("atol", args.atol)):
-        if not (math.isfinite(value) and value > 0):
-            raise InputError(f"{name(dest, '--' + dest)} = {value!r} is invalid: allowed a finite "
-                             f"number > 0")
-    if args.rtol >= 1:
-        raise InputError(f"{name('rtol', '--rtol')} = {args.rtol!r} is invalid: allowed 0 < rtol < 1")
+    check_tolerances(args.rtol, args.atol, name)
     backend = name("backend", "--backend")
     if args.backend not in mol.METHODS:
         raise InputError(f"{backend} {args.backend!r} is unknown: allowed {', '.join(mol.METHODS)}")
@@ -355,13 +344,8 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
             raise InputError(f"{name('petsc', '--petsc')} is only for --backend petsc (got "
                              f"{backend} {args.backend})")
         options["petsc"] = args.petsc
-    try:
-        mol.check_options(args.backend, options)
-    except mol.UnknownOptionError as exc:
-        flag = name("petsc", "--petsc") if "PETSc" in str(exc) else name("option", "--option")
-        raise InputError(f"{flag}: {exc}") from None
-    except mol.BackendUnavailableError as exc:
-        raise InputError(f"{backend} {args.backend}: {exc}") from None
+    options = check_backend_options(args.backend, options, args.t_end, name,
+                                    dt_flag=name("dt", "--dt") if args.dt is not None else None)
     rate = getattr(args, "stop_steady", None)
     if rate is not None and not (math.isfinite(rate) and 0 < rate < 1):
         raise InputError(f"{name('stop_steady', '--stop-steady')} = {rate!r} is invalid: "
@@ -393,19 +377,45 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
         selected_observables(getattr(args, "observables", None))
     except ValueError as exc:
         raise InputError(f"{name('observables', '--observables')}: {exc}") from None
+    for p in params:
+        warn_shallow(p, _schedule_angles(args, p.angle_deg))
     return params, options
 
 
-def scene_params(args, angles) -> list[ChannelParams]:
+def _schedule_angles(args, angle: float) -> list[float]:
+    """The angles a run passes through (the valid ones of its steps or ramp)."""
+    changes = getattr(args, "angle_step", []) + getattr(args, "angle_ramp", [])
+    return [angle] + [a for _, a in changes if isinstance(a, float) and 0 < a < 90]
+
+
+def scene_params(args, angles, scale: float = 1.0) -> list[ChannelParams]:
     """The scene at each angle; a parameter out of range is an
-    :class:`InputError` naming its flag."""
+    :class:`InputError` naming its flag.  The run's size is checked here too,
+    before anything is built (:mod:`.size_guard`; ``scale``: the factor on
+    the unknowns of the largest grid the command builds)."""
     if not (math.isfinite(args.t_end) and args.t_end > 0):
-        raise InputError(f"--t-end = {args.t_end!r} is invalid: allowed a finite number > 0")
+        raise InputError(f"{_name(args, 't_end', '--t-end')} = {args.t_end!r} is invalid: "
+                         f"allowed a finite number > 0")
+    limit = getattr(args, "max_unknowns", None)
+    if limit is not None and limit < 1:
+        raise InputError(f"--max-unknowns = {limit} is invalid: allowed an integer >= 1")
+    params = _checked_params(args, angles)
+    check_regularisation(args.delta, args.eps, lambda dest, flag: _name(args, dest, flag))
+    for p in params:
+        check_size(p, _schedule_angles(args, p.angle_deg), form=getattr(args, "form", None) or "ode",
+                   reduce=getattr(args, "reduce", True), scale=scale, max_unknowns=limit,
+                   labels=lambda dest, flag: _name(args, dest, flag))
+    return params
+
+
+def _checked_params(args, angles) -> list[ChannelParams]:
     try:
         return [_params(args, a) for a in angles]
     except ParameterError as exc:
         dest = "grid" if exc.name in ("ny", "nz") else exc.name
         flag = _FLAG_OF_PARAMETER.get(exc.name, exc.name.replace("_", "-"))
+        if exc.name == "angle" and getattr(args, "command", None) == "sweep":
+            flag = "angles"
         raise InputError(f"{_name(args, dest, '--' + flag)}: {exc}") from None
 
 
@@ -447,8 +457,13 @@ def main(argv=None) -> int:
             raise InputError("--angle is required: allowed degrees in (0, 90), or a scene file "
                              "that sets [inclination] angle")
         angles = [args.angle] if args.command == "run" else list(args.angles)
-        if args.command == "sweep" and args.jobs < 1:
-            raise InputError(f"--jobs = {args.jobs} is invalid: allowed an integer >= 1")
+        if args.command == "sweep":
+            if args.jobs < 1:
+                raise InputError(f"--jobs = {args.jobs} is invalid: allowed an integer >= 1")
+            twice = sorted({a for a in angles if angles.count(a) > 1})
+            if twice:
+                raise InputError(f"--angles {' '.join(f'{a!r}' for a in twice)} given twice: "
+                                 f"allowed distinct angles (each has a folder of its own)")
         params, options = _validate(args, angles)
     except InputError as exc:
         parser.error(str(exc))          # exit status 2, nothing written
@@ -512,5 +527,45 @@ def _scenes_command(args) -> int:
     return 0
 
 
+def entry(argv=None) -> int:
+    """The ``granular-flow`` program: :func:`main` with every error turned
+    into a message and an exit status instead of a traceback (``--debug``
+    shows it).  Exit 2 for input and environment (no memory, a disk error,
+    a value out of range found late), 3 for an error of the program itself;
+    1 stays the integration that failed."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        return main(argv)
+    except KeyboardInterrupt:
+        print("granular-flow: interrupted", file=sys.stderr)
+        return 130
+    except (MemoryError, OverflowError) as exc:
+        if debug:
+            raise
+        print(f"granular-flow: the run is too large for the memory available ({type(exc).__name__}"
+              f"{': ' + str(exc) if str(exc) else ''}); allowed a smaller grid, depth or "
+              f"width (--debug shows the traceback)", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if debug:
+            raise
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"granular-flow: {exc.strerror or exc}{where} (--debug shows the traceback)",
+              file=sys.stderr)
+        return 2
+    except (InputError, mol.UnknownOptionError, ParameterError) as exc:
+        if debug:
+            raise
+        print(f"granular-flow: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:     # noqa: BLE001 - the last word: a message, not a traceback
+        if debug:
+            raise
+        print(f"granular-flow: internal error: {type(exc).__name__}: {exc} (a bug; --debug "
+              f"shows the traceback)", file=sys.stderr)
+        return 3
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(entry())

@@ -34,7 +34,7 @@ def _cache(args) -> ReferenceCache:
 
 
 def reference_command(args, command) -> int:
-    (params,) = scene_params(args, [args.angle])
+    (params,) = scene_params(args, [args.angle], scale=1 if args.kind == "time" else 4)
     times = study.study_times(args.t_end)
     cache = _cache(args)
     ref, cached = study.get_time_reference(params, times, cache)
@@ -52,11 +52,23 @@ def reference_command(args, command) -> int:
 
 
 def _check_adaptive(flag: str, spec: str) -> None:
-    """``spec`` (``name`` or ``petsc:OPTIONS``) must name an adaptive method."""
-    if spec.split(":", 1)[0] not in ADAPTIVE_METHODS:
+    """``spec`` (``name``, or ``petsc:OPTIONS`` with ``--methods``) must name
+    an adaptive method; PETSc's options are checked by PETSc itself where it
+    is installed (where it is not, the study reports the method unavailable)."""
+    method, colon, petsc = spec.partition(":")
+    if method not in ADAPTIVE_METHODS:
         raise InputError(f"{flag} {spec!r} is not an adaptive method: allowed "
                          f"{', '.join(ADAPTIVE_METHODS)}"
                          + (" (petsc:OPTIONS for PETSc options)" if flag == "--methods" else ""))
+    if colon and (method != "petsc" or flag != "--methods"):
+        raise InputError(f"{flag} {spec!r}: only petsc takes :OPTIONS; allowed "
+                         f"{', '.join(ADAPTIVE_METHODS)}"
+                         + (" or petsc:OPTIONS" if flag == "--methods" else ""))
+    if colon and study.available(spec):
+        try:
+            mol.check_options("petsc", {"petsc": petsc})
+        except mol.UnknownOptionError as exc:
+            raise InputError(f"{flag} {spec!r}: {exc}") from None
 
 
 def _check_study_args(args) -> tuple[list, list, list, list]:
@@ -154,7 +166,7 @@ def summarise(points) -> dict:
 
 
 def budget_command(args, command) -> int:
-    (params,) = scene_params(args, [args.angle])
+    (params,) = scene_params(args, [args.angle], scale=4)     # the refined grid of its space part
     cache = _cache(args)
     with claim_out(args.out, overwrite=args.overwrite, names=BUDGET_FILES,
                    default=f"budget_theta_{folder_label(args.angle)}") as folder:

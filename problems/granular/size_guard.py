@@ -1,0 +1,140 @@
+"""The size of a run, computed from its parameters before anything is built.
+
+The number of unknowns follows from the grid: ``ny x nz`` cells (``2 ny``
+across a full channel, ``nz`` for the 1-D column without wall friction), and
+``nz`` grows with the depth, whose automatic value ``max(2 z_c + 10, 20)`` d
+grows without bound as ``tan theta -> inf`` or ``mu_w -> 0`` (``z_c = W (tan
+theta - mu_s) / mu_w``).  Everything here is computed in floating point, so a
+depth of 1e308 d gives an infinite count instead of an OverflowError.
+
+The memory estimate is an upper estimate of the linear solver's share: the
+LU factors of the iteration matrix in the natural ordering (y fastest) fill
+at most the band of half-width ``b`` (the cells across), ``n (2 b + 1)``
+entries of 8 bytes plus as many for indices; the dense ``n x n`` template of
+SUNDIALS' band solver below its ``band_max_unknowns`` (6,000); and some
+40 vectors of length ``n`` (state, history, Jacobian values).  Measured for
+comparison (README "Scaling"): 641 MB peak for IDA at 128k unknowns, of
+which about 200 MB is the interpreter and libraries.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+from .errors import InputError
+from .params import DEFAULT_SPACING, ChannelParams, flowing_depth_estimate
+
+#: Share of the physical memory a run may plan to use by default.
+MEMORY_SHARE = 0.5
+#: Below this many unknowns CVODE and IDA use the band solver (its dense template).
+BAND_MAX_UNKNOWNS = 6000
+#: Vectors of length n besides the LU factors.
+VECTORS = 40
+
+
+@dataclass(frozen=True)
+class Size:
+    """Unknowns ``n`` (a float: it may be ``inf``), cells across and over
+    the depth, the depth H in d, and the estimated bytes."""
+
+    n: float
+    cells_y: float
+    cells_z: float
+    depth: float
+    bytes: float
+
+
+def physical_memory() -> float:
+    """Bytes of physical memory (``inf`` if the system does not say)."""
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return math.inf
+
+
+def depth_of(params: ChannelParams, angles) -> float:
+    """Depth in d as the run will use it: the given one, or the automatic
+    one of the steepest angle, in floating point (``inf`` if it overflows)."""
+    if params.depth is not None:
+        return float(params.depth)
+    deepest = 20.0
+    for a in angles:
+        zc = flowing_depth_estimate(a, params.width, params.mu_s, params.mu_w)
+        if math.isfinite(zc):
+            deepest = max(deepest, 2.0 * zc + 10.0)
+    return deepest
+
+
+def size_of(params: ChannelParams, angles=(), *, form: str = "ode", reduce: bool = True,
+            scale: float = 1.0) -> Size:
+    """The size of the system of ``params`` at every angle of ``angles``
+    (the run's schedule; the deepest counts).  ``scale``: the factor on the
+    unknowns of the largest grid the command builds (4 for a reference
+    refined by 2 both ways)."""
+    angles = list(angles) or [params.angle_deg]
+    depth = depth_of(params, angles)
+    cz = float(params.nz) if params.nz is not None else max(3.0, depth / DEFAULT_SPACING)
+    cy = float(params.ny) if params.ny is not None else max(2.0, params.width / DEFAULT_SPACING / 2)
+    across = 2.0 * cy if params.full_channel else cy
+    if reduce and params.mu_w == 0:
+        n, band = cz, 1.0
+    else:
+        n, band = across * cz + (2.0 * cz if form == "dae" else 0.0), across
+    n *= scale
+    lu = 16.0 * n * (2.0 * band + 1.0)
+    dense = 8.0 * n * n if n <= BAND_MAX_UNKNOWNS else 0.0
+    return Size(n, cy, cz, depth, lu + dense + 8.0 * VECTORS * n)
+
+
+def _bytes(b: float) -> str:
+    if not math.isfinite(b):
+        return "an unbounded amount"
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if b >= size:
+            return f"{b / size:.3g} {unit}"
+    return f"{b / 1e3:.3g} kB"
+
+
+def _cause(params: ChannelParams, angles, size: Size, labels) -> str:
+    """What made the system this large, in the user's terms."""
+    if params.nz is not None or params.ny is not None:
+        return f"{labels('grid', '--grid')} {size.cells_y:.6g}x{size.cells_z:.6g}"
+    if params.depth is not None:
+        return (f"{labels('depth', '--depth')} {params.depth:.6g} d ({size.cells_z:.3g} cells "
+                f"of {DEFAULT_SPACING:g} d)")
+    steepest = max(angles, key=lambda a: flowing_depth_estimate(a, params.width, params.mu_s,
+                                                                  params.mu_w))
+    zc = flowing_depth_estimate(steepest, params.width, params.mu_s, params.mu_w)
+    return (f"the automatic depth H = max(2 z_c + 10, 20) = {size.depth:.3g} d, with z_c = "
+            f"W (tan theta - mu_s) / mu_w = {zc:.3g} d at theta = {steepest:.6g} deg, W = "
+            f"{params.width:.6g} d, mu_w = {params.mu_w:.6g} ({labels('angle', '--angle')}, "
+            f"{labels('width', '--width')}, {labels('mu_w', '--mu-w')} or "
+            f"{labels('depth', '--depth')} set it)")
+
+
+def check_size(params: ChannelParams, angles=(), *, form: str = "ode", reduce: bool = True,
+               scale: float = 1.0, max_unknowns: int | None = None,
+               labels=lambda dest, flag: flag) -> Size:
+    """Refuse a run too large to build (an :class:`InputError` giving the
+    size, the memory estimate and the cause).  Without ``max_unknowns`` the
+    limit is :data:`MEMORY_SHARE` of the physical memory; with it, that
+    many unknowns.  ``labels(dest, flag)`` names an input as the user gave
+    it (a flag or a scene key)."""
+    angles = list(angles) or [params.angle_deg]
+    size = size_of(params, angles, form=form, reduce=reduce, scale=scale)
+    memory = physical_memory()
+    if max_unknowns is not None:
+        too_large = not size.n <= max_unknowns
+        limit = f"the limit --max-unknowns {max_unknowns}"
+    else:
+        too_large = not size.bytes <= MEMORY_SHARE * memory
+        limit = (f"{MEMORY_SHARE:.0%} of the physical memory ({_bytes(memory)}); "
+                 f"--max-unknowns N raises the limit to N unknowns")
+    if too_large:
+        what = "" if scale == 1 else f" (the refined reference grid: {scale:g} times the scene's)"
+        raise InputError(
+            f"the system would have {size.n:.3g} unknowns{what} and its linear solver would "
+            f"need about {_bytes(size.bytes)}, above {limit}. Cause: "
+            f"{_cause(params, angles, size, labels)}; allowed: a smaller grid or depth")
+    return size
