@@ -435,6 +435,26 @@ def _attach_petsc_value(argv: list[str]) -> list[str]:
     return out
 
 
+def check_inputs(args, argv: list[str]) -> tuple[list[ChannelParams], dict]:
+    """The input layer of ``run`` and ``sweep``: the scene file applied under
+    the flags of ``argv`` (parsed into ``args``), then every check.  Returns
+    the parameters at each angle and the backend options, or raises
+    :class:`InputError`; nothing is written."""
+    _apply_scene(args, _explicit_dests(_attach_petsc_value(argv)))
+    if args.command == "run" and args.angle is None:
+        raise InputError("--angle is required: allowed degrees in (0, 90), or a scene file "
+                         "that sets [inclination] angle")
+    angles = [args.angle] if args.command == "run" else list(args.angles)
+    if args.command == "sweep":
+        if args.jobs < 1:
+            raise InputError(f"--jobs = {args.jobs} is invalid: allowed an integer >= 1")
+        twice = sorted({a for a in angles if angles.count(a) > 1})
+        if twice:
+            raise InputError(f"--angles {' '.join(f'{a!r}' for a in twice)} given twice: "
+                             f"allowed distinct angles (each has a folder of its own)")
+    return _validate(args, angles)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -452,19 +472,7 @@ def main(argv=None) -> int:
     if args.command == "scenes":
         return _scenes_command(args)
     try:
-        _apply_scene(args, _explicit_dests(_attach_petsc_value(argv)))
-        if args.command == "run" and args.angle is None:
-            raise InputError("--angle is required: allowed degrees in (0, 90), or a scene file "
-                             "that sets [inclination] angle")
-        angles = [args.angle] if args.command == "run" else list(args.angles)
-        if args.command == "sweep":
-            if args.jobs < 1:
-                raise InputError(f"--jobs = {args.jobs} is invalid: allowed an integer >= 1")
-            twice = sorted({a for a in angles if angles.count(a) > 1})
-            if twice:
-                raise InputError(f"--angles {' '.join(f'{a!r}' for a in twice)} given twice: "
-                                 f"allowed distinct angles (each has a folder of its own)")
-        params, options = _validate(args, angles)
+        params, options = check_inputs(args, argv)
     except InputError as exc:
         parser.error(str(exc))          # exit status 2, nothing written
     from .scene import resolved_scene

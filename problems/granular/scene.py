@@ -410,23 +410,16 @@ def resolved_scene(args, params) -> dict:
 
 
 def to_toml(scene: dict) -> str:
-    """TOML text of a scene dict (the types a scene holds: strings, numbers,
-    booleans, lists of them, one level of sections, inline tables)."""
-    def value(v) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, (int, float)):
-            return repr(v) if isinstance(v, int) or math.isfinite(v) else str(v)
-        if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        if isinstance(v, dict):
-            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
-        raise TypeError(f"cannot write {type(v).__name__} to a scene")
+    """TOML text of a scene dict, through ``tomli_w``, so that every string
+    (newlines, quotes, control characters) reads back as written.  ``None``
+    values (an option left to its default) are left out."""
+    import tomli_w
 
-    lines = [f"{k} = {value(v)}" for k, v in scene.items() if not isinstance(v, dict)]
-    for section, table in scene.items():
-        if isinstance(table, dict):
-            lines += ["", f"[{section}]"] + [f"{k} = {value(v)}" for k, v in table.items()]
-    return "\n".join(lines) + "\n"
+    def clean(v):
+        if isinstance(v, dict):
+            return {str(k): clean(x) for k, x in v.items() if x is not None}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    return tomli_w.dumps(clean(scene))
