@@ -1,6 +1,16 @@
 """Onset of a granular surface flow in a narrow inclined channel (SPEC.md)."""
-from .channel import GranularChannel
-from .channel_dae import GranularChannelDAE
 from .params import ChannelParams, ParameterError
 
 __all__ = ["GranularChannel", "GranularChannelDAE", "ChannelParams", "ParameterError"]
+
+
+def __getattr__(name):
+    # The systems import numba and scipy (0.4 s); loaded when first used, so
+    # that the command line answers a bad input without waiting for them.
+    if name == "GranularChannel":
+        from .channel import GranularChannel
+        return GranularChannel
+    if name == "GranularChannelDAE":
+        from .channel_dae import GranularChannelDAE
+        return GranularChannelDAE
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
