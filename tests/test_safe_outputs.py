@@ -123,6 +123,7 @@ BAD = [
     # tolerances, regularisation, size
     (RUN + ["--atol", "1e300"], "--atol"),
     (RUN + ["--rtol", "1e-300"], "--rtol"),
+    (RUN + ["--t-end", "1e30"], "--t-end"),
     (RUN + ["--delta", "1e-300"], "--delta"),
     (RUN + ["--eps", "1e-300"], "--eps"),
     (["run", "--angle", "28", "--grid", "100000x100000", "--quiet"], "--grid"),

@@ -16,8 +16,8 @@ import mol
 from .errors import InputError
 from .observables import OBSERVABLE_NAMES, selected_observables
 from .output_folder import path_type
-from .options import (check_backend_options, check_regularisation, check_tolerances,
-                      parse_option, warn_shallow)
+from .options import (T_END_MAX, check_backend_options, check_regularisation,
+                      check_tolerances, parse_option, warn_shallow)
 from .params import DEFAULT_DELTA, DEFAULT_EPS, ChannelParams, ParameterError
 from .size_guard import check_size
 from .scene import FORMATS, SceneError, read_scene
@@ -393,9 +393,9 @@ def scene_params(args, angles, scale: float = 1.0) -> list[ChannelParams]:
     :class:`InputError` naming its flag.  The run's size is checked here too,
     before anything is built (:mod:`.size_guard`; ``scale``: the factor on
     the unknowns of the largest grid the command builds)."""
-    if not (math.isfinite(args.t_end) and args.t_end > 0):
+    if not (math.isfinite(args.t_end) and 0 < args.t_end <= T_END_MAX):
         raise InputError(f"{_name(args, 't_end', '--t-end')} = {args.t_end!r} is invalid: "
-                         f"allowed a finite number > 0")
+                         f"allowed 0 < t-end <= {T_END_MAX:g} (sqrt(d/g))")
     limit = getattr(args, "max_unknowns", None)
     if limit is not None and limit < 1:
         raise InputError(f"--max-unknowns = {limit} is invalid: allowed an integer >= 1")

@@ -26,6 +26,11 @@ ATOL_MAX = 1e-8
 #: Smallest relative tolerance: below it the tolerance is under the
 #: round-off of double precision relative to the solution.
 RTOL_MIN = 1e-14
+#: Largest final time (sqrt(d/g)).  The steady state is reached by t ~ 10^3;
+#: runs to 1e12 were measured to finish on a 4x20 grid, and at 1e30 CVODE
+#: fails at its first step (the output times' log-spaced set then spans 31
+#: decades).
+T_END_MAX = 1e9
 #: Smallest regularisation of the yield (delta, 1/time) and of the wall
 #: friction (eps, velocity).  The viscosity's derivative divides by
 #: ``|gdot|_r^2 >= delta^2`` and the wall-face Newton iteration by

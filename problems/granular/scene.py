@@ -128,7 +128,7 @@ def _bool(v) -> bool:
 
 def _choice(*names, mapping=None):
     def conv(v):
-        if v not in names:
+        if not isinstance(v, str) or v not in names:
             raise _Bad(" or ".join(f'"{n}"' for n in names))
         return mapping[v] if mapping else v
     return conv
@@ -155,7 +155,7 @@ def _folder_name(v) -> str:
 def _backend(v) -> str:
     import mol
 
-    if v not in mol.METHODS:
+    if not isinstance(v, str) or v not in mol.METHODS:
         raise _Bad(", ".join(f'"{m}"' for m in mol.METHODS))
     return v
 
