@@ -309,3 +309,20 @@ def test_a_scene_with_any_description_reruns_from_its_scene_toml(tmp_path):
     assert second["scene"]["description"] == "two\nlines, \"quoted\", a \\ and a tab\t"
     assert (work / "odd" / "timeseries.csv").read_text() == \
         (work / "again" / "timeseries.csv").read_text()
+
+
+def test_an_error_of_the_program_is_a_message_and_exit_3_unless_debug(tmp_path, monkeypatch,
+                                                                      capsys):
+    from problems.granular import run_command
+    from problems.granular.entry import entry
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("injected fault")
+
+    monkeypatch.setattr(run_command, "run_one", broken)
+    assert entry(RUN + ["--out", str(tmp_path / "a")]) == 3
+    err = capsys.readouterr().err
+    assert "internal error: RuntimeError: injected fault" in err and "Traceback" not in err
+    with pytest.raises(RuntimeError, match="injected fault"):
+        entry(RUN + ["--out", str(tmp_path / "b"), "--debug"])
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

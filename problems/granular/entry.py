@@ -1,0 +1,52 @@
+"""The ``granular-flow`` program: :func:`~problems.granular.cli.main` with
+every error turned into a message and an exit status (README "Exit
+status"); ``--debug`` shows the traceback instead."""
+from __future__ import annotations
+
+import sys
+
+import mol
+
+from .cli import main
+from .errors import InputError
+from .params import ParameterError
+
+
+def entry(argv=None) -> int:
+    """The ``granular-flow`` program: :func:`main` with every error turned
+    into a message and an exit status instead of a traceback (``--debug``
+    shows it).  Exit 2 for input and environment (no memory, a disk error,
+    a value out of range found late), 3 for an error of the program itself;
+    1 stays the integration that failed."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        return main(argv)
+    except KeyboardInterrupt:
+        print("granular-flow: interrupted", file=sys.stderr)
+        return 130
+    except (MemoryError, OverflowError) as exc:
+        if debug:
+            raise
+        print(f"granular-flow: the run is too large for the memory available ({type(exc).__name__}"
+              f"{': ' + str(exc) if str(exc) else ''}); allowed a smaller grid, depth or "
+              f"width (--debug shows the traceback)", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if debug:
+            raise
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"granular-flow: {exc.strerror or exc}{where} (--debug shows the traceback)",
+              file=sys.stderr)
+        return 2
+    except (InputError, mol.UnknownOptionError, ParameterError) as exc:
+        if debug:
+            raise
+        print(f"granular-flow: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:     # noqa: BLE001 - the last word: a message, not a traceback
+        if debug:
+            raise
+        print(f"granular-flow: internal error: {type(exc).__name__}: {exc} (a bug; --debug "
+              f"shows the traceback)", file=sys.stderr)
+        return 3
