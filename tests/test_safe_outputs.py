@@ -326,3 +326,16 @@ def test_an_error_of_the_program_is_a_message_and_exit_3_unless_debug(tmp_path, 
     with pytest.raises(RuntimeError, match="injected fault"):
         entry(RUN + ["--out", str(tmp_path / "b"), "--debug"])
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_a_path_with_a_null_byte_is_refused(tmp_path, monkeypatch, capsys):
+    """(A null byte cannot reach a real command line; a caller of main can pass one.)"""
+    from problems.granular.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    for args in (RUN + ["--out", "a\0b"],
+                 ["reference", "--angle", "28", "--grid", "4x20", "--cache", "c\0d"]):
+        with pytest.raises(SystemExit) as info:
+            main(args)
+        assert info.value.code == 2 and "null byte" in capsys.readouterr().err
+    assert os.listdir(tmp_path) == []
