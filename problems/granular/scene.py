@@ -128,7 +128,7 @@ def _bool(v) -> bool:
 
 def _choice(*names, mapping=None):
     def conv(v):
-        if v not in names:
+        if not isinstance(v, str) or v not in names:
             raise _Bad(" or ".join(f'"{n}"' for n in names))
         return mapping[v] if mapping else v
     return conv
@@ -140,10 +140,22 @@ def _string(v) -> str:
     return v
 
 
+def _folder_name(v) -> str:
+    """A scene's ``name``: the default output folder, so a plain name, never
+    a path (no ``/`` or ``\\``, not ``.``, no ``..``, no control character,
+    at most 200 characters)."""
+    allowed = ("a plain folder name: 1 to 200 characters, no '/' or '\\', not '.', no '..', "
+               "no control character")
+    if (not isinstance(v, str) or not 0 < len(v) <= 200 or v == "." or ".." in v
+            or "/" in v or "\\" in v or any(ord(c) < 32 or 127 <= ord(c) < 160 for c in v)):
+        raise _Bad(allowed)
+    return v
+
+
 def _backend(v) -> str:
     import mol
 
-    if v not in mol.METHODS:
+    if not isinstance(v, str) or v not in mol.METHODS:
         raise _Bad(", ".join(f'"{m}"' for m in mol.METHODS))
     return v
 
@@ -228,7 +240,7 @@ class Key:
 
 
 KEYS = (
-    Key("", "name", "scene_name", _string),
+    Key("", "name", "scene_name", _folder_name),
     Key("", "description", "scene_description", _string),
     Key("geometry", "width", "width", _positive, "--width"),
     Key("geometry", "depth", "depth", _auto_or(_positive, "a finite number > 0"), "--depth"),
@@ -383,7 +395,9 @@ def resolved_scene(args, params) -> dict:
         inclination["steps"] = [[t, a] for t, a in args.angle_step]
     if getattr(args, "angle_ramp", None):
         inclination["ramp"] = [[t, a] for t, a in args.angle_ramp]
-    scene = {"name": args.scene_name or f"theta_{args.angle:g}"}
+    from .output_folder import folder_label
+
+    scene = {"name": args.scene_name or f"theta_{folder_label(args.angle)}"}
     if args.scene_description:
         scene["description"] = args.scene_description
     scene.update({
@@ -396,23 +410,16 @@ def resolved_scene(args, params) -> dict:
 
 
 def to_toml(scene: dict) -> str:
-    """TOML text of a scene dict (the types a scene holds: strings, numbers,
-    booleans, lists of them, one level of sections, inline tables)."""
-    def value(v) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, (int, float)):
-            return repr(v) if isinstance(v, int) or math.isfinite(v) else str(v)
-        if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        if isinstance(v, dict):
-            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
-        raise TypeError(f"cannot write {type(v).__name__} to a scene")
+    """TOML text of a scene dict, through ``tomli_w``, so that every string
+    (newlines, quotes, control characters) reads back as written.  ``None``
+    values (an option left to its default) are left out."""
+    import tomli_w
 
-    lines = [f"{k} = {value(v)}" for k, v in scene.items() if not isinstance(v, dict)]
-    for section, table in scene.items():
-        if isinstance(table, dict):
-            lines += ["", f"[{section}]"] + [f"{k} = {value(v)}" for k, v in table.items()]
-    return "\n".join(lines) + "\n"
+    def clean(v):
+        if isinstance(v, dict):
+            return {str(k): clean(x) for k, x in v.items() if x is not None}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    return tomli_w.dumps(clean(scene))
