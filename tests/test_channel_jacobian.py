@@ -21,10 +21,16 @@ def _mixed_state(system, rng):
     return (flow * (1 + 0.05 * noise) + creep).ravel()
 
 
+GRADED = dict(spacing=0.5, surface_spacing=0.15, wall_spacing=0.2, centre_spacing=1.0,
+              bed_spacing=1.2, growth=1.3)
+
+
+@pytest.mark.parametrize("grid", ["uniform", "graded"])
 @pytest.mark.parametrize("full", [False, True])
 @pytest.mark.parametrize("reg", [1e-4, 1e-7])
-def test_analytic_jacobian_matches_coloured_fd(full, reg):
-    p = ChannelParams(30.0, ny=5, nz=14, depth=10, delta=reg, eps=reg, full_channel=full)
+def test_analytic_jacobian_matches_coloured_fd(full, reg, grid):
+    sizes = dict(ny=5, nz=14) if grid == "uniform" else GRADED
+    p = ChannelParams(30.0, depth=10, delta=reg, eps=reg, full_channel=full, **sizes)
     system = GranularChannel(p)
     rng = np.random.default_rng(7)
     u = _mixed_state(system, rng)
@@ -32,8 +38,9 @@ def test_analytic_jacobian_matches_coloured_fd(full, reg):
     assert np.any(np.abs(w) < p.eps) and np.any(np.abs(w) > 1e3 * p.eps)  # stuck and sliding
 
     analytic = system.jacobian(0.0, u)
-    # the step must resolve the regularisation scale of the stuck cells
-    fd = fd_jacobian(lambda v: system.rhs(0.0, v), u, system.pattern, step=1e-3 * reg)
+    # the step must resolve the regularisation scale of the stuck cells (the
+    # difference falls as step^2 down to 3e-4 reg: it is the FD error)
+    fd = fd_jacobian(lambda v: system.rhs(0.0, v), u, system.pattern, step=3e-4 * reg)
     J, F = system.pattern.to_csc(analytic), system.pattern.to_csc(fd)
     row_scale = abs(J).max(axis=1).toarray().ravel()
     err = abs(J - F).max(axis=1).toarray().ravel()

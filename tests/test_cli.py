@@ -25,7 +25,7 @@ def test_run_writes_every_output(tmp_path):
     t = np.array([float(r[0]) for r in rows[1:]])
     assert t[0] == 0 and t[-1] == 3 and {0.5, 1.0, 2.0, 3.0} <= set(t)
     record = json.loads((out / "run.json").read_text())
-    assert record["success"] and record["backend"] == "cvode"
+    assert record["success"] and record["backend"] == "ida"
     assert record["system"]["params"]["angle_deg"] == 28
     assert record["stats"]["n_rhs"] > 0 and record["versions"]["numpy"]
     prof = np.load(out / "profiles.npz")

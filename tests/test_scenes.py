@@ -177,7 +177,8 @@ def test_only_the_requested_observables_are_computed_and_kept(tmp_path):
 
 def test_build_system_picks_the_smallest_build():
     no_friction = ChannelParams(28.0, mu_w=0.0)
-    assert build_system(no_friction).n == no_friction.cells_z == 40      # H = 20 d
+    # H = 20 d, all of it the flowing layer of the graded grid
+    assert build_system(no_friction).n == no_friction.cells_z == len(no_friction.z_faces()) - 1
     assert build_system(ChannelParams(28.0, mu_w=0.0), reduce=False).n > 100
     assert build_system(ChannelParams(28.0), "dae").n > build_system(ChannelParams(28.0)).n
 
@@ -211,7 +212,7 @@ def test_netcdf_carries_series_profiles_fields_units_and_provenance(tmp_path):
 def test_a_failed_run_keeps_its_outputs_up_to_the_failure(tmp_path):
     out = tmp_path / "f"
     assert main(["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--option",
-                 "max_steps=300", "--quiet", "--no-plots", "--out", str(out)]) == 1
+                 "max_steps=30", "--quiet", "--no-plots", "--out", str(out)]) == 1
     record = json.loads((out / "run.json").read_text())
     import xarray as xr
 

@@ -1,10 +1,11 @@
 """The error budget of a scene: each source of error in ``Vs(t)`` and
 ``Q(t)`` measured on its own, and the setting each needs for a target error.
 
-* time integration: CVODE at a ladder of rtol against the scene's time
+* time integration: the default integrator (IDA) at a ladder of rtol against the scene's time
   reference (same grid, same regularisation);
-* space: the scene at spacings 2h, h, h/2 (h the scene's), Richardson's
-  estimate of the error at h from the observed order;
+* space: the scene's grid coarsened and refined by 2 (every cell size of the
+  graded grid halved or doubled), Richardson's estimate of the error of the
+  scene's grid from the observed order;
 * regularisation: delta = eps at 10x, 1x and 1/10 of the scene's; the error
   is linear in delta (measured), so the scene's error is the difference
   from delta/10 times 10/9;
@@ -22,7 +23,7 @@ import mol
 from mol.accuracy import relative_errors
 
 from .channel import GranularChannel
-from .params import ChannelParams
+from .params import DEFAULT_BACKEND, DEFAULT_RTOL, ChannelParams
 from .study import KEYS
 
 BUDGET_RTOL = 1e-8
@@ -31,7 +32,8 @@ TARGETS = (1e-3, 1e-4)
 
 
 def _run(params: ChannelParams, times, rtol=BUDGET_RTOL):
-    sol = mol.solve(GranularChannel(params), times, rtol=rtol, atol=rtol * 1e-4)
+    sol = mol.solve(GranularChannel(params), times, method=DEFAULT_BACKEND, rtol=rtol,
+                    atol=rtol * 1e-4)
     if not sol.success:
         raise RuntimeError(f"budget run failed ({params.cells_y}x{params.cells_z}, delta "
                            f"{params.delta:g}, rtol {rtol:g}): {sol.message}")
@@ -43,11 +45,13 @@ def _err(a, b) -> dict:
 
 
 def time_part(params, times, reference) -> dict:
-    """CVODE errors against the time reference over :data:`TIME_LADDER`;
-    the setting for a target is the largest rtol of the ladder that meets it."""
+    """The default integrator's errors against the time reference over
+    :data:`TIME_LADDER`; the setting for a target is the largest rtol of the
+    ladder that meets it."""
     rows = []
     for rtol in TIME_LADDER:
-        sol = mol.solve(GranularChannel(params), times, rtol=rtol, atol=rtol * 1e-4)
+        sol = mol.solve(GranularChannel(params), times, method=DEFAULT_BACKEND, rtol=rtol,
+                        atol=rtol * 1e-4)
         rows.append({"rtol": rtol, "success": sol.success,
                      "error": _err(sol, reference) if sol.success else None,
                      "seconds": sol.stats.wall_time})
@@ -55,7 +59,7 @@ def time_part(params, times, reference) -> dict:
     for target in TARGETS:
         ok = [r["rtol"] for r in rows if r["success"] and max(r["error"].values()) <= target]
         need[f"{target:g}"] = f"rtol {max(ok):g}" if ok else "below the ladder"
-    default = next((r for r in rows if r["rtol"] == 1e-6), None)
+    default = next((r for r in rows if r["rtol"] == DEFAULT_RTOL), None)
     return {"ladder": rows, "scene_error": default["error"] if default else None, "need": need}
 
 
@@ -63,11 +67,12 @@ def space_part(params, times) -> dict:
     """Spacings 2h, h, h/2; Richardson's estimate of the error at h.  Where
     the differences do not shrink (order below 0.5), the difference h - h/2
     is reported as a lower bound."""
-    grids = [(max(2, params.cells_y // 2), max(2, params.cells_z // 2)),
-             (params.cells_y, params.cells_z), (2 * params.cells_y, 2 * params.cells_z)]
-    sols = [_run(params.with_(ny=ny, nz=nz), times) for ny, nz in grids]
-    out = {"grids": [f"{ny}x{nz}" for ny, nz in grids], "seconds": [s.stats.wall_time for s in sols]}
-    spacing = params.width / (2 * params.cells_y if not params.full_channel else 2 * params.cells_y)
+    # the scene's grid coarsened and refined by 2 (every cell size, graded or
+    # uniform: ChannelParams.refined)
+    levels = [params.refined(0.5), params, params.refined(2.0)]
+    sols = [_run(p, times) for p in levels]
+    out = {"grids": [f"{p.cells_y}x{p.cells_z}" for p in levels],
+           "seconds": [s.stats.wall_time for s in sols]}
     for k in KEYS:
         d_coarse = relative_errors(sols[0][k], sols[1][k])["max_rel"]
         d_fine = relative_errors(sols[1][k], sols[2][k])["max_rel"]
@@ -82,19 +87,17 @@ def space_part(params, times) -> dict:
                   "at_t_end": {"diff_2h_h": end[0], "diff_h_h2": end[1],
                                "order": math.log2(end[0] / end[1]) if end[1] > 0 else math.inf}}
     out["scene_error"] = {k: out[k]["scene_error"] for k in KEYS}
-    half_width = params.width if params.full_channel else params.width / 2
-    spacing = max(half_width / params.cells_y, params.H / params.cells_z)
-    out["spacing"], out["need"] = spacing, {}
+    out["need"] = {}
     asymptotic = all(out[k]["order"] >= 0.5 for k in KEYS)
     for target in TARGETS:
         if all(out[k]["scene_error"] <= target for k in KEYS):
-            need = f"spacing {spacing:g} d (the scene's)"
+            need = "the scene's grid"
         elif not asymptotic:
             need = "not extrapolable (an order < 0.5): finer grids needed to tell"
         else:
             # Refinement each observable needs at its observed order.
-            factor = min((target / out[k]["scene_error"]) ** (1 / out[k]["order"]) for k in KEYS)
-            need = f"spacing {spacing * factor:.2g} d (extrapolated)"
+            factor = max((out[k]["scene_error"] / target) ** (1 / out[k]["order"]) for k in KEYS)
+            need = f"--refine {factor:.2g} (extrapolated)"
         out["need"][f"{target:g}"] = need
     return out
 
@@ -113,7 +116,8 @@ def regularisation_part(params, times, scene_solution) -> dict:
 
 
 def depth_part(params, times, scene_solution) -> dict:
-    deep = _run(params.with_(depth=2 * params.H, nz=2 * params.cells_z), times)
+    deep = _run(params.with_(depth=2 * params.H, nz=None if params.nz is None else 2 * params.cells_z),
+                times)
     err = _err(scene_solution, deep)
     worst = max(err.values())
     return {"H": params.H, "scene_error": err,
@@ -134,7 +138,8 @@ def markdown(budget: dict, params: ChannelParams) -> str:
             "|---|---|---|---|---|---|"]
     t, s, r, d = (budget[k] for k in ("time", "space", "regularisation", "depth"))
     desc = {
-        "time": "CVODE rtol 1e-6 against the same-grid reference (rtol 1e-11)",
+        "time": f"{DEFAULT_BACKEND.upper()} rtol {DEFAULT_RTOL:g} (the default) against the "
+                "same-grid reference (rtol 1e-11)",
         "space": f"grids {', '.join(s['grids'])}; observed orders Vs {s['Vs']['order']:.2g}, "
                  f"Q {s['Q']['order']:.2g}: {s['Vs']['estimate']} (Vs), {s['Q']['estimate']} "
                  f"(Q); at t = {budget['t_end']:g}: differences h - h/2 Vs "

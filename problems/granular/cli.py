@@ -18,7 +18,9 @@ from .observables import OBSERVABLE_NAMES, selected_observables
 from .output_folder import path_type
 from .options import (T_END_MAX, check_backend_options, check_regularisation,
                       check_tolerances, parse_option, warn_shallow)
-from .params import DEFAULT_DELTA, DEFAULT_EPS, ChannelParams, ParameterError
+from .params import (DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_RTOL, DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING, DEFAULT_DELTA, DEFAULT_EPS,
+                     DEFAULT_GROWTH, DEFAULT_SPACING, DEFAULT_SURFACE_SPACING,
+                     DEFAULT_WALL_SPACING, GRID_SIZES, ChannelParams, ParameterError)
 from .size_guard import check_size
 from .scene import FORMATS, SceneError, read_scene
 
@@ -97,17 +99,33 @@ def _fields(text: str):
 
 def _add_model_args(p: argparse.ArgumentParser) -> None:
     _add_output_args(p)
-    p.add_argument("--backend", default="cvode",
-                   help=f"integrator: {', '.join(mol.METHODS)} (default cvode)")
-    p.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
-    p.add_argument("--atol", type=float, default=1e-10, help="absolute tolerance (default 1e-10)")
+    p.add_argument("--backend", default=DEFAULT_BACKEND,
+                   help=f"integrator: {', '.join(mol.METHODS)} (default {DEFAULT_BACKEND})")
+    p.add_argument("--rtol", type=float, default=DEFAULT_RTOL,
+                   help=f"relative tolerance (default {DEFAULT_RTOL:g})")
+    p.add_argument("--atol", type=float, default=DEFAULT_ATOL,
+                   help=f"absolute tolerance (default {DEFAULT_ATOL:g})")
     _add_scene_args(p)
     _add_solver_args(p)
 
 
 def _add_scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid", type=_grid, default=None, metavar="NYxNZ",
-                   help="cells across the half channel x over the depth (default: spacing <= 0.5 d)")
+                   help="a uniform grid: cells across the half channel x over the depth "
+                        "(default: the graded grid below)")
+    for flag, default, what in (
+            ("--spacing", DEFAULT_SPACING, "cell size through the flowing layer"),
+            ("--surface-spacing", DEFAULT_SURFACE_SPACING, "cell size at the free surface"),
+            ("--wall-spacing", DEFAULT_WALL_SPACING, "cell size at the side wall"),
+            ("--centre-spacing", DEFAULT_CENTRE_SPACING, "cell size toward the symmetry plane"),
+            ("--bed-spacing", DEFAULT_BED_SPACING, "largest cell size in the static bed")):
+        p.add_argument(flag, type=float, default=default, metavar="D",
+                       help=f"graded grid: {what}, in d (default {default:g})")
+    p.add_argument("--growth", type=float, default=DEFAULT_GROWTH, metavar="G",
+                   help=f"graded grid: largest ratio of neighbouring cells (default {DEFAULT_GROWTH:g})")
+    p.add_argument("--refine", type=float, default=1.0, metavar="R",
+                   help="the grid R times finer (every cell size / R; a uniform --grid gets R "
+                        "times the cells; default 1)")
     p.add_argument("--depth", type=_depth, default=None,
                    help="pile depth H in d, or auto: max(2 z_c + 10, 20) d from the scene "
                         "(the default)")
@@ -306,9 +324,15 @@ def _params(args, angle: float) -> ChannelParams:
                              f"(no walls, no wall friction)")
         extra["mu_w"] = 0.0
     ny, nz = args.grid if args.grid else (None, None)
-    return ChannelParams(angle_deg=angle, width=args.width, depth=args.depth,
-                         delta=args.delta, eps=args.eps, ny=ny, nz=nz,
-                         full_channel=args.full_channel, **extra)
+    refine = getattr(args, "refine", 1.0)
+    if not (isinstance(refine, (int, float)) and math.isfinite(refine) and 0.1 <= refine <= 64):
+        raise InputError(f"{_name(args, 'refine', '--refine')} = {refine!r} is invalid: allowed "
+                         f"a factor in [0.1, 64]")
+    grid = {k: getattr(args, k) for k in GRID_SIZES if getattr(args, k, None) is not None}
+    params = ChannelParams(angle_deg=angle, width=args.width, depth=args.depth,
+                           delta=args.delta, eps=args.eps, ny=ny, nz=nz,
+                           full_channel=args.full_channel, **grid, **extra)
+    return params if refine == 1 else params.refined(refine)
 
 
 def _validate(args, angles) -> tuple[list[ChannelParams], dict]:

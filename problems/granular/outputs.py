@@ -150,7 +150,7 @@ class RunWriter:
             return
         if "csv" in self.formats and any(k in self.names for k in PROFILES + ("z_front",)):
             np.savez_compressed(self.out / "profiles.npz", t=np.array(self.t), z=g.z_centres,
-                                y=g.y_centres, **{k: arrays[k] for k in
+                                y=g.y_centres, z_faces=g.z_faces, y_faces=g.y_faces, **{k: arrays[k] for k in
                                                   PROFILES + ("z_front",) if k in arrays})
         if "netcdf" in self.formats:
             write_netcdf(self.out / "run.nc", np.array(self.t), arrays, g,
@@ -179,6 +179,11 @@ def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dic
         data[k] = var(dims, a.reshape(len(t), -1) if dims != ("time",) else a, k)
     coords = {"time": var(("time",), t, "t"), "z": var(("z",), grid.z_centres, "z"),
               "y": var(("y",), grid.y_centres, "y")}
+    # the cell faces: a graded grid is not known from its centres alone
+    data["z_face"] = var(("z_face",), grid.z_faces, "z")
+    data["y_face"] = var(("y_face",), grid.y_faces, "y")
+    data["z_face"][2]["long_name"] = "cell faces in depth"
+    data["y_face"][2]["long_name"] = "cell faces across the width" 
     if fields:
         coords["field_time"] = var(("field_time",), field_t, "t")
         data["V"] = var(("field_time", "z", "y"), np.array(fields), "V")

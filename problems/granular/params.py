@@ -36,8 +36,19 @@ DEFAULT_BED_SPACING = 1.0
 DEFAULT_GROWTH = 1.2
 LAYER_DEPTH_FACTOR = 1.2
 LAYER_DEPTH_MARGIN = 2.0
+#: The parameters of the graded grid (ChannelParams fields).
+GRID_SIZES = ("spacing", "surface_spacing", "wall_spacing", "centre_spacing", "bed_spacing",
+              "growth")
 #: Sizes in d a graded grid's cells may have.
 SPACING_RANGE = (1e-3, 100.0)
+
+#: The default integrator and its tolerances: IDA (BDF) at rtol 1e-4, the
+#: loosest setting whose time error stays below a tenth of the default grid's
+#: space error (README "Accuracy against the PDE"); IDA takes fewer steps than
+#: CVODE at loose tolerances and finishes at every paper angle.
+DEFAULT_BACKEND = "ida"
+DEFAULT_RTOL = 1e-4
+DEFAULT_ATOL = 1e-8
 
 #: Default regularisation of the yield (delta, in 1/time units) and of the wall
 #: friction (eps, in velocity units).  Chosen by the measurement recorded in
@@ -108,6 +119,9 @@ class ChannelParams:
         least ``spacing`` is used).
     growth : float
         Largest ratio of neighbouring cell sizes of the graded grid, in [1, 1.5].
+    layer : float or None
+        Depth of the flowing layer of the graded grid in d; ``None`` is
+        :attr:`layer_depth`'s estimate.
     full_channel : bool
         Discretise ``[-W/2, W/2]`` with ``2 ny`` cells instead of using symmetry.
     """
@@ -130,6 +144,7 @@ class ChannelParams:
     centre_spacing: float = DEFAULT_CENTRE_SPACING
     bed_spacing: float = DEFAULT_BED_SPACING
     growth: float = DEFAULT_GROWTH
+    layer: float | None = None
     full_channel: bool = False
     extra: dict = field(default_factory=dict, compare=False)
 
@@ -150,6 +165,8 @@ class ChannelParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and lo <= v <= hi):
                 raise ParameterError(name, v, f"a cell size in [{lo:g}, {hi:g}] d")
+        if self.layer is not None and not (isinstance(self.layer, (int, float)) and self.layer > 0):
+            raise ParameterError("layer", self.layer, "a depth > 0 in d")
         if not (isinstance(self.growth, (int, float)) and 1 <= self.growth <= 1.5):
             raise ParameterError("growth", self.growth, "a ratio in [1, 1.5]")
         if not (0 < self.phi <= 1):
@@ -199,6 +216,8 @@ class ChannelParams:
         """Depth (d) down to which the graded grid keeps cells of at most
         ``spacing``: the flowing layer with a margin (``LAYER_DEPTH_FACTOR *
         z_c + LAYER_DEPTH_MARGIN``; the whole pile without walls), at most ``H``."""
+        if self.layer is not None:
+            return min(self.H, float(self.layer))
         return min(self.H, LAYER_DEPTH_FACTOR * self.flowing_depth_estimate + LAYER_DEPTH_MARGIN)
 
     def z_faces(self):

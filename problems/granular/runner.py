@@ -16,7 +16,8 @@ from .channel_dae import GranularChannelDAE
 from .column import GranularColumn
 from .inclination import AngleRamp
 from .outputs import _jsonable
-from .params import TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams
+from .params import (DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_RTOL, TIME_UNIT_S, VELOCITY_UNIT_M_S,
+                     ChannelParams)
 
 #: Output times the paper's figures need (t in sqrt(d/g)).
 KEY_TIMES = (0.5, 1, 2, 3, 5, 7.5, 10, 15, 20, 30, 40, 60, 80, 100, 125, 150, 175, 200)
@@ -83,8 +84,8 @@ def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -
     return f"still evolving at t = {t[-1]:.3g}: Vs or Q changed by {change:.1e} over the last fifth"
 
 
-def run(params: ChannelParams, *, backend: str = "cvode", rtol: float = 1e-6,
-        atol: float = 1e-10, t_end: float = 200.0, options: dict | None = None,
+def run(params: ChannelParams, *, backend: str = DEFAULT_BACKEND, rtol: float = DEFAULT_RTOL,
+        atol: float = DEFAULT_ATOL, t_end: float = 200.0, options: dict | None = None,
         progress: bool = False, times=None, form: str | None = None,
         schedule=(), stop_steady: tuple[float, float] | None = None,
         observables=None, reduce: bool = True, observers=(), ramp=(),

@@ -28,13 +28,19 @@ Lengths are in grain diameters d, times in sqrt(d/g) (see ``params.py``)::
     ramp = [[50.0, 30.0]]   # or: linear from `angle` at t = 0 to 30 deg at t = 50
 
     [numerics]
-    grid = "auto"           # or [ny, nz]: cells across the half channel, over the depth
+    grid = "auto"           # the graded grid below; or [ny, nz]: a uniform grid
+    spacing = 0.125         # graded grid (d): cells through the flowing layer,
+    surface_spacing = 0.05  #   at the free surface,
+    wall_spacing = 0.1      #   at the side wall,
+    centre_spacing = 0.75   #   toward the symmetry plane,
+    bed_spacing = 1.0       #   largest in the static bed;
+    growth = 1.2            #   largest ratio of neighbouring cells
     delta = 1e-7
     eps = 1e-7
-    backend = "cvode"
+    backend = "ida"
     form = "auto"           # "ode", "dae" or "auto"
-    rtol = 1e-6
-    atol = 1e-10
+    rtol = 1e-4
+    atol = 1e-8
     options = { max_order = 5 }
     reduce = true           # build the 1-D column without wall friction
 
@@ -63,6 +69,7 @@ from pathlib import Path
 from typing import Callable
 
 from .observables import OBSERVABLE_NAMES
+from .params import GRID_SIZES
 
 #: Output formats a run can write beside run.json.
 FORMATS = ("csv", "netcdf")
@@ -256,6 +263,13 @@ KEYS = (
     Key("inclination", "steps", "angle_step", _steps, "--angle-step"),
     Key("inclination", "ramp", "angle_ramp", _steps, "--angle-ramp"),
     Key("numerics", "grid", "grid", _grid, "--grid"),
+    Key("numerics", "spacing", "spacing", _positive, "--spacing"),
+    Key("numerics", "surface_spacing", "surface_spacing", _positive, "--surface-spacing"),
+    Key("numerics", "wall_spacing", "wall_spacing", _positive, "--wall-spacing"),
+    Key("numerics", "centre_spacing", "centre_spacing", _positive, "--centre-spacing"),
+    Key("numerics", "bed_spacing", "bed_spacing", _positive, "--bed-spacing"),
+    Key("numerics", "growth", "growth", _positive, "--growth"),
+    Key("numerics", "refine", "refine", _positive, "--refine"),
     Key("numerics", "delta", "delta", _positive, "--delta"),
     Key("numerics", "eps", "eps", _positive, "--eps"),
     Key("numerics", "backend", "backend", _backend, "--backend"),
@@ -369,7 +383,8 @@ def resolve_scene_path(path_or_name: str | Path) -> Path:
 def resolved_scene(args, params) -> dict:
     """The scene as it ran (every key, ``auto`` values resolved where the
     run fixed them), as a TOML-ready nested dict."""
-    grid = [params.cells_y, params.cells_z]
+    # a rerun must build the same grid: the uniform counts, or the graded sizes
+    grid = [params.cells_y, params.cells_z] if not params.graded else "auto"
     fields = args.fields
     rate = getattr(args, "stop_steady", None)
     stop = "steady" if rate is not None else "end"
@@ -381,7 +396,8 @@ def resolved_scene(args, params) -> dict:
               "force": args.force}
     if stop == "steady":
         output.update(steady_rate=rate, steady_window=args.steady_window)
-    numerics = {"grid": grid, "delta": params.delta, "eps": params.eps, "backend": args.backend,
+    numerics = {"grid": grid, **({k: getattr(params, k) for k in GRID_SIZES} if params.graded else {}),
+                "delta": params.delta, "eps": params.eps, "backend": args.backend,
                 "form": args.form or "auto", "rtol": args.rtol, "atol": args.atol,
                 "reduce": args.reduce}
     if args.dt is not None:

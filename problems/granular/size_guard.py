@@ -22,8 +22,11 @@ import math
 import os
 from dataclasses import dataclass
 
+import numpy as np
+
 from .errors import InputError
-from .params import DEFAULT_SPACING, ChannelParams, flowing_depth_estimate
+from .params import (LAYER_DEPTH_FACTOR, LAYER_DEPTH_MARGIN, ChannelParams,
+                     flowing_depth_estimate)
 
 #: Share of the physical memory a run may plan to use by default.
 MEMORY_SHARE = 0.5
@@ -74,8 +77,8 @@ def size_of(params: ChannelParams, angles=(), *, form: str = "ode", reduce: bool
     refined by 2 both ways)."""
     angles = list(angles) or [params.angle_deg]
     depth = depth_of(params, angles)
-    cz = float(params.nz) if params.nz is not None else max(3.0, depth / DEFAULT_SPACING)
-    cy = float(params.ny) if params.ny is not None else max(2.0, params.width / DEFAULT_SPACING / 2)
+    cz = float(params.nz) if params.nz is not None else max(3.0, _graded_cells_z(params, angles, depth))
+    cy = float(params.ny) if params.ny is not None else max(2.0, _graded_cells_y(params))
     across = 2.0 * cy if params.full_channel else cy
     if reduce and params.mu_w == 0:
         n, band = cz, 1.0
@@ -85,6 +88,33 @@ def size_of(params: ChannelParams, angles=(), *, form: str = "ode", reduce: bool
     lu = 16.0 * n * (2.0 * band + 1.0)
     dense = 8.0 * n * n if n <= BAND_MAX_UNKNOWNS else 0.0
     return Size(n, cy, cz, depth, lu + dense + 8.0 * VECTORS * n)
+
+
+def _ramp(fine: float, coarse: float, growth: float) -> float:
+    """Cells of a geometric ramp from ``fine`` to ``coarse`` (an upper bound)."""
+    if growth <= 1 or coarse <= fine:
+        return 0.0
+    return math.log(coarse / fine) / math.log(growth) + 1.0
+
+
+def _graded_cells_z(params: ChannelParams, angles, depth: float) -> float:
+    """Cells over the depth of the graded grid, in floating point (``inf``
+    when it overflows), without building it: the flowing layer at
+    ``spacing``, the bed at ``bed_spacing`` and the ramps between."""
+    zc = max(flowing_depth_estimate(a, params.width, params.mu_s, params.mu_w) for a in angles)
+    layer = min(depth, LAYER_DEPTH_FACTOR * zc + LAYER_DEPTH_MARGIN) if math.isfinite(zc) else depth
+    fine, size, bed = (min(params.surface_spacing, params.spacing), params.spacing,
+                       max(params.bed_spacing, params.spacing))
+    with np.errstate(over="ignore"):
+        return (layer / size + max(0.0, depth - layer) / bed + _ramp(fine, size, params.growth)
+                + _ramp(size, bed, params.growth))
+
+
+def _graded_cells_y(params: ChannelParams) -> float:
+    """Cells across the half channel of the graded grid (see above)."""
+    coarse = params.centre_spacing
+    return 0.5 * params.width / coarse + _ramp(min(params.wall_spacing, coarse), coarse,
+                                               params.growth)
 
 
 def _bytes(b: float) -> str:
@@ -102,7 +132,7 @@ def _cause(params: ChannelParams, angles, size: Size, labels) -> str:
         return f"{labels('grid', '--grid')} {size.cells_y:.6g}x{size.cells_z:.6g}"
     if params.depth is not None:
         return (f"{labels('depth', '--depth')} {params.depth:.6g} d ({size.cells_z:.3g} cells "
-                f"of {DEFAULT_SPACING:g} d)")
+                f"of at most {max(params.bed_spacing, params.spacing):g} d)")
     steepest = max(angles, key=lambda a: flowing_depth_estimate(a, params.width, params.mu_s,
                                                                   params.mu_w))
     zc = flowing_depth_estimate(steepest, params.width, params.mu_s, params.mu_w)

@@ -73,8 +73,7 @@ def get_time_reference(params: ChannelParams, times, cache: ReferenceCache):
 
 def refined(params: ChannelParams) -> ChannelParams:
     """The scene on the grid refined by 2 both ways, delta and eps / 10."""
-    return params.with_(ny=2 * params.cells_y, nz=2 * params.cells_z, delta=params.delta / 10,
-                        eps=params.eps / 10)
+    return params.refined(2.0).with_(delta=params.delta / 10, eps=params.eps / 10)
 
 
 def get_refinement_reference(params: ChannelParams, times, cache: ReferenceCache,
