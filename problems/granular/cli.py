@@ -249,7 +249,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--quick", action="store_true",
                      help="a 1 d grid (seconds) instead of the default 0.25 d grid (minutes)")
     rep.add_argument("--spacing", type=float, default=None,
-                     help="grid spacing in d (default 0.25, or 1 with --quick)")
+                     help="a uniform grid of this spacing in d (default: the graded default "
+                          "grid; 1 with --quick)")
     rep.add_argument("--backend", default="ida",
                      help="adaptive integrator of the runs (default ida, on the ODE form)")
     rep.add_argument("--quiet", action="store_true", help="no progress lines")

@@ -31,13 +31,17 @@ FIG2C = (32.15, (2.3, 7.5, 24.2, 77.8, 175.0))
 FIG5 = (26.1, (1.5, 13.4, 200.0))
 ANGLES = tuple(sorted(set(FIG3_ANGLES) | {FIG2B[0], FIG2C[0]}))
 T_END = 2000.0
-#: Grids: the default 0.25 d spacing, and --quick about 1 d.
-DEFAULT_SPACING_D = 0.25
+#: Grids: the default graded grid (None), or a uniform spacing in d; --quick 1 d.
+DEFAULT_SPACING_D = None
 QUICK_SPACING_D = 1.0
 
 
-def scene(angle: float, spacing: float) -> ChannelParams:
+def scene(angle: float, spacing: float | None) -> ChannelParams:
+    """The paper's scene at ``angle``: the default graded grid, or a uniform
+    one of the given spacing in d."""
     base = ChannelParams(angle)
+    if spacing is None:
+        return base
     return base.with_(ny=max(2, math.ceil(base.width / 2 / spacing - 1e-9)),
                       nz=max(3, math.ceil(base.H / spacing - 1e-9)))
 
@@ -78,7 +82,7 @@ class AngleRun:
     fields: dict = field(default_factory=dict)   # t -> cell field (Fig. 5 angle only)
 
 
-def run_angle(angle: float, spacing: float, backend: str = "ida", rtol: float = 1e-6,
+def run_angle(angle: float, spacing: float | None, backend: str = "ida", rtol: float = 1e-6,
               atol: float = 1e-10) -> AngleRun:
     params = scene(angle, spacing)
     system = GranularChannel(params)
@@ -94,7 +98,7 @@ def run_angle(angle: float, spacing: float, backend: str = "ida", rtol: float = 
     return AngleRun(params, system, sol, steady, converged, keep.fields)
 
 
-def run_all(spacing: float, backend: str = "ida", progress=None) -> dict[float, AngleRun]:
+def run_all(spacing: float | None, backend: str = "ida", progress=None) -> dict[float, AngleRun]:
     runs = {}
     for angle in ANGLES:
         runs[angle] = run_angle(angle, spacing, backend)

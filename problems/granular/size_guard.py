@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .params import (LAYER_DEPTH_FACTOR, LAYER_DEPTH_MARGIN, ChannelParams,
+from .params import (GRID_SIZES, LAYER_DEPTH_FACTOR, LAYER_DEPTH_MARGIN, ChannelParams,
                      flowing_depth_estimate)
 
 #: Share of the physical memory a run may plan to use by default.
@@ -130,6 +130,12 @@ def _cause(params: ChannelParams, angles, size: Size, labels) -> str:
     """What made the system this large, in the user's terms."""
     if params.nz is not None or params.ny is not None:
         return f"{labels('grid', '--grid')} {size.cells_y:.6g}x{size.cells_z:.6g}"
+    changed = [k for k in GRID_SIZES if getattr(params, k) != getattr(ChannelParams, k)]
+    if changed:
+        sizes = ", ".join(f"{labels(k, '--' + k.replace('_', '-'))} {getattr(params, k):.6g}"
+                          for k in changed)
+        return (f"the graded grid's sizes ({sizes}): {size.cells_y:.3g} x {size.cells_z:.3g} "
+                f"cells")
     if params.depth is not None:
         return (f"{labels('depth', '--depth')} {params.depth:.6g} d ({size.cells_z:.3g} cells "
                 f"of at most {max(params.bed_spacing, params.spacing):g} d)")
