@@ -8,7 +8,9 @@ wall, 0.5 / r d toward the symmetry plane, 1 / r d in the bed, growth
 1.1^(1/r)), so that each grid's error is one smooth expansion in 1 / r.  For
 each output time the order p is solved from the three values; the estimate is
 the extrapolation with that p, and its uncertainty the largest change of the
-extrapolation when p moves by 0.5 either way.  The time error (IDA at rtol
+extrapolation's correction to the finest grid times 0.25 (the safety factor
+1.25 of a three-grid study, beyond the extrapolation); where the three values
+are not monotone, the finest value with the spread of the three.  The time error (IDA at rtol
 1e-6) is below 1e-5 relative, far below the space error.
 
     .venv/bin/python scripts/converged_solution.py [--angles A ...] [--factors 2 3 4] [--jobs 2]
@@ -86,12 +88,13 @@ def extrapolate(r, v) -> tuple[float, float, float]:
         p = brentq(mismatch, 0.3, 6.0)
     except ValueError:                       # not monotone: no order fits
         p = math.nan
-    q = 1.0 if math.isnan(p) else p
-    x = value(q)
-    spread = max(abs(value(max(0.3, q - 0.5)) - x), abs(value(q + 0.5) - x))
-    if math.isnan(p):
-        spread = max(spread, abs(v3 - v2), abs(v3 - v1))
-    return x, p, spread
+    if math.isnan(p) or not 0.5 <= p <= 3.0:
+        # no usable order: the finest value, within the spread of the three
+        return v3, math.nan, max(abs(v3 - v2), abs(v3 - v1))
+    x = value(p)
+    # Roache's safety factor 1.25 of a three-grid study, as a margin beyond
+    # the extrapolation: a quarter of the correction to the finest grid
+    return x, p, 0.25 * abs(x - v3)
 
 
 def main(argv=None) -> int:
@@ -100,6 +103,10 @@ def main(argv=None) -> int:
     ap.add_argument("--factors", type=float, nargs=3, default=[2.0, 3.0, 4.0])
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default=str(ROOT / ".cache" / "converged"))
+    ap.add_argument("--json", default=str(ROOT / "problems/granular/data/converged.json"),
+                    help="where the extrapolated values go (default: the package's data)")
+    ap.add_argument("--table", default=str(ROOT / "docs/accuracy/converged.md"),
+                    help="where the markdown table goes")
     args = ap.parse_args(argv)
     jobs = [(a, r) for a in args.angles for r in sorted(args.factors, reverse=True)]
     with ProcessPoolExecutor(args.jobs) as pool:
@@ -133,15 +140,16 @@ def main(argv=None) -> int:
                     cells += [f"{entry[key][j]:.5g}", "-" if p is None else f"{p:.2f}",
                               f"{100 * entry[f'{key}_uncertainty'][j] / abs(entry[key][j]):.2f} %"]
                 lines.append(f"| {a:g} | {t:g} | " + " | ".join(cells) + " |")
-    (ROOT / "problems/granular/data").mkdir(parents=True, exist_ok=True)
-    (ROOT / "problems/granular/data/converged.json").write_text(json.dumps(out, indent=1) + "\n")
-    (ROOT / "docs/accuracy").mkdir(parents=True, exist_ok=True)
-    (ROOT / "docs/accuracy/converged.md").write_text(
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+    Path(args.table).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.table).write_text(
         "# The converged solution at the paper's angles\n\n"
         f"{out['method']}; family: {out['family']}; factors {factors}; {out['integrator']}.\n"
         "Made by `.venv/bin/python scripts/converged_solution.py`. Order: the order p solved "
-        "from the three grids ('-' where the three values are not monotone); +-: the change of "
-        "the extrapolation when p moves by 0.5.\n\n" + "\n".join(lines) + "\n")
+        "from the three grids ('-' where the three values are not monotone or the order is "
+        "outside [0.5, 3]: the finest value is given, +- the spread of the three); +-: a "
+        "quarter of the extrapolation's correction to the finest grid.\n\n" + "\n".join(lines) + "\n")
     return 0
 
 

@@ -16,6 +16,10 @@ and the derivatives before the first step; the corrected state replaces the
 recorded initial output.  ``calc_ic="auto"`` does that exactly when some
 algebraic residual is nonzero at ``y0``.
 
+Restarts (option ``max_restarts``, as for CVODE): a step that fails by repeated
+error-test or corrector failures is retried from the last accepted step,
+re-initialised at order 1 with its own derivative there.
+
 scikit-sundae 1.2 does not expose ``IDASetSuppressAlg``: the algebraic
 components always take part in IDA's local error test.
 """
@@ -35,6 +39,7 @@ OPTIONS = {
     "max_order": 5,          # BDF order limit, 1..5
     "max_nonlin_iters": 4,   # Newton iterations per step (IDA default 4)
     "max_conv_fails": 10,
+    "max_restarts": 10,      # restarts from the last accepted step after a failed one
     "first_step": 0.0,       # 0: IDA estimates it
     "max_step": 0.0,
     "min_step": 0.0,
@@ -116,7 +121,13 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
             info["max_algebraic_change"] = float(np.max(np.abs(res.y - u0)[algebraic]))
         return res
 
-    outcome = drive(solver, times, start, options, recorder, "IDA")
+    def restart(t, y):
+        # from an accepted state: its own derivative (the algebraic parts hold
+        # there to the tolerance), order 1, no history, as CVODE's restart
+        y = np.asarray(y, dtype=float)
+        return solver.init_step(float(t), y, np.where(algebraic, 0.0, system.rhs(float(t), y)))
+
+    outcome = drive(solver, times, start, options, recorder, "IDA", restart=restart)
     outcome.extra.update(info)
     return outcome
 
