@@ -116,3 +116,19 @@ def test_a_piecewise_solve_reports_the_restarts_of_every_segment():
              SimpleNamespace(info={"restarts": [7.0, 8.25]})]
     assert _restarts(parts) == {"restarts": [1.5, 7.0, 8.25]}
     assert _restarts(parts[1:2]) == {}
+
+
+def test_ida_at_the_default_tolerance_restarts_and_finishes_at_delta_1e8():
+    """IDA at rtol 1e-4 on the default grid failed by repeated corrector
+    failures at t = 87 with delta = eps = 1e-8 (measured, without restarts);
+    with them it finishes and agrees with a tight run to the space error's
+    scale."""
+    params = ChannelParams(28.0, delta=1e-8, eps=1e-8)
+    times = output_times(200.0)
+    loose = mol.solve(GranularChannel(params), times, method="ida", rtol=1e-4, atol=1e-8)
+    assert loose.success, loose.message
+    tight = mol.solve(GranularChannel(params), times, method="ida", rtol=1e-7, atol=1e-11)
+    assert tight.success, tight.message
+    for key in ("Vs", "Q"):
+        err = np.max(np.abs(loose[key][1:] - tight[key][1:]) / np.abs(tight[key][1:]))
+        assert err < 5e-4, (key, err)
