@@ -1,4 +1,4 @@
-"""Scenes (issue 7): scene files and their errors, the shipped paper scenes,
+"""Scenes: scene files and their errors, the shipped paper scenes,
 the reduced builds against the full ones, streamed outputs that survive an
 interruption, NetCDF with attributes, and 'no flow' at once."""
 from __future__ import annotations

@@ -206,9 +206,8 @@ def build_system(params: ChannelParams, form: str = "ode", *, observables=None,
 
 def default_form(backend: str) -> str:
     """Every backend integrates the ODE form unless asked for the DAE form.
-    IDA used to default to the DAE form; since the compiled wall closure
-    and the band LU (issue 9) the ODE form under IDA is 1.9 times faster on
-    the default run at the same error, and finishes at every rtol from
+    With the compiled wall closure and the band LU, the ODE form under IDA
+    is 1.9 times faster than the DAE form on the 0.5 d grid at the same error, and finishes at every rtol from
     1e-3 to 1e-8 where the DAE form fails at 1e-3 to 1e-5 (README "DAE
     form")."""
     return "ode"
