@@ -69,12 +69,23 @@ def test_stress_command_writes_the_report(tmp_path):
 
 
 def test_a_crashing_run_is_a_row_not_the_end_of_the_suite():
-    import os
+    import subprocess
+    import sys
     from concurrent.futures.process import BrokenProcessPool
 
-    from problems.granular.stress_report import _crash_row, _isolated
+    from problems.granular.stress_report import _crash_row
 
-    with pytest.raises(BrokenProcessPool):
-        _isolated(os._exit, 3)            # a library that kills its process
+    # A library that kills its process: in a fresh interpreter of its own, as
+    # the stress command's main process is (it never loads PETSc).  Not in
+    # this one: once the PETSc tests have initialised PETSc here, the broken
+    # pool's shutdown ended the whole test run with exit status 15, the code
+    # PETSc's signal handler exits with on SIGTERM (measured).
+    code = ("import os\n"
+            "from concurrent.futures.process import BrokenProcessPool\n"
+            "from problems.granular.stress_report import _isolated\n"
+            "try:\n    _isolated(os._exit, 3)\nexcept BrokenProcessPool:\n    print('broken')\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          start_new_session=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "broken", (done.returncode, done.stderr)
     row = _crash_row(QUICK["20.5 deg"], "cvode", BrokenProcessPool("gone"))
     assert row["status"].startswith("failed: the process crashed") and row["check_ok"] is False
