@@ -60,7 +60,8 @@ def test_manufactured_solution_converges_at_second_order(graded):
     1.91 / 1.98, Q 1.93 / 1.98.  The stress of the mu(I) rheology carries
     P^(3/2) terms at the free surface, whose truncation error in the top rows
     is of order 3/2: on the uniform grid the coarser levels are still short of
-    the asymptotic 2; the grid graded toward the surface and the wall is at 2
+    the asymptotic 2 (one level further, 64 -> 128 cells, measured once: 1.91,
+    1.94, 1.95, 1.96); the grid graded toward the surface and the wall is at 2
     from the first level on."""
     errs, hs = {}, []
     for n in (8, 16, 32, 64):
