@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 import mol
 from problems.granular import ChannelParams, GranularChannel
@@ -13,18 +14,19 @@ from problems.granular.runner import KEY_TIMES, run
 from .conftest import coarse
 
 
-def test_momentum_budget_holds_to_round_off():
+@pytest.mark.parametrize("grid", [dict(ny=6, nz=20), dict()], ids=["uniform", "graded"])
+def test_momentum_budget_holds_to_round_off(grid):
     """phi * sum(dV/dt) dA = phi sin(theta) A + wall force + bottom force."""
     for full in (False, True):
-        p = ChannelParams(29.0, ny=6, nz=20, depth=15, full_channel=full)
+        p = ChannelParams(29.0, depth=15, full_channel=full, **grid)
         system = GranularChannel(p)
         g = system.grid
         rng = np.random.default_rng(11)
         Z = np.repeat(g.z_centres, g.ny)
         u = np.clip(1 - Z / 8, 0, None) * rng.uniform(0.5, 1.5, system.n)
-        lhs = p.phi * system.rhs(0, u).sum() * g.cell_area()
+        lhs = p.phi * system.rhs(0, u) @ g.cell_areas()
         forces = system.boundary_forces(u)
-        area = g.n * g.cell_area()
+        area = g.cell_areas().sum()
         rhs = p.phi * math.sin(p.theta) * area + forces["wall"] + forces["bottom"]
         assert abs(lhs - rhs) <= 1e-12 * (abs(p.phi * math.sin(p.theta) * area))
         assert forces["wall"] < 0 and forces["bottom"] <= 0    # both resist the flow
