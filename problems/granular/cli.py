@@ -20,7 +20,8 @@ from .options import (T_END_MAX, check_backend_options, check_regularisation,
                       check_tolerances, parse_option, warn_shallow)
 from .params import (DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_RTOL, DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING, DEFAULT_DELTA, DEFAULT_EPS,
                      DEFAULT_GROWTH, DEFAULT_SPACING, DEFAULT_SURFACE_SPACING,
-                     DEFAULT_WALL_SPACING, GRID_SIZES, ChannelParams, ParameterError)
+                     DEFAULT_WALL_SPACING, GRID_SIZES, ChannelParams, ParameterError,
+                     default_tolerances)
 from .size_guard import check_size
 from .scene import FORMATS, SceneError, read_scene
 
@@ -101,10 +102,12 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
     _add_output_args(p)
     p.add_argument("--backend", default=DEFAULT_BACKEND,
                    help=f"integrator: {', '.join(mol.METHODS)} (default {DEFAULT_BACKEND})")
-    p.add_argument("--rtol", type=float, default=DEFAULT_RTOL,
-                   help=f"relative tolerance (default {DEFAULT_RTOL:g})")
-    p.add_argument("--atol", type=float, default=DEFAULT_ATOL,
-                   help=f"absolute tolerance (default {DEFAULT_ATOL:g})")
+    p.add_argument("--rtol", type=float, default=None,
+                   help=f"relative tolerance (default {DEFAULT_RTOL:g} for ida and petsc, "
+                        f"1e-6 for the others)")
+    p.add_argument("--atol", type=float, default=None,
+                   help=f"absolute tolerance (default {DEFAULT_ATOL:g} for ida and petsc, "
+                        f"1e-10 for the others)")
     _add_scene_args(p)
     _add_solver_args(p)
 
@@ -466,6 +469,9 @@ def check_inputs(args, argv: list[str]) -> tuple[list[ChannelParams], dict]:
     the parameters at each angle and the backend options, or raises
     :class:`InputError`; nothing is written."""
     _apply_scene(args, _explicit_dests(_attach_petsc_value(argv)))
+    rtol, atol = default_tolerances(args.backend)
+    args.rtol = rtol if args.rtol is None else args.rtol
+    args.atol = atol if args.atol is None else args.atol
     if args.command == "run" and args.angle is None:
         raise InputError("--angle is required: allowed degrees in (0, 90), or a scene file "
                          "that sets [inclination] angle")

@@ -49,6 +49,19 @@ SPACING_RANGE = (1e-3, 100.0)
 DEFAULT_BACKEND = "ida"
 DEFAULT_RTOL = 1e-4
 DEFAULT_ATOL = 1e-8
+#: Default tolerances per backend where they differ: CVODE (and the scipy
+#: integrators) fail or crawl at rtol 1e-4 on the graded grid (CVODE: 8,825
+#: steps and 10 restarts, then a failure at t = 4.6, at 28 deg), so they keep
+#: rtol 1e-6, atol 1e-10; PETSc's BDF finishes at 1e-4 like IDA.
+LOOSE_TOLERANCE_BACKENDS = ("ida", "petsc")
+TIGHT_RTOL, TIGHT_ATOL = 1e-6, 1e-10
+
+
+def default_tolerances(backend: str) -> tuple[float, float]:
+    """``(rtol, atol)`` a run on ``backend`` uses unless told otherwise."""
+    if backend in LOOSE_TOLERANCE_BACKENDS:
+        return DEFAULT_RTOL, DEFAULT_ATOL
+    return TIGHT_RTOL, TIGHT_ATOL
 
 #: Default regularisation of the yield (delta, in 1/time units) and of the wall
 #: friction (eps, in velocity units).  Chosen by the measurement recorded in

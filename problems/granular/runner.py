@@ -16,8 +16,8 @@ from .channel_dae import GranularChannelDAE
 from .column import GranularColumn
 from .inclination import AngleRamp
 from .outputs import _jsonable
-from .params import (DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_RTOL, TIME_UNIT_S, VELOCITY_UNIT_M_S,
-                     ChannelParams)
+from .params import (DEFAULT_BACKEND, TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams,
+                     default_tolerances)
 
 #: Output times the paper's figures need (t in sqrt(d/g)).
 KEY_TIMES = (0.5, 1, 2, 3, 5, 7.5, 10, 15, 20, 30, 40, 60, 80, 100, 125, 150, 175, 200)
@@ -84,8 +84,8 @@ def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -
     return f"still evolving at t = {t[-1]:.3g}: Vs or Q changed by {change:.1e} over the last fifth"
 
 
-def run(params: ChannelParams, *, backend: str = DEFAULT_BACKEND, rtol: float = DEFAULT_RTOL,
-        atol: float = DEFAULT_ATOL, t_end: float = 200.0, options: dict | None = None,
+def run(params: ChannelParams, *, backend: str = DEFAULT_BACKEND, rtol: float | None = None,
+        atol: float | None = None, t_end: float = 200.0, options: dict | None = None,
         progress: bool = False, times=None, form: str | None = None,
         schedule=(), stop_steady: tuple[float, float] | None = None,
         observables=None, reduce: bool = True, observers=(), ramp=(),
@@ -114,6 +114,10 @@ def run(params: ChannelParams, *, backend: str = DEFAULT_BACKEND, rtol: float = 
     already built it with :func:`build_system` from the same arguments (the
     CLI builds it for its output writer); ignored with a ramp, whose system
     carries theta(t)."""
+    if rtol is None or atol is None:        # the backend's own defaults
+        r, a = default_tolerances(backend)
+        rtol = r if rtol is None else rtol
+        atol = a if atol is None else atol
     form = form or default_form(backend)
     if form not in FORMS:
         raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")

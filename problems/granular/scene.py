@@ -39,7 +39,7 @@ Lengths are in grain diameters d, times in sqrt(d/g) (see ``params.py``)::
     eps = 1e-7
     backend = "ida"
     form = "auto"           # "ode", "dae" or "auto"
-    rtol = 1e-4
+    rtol = 1e-4             # default: 1e-4 (atol 1e-8) for ida and petsc, 1e-6 (1e-10) otherwise
     atol = 1e-8
     options = { max_order = 5 }
     reduce = true           # build the 1-D column without wall friction
