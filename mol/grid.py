@@ -31,10 +31,10 @@ def graded_faces(length: float, fine: float, coarse: float, growth: float,
     layer the cap is ``coarse``.  The sizes are then scaled by one common
     factor (within ``1 + coarse / length`` of 1) so that they fill the
     interval exactly: neighbouring cells never differ by more than
-    ``growth``.  ``reverse`` mirrors the grid (fine next to ``length``).
-    Refining the family (every size ``/ r``, ``growth ** (1 / r)``) refines
-    one smooth mapping, which keeps the error expansion of the
-    discretisation.
+    ``growth``; with ``growth = 1`` every cell is ``fine``.  ``reverse``
+    mirrors the grid (fine next to ``length``).  Refining the family (every
+    size ``/ r``, ``growth ** (1 / r)``) refines nearly one smooth mapping:
+    only the final common factor differs between levels (by about 1 %).
 
     Returns
     -------
@@ -56,10 +56,8 @@ def graded_faces(length: float, fine: float, coarse: float, growth: float,
         return coarse
 
     sizes, z, h = [], 0.0, min(fine, length)
-    while z < length:
+    while z < length:                 # growth 1: every cell stays at ``fine``
         h = min(h * growth, cap(z)) if sizes else h
-        if growth == 1:
-            h = cap(z)
         sizes.append(h)
         z += h
     sizes = np.array(sizes)

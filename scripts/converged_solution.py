@@ -8,9 +8,12 @@ wall, 0.5 / r d toward the symmetry plane, 1 / r d in the bed, growth
 1.1^(1/r)), so that each grid's error is one smooth expansion in 1 / r.  For
 each output time the order p is solved from the three values; the estimate is
 the extrapolation with that p, and its uncertainty the largest change of the
-extrapolation's correction to the finest grid times 0.25 (the safety factor
-1.25 of a three-grid study, beyond the extrapolation); where the three values
-are not monotone, the finest value with the spread of the three.  The time error (IDA at rtol
+extrapolation's correction to the finest grid times 0.25 (a margin beyond
+the extrapolation, not a grid convergence index: that would be 1.25 times the
+correction, around the finest value); where the three values are not
+monotone, the finest value with the spread of the three.  At 28 deg the
+triples (1.5, 2, 3) and (2, 3, 4) give Q(1) 0.31719 and 0.31702: 0.05 % apart,
+the scale of this margin.  The time error (IDA at rtol
 1e-6) is below 1e-5 relative, far below the space error.
 
     .venv/bin/python scripts/converged_solution.py [--angles A ...] [--factors 2 3 4] [--jobs 2]
@@ -92,8 +95,8 @@ def extrapolate(r, v) -> tuple[float, float, float]:
         # no usable order: the finest value, within the spread of the three
         return v3, math.nan, max(abs(v3 - v2), abs(v3 - v1))
     x = value(p)
-    # Roache's safety factor 1.25 of a three-grid study, as a margin beyond
-    # the extrapolation: a quarter of the correction to the finest grid
+    # a margin beyond the extrapolation: a quarter of its correction to the
+    # finest grid (the spread of two triples at 28 deg is of that size)
     return x, p, 0.25 * abs(x - v3)
 
 
@@ -149,7 +152,8 @@ def main(argv=None) -> int:
         "Made by `.venv/bin/python scripts/converged_solution.py`. Order: the order p solved "
         "from the three grids ('-' where the three values are not monotone or the order is "
         "outside [0.5, 3]: the finest value is given, +- the spread of the three); +-: a "
-        "quarter of the extrapolation's correction to the finest grid.\n\n" + "\n".join(lines) + "\n")
+        "quarter of the extrapolation's correction to the finest grid.\n\n" + "\n".join(lines) +
+        "\n\nThe default run against these values: `docs/accuracy/default_run.md`.\n")
     return 0
 
 

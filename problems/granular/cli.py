@@ -250,7 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
                                            "from the model")
     _add_out_args(rep, "a new folder reproduce here")
     rep.add_argument("--quick", action="store_true",
-                     help="a 1 d grid (seconds) instead of the default 0.25 d grid (minutes)")
+                     help="a uniform 1 d grid (seconds) instead of the default graded grid")
     rep.add_argument("--spacing", type=float, default=None,
                      help="a uniform grid of this spacing in d (default: the graded default "
                           "grid; 1 with --quick)")
@@ -336,7 +336,14 @@ def _params(args, angle: float) -> ChannelParams:
     params = ChannelParams(angle_deg=angle, width=args.width, depth=args.depth,
                            delta=args.delta, eps=args.eps, ny=ny, nz=nz,
                            full_channel=args.full_channel, **grid, **extra)
-    return params if refine == 1 else params.refined(refine)
+    if refine == 1:
+        return params
+    try:
+        return params.refined(refine)
+    except ParameterError as exc:
+        raise InputError(f"{_name(args, 'refine', '--refine')} = {refine!r} is invalid here: the "
+                         f"refined grid's {exc}; allowed a factor that keeps every cell size "
+                         f"in range") from None
 
 
 def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
@@ -469,7 +476,7 @@ def check_inputs(args, argv: list[str]) -> tuple[list[ChannelParams], dict]:
     the parameters at each angle and the backend options, or raises
     :class:`InputError`; nothing is written."""
     _apply_scene(args, _explicit_dests(_attach_petsc_value(argv)))
-    rtol, atol = default_tolerances(args.backend)
+    rtol, atol = default_tolerances(args.backend, args.form)
     args.rtol = rtol if args.rtol is None else args.rtol
     args.atol = atol if args.atol is None else args.atol
     if args.command == "run" and args.angle is None:

@@ -57,9 +57,11 @@ LOOSE_TOLERANCE_BACKENDS = ("ida", "petsc")
 TIGHT_RTOL, TIGHT_ATOL = 1e-6, 1e-10
 
 
-def default_tolerances(backend: str) -> tuple[float, float]:
-    """``(rtol, atol)`` a run on ``backend`` uses unless told otherwise."""
-    if backend in LOOSE_TOLERANCE_BACKENDS:
+def default_tolerances(backend: str, form: str | None = None) -> tuple[float, float]:
+    """``(rtol, atol)`` a run on ``backend`` (in ``form``, ``"ode"`` or
+    ``"dae"``) uses unless told otherwise.  IDA's DAE form fails at rtol 1e-4
+    and 1e-5 on the default grid (at t = 8e-5), so it keeps 1e-6."""
+    if backend in LOOSE_TOLERANCE_BACKENDS and not (backend == "ida" and form == "dae"):
         return DEFAULT_RTOL, DEFAULT_ATOL
     return TIGHT_RTOL, TIGHT_ATOL
 
@@ -231,37 +233,52 @@ class ChannelParams:
         z_c + LAYER_DEPTH_MARGIN``; the whole pile without walls), at most ``H``."""
         if self.layer is not None:
             return min(self.H, float(self.layer))
-        return min(self.H, LAYER_DEPTH_FACTOR * self.flowing_depth_estimate + LAYER_DEPTH_MARGIN)
+        estimate = LAYER_DEPTH_FACTOR * self.flowing_depth_estimate + LAYER_DEPTH_MARGIN
+        return min(self.H, max(LAYER_DEPTH_MARGIN, estimate))   # z_c < 0 below the threshold
 
     def z_faces(self):
         """Face depths, fine at the free surface (d), shape ``(cells_z + 1,)``."""
         if self.nz is not None:
             return np.linspace(0.0, self.H, int(self.nz) + 1)
-        return graded_faces(self.H, min(self.surface_spacing, self.spacing),
-                            max(self.bed_spacing, self.spacing), self.growth,
-                            layers=[(self.layer_depth, self.spacing)])
+        faces = graded_faces(self.H, min(self.surface_spacing, self.spacing),
+                             max(self.bed_spacing, self.spacing), self.growth,
+                             layers=[(self.layer_depth, self.spacing)])
+        if faces.size < 4:
+            raise ParameterError("depth", self.H, f"a depth of at least 3 cells of the graded "
+                                 f"grid (here {faces.size - 1}): a deeper pile or smaller sizes")
+        return faces
 
     def y_faces_half(self):
         """Face positions from the symmetry plane (0) to the wall (W/2), fine
         at the wall (d)."""
         if self.ny is not None:
             return np.linspace(0.0, 0.5 * self.width, int(self.ny) + 1)
-        return graded_faces(0.5 * self.width, min(self.wall_spacing, self.centre_spacing),
-                            self.centre_spacing, self.growth, reverse=True)
+        faces = graded_faces(0.5 * self.width, min(self.wall_spacing, self.centre_spacing),
+                             self.centre_spacing, self.growth, reverse=True)
+        if faces.size < 3:
+            raise ParameterError("width", self.width, "a width of at least 2 cells of the graded "
+                                 "grid across the half channel: a wider channel or a smaller "
+                                 "--wall-spacing / --centre-spacing")
+        return faces
 
     def refined(self, factor: float) -> "ChannelParams":
         """The same scene on a grid ``factor`` times finer: every cell size
         divided by ``factor`` and the growth ratio raised to ``1 / factor`` (a
         refinement of one smooth grid mapping); a uniform direction gets
         ``factor`` times the cells."""
-        changes = dict(spacing=self.spacing / factor, surface_spacing=self.surface_spacing / factor,
-                       wall_spacing=self.wall_spacing / factor,
-                       centre_spacing=self.centre_spacing / factor,
-                       bed_spacing=self.bed_spacing / factor, growth=self.growth ** (1 / factor))
+        changes = {}
+        if self.ny is None or self.nz is None:
+            # a coarsening may not grow faster than the ratio bound allows
+            changes = dict(spacing=self.spacing / factor,
+                           surface_spacing=self.surface_spacing / factor,
+                           wall_spacing=self.wall_spacing / factor,
+                           centre_spacing=self.centre_spacing / factor,
+                           bed_spacing=self.bed_spacing / factor,
+                           growth=min(1.5, self.growth ** (1 / factor)))
         if self.ny is not None:
-            changes["ny"] = max(2, round(self.ny * factor))
+            changes["ny"] = max(2, math.floor(self.ny * factor + 0.5))
         if self.nz is not None:
-            changes["nz"] = max(3, round(self.nz * factor))
+            changes["nz"] = max(3, math.floor(self.nz * factor + 0.5))
         return replace(self, **changes)
 
     @property

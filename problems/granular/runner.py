@@ -115,7 +115,7 @@ def run(params: ChannelParams, *, backend: str = DEFAULT_BACKEND, rtol: float | 
     CLI builds it for its output writer); ignored with a ramp, whose system
     carries theta(t)."""
     if rtol is None or atol is None:        # the backend's own defaults
-        r, a = default_tolerances(backend)
+        r, a = default_tolerances(backend, form or default_form(backend))
         rtol = r if rtol is None else rtol
         atol = a if atol is None else atol
     form = form or default_form(backend)

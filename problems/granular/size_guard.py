@@ -102,19 +102,24 @@ def _graded_cells_z(params: ChannelParams, angles, depth: float) -> float:
     when it overflows), without building it: the flowing layer at
     ``spacing``, the bed at ``bed_spacing`` and the ramps between."""
     zc = max(flowing_depth_estimate(a, params.width, params.mu_s, params.mu_w) for a in angles)
-    layer = min(depth, LAYER_DEPTH_FACTOR * zc + LAYER_DEPTH_MARGIN) if math.isfinite(zc) else depth
+    layer = (min(depth, max(LAYER_DEPTH_MARGIN, LAYER_DEPTH_FACTOR * zc + LAYER_DEPTH_MARGIN))
+             if math.isfinite(zc) else depth)
     fine, size, bed = (min(params.surface_spacing, params.spacing), params.spacing,
                        max(params.bed_spacing, params.spacing))
-    with np.errstate(over="ignore"):
-        return (layer / size + max(0.0, depth - layer) / bed + _ramp(fine, size, params.growth)
-                + _ramp(size, bed, params.growth))
+    with np.errstate(over="ignore", divide="ignore"):
+        if params.growth <= 1:                          # every cell at the fine size
+            return depth / fine
+        ramps = _ramp(fine, size, params.growth) + _ramp(size, bed, params.growth)
+        return min(depth / fine, layer / size + max(0.0, depth - layer) / bed + ramps)
 
 
 def _graded_cells_y(params: ChannelParams) -> float:
     """Cells across the half channel of the graded grid (see above)."""
-    coarse = params.centre_spacing
-    return 0.5 * params.width / coarse + _ramp(min(params.wall_spacing, coarse), coarse,
-                                               params.growth)
+    coarse, fine = params.centre_spacing, min(params.wall_spacing, params.centre_spacing)
+    if params.growth <= 1:
+        return 0.5 * params.width / fine
+    return min(0.5 * params.width / fine,
+               0.5 * params.width / coarse + _ramp(fine, coarse, params.growth))
 
 
 def _bytes(b: float) -> str:
