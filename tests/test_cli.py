@@ -165,3 +165,12 @@ def test_the_run_reuses_the_system_built_for_the_writer():
     fresh = run(params, times=times)
     assert reused.system is built and fresh.system is not built
     np.testing.assert_array_equal(reused.solution["Vs"], fresh.solution["Vs"])
+
+
+def test_graded_sizes_with_a_uniform_grid_are_said_to_be_unused(tmp_path, capsys):
+    assert main(["run", "--angle", "28", "--out", str(tmp_path / "u"), "--spacing", "0.3",
+                 "--no-plots"] + SMALL) == 0
+    err = capsys.readouterr().err
+    assert "--spacing not used" in err and "uniform grid" in err
+    record = json.loads((tmp_path / "u" / "run.json").read_text())
+    assert record["system"]["grid"]["ny"] == 4 and record["system"]["grid"]["nz"] == 20

@@ -470,12 +470,26 @@ def _attach_petsc_value(argv: list[str]) -> list[str]:
     return out
 
 
+def _warn_unused_sizes(args) -> None:
+    """A uniform grid has no graded sizes: say so (on stderr) when some were
+    set, by flag or scene key."""
+    if not getattr(args, "grid", None):
+        return
+    unused = [k for k in GRID_SIZES
+              if getattr(args, k, None) not in (None, getattr(ChannelParams, k))]
+    if unused:
+        names = ", ".join(_name(args, k, "--" + k.replace("_", "-")) for k in unused)
+        print(f"granular-flow: warning: {names} not used: {_name(args, 'grid', '--grid')} gives "
+              f"a uniform grid", file=sys.stderr)
+
+
 def check_inputs(args, argv: list[str]) -> tuple[list[ChannelParams], dict]:
     """The input layer of ``run`` and ``sweep``: the scene file applied under
     the flags of ``argv`` (parsed into ``args``), then every check.  Returns
     the parameters at each angle and the backend options, or raises
     :class:`InputError`; nothing is written."""
     _apply_scene(args, _explicit_dests(_attach_petsc_value(argv)))
+    _warn_unused_sizes(args)
     rtol, atol = default_tolerances(args.backend, args.form)
     args.rtol = rtol if args.rtol is None else args.rtol
     args.atol = atol if args.atol is None else args.atol
