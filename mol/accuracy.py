@@ -265,7 +265,7 @@ def plot(points, path, title: str, reference: Reference | None = None, key: str 
         ax.text(0.02, 0.02, "no successful setting: " + ", ".join(never), fontsize=8,
                 transform=ax.transAxes)
     ax.set_xlabel("solve time [s]")
-    ax.set_ylabel(f"max relative error of {key}(t)")
+    ax.set_ylabel(f"max relative error of {key}(t) against the reference")
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)

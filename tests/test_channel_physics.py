@@ -1,4 +1,4 @@
-"""Known answers of SPEC for the channel model: budget, symmetry, threshold,
+"""Known answers of docs/model.md for the channel model: budget, symmetry, threshold,
 the accelerating layer above mu_2, and the scene choices (depth, regularisation)."""
 from __future__ import annotations
 
@@ -77,7 +77,7 @@ def test_above_mu2_the_layer_keeps_accelerating_without_breakdown():
 
 
 def test_doubling_the_depth_changes_no_observable():
-    """SPEC's choice of H: observables change by < 0.2 % when H is doubled."""
+    """The choice of H: observables change by < 0.2 % when H is doubled."""
     angle = 31.2
     p = coarse(angle)
     times = [0] + [t for t in KEY_TIMES if t <= 100]
@@ -114,7 +114,7 @@ def test_regularisation_too_large_is_detected_by_the_same_check():
 
 
 def test_steady_force_balance_width_averaged():
-    """SPEC known answer 6: in a steady state <tau_xz>/P = tan(theta) - mu_w z / W
+    """known answer 6: in a steady state <tau_xz>/P = tan(theta) - mu_w z / W
     wherever the walls slide (friction fully mobilised above that depth)."""
     p = coarse(27.03)
     system = GranularChannel(p)

@@ -144,7 +144,7 @@ def test_without_wall_friction_the_1d_column_equals_the_2d_grid():
         np.testing.assert_allclose(column.solution[key], grid.solution[key], rtol=2e-6, atol=1e-9)
     np.testing.assert_allclose(column.solution["V_wall"], grid.solution["V_wall"],
                                rtol=2e-6, atol=1e-9)
-    # and it is the Bagnold profile's flow (SPEC known answer 4) once developed:
+    # and it is the Bagnold profile's flow (known answer 1 of docs/model.md) once developed:
     assert column.solution["Vs"][-1] > 1.0
 
 

@@ -1,4 +1,4 @@
-"""Onset of a granular surface flow in a narrow inclined channel (SPEC.md)."""
+"""Onset of a granular surface flow in a narrow inclined channel (docs/model.md)."""
 from .params import ChannelParams, ParameterError
 
 __all__ = ["GranularChannel", "GranularChannelDAE", "ChannelParams", "ParameterError"]

@@ -1,4 +1,4 @@
-"""Finite-volume semi-discretisation of the granular channel (SPEC.md).
+"""Finite-volume semi-discretisation of the granular channel (docs/model.md).
 
 Cell-centred finite volumes on ``y in [0, W/2]`` (symmetry face at ``y = 0``)
 or on ``[-W/2, W/2]``, ``z in [0, H]`` (z down from the free surface).  Each

@@ -1,4 +1,4 @@
-"""The observables the paper measures through the glass wall (SPEC.md),
+"""The observables the paper measures through the glass wall (docs/model.md),
 computed from the wall-face velocity profile.
 
 Units: velocities in ``sqrt(g d)``, depths in ``d``, flow rate in
@@ -28,7 +28,7 @@ def selected_observables(names=None) -> tuple[str, ...]:
     return tuple(k for k in OBSERVABLE_NAMES if k in wanted)
 
 
-#: Band of the tail fitted for lambda (SPEC's choice): 0.01 Vs <= V_wall <= 0.1 Vs.
+#: Band of the tail fitted for lambda (the model's choice): 0.01 Vs <= V_wall <= 0.1 Vs.
 TAIL_BAND = (0.01, 0.1)
 
 

@@ -1,4 +1,4 @@
-"""Parameters of the granular channel model (SPEC.md), validated.
+"""Parameters of the granular channel model (docs/model.md), validated.
 
 All quantities are dimensionless: lengths in grain diameters ``d``, time in
 ``sqrt(d/g)``, velocity in ``sqrt(g d)``, stress in ``rho_s g d``.
@@ -82,7 +82,7 @@ class ParameterError(ValueError):
 
 
 def flowing_depth_estimate(angle_deg: float, width: float, mu_s: float, mu_w: float) -> float:
-    """SPEC's first estimate of the steady flowing depth,
+    """The model's first estimate of the steady flowing depth,
     ``z_c = W (tan(theta) - mu_s) / mu_w`` (in d; ``inf`` without walls)."""
     if mu_w == 0:
         return math.inf
@@ -92,7 +92,7 @@ def flowing_depth_estimate(angle_deg: float, width: float, mu_s: float, mu_w: fl
 def default_depth(angle_deg: float, width: float, mu_s: float, mu_w: float) -> float:
     """Depth ``H`` of the pile (in d) chosen from the scene so that the bottom
     never matters: twice the flowing-depth estimate plus 10 d, at least 20 d,
-    rounded up to a whole d.  (SPEC's choice; the doubling test in
+    rounded up to a whole d.  (The model's choice; the doubling test in
     ``tests/test_channel_physics.py`` checks it.)"""
     zc = flowing_depth_estimate(angle_deg, width, mu_s, mu_w)
     if not math.isfinite(zc):
@@ -287,7 +287,7 @@ class ChannelParams:
 
     @property
     def below_threshold(self) -> bool:
-        """``tan(theta) <= mu_s``: no flow can develop (SPEC known answer 2)."""
+        """``tan(theta) <= mu_s``: no flow can develop (known answer 2)."""
         return math.tan(self.theta) <= self.mu_s
 
     @property
@@ -299,7 +299,7 @@ class ChannelParams:
     @property
     def has_steady_state(self) -> bool:
         """False above ``tan(theta) = mu_2``, where the surface layer keeps
-        accelerating (SPEC known answer 6)."""
+        accelerating (known answer 6)."""
         return math.tan(self.theta) < self.mu_2
 
     def with_(self, **changes) -> "ChannelParams":

@@ -193,7 +193,7 @@ def run_one(params: ChannelParams, settings: dict, out: Path, command: list[str]
 
 
 def _answer_no_flow(params: ChannelParams, system, writer, times) -> Outcome:
-    """Below the threshold the pile stays at rest (SPEC known answer 2):
+    """Below the threshold the pile stays at rest (known answer 2):
     the outputs are the rest state at the output times, not integrated."""
     rest = np.zeros(system.n)
     for t in times:

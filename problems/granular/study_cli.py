@@ -126,10 +126,11 @@ def _write_study(args, command, params, points, summary, ref, times, tmp) -> Non
     write_csv(points, tmp / "work_precision.csv")
     title = (f"{params.angle_deg:g} deg, grid {params.cells_y}x{params.cells_z}, "
              f"delta {params.delta:g}, t = 0..{args.t_end:g}")
-    plot(points, tmp / "work_precision.png", title, ref)
+    plot(points, tmp / "work_precision.png", f"time-integration error alone: {title}", ref)
     (tmp / "work_precision.md").write_text(
         f"# Work-precision study: {title}\n\n"
-        f"Error: max over the output times {', '.join(f'{t:g}' for t in times[1:])} of the "
+        f"Every error here is the time-integration error alone, on this grid (not the error "
+        f"against the converged PDE solution). Error: max over the output times {', '.join(f'{t:g}' for t in times[1:])} of the "
         f"relative error against the time reference (CVODE rtol {ref.how['rtol']:g}, "
         f"estimated error Vs {ref.estimated_error['Vs']:.1e}); rms: the root mean square of "
         f"the same. Solve time: minimum of up to {args.repeats} runs while a run takes < 2 s.\n\n"
@@ -157,7 +158,7 @@ def summarise(points) -> dict:
         targets[f"{target:g}"] = entry
         describe = lambda p: "none reaches it" if p is None else (  # noqa: E731
             f"{p.method} {p.setting}, {p.seconds:.3g} s (error {p.error('Vs'):.1e})")
-        lines.append(f"- target error {target:g} in Vs: fastest adaptive {describe(a)}; fastest "
+        lines.append(f"- time integration alone, target error {target:g} in Vs: fastest adaptive {describe(a)}; fastest "
                      f"fixed-step {describe(f)}"
                      + (f"; ratio {ratio:.1f}" if ratio else ""))
     return {"lines": lines, "targets": targets}

@@ -1,1 +1,1 @@
-"""Verification problems with known answers (SPEC known answers 1 and 4)."""
+"""Verification problems with known answers (known answers 1 and 4)."""

@@ -1,4 +1,4 @@
-"""Bagnold's steady profile without side walls (SPEC known answer 1)."""
+"""Bagnold's steady profile without side walls (known answer 1)."""
 from __future__ import annotations
 
 import math

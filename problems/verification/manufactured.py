@@ -1,4 +1,4 @@
-"""A manufactured steady solution of the channel model (SPEC known answer 4).
+"""A manufactured steady solution of the channel model (known answer 4).
 
 ``V_m(y, z) = A (1 - z/H) (1 + B cos(pi y / W))`` on the half channel: even in
 ``y`` (symmetry holds), zero at the bottom, with a shear rate bounded away from
