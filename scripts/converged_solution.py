@@ -16,7 +16,7 @@ triples (1.5, 2, 3) and (2, 3, 4) give Q(1) 0.31719 and 0.31702: 0.05 % apart,
 the scale of this margin.  The time error (IDA at rtol
 1e-6) is below 1e-5 relative, far below the space error.
 
-    .venv/bin/python scripts/converged_solution.py [--angles A ...] [--factors 2 3 4] [--jobs 2]
+    .venv/bin/python scripts/converged_solution.py --overwrite [--angles A ...] [--factors 2 3 4] [--jobs 2]
 
 Writes ``problems/granular/data/converged.json`` (read by the tests and the
 accuracy tables) and ``docs/accuracy/converged.md``; each grid's run is kept
@@ -110,7 +110,12 @@ def main(argv=None) -> int:
                     help="where the extrapolated values go (default: the package's data)")
     ap.add_argument("--table", default=str(ROOT / "docs/accuracy/converged.md"),
                     help="where the markdown table goes")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace --json and --table if they exist (never done otherwise)")
     args = ap.parse_args(argv)
+    existing = [p for p in (args.json, args.table) if Path(p).exists()]
+    if existing and not args.overwrite:
+        ap.error(f"{', '.join(existing)} exist: give --overwrite to replace them")
     jobs = [(a, r) for a in args.angles for r in sorted(args.factors, reverse=True)]
     with ProcessPoolExecutor(args.jobs) as pool:
         runs = list(pool.map(run_one, *zip(*jobs), [args.cache] * len(jobs)))
@@ -149,7 +154,7 @@ def main(argv=None) -> int:
     Path(args.table).write_text(
         "# The converged solution at the paper's angles\n\n"
         f"{out['method']}; family: {out['family']}; factors {factors}; {out['integrator']}.\n"
-        "Made by `.venv/bin/python scripts/converged_solution.py`. Order: the order p solved "
+        "Made by `.venv/bin/python scripts/converged_solution.py --overwrite`. Order: the order p solved "
         "from the three grids ('-' where the three values are not monotone or the order is "
         "outside [0.5, 3]: the finest value is given, +- the spread of the three); +-: a "
         "quarter of the extrapolation's correction to the finest grid.\n\n" + "\n".join(lines) +
