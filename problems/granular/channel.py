@@ -36,30 +36,8 @@ from mol import FluxJacobian, SemiDiscreteSystem, SparsityPattern
 from .observables import OBSERVABLE_NAMES, selected_observables, wall_observables
 from .params import ChannelParams, channel_grid
 from . import kernels
-from .stencils import cell_derivatives, centre_weights, one_sided_gradient
+from .stencils import Rows, cell_derivatives, centre_weights, one_sided_gradient
 from .rheology import shear_stress, wall_face_velocity
-
-
-class _Rows:
-    """Accumulates COO triplets of a sparse operator, one face (row) at a time."""
-
-    def __init__(self, ncols: int) -> None:
-        self.ncols = ncols
-        self.r: list[np.ndarray] = []
-        self.c: list[np.ndarray] = []
-        self.v: list[np.ndarray] = []
-
-    def add(self, rows, cols, vals) -> None:
-        rows, cols = np.broadcast_arrays(np.asarray(rows), np.asarray(cols))
-        self.r.append(rows.ravel())
-        self.c.append(cols.ravel())
-        self.v.append(np.broadcast_to(np.asarray(vals, dtype=float), rows.shape).ravel())
-
-    def matrix(self, nrows: int) -> sp.csr_matrix:
-        m = sp.coo_matrix((np.concatenate(self.v), (np.concatenate(self.r), np.concatenate(self.c))),
-                          shape=(nrows, self.ncols)).tocsr()
-        m.sum_duplicates()
-        return m
 
 
 class GranularChannel(SemiDiscreteSystem):
@@ -104,7 +82,7 @@ class GranularChannel(SemiDiscreteSystem):
         Dy, Dz = cell_derivatives(g, p.full_channel)
         self.Dy_cell, self.Dz_cell = Dy, Dz
 
-        gn, gt = _Rows(g.n), _Rows(g.n)
+        gn, gt = Rows(g.n), Rows(g.n)
         pressure, face = [], 0
         div_r, div_c, div_v = [], [], []
 
@@ -114,32 +92,29 @@ class GranularChannel(SemiDiscreteSystem):
             face += count
             return f
 
-        # interior y-faces between (i, k) and (i+1, k): two-point normal
-        # gradient; the tangential one interpolated from the two centres
-        left, right = idx[:, :-1].ravel(), idx[:, 1:].ravel()
-        f = new_faces(left.size)
-        h_l, h_r = np.tile(hy[:-1], nz), np.tile(hy[1:], nz)
-        inv = 1.0 / np.tile(np.diff(yc), nz)
-        gn.add(f, right, inv)
-        gn.add(f, left, -inv)
-        tmp = (sp.diags(h_r / (h_l + h_r)) @ Dz[left] + sp.diags(h_l / (h_l + h_r)) @ Dz[right]).tocoo()
-        gt.add(f[tmp.row], tmp.col, tmp.data)
-        pressure.append(pcos * np.repeat(zc, ny - 1))
-        div_r += [left, right]; div_c += [f, f]; div_v += [1 / h_l, -1 / h_r]
-        self.sl_yfaces = slice(f[0], f[-1] + 1)
+        def interior(lo, hi, h_lo, h_hi, spacing, tangent, P):
+            """Faces between the cells ``lo`` and ``hi`` (sizes ``h_lo``, ``h_hi``
+            across the face, centres ``spacing`` apart): two-point normal
+            gradient, the tangential one (``tangent``, the cell-centred
+            derivative along the face) interpolated from the two centres."""
+            f = new_faces(lo.size)
+            gn.add(f, hi, 1.0 / spacing)
+            gn.add(f, lo, -1.0 / spacing)
+            tmp = (sp.diags(h_hi / (h_lo + h_hi)) @ tangent[lo]
+                   + sp.diags(h_lo / (h_lo + h_hi)) @ tangent[hi]).tocoo()
+            gt.add(f[tmp.row], tmp.col, tmp.data)
+            pressure.append(P)
+            div_r.extend([lo, hi]); div_c.extend([f, f]); div_v.extend([1 / h_lo, -1 / h_hi])
+            return slice(f[0], f[-1] + 1)
 
-        # interior z-faces between (i, k) and (i, k+1)
-        up, down = idx[:-1].ravel(), idx[1:].ravel()
-        f = new_faces(up.size)
-        h_u, h_d = np.repeat(hz[:-1], ny), np.repeat(hz[1:], ny)
-        inv = 1.0 / np.repeat(np.diff(zc), ny)
-        gn.add(f, down, inv)
-        gn.add(f, up, -inv)
-        tmp = (sp.diags(h_d / (h_u + h_d)) @ Dy[up] + sp.diags(h_u / (h_u + h_d)) @ Dy[down]).tocoo()
-        gt.add(f[tmp.row], tmp.col, tmp.data)
-        pressure.append(pcos * np.repeat(g.z_faces[1:-1], ny))
-        self.sl_zfaces = slice(f[0], f[-1] + 1)
-        div_r += [up, down]; div_c += [f, f]; div_v += [1 / h_u, -1 / h_d]
+        # interior y-faces between (i, k) and (i+1, k), then z-faces between
+        # (i, k) and (i, k+1)
+        self.sl_yfaces = interior(idx[:, :-1].ravel(), idx[:, 1:].ravel(), np.tile(hy[:-1], nz),
+                                  np.tile(hy[1:], nz), np.tile(np.diff(yc), nz), Dz,
+                                  pcos * np.repeat(zc, ny - 1))
+        self.sl_zfaces = interior(idx[:-1].ravel(), idx[1:].ravel(), np.repeat(hz[:-1], ny),
+                                  np.repeat(hz[1:], ny), np.repeat(np.diff(zc), ny), Dy,
+                                  pcos * np.repeat(g.z_faces[1:-1], ny))
 
         # bottom faces (outward +z), V = 0 on the face: the quadratic through
         # the face and the two cells above it (second order)

@@ -89,6 +89,16 @@ def flowing_depth_estimate(angle_deg: float, width: float, mu_s: float, mu_w: fl
     return width * (math.tan(math.radians(angle_deg)) - mu_s) / mu_w
 
 
+def flowing_layer_depth(zc: float, depth: float) -> float:
+    """Depth (d) of the graded grid's flowing layer for the flowing-depth
+    estimate ``zc``: ``LAYER_DEPTH_FACTOR * zc + LAYER_DEPTH_MARGIN``, at
+    least the margin (``zc < 0`` below the threshold), at most ``depth``
+    (all of it without walls, ``zc = inf``)."""
+    if not math.isfinite(zc):
+        return depth
+    return min(depth, max(LAYER_DEPTH_MARGIN, LAYER_DEPTH_FACTOR * zc + LAYER_DEPTH_MARGIN))
+
+
 def default_depth(angle_deg: float, width: float, mu_s: float, mu_w: float) -> float:
     """Depth ``H`` of the pile (in d) chosen from the scene so that the bottom
     never matters: twice the flowing-depth estimate plus 10 d, at least 20 d,
@@ -233,8 +243,7 @@ class ChannelParams:
         z_c + LAYER_DEPTH_MARGIN``; the whole pile without walls), at most ``H``."""
         if self.layer is not None:
             return min(self.H, float(self.layer))
-        estimate = LAYER_DEPTH_FACTOR * self.flowing_depth_estimate + LAYER_DEPTH_MARGIN
-        return min(self.H, max(LAYER_DEPTH_MARGIN, estimate))   # z_c < 0 below the threshold
+        return flowing_layer_depth(self.flowing_depth_estimate, self.H)
 
     def z_faces(self):
         """Face depths, fine at the free surface (d), shape ``(cells_z + 1,)``."""

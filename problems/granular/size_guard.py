@@ -25,8 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .params import (GRID_SIZES, LAYER_DEPTH_FACTOR, LAYER_DEPTH_MARGIN, ChannelParams,
-                     flowing_depth_estimate)
+from .params import GRID_SIZES, ChannelParams, flowing_depth_estimate, flowing_layer_depth
 
 #: Share of the physical memory a run may plan to use by default.
 MEMORY_SHARE = 0.5
@@ -102,8 +101,7 @@ def _graded_cells_z(params: ChannelParams, angles, depth: float) -> float:
     when it overflows), without building it: the flowing layer at
     ``spacing``, the bed at ``bed_spacing`` and the ramps between."""
     zc = max(flowing_depth_estimate(a, params.width, params.mu_s, params.mu_w) for a in angles)
-    layer = (min(depth, max(LAYER_DEPTH_MARGIN, LAYER_DEPTH_FACTOR * zc + LAYER_DEPTH_MARGIN))
-             if math.isfinite(zc) else depth)
+    layer = flowing_layer_depth(zc, depth)
     fine, size, bed = (min(params.surface_spacing, params.spacing), params.spacing,
                        max(params.bed_spacing, params.spacing))
     with np.errstate(over="ignore", divide="ignore"):

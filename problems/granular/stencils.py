@@ -27,11 +27,27 @@ def one_sided_gradient(h1: float, h2: float) -> tuple[float, float, float]:
     return (d1 + d2) / (d1 * d2), -d2 * d2 / den, d1 * d1 / den
 
 
-def _add_rows(r, c, v, rows, cols, vals):
-    rows, cols = np.broadcast_arrays(np.asarray(rows), np.asarray(cols))
-    r.append(rows.ravel())
-    c.append(cols.ravel())
-    v.append(np.broadcast_to(np.asarray(vals, dtype=float), rows.shape).ravel())
+class Rows:
+    """Accumulates COO triplets of a sparse operator, a block of rows at a time
+    (rows, columns and values broadcast together); duplicates are summed."""
+
+    def __init__(self, ncols: int) -> None:
+        self.ncols = ncols
+        self.r: list[np.ndarray] = []
+        self.c: list[np.ndarray] = []
+        self.v: list[np.ndarray] = []
+
+    def add(self, rows, cols, vals) -> None:
+        rows, cols = np.broadcast_arrays(np.asarray(rows), np.asarray(cols))
+        self.r.append(rows.ravel())
+        self.c.append(cols.ravel())
+        self.v.append(np.broadcast_to(np.asarray(vals, dtype=float), rows.shape).ravel())
+
+    def matrix(self, nrows: int) -> sp.csr_matrix:
+        m = sp.coo_matrix((np.concatenate(self.v), (np.concatenate(self.r), np.concatenate(self.c))),
+                          shape=(nrows, self.ncols)).tocsr()
+        m.sum_duplicates()
+        return m
 
 
 def cell_derivatives(g: Grid2D, full_channel: bool) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -47,27 +63,26 @@ def cell_derivatives(g: Grid2D, full_channel: bool) -> tuple[sp.csr_matrix, sp.c
     ny, nz = g.ny, g.nz
     idx = np.arange(g.n).reshape(nz, ny)
     yc, zc = g.y_centres, g.z_centres
-    r, c, v = [], [], []
+    dz = Rows(g.n)
     if nz >= 3:
         wz = lagrange_weights(np.stack([zc[:-2], zc[1:-1], zc[2:]], axis=1), zc[1:-1], 1)
         for j, off in enumerate((-1, 0, 1)):
-            _add_rows(r, c, v, idx[1:-1], idx[1 + off:nz - 1 + off], wz[:, j, None])
+            dz.add(idx[1:-1], idx[1 + off:nz - 1 + off], wz[:, j, None])
     inv = 1.0 / (zc[1] - zc[0])
-    _add_rows(r, c, v, idx[0], idx[1], inv)
-    _add_rows(r, c, v, idx[0], idx[0], -inv)
+    dz.add(idx[0], idx[1], inv)
+    dz.add(idx[0], idx[0], -inv)
     wb = lagrange_weights(np.array([zc[-2], zc[-1], g.z_hi]), zc[-1], 1)
-    _add_rows(r, c, v, idx[-1], idx[-2], wb[0])
-    _add_rows(r, c, v, idx[-1], idx[-1], wb[1])
-    Dz = sp.coo_matrix((np.concatenate(v), (np.concatenate(r), np.concatenate(c))),
-                       shape=(g.n, g.n)).tocsr()
+    dz.add(idx[-1], idx[-2], wb[0])
+    dz.add(idx[-1], idx[-1], wb[1])
+    Dz = dz.matrix(g.n)
 
-    r, c, v = [], [], []
+    dy = Rows(g.n)
     if ny == 1:                                        # a column: no y-derivative
         return sp.csr_matrix((g.n, g.n)), Dz
     if ny >= 3:
         wy = lagrange_weights(np.stack([yc[:-2], yc[1:-1], yc[2:]], axis=1), yc[1:-1], 1)
         for j, off in enumerate((-1, 0, 1)):
-            _add_rows(r, c, v, idx[:, 1:-1], idx[:, 1 + off:ny - 1 + off], wy[None, :, j])
+            dy.add(idx[:, 1:-1], idx[:, 1 + off:ny - 1 + off], wy[None, :, j])
     edges = [(ny - 1, ny - 2, ny - 3)]                 # the east wall
     if full_channel:
         edges.append((0, 1, 2))                        # the west wall
@@ -75,18 +90,16 @@ def cell_derivatives(g: Grid2D, full_channel: bool) -> tuple[sp.csr_matrix, sp.c
         if ny >= 3:
             w = lagrange_weights(yc[[i0, i1, i2]], yc[i0], 1)
             for i, wi in zip((i0, i1, i2), w):
-                _add_rows(r, c, v, idx[:, i0], idx[:, i], wi)
+                dy.add(idx[:, i0], idx[:, i], wi)
         else:
             inv = 1.0 / (yc[i0] - yc[i1])
-            _add_rows(r, c, v, idx[:, i0], idx[:, i0], inv)
-            _add_rows(r, c, v, idx[:, i0], idx[:, i1], -inv)
+            dy.add(idx[:, i0], idx[:, i0], inv)
+            dy.add(idx[:, i0], idx[:, i1], -inv)
     if not full_channel:                               # mirror ghost V(-y0) = V(y0)
         w = lagrange_weights(np.array([-yc[0], yc[0], yc[1]]), yc[0], 1)
-        _add_rows(r, c, v, idx[:, 0], idx[:, 0], w[0] + w[1])
-        _add_rows(r, c, v, idx[:, 0], idx[:, 1], w[2])
-    Dy = sp.coo_matrix((np.concatenate(v), (np.concatenate(r), np.concatenate(c))),
-                       shape=(g.n, g.n)).tocsr()
-    return Dy, Dz
+        dy.add(idx[:, 0], idx[:, 0], w[0] + w[1])
+        dy.add(idx[:, 0], idx[:, 1], w[2])
+    return dy.matrix(g.n), Dz
 
 
 def surface_weights(z: np.ndarray) -> np.ndarray:
