@@ -134,6 +134,7 @@ class WorkPoint:
     status: str                  # "ok", "failed at t = ... (reason)", "unavailable: ..."
     message: str = ""
     info: dict = field(default_factory=dict)
+    values: dict = field(default_factory=dict)   # key -> the run's values at the times
 
     @property
     def ok(self) -> bool:
@@ -170,7 +171,8 @@ def work_point(make_system, times, method: str, setting: str, reference: Referen
     return WorkPoint(method=method, setting=setting, errors=errors, seconds=best,
                      setup_seconds=setup, repeats=n, steps=sol.stats.n_steps,
                      rhs_evals=sol.stats.n_rhs, jac_evals=sol.stats.n_jac, status=status,
-                     message=sol.message, info=_plain(sol.info))
+                     message=sol.message, info=_plain(sol.info),
+                     values={k: [float(v) for v in sol[k]] for k in keys} if sol.success else {})
 
 
 def _plain(obj):

@@ -53,30 +53,56 @@ def test_study_writes_every_output_and_keeps_failures(tmp_path, capsys):
     code = main(["study", "--angle", "28", "--out", str(out), "--cache", str(tmp_path / "c"),
                  "--methods", "cvode", "ida", "--tolerances", "1e-5", "1e-7",
                  "--fixed", "bdf2", "euler", "--dts", "0.2", "0.1", "--repeats", "1",
-                 "--quiet"] + TINY)
+                 "--grids", "x1", "x2", "--quiet"] + TINY)
     assert code == 0
     assert {p.name for p in out.iterdir()} == {"work_precision.csv", "work_precision.png",
-                                               "work_precision.md", "work_precision.json"}
+                                               "work_precision_time.png", "work_precision.md",
+                                               "work_precision.json"}
     rows = list(csv.DictReader(open(out / "work_precision.csv")))
     assert list(rows[0]) == ["method", "setting", "error_Vs", "error_Q", "seconds", "steps",
-                             "rhs_evals", "jac_evals", "status"]
-    by = {(r["method"], r["setting"]): r for r in rows}
-    assert len(rows) == 2 * 2 + 2 * 2
-    # Adaptive error falls with the tolerance; BDF2's with the step, at order ~2.
-    for m in ("cvode", "ida"):
-        assert float(by[m, "rtol=1e-07"]["error_Vs"]) < float(by[m, "rtol=1e-05"]["error_Vs"])
-    ratio = float(by["bdf2", "dt=0.2"]["error_Vs"]) / float(by["bdf2", "dt=0.1"]["error_Vs"])
-    assert 2.8 < ratio < 5.5
-    # The unstable explicit runs are rows with their status, and no error.
-    for dt in ("0.2", "0.1"):
-        row = by["euler", f"dt={dt}"]
-        assert row["status"].startswith("failed") and "unstable" in row["status"]
-        assert row["error_Vs"] == ""
+                             "rhs_evals", "jac_evals", "status", "grid", "unknowns",
+                             "error_total_Vs", "error_total_Q", "error_space_Vs",
+                             "error_space_Q"]
+    by = {(r["grid"], r["method"], r["setting"]): r for r in rows}
+    assert len(rows) == 2 * (2 * 2 + 2 * 2)
+    assert {r["unknowns"] for r in rows} == {str(4 * 20), str(8 * 40)}
+    for grid in ("x1", "x2"):
+        # Adaptive time error falls with the tolerance; BDF2's with the step, at order ~2.
+        for m in ("cvode", "ida"):
+            assert (float(by[grid, m, "rtol=1e-07"]["error_Vs"])
+                    < float(by[grid, m, "rtol=1e-05"]["error_Vs"]))
+        ratio = (float(by[grid, "bdf2", "dt=0.2"]["error_Vs"])
+                 / float(by[grid, "bdf2", "dt=0.1"]["error_Vs"]))
+        assert 2.8 < ratio < 5.5
+        # The unstable explicit runs are rows with their status, and no error.
+        for dt in ("0.2", "0.1"):
+            row = by[grid, "euler", f"dt={dt}"]
+            assert row["status"].startswith("failed") and "unstable" in row["status"]
+            assert row["error_Vs"] == "" and row["error_total_Vs"] == ""
     record = json.loads((out / "work_precision.json").read_text())
+    space_of = {g["spec"]: g["error_space"] for g in record["grids"]}
+    for row, point in zip(record["rows"], record["points"]):
+        if point["status"] != "ok":
+            continue
+        for k in ("Vs", "Q"):
+            # total = space + time: the triangle inequality of the max norms
+            # (the time error is taken over a superset of the times, relative
+            # to the time reference r, not to the converged c: |r / c| <= 1 + space)
+            total, space = row["error_total"][k], space_of[row["grid"]][k]
+            time = point["errors"][k]["max_rel"]
+            assert abs(total - space) <= time * (1 + space) * (1 + 1e-9) + 1e-15
+    # On a 4.75 d x 1.75 d grid the space error is percent-sized and Vs's
+    # halves with the grid (first order), far above the time errors.
+    space = {g: float(by[g, "ida", "rtol=1e-07"]["error_space_Vs"]) for g in ("x1", "x2")}
+    assert 1e-2 < space["x1"] < 0.3 and 1.5 < space["x1"] / space["x2"] < 3
     assert set(record["norms"]) == {"max_rel", "rms_rel"}
-    assert record["summary"]["0.001"]["adaptive"]["error_Vs"] <= 1e-3
+    assert record["converged"]["source"].startswith("the package's table")
+    assert record["summary"]["time_alone"]["0.001"]["adaptive"]["error_time_Vs"] <= 1e-3
+    # No run on these grids reaches 1 % in Vs against the PDE: the summary says so.
+    assert record["summary"]["targets"]["0.01/Vs"]["adaptive"] is None
     text = (out / "work_precision.md").read_text()
-    assert "target error 0.0001 in Vs: fastest adaptive" in text
+    assert "time integration alone on x1 (4x20), target 0.0001 in Vs: fastest adaptive" in text
+    assert "| 0.01 | Vs | none reaches it | none reaches it | — |" in text
 
 
 def test_bad_study_input_exits_2_and_writes_nothing(tmp_path, monkeypatch, capsys):

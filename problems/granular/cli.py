@@ -234,6 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="rtol ladder of the adaptive methods (default 1e-3 ... 1e-10; atol = 1e-4 rtol)")
     study.add_argument("--dts", type=float, nargs="+", default=None, metavar="DT",
                        help="step ladder of the fixed-step methods (default 0.2 0.1 0.05 0.025 0.0125)")
+    study.add_argument("--grids", nargs="+", default=None, metavar="GRID",
+                       help="grids to cross with the methods: xR (the scene's grid refined by R), "
+                            "uniform:H (spacing H d) or NYxNZ (default: x0.5 x1 x1.4 x2)")
     study.add_argument("--repeats", type=int, default=3,
                        help="runs per setting while a run takes < 2 s; the minimum time counts (default 3)")
     _add_out_args(study, "a new folder study_theta_<angle> here")

@@ -1,38 +1,46 @@
 """Reference solutions and the work-precision study of the channel model.
 
 * The *time reference* of a scene integrates the same semi-discrete system
-  (same grid, same regularisation) with CVODE at rtol 1e-11, a decade below
-  the study's tightest tolerance, and checks it against rtol 1e-10; the
-  difference is its (upper) estimated error.
+  (same grid, same regularisation) with CVODE a decade below the study's
+  tightest tolerance (rtol 1e-11 at most), and checks it against a decade
+  looser; the difference is its (upper) estimated error.
 * The *refinement reference* integrates the scene on the grid refined by 2 in
   both directions with delta and eps divided by 10; its difference from the
   time reference estimates the space + regularisation error of the scene.
-* The study runs every adaptive method over a tolerance ladder and every
-  fixed-step method over a step ladder (factor 2) on the scene, and measures
-  the error of ``Vs(t)`` and ``Q(t)`` against the time reference (norms in
-  :mod:`mol.accuracy`) and the solve time.
+* The *converged solution* of the PDE (:mod:`.converged`): Richardson over
+  the reference grid family, from the package's table or computed.
+* The study crosses grids (:func:`grid_of`), adaptive methods over a
+  tolerance ladder and fixed-step methods over a step ladder, and gives each
+  run three errors of ``Vs(t)`` and ``Q(t)``: against the converged solution
+  (*total*: space, time and regularisation), against its grid's time
+  reference (*time*), and its grid's time reference against the converged
+  solution (*space*).  The time errors use the norms of :mod:`mol.accuracy`
+  over every output time after 0; the total and space errors are the largest
+  relative error over the output times from t = 1 (:data:`.converged.ERROR_FROM`).
 
-Output times of the study are the paper's key times (0.5 to 200 sqrt(d/g)),
-where ``Vs`` and ``Q`` are well above the creep level, so the relative error
-is meaningful at every one of them.
+Output times of the study are those of the stored converged solution (0.5 to
+200 sqrt(d/g)), where Vs and Q are well above the creep level.
 """
 from __future__ import annotations
 
+import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 import mol
-from mol.accuracy import Reference, ReferenceCache, time_reference, work_point
+from mol.accuracy import Reference, ReferenceCache, WorkPoint, time_reference, work_point
 
+from . import converged as pde
 from .channel import GranularChannel
 from .params import ChannelParams
-from .runner import KEY_TIMES
 
 KEYS = ("Vs", "Q")
-#: The time reference is CVODE at rtol 1e-11, a decade below the study's
-#: tightest setting, checked against rtol 1e-10.
+#: The time reference is CVODE a decade below the study's tightest tolerance,
+#: at most rtol 1e-11 (a decade below the default ladder's 1e-10), checked
+#: against a decade looser.
 REFERENCE_RTOL = 1e-11
 REFERENCE_ATOL = 1e-15
 #: Tolerance ladder of the adaptive methods and step ladder of the fixed-step ones.
@@ -48,8 +56,52 @@ FIXED_NEWTON_RTOL = 1e-9
 ADAPTIVE_MAX_STEPS = 20_000
 
 
+#: The study's grids unless told: the scene's grid coarsened by 2, as it is,
+#: and refined by 1.4 and 2 (every cell size divided by the factor).
+GRIDS = ("x0.5", "x1", "x1.4", "x2")
+#: Refinement factors a grid of the study may have.
+REFINE_RANGE = (0.1, 8.0)
+
+
 def study_times(t_end: float) -> np.ndarray:
-    return np.unique(np.array([0.0] + [t for t in KEY_TIMES if t <= t_end] + [t_end]))
+    """0, the converged solution's output times up to ``t_end``, and ``t_end``."""
+    return np.unique(np.array([t for t in pde.TIMES if t <= t_end] + [t_end]))
+
+
+def reference_rtol(tolerances) -> float:
+    """The time reference's rtol: a decade below the tightest tolerance of
+    the ladder, at most 1e-11 (a tighter one costs far more and estimates a
+    time error nobody asks for)."""
+    return max(REFERENCE_RTOL, min(tolerances, default=1e-10) / 10)
+
+
+def grid_of(params: ChannelParams, spec: str) -> ChannelParams:
+    """The scene ``params`` on the grid ``spec``: ``xR`` the scene's own grid
+    refined by R (every cell size divided by R, :meth:`ChannelParams.refined`;
+    ``x0.5`` coarsens), ``uniform:H`` a uniform grid of spacing H d, ``NYxNZ``
+    a uniform grid of NY x NZ cells.  Raises ValueError naming the allowed
+    forms."""
+    text = spec.strip()
+    try:
+        if text.startswith("x"):
+            factor = float(text[1:])
+            if not (math.isfinite(factor) and REFINE_RANGE[0] <= factor <= REFINE_RANGE[1]):
+                raise ValueError
+            return params.refined(factor) if factor != 1 else params
+        if text.startswith("uniform:"):
+            h = float(text.split(":", 1)[1])
+            if not (math.isfinite(h) and 0.01 <= h <= 10):
+                raise ValueError
+            return params.with_(ny=max(2, math.ceil(params.width / 2 / h - 1e-9)),
+                                nz=max(3, math.ceil(params.H / h - 1e-9)))
+        ny, nz = (int(v) for v in text.split("x"))
+        if ny < 2 or nz < 3:
+            raise ValueError
+        return params.with_(ny=ny, nz=nz)
+    except ValueError:
+        raise ValueError(f"grid {spec!r} is invalid: allowed xR (the scene's grid refined by R, "
+                         f"{REFINE_RANGE[0]:g} <= R <= {REFINE_RANGE[1]:g}), uniform:H (spacing "
+                         f"H d, 0.01 <= H <= 10) or NYxNZ (NY >= 2, NZ >= 3)") from None
 
 
 def default_cache() -> Path:
@@ -62,13 +114,14 @@ def _definition(params: ChannelParams, times, kind: str, **extra) -> dict:
             "times": [float(t) for t in times], **extra}
 
 
-def get_time_reference(params: ChannelParams, times, cache: ReferenceCache):
-    """The time reference of ``params`` at ``times`` (cached); returns
-    ``(reference, was_cached)``."""
-    definition = _definition(params, times, "time", rtol=REFERENCE_RTOL, atol=REFERENCE_ATOL)
+def get_time_reference(params: ChannelParams, times, cache: ReferenceCache,
+                       rtol: float = REFERENCE_RTOL):
+    """The time reference of ``params`` at ``times`` at ``rtol`` (cached;
+    checked at ``10 rtol``); returns ``(reference, was_cached)``."""
+    atol = rtol * REFERENCE_ATOL / REFERENCE_RTOL
+    definition = _definition(params, times, "time", rtol=rtol, atol=atol)
     return cache.get(definition, lambda: time_reference(
-        lambda: GranularChannel(params), times, KEYS, rtol=10 * REFERENCE_RTOL,
-        atol=10 * REFERENCE_ATOL))
+        lambda: GranularChannel(params), times, KEYS, rtol=10 * rtol, atol=10 * atol))
 
 
 def refined(params: ChannelParams) -> ChannelParams:
@@ -110,42 +163,101 @@ def available(method: str) -> bool:
     return True
 
 
-def run_study(params: ChannelParams, times, reference: Reference, *, adaptive=ADAPTIVE,
-              fixed=FIXED, tolerances=TOLERANCES, steps=STEPS, repeats: int = 3,
-              progress=None) -> list:
-    """Every method at every setting; failures and unavailable methods stay in
-    the list with their status."""
-    points = []
+@dataclass
+class GridEntry:
+    """One grid of the study: its scene, time reference and space error
+    (the time reference against the converged solution, per observable)."""
 
-    def make():
-        return GranularChannel(params)
+    spec: str
+    params: ChannelParams
+    unknowns: int
+    reference: Reference
+    space: dict
 
-    for spec in adaptive:
-        method, _, petsc = spec.partition(":")
-        extra = {"petsc": petsc} if petsc else {}
-        for rtol in tolerances:
-            setting = f"rtol={rtol:.0e}"
+    @property
+    def label(self) -> str:
+        return f"{self.spec} ({self.params.cells_y}x{self.params.cells_z})"
+
+
+@dataclass
+class StudyRow:
+    """One run of the study: its grid, the work point (time errors against
+    the grid's time reference) and its total error against the converged
+    solution (nan where the run failed)."""
+
+    grid: GridEntry
+    point: WorkPoint
+    total: dict
+
+    @property
+    def space(self) -> dict:
+        return self.grid.space
+
+    def error(self, kind: str, key: str) -> float:
+        """``kind``: ``"total"``, ``"space"`` or ``"time"`` (max_rel)."""
+        if kind == "time":
+            return self.point.error(key)
+        if not self.point.ok:
+            return math.nan
+        return (self.total if kind == "total" else self.space)[key]
+
+    @property
+    def fixed(self) -> bool:
+        return self.point.method.split(":")[0] in mol.FIXED_STEP_METHODS
+
+
+def prepare_grids(params: ChannelParams, specs, times, cache: ReferenceCache,
+                  converged_ref: pde.Converged, ref_rtol: float, progress=None) -> list:
+    """Each grid's scene, time reference (cached) and space error."""
+    grids = []
+    for spec in specs:
+        p = grid_of(params, spec)
+        if progress:
+            progress(f"time reference on {spec} ({p.cells_y}x{p.cells_z})")
+        ref, _ = get_time_reference(p, times, cache, rtol=ref_rtol)
+        space = pde.pde_errors(ref.values, converged_ref)
+        grids.append(GridEntry(spec=spec, params=p, unknowns=p.cells_y * p.cells_z,
+                               reference=ref, space=space))
+    return grids
+
+
+def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, fixed=FIXED,
+              tolerances=TOLERANCES, steps=STEPS, repeats: int = 3, progress=None) -> list:
+    """Every method at every setting on every grid (:class:`StudyRow`s);
+    failures and unavailable methods stay in the list with their status."""
+    rows = []
+    for grid in grids:
+        def make(p=grid.params):
+            return GranularChannel(p)
+
+        settings = []
+        for spec in adaptive:
+            method, _, petsc = spec.partition(":")
+            extra = {"petsc": petsc} if petsc else {}
+            for rtol in tolerances:
+                settings.append((spec, f"rtol={rtol:.0e}", dict(
+                    rtol=rtol, atol=rtol * 1e-4, max_steps=ADAPTIVE_MAX_STEPS, **extra)))
+        for method in fixed:
+            for dt in steps:
+                settings.append((method, f"dt={dt:g}", dict(
+                    rtol=FIXED_NEWTON_RTOL, atol=FIXED_NEWTON_RTOL * 1e-4, dt=dt)))
+        for spec, setting, options in settings:
             if not available(spec):
-                points.append(_unavailable(spec, setting))
-                continue
-            points.append(work_point(make, times, method, setting, reference, KEYS, rtol=rtol,
-                                     atol=rtol * 1e-4, repeats=repeats,
-                                     max_steps=ADAPTIVE_MAX_STEPS, **extra))
+                point = _unavailable(spec, setting)
+            else:
+                point = work_point(make, times, spec.split(":")[0], setting, grid.reference,
+                                   KEYS, repeats=repeats, **options)
+                if spec != point.method:
+                    point.method = spec
+            total = (pde.pde_errors(point.values, converged_ref) if point.ok
+                     else {k: math.nan for k in KEYS})
+            rows.append(StudyRow(grid=grid, point=point, total=total))
             if progress:
-                progress(points[-1])
-    for method in fixed:
-        for dt in steps:
-            points.append(work_point(make, times, method, f"dt={dt:g}", reference, KEYS,
-                                     rtol=FIXED_NEWTON_RTOL, atol=FIXED_NEWTON_RTOL * 1e-4,
-                                     repeats=repeats, dt=dt))
-            if progress:
-                progress(points[-1])
-    return points
+                progress(rows[-1])
+    return rows
 
 
 def _unavailable(method: str, setting: str):
-    from mol.accuracy import WorkPoint
-
     return WorkPoint(method=method, setting=setting, errors={}, seconds=float("nan"),
                      setup_seconds=float("nan"), repeats=0, steps=None, rhs_evals=0,
                      jac_evals=0, status="unavailable: petsc4py is not installed")

@@ -8,20 +8,19 @@ import math
 import sys
 
 import mol
-from mol.accuracy import (ReferenceCache, fastest_within, markdown_table, plot, write_csv,
-                          write_json)
+from mol.accuracy import ReferenceCache, plot, write_json
 
-from . import budget, study
+from . import budget, study, study_report
+from . import converged as pde
 from .cli import InputError, scene_params
+from .size_guard import check_size
 from .output_folder import check_target, claim_out, folder_label
 from .runner import _jsonable, _versions
 
-#: Target errors of the study's summary (max relative error of Vs).
-TARGETS = (1e-3, 1e-4)
 ADAPTIVE_METHODS = tuple(m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS)
 #: The files each command writes into its --out folder (what --overwrite replaces).
-STUDY_FILES = ("work_precision.csv", "work_precision.png", "work_precision.md",
-               "work_precision.json")
+STUDY_FILES = ("work_precision.csv", "work_precision.png", "work_precision_time.png",
+               "work_precision.md", "work_precision.json")
 BUDGET_FILES = ("error_budget.md", "error_budget.json")
 
 
@@ -91,79 +90,119 @@ def _check_study_args(args) -> tuple[list, list, list, list]:
     return adaptive, fixed, tolerances, dts
 
 
+def _check_grids(args, params) -> list:
+    """``--grids``: each spec parses (:func:`.study.grid_of`) and its system
+    fits in memory; returns the specs."""
+    specs = list(args.grids) if args.grids else list(study.GRIDS)
+    for spec in specs:
+        try:
+            grid = study.grid_of(params, spec)
+        except ValueError as exc:
+            raise InputError(f"--grids: {exc}") from None
+        check_size(grid, max_unknowns=getattr(args, "max_unknowns", None),
+                   labels=lambda dest, flag: "--grids " + spec)
+    if len(set(specs)) != len(specs):
+        raise InputError(f"--grids {' '.join(specs)}: a grid is given twice; allowed distinct grids")
+    return specs
+
+
 def study_command(args, command) -> int:
     (params,) = scene_params(args, [args.angle])
     adaptive, fixed, tolerances, dts = _check_study_args(args)
+    specs = _check_grids(args, params)
     cache = _cache(args)
     with claim_out(args.out, overwrite=args.overwrite, names=STUDY_FILES,
                    default=f"study_theta_{folder_label(args.angle)}") as folder:
-        return _study(args, command, params, adaptive, fixed, tolerances, dts, cache, folder)
+        return _study(args, command, params, specs, adaptive, fixed, tolerances, dts, cache,
+                      folder)
 
 
-def _study(args, command, params, adaptive, fixed, tolerances, dts, cache, folder) -> int:
+def _study(args, command, params, specs, adaptive, fixed, tolerances, dts, cache,
+           folder) -> int:
     out = folder.path
     times = study.study_times(args.t_end)
-    ref, cached = study.get_time_reference(params, times, cache)
 
-    def report(point):
+    def note(text):
         if not args.quiet:
-            err = f"err Vs {point.error('Vs'):.2e}" if point.ok else point.status
-            print(f"  {point.method:>10} {point.setting:<12} {point.seconds:8.3g} s  {err}",
-                  file=sys.stderr, flush=True)
+            print(f"  {text}", file=sys.stderr, flush=True)
 
-    points = study.run_study(params, times, ref, adaptive=adaptive, fixed=fixed,
-                             tolerances=tolerances, steps=dts, repeats=args.repeats,
-                             progress=report)
-    summary = summarise(points)
+    converged = pde.converged(params, times, cache.directory / "converged", progress=note)
+    uncertainty = {k: converged.relative_uncertainty(k) for k in study.KEYS}
+    grids = study.prepare_grids(params, specs, times, cache, converged,
+                                study.reference_rtol(tolerances), progress=note)
+
+    def report(row):
+        p = row.point
+        err = (f"total Vs {row.error('total', 'Vs'):.2e} Q {row.error('total', 'Q'):.2e}, "
+               f"time Vs {p.error('Vs'):.2e}") if p.ok else p.status
+        note(f"{row.grid.spec:>10} {p.method:>10} {p.setting:<12} {p.seconds:8.3g} s  {err}")
+
+    rows = study.run_study(grids, times, converged, adaptive=adaptive, fixed=fixed,
+                           tolerances=tolerances, steps=dts, repeats=args.repeats,
+                           progress=report)
+    own = "x1" if "x1" in specs else None
+    summary = study_report.summarise(rows, uncertainty, scene_grid=own)
     with folder.staged() as tmp:
-        _write_study(args, command, params, points, summary, ref, times, tmp)
+        _write_study(args, command, params, grids, rows, summary, converged, uncertainty,
+                     times, tmp)
+    print(summary["headline_line"])
     print("\n".join(summary["lines"]))
+    print("\n".join(summary["time_lines"]))
     print(f"outputs in {out}")
     return 0
 
 
-def _write_study(args, command, params, points, summary, ref, times, tmp) -> None:
-    write_csv(points, tmp / "work_precision.csv")
-    title = (f"{params.angle_deg:g} deg, grid {params.cells_y}x{params.cells_z}, "
-             f"delta {params.delta:g}, t = 0..{args.t_end:g}")
-    plot(points, tmp / "work_precision.png", f"time-integration error alone: {title}", ref)
+def _write_study(args, command, params, grids, rows, summary, converged, uncertainty, times,
+                 tmp) -> None:
+    study_report.write_csv(rows, tmp / "work_precision.csv")
+    title = (f"{params.angle_deg:g} deg, delta {params.delta:g}, t = 0..{args.t_end:g}, grids "
+             + ", ".join(g.label for g in grids))
+    study_report.plot_total(rows, tmp / "work_precision.png",
+                            f"error against the converged PDE solution: {title}", uncertainty)
+    own = next((g for g in grids if g.spec == "x1"), grids[0])
+    plot([r.point for r in rows if r.grid is own], tmp / "work_precision_time.png",
+         f"time-integration error alone on {own.label}: {params.angle_deg:g} deg", own.reference)
+    fronts = {k: study_report.pareto(rows, k) for k in study.KEYS}
+    front_lines = [f"- {k}: " + "; ".join(
+        f"{r.point.method} {r.point.setting} on {r.grid.spec} ({r.point.seconds:.3g} s, "
+        f"{r.error('total', k):.1e})" for r in fronts[k]) for k in study.KEYS]
+    grid_lines = [f"| {g.spec} | {g.params.cells_y}x{g.params.cells_z} | {g.unknowns} | "
+                  f"{g.space['Vs']:.2e} | {g.space['Q']:.2e} | {g.reference.how['rtol']:g} |"
+                  for g in grids]
     (tmp / "work_precision.md").write_text(
         f"# Work-precision study: {title}\n\n"
-        f"Every error here is the time-integration error alone, on this grid (not the error "
-        f"against the converged PDE solution). Error: max over the output times {', '.join(f'{t:g}' for t in times[1:])} of the "
-        f"relative error against the time reference (CVODE rtol {ref.how['rtol']:g}, "
-        f"estimated error Vs {ref.estimated_error['Vs']:.1e}); rms: the root mean square of "
-        f"the same. Solve time: minimum of up to {args.repeats} runs while a run takes < 2 s.\n\n"
-        + "\n".join(summary["lines"]) + "\n\n" + markdown_table(points) + "\n")
-    write_json(points, ref, tmp / "work_precision.json",
+        f"Generated by `{' '.join(command)}`.\n\n"
+        "Three errors per run, each the largest relative error of Vs(t) or Q(t):\n\n"
+        f"* **total**: against the converged solution of the PDE ({converged.source}; its own "
+        f"relative uncertainty from t = {pde.ERROR_FROM:g}: Vs {uncertainty['Vs']:.1e}, "
+        f"Q {uncertainty['Q']:.1e}), over the output times from t = {pde.ERROR_FROM:g};\n"
+        "* **space**: the grid's time reference against the converged solution, over the same "
+        "times (the grid's space error, regularisation included);\n"
+        "* **time**: against the grid's time reference (CVODE, a decade below the tightest "
+        "tolerance), over every output time "
+        f"{', '.join(f'{t:g}' for t in times[1:])}: the time-integration error alone.\n\n"
+        f"Solve time: minimum of up to {args.repeats} runs while a run takes < 2 s.\n\n"
+        "## Grids\n\n| grid | cells | unknowns | space error Vs | space error Q | "
+        "time reference rtol |\n|---|---|---|---|---|---|\n" + "\n".join(grid_lines) + "\n\n"
+        "## The cheapest way to each target (total error)\n\n"
+        + summary["headline_line"] + "\n\n" + "\n".join(summary["lines"]) + "\n\n"
+        "## Pareto front (total error against solve time)\n\n" + "\n".join(front_lines)
+        + "\n\n## Time integration alone\n\n" + ("\n".join(summary["time_lines"]) or "-")
+        + "\n\n## Every run\n\n" + study_report.markdown_table(rows) + "\n")
+    write_json([r.point for r in rows], own.reference, tmp / "work_precision.json",
                {"command": command, "scene": params.describe(), "times": list(times),
-                "summary": summary["targets"], "versions": _versions()})
-
-
-def summarise(points) -> dict:
-    """For each target error of Vs: the fastest adaptive and fixed-step
-    settings that reach it, and the ratio of their times."""
-    lines, targets = [], {}
-    for target in TARGETS:
-        best = {kind: fastest_within(points, target, fixed=kind) for kind in (False, True)}
-        entry = {}
-        for kind, p in best.items():
-            label = "fixed-step" if kind else "adaptive"
-            entry[label] = None if p is None else {"method": p.method, "setting": p.setting,
-                                                   "seconds": p.seconds,
-                                                   "error_Vs": p.error("Vs")}
-        a, f = best[False], best[True]
-        ratio = f.seconds / a.seconds if a and f else None
-        entry["ratio_fixed_over_adaptive"] = ratio
-        targets[f"{target:g}"] = entry
-        describe = lambda p: "none reaches it" if p is None else (  # noqa: E731
-            f"{p.method} {p.setting}, {p.seconds:.3g} s (error {p.error('Vs'):.1e})")
-        lines.append(f"- time integration alone, target error {target:g} in Vs: fastest adaptive {describe(a)}; fastest "
-                     f"fixed-step {describe(f)}"
-                     + (f"; ratio {ratio:.1f}" if ratio else ""))
-    return {"lines": lines, "targets": targets}
-
-
+                "converged": {"source": converged.source, "relative_uncertainty": uncertainty,
+                              "Vs": list(converged["Vs"]), "Q": list(converged["Q"])},
+                "grids": [{"spec": g.spec, "cells": [g.params.cells_y, g.params.cells_z],
+                           "unknowns": g.unknowns, "error_space": g.space,
+                           "reference": {"how": g.reference.how,
+                                         "estimated_error": g.reference.estimated_error}}
+                          for g in grids],
+                "rows": [{"grid": r.grid.spec, "method": r.point.method,
+                          "setting": r.point.setting, "error_total": r.total}
+                         for r in rows],
+                "summary": {k: summary[k] for k in ("targets", "headline", "time_alone")},
+                "versions": _versions()})
 
 
 def budget_command(args, command) -> int:

@@ -1,0 +1,243 @@
+"""The converged solution of the channel PDE and errors against it.
+
+The converged solution is the Richardson extrapolation of Vs(t), Q(t) and
+h(t) over three grids of one graded *reference family*, finer than the default
+grid everywhere: cells of ``0.25 / r`` d through a flowing layer of
+``1.5 z_c + 2`` d, ``0.05 / r`` d at the surface and at the wall, ``0.5 / r``
+d toward the symmetry plane, ``1 / r`` d in the bed, growth ``1.1^(1/r)``,
+for r = 2, 3, 4, integrated by IDA at rtol 1e-6 (time error below 1e-5
+relative).  Per output time the order p is solved from the three values and
+the estimate is the extrapolation with that p; its uncertainty is a quarter
+of the extrapolation's correction to the finest grid.  Where the three values
+are not monotone (or p is outside [0.5, 3]) the finest value is given with
+the spread of the three as its uncertainty.
+
+The regularisation (delta = eps = 1e-7) changes Vs and Q by less than 1e-5
+relative from t = 1 on when divided by 10 (docs/accuracy/space.md), far below
+the space error, so the extrapolation stands for the PDE itself.
+
+The package stores it for the paper's seven angles at :data:`TIMES`
+(``data/converged.json``, made by ``scripts/converged_solution.py``);
+:func:`converged` computes it for any other angle or time set into a cache.
+
+Errors "against the PDE" are relative, largest over the output times from
+``t = ERROR_FROM`` (1 sqrt(d/g)) on, where Vs and Q are well above the
+creep level and the start-up transient is over.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .params import ChannelParams
+
+#: Output times of the stored converged solution (sqrt(d/g)).
+TIMES = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 150.0, 200.0)
+#: The paper's seven angles, where the package stores the converged solution.
+ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15)
+#: The three refinement factors of the reference family.
+FACTORS = (2.0, 3.0, 4.0)
+#: Errors against the PDE are taken over the output times from this one on.
+ERROR_FROM = 1.0
+KEYS = ("Vs", "Q", "h")
+FAMILY = ("spacing 0.25/r, surface 0.05/r, wall 0.05/r, centre 0.5/r, bed 1/r d, "
+          "growth 1.1^(1/r), layer 1.5 z_c + 2 d")
+INTEGRATOR = {"method": "ida", "rtol": 1e-6, "atol": 1e-10}
+
+
+@dataclass(frozen=True)
+class Converged:
+    """The converged Vs, Q, h at ``times`` with their absolute uncertainty
+    (velocity in sqrt(g d), Q in d sqrt(g d), h in d)."""
+
+    angle_deg: float
+    times: np.ndarray
+    values: dict
+    uncertainty: dict
+    source: str
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.values[key]
+
+    def relative_uncertainty(self, key: str, since: float = ERROR_FROM) -> float:
+        """Largest relative uncertainty of ``key`` over the times from ``since``."""
+        sel = self.times >= since
+        return float(np.max(self.uncertainty[key][sel] / np.abs(self.values[key][sel])))
+
+
+def family(angle_deg: float, r: float, base: ChannelParams | None = None) -> ChannelParams:
+    """The reference grid ``r`` times finer than its base (module docstring);
+    every other parameter is ``base``'s (the default scene at ``angle_deg``)."""
+    base = base if base is not None else ChannelParams(angle_deg)
+    return base.with_(ny=None, nz=None, spacing=0.25 / r, surface_spacing=0.05 / r,
+                      wall_spacing=0.05 / r, centre_spacing=0.5 / r, bed_spacing=1.0 / r,
+                      growth=1.1 ** (1 / r), layer=1.5 * base.flowing_depth_estimate + 2.0)
+
+
+def extrapolate(r, v) -> tuple[float, float, float]:
+    """``(value, order, uncertainty)`` from values ``v`` on grids ``r``
+    (three, increasing): ``v = X + C r^-p``."""
+    (r1, r2, r3), (v1, v2, v3) = r, v
+    if v2 == v3:
+        return v3, math.nan, abs(v2 - v1)
+
+    def mismatch(p):
+        return (v1 - v2) / (v2 - v3) - (r1 ** -p - r2 ** -p) / (r2 ** -p - r3 ** -p)
+
+    try:
+        p = brentq(mismatch, 0.3, 6.0)
+    except ValueError:                       # not monotone: no order fits
+        p = math.nan
+    if math.isnan(p) or not 0.5 <= p <= 3.0:
+        # no usable order: the finest value, within the spread of the three
+        return v3, math.nan, max(abs(v3 - v2), abs(v3 - v1))
+    c = (v2 - v3) / (r2 ** -p - r3 ** -p)
+    x = v3 - c * r3 ** -p
+    # a margin beyond the extrapolation: a quarter of its correction to the
+    # finest grid (two triples at 28 deg, (1.5, 2, 3) and (2, 3, 4), differ
+    # by about that much)
+    return x, p, 0.25 * abs(x - v3)
+
+
+def extrapolate_series(factors, runs: dict, key: str, times) -> tuple[list, list, list]:
+    """Per output time: extrapolated value, order (nan where none) and uncertainty."""
+    values, orders, unc = [], [], []
+    for j, t in enumerate(times):
+        v = [runs[r][key][j] for r in factors]
+        x, p, u = extrapolate(factors, v) if t > 0 else (0.0, math.nan, 0.0)
+        values.append(x), orders.append(p), unc.append(u)
+    return values, orders, unc
+
+
+def run_family_grid(params: ChannelParams, times) -> dict:
+    """One reference-family grid integrated with :data:`INTEGRATOR`; raises
+    if the integration fails."""
+    import mol
+
+    from .channel import GranularChannel
+
+    system = GranularChannel(params)
+    system.select_observables(list(KEYS))
+    start = time.perf_counter()
+    sol = mol.solve(system, list(times), **INTEGRATOR)
+    if not sol.success:
+        raise RuntimeError(f"the reference grid {system.grid.ny}x{system.grid.nz} at "
+                           f"{params.angle_deg:g} deg failed: {sol.message}")
+    return {"n": system.n, "cells": [system.grid.ny, system.grid.nz],
+            "seconds": time.perf_counter() - start, "t": [float(t) for t in times],
+            **{k: [float(v) for v in sol[k]] for k in KEYS}}
+
+
+@lru_cache(maxsize=1)
+def stored() -> dict:
+    """The package's table (``data/converged.json``)."""
+    text = resources.files("problems.granular").joinpath("data/converged.json").read_text()
+    return json.loads(text)
+
+
+def _default_scene(params: ChannelParams) -> bool:
+    """True when ``params`` differs from the default scene at its angle only
+    in the grid and the integration (the stored table is for the default
+    scene)."""
+    grid = ("ny", "nz", "spacing", "surface_spacing", "wall_spacing", "centre_spacing",
+            "bed_spacing", "growth", "layer")
+    base = ChannelParams(params.angle_deg)
+    return all(getattr(params, f) == getattr(base, f) for f in params.__dataclass_fields__
+               if f not in grid + ("extra",))
+
+
+def from_table(angle_deg: float, times) -> Converged | None:
+    """The stored converged solution at ``times``, or None when the angle
+    or one of the times is not in the table."""
+    data = stored()
+    entry = data["angles"].get(f"{angle_deg:g}")
+    table_t = np.array(data["t"])
+    idx = [int(np.flatnonzero(np.isclose(table_t, t, rtol=0, atol=1e-12))[0])
+           if np.isclose(table_t, t, rtol=0, atol=1e-12).any() else -1 for t in times]
+    if entry is None or -1 in idx:
+        return None
+    return Converged(angle_deg=angle_deg, times=np.asarray(times, float),
+                     values={k: np.asarray(entry[k])[idx] for k in KEYS},
+                     uncertainty={k: np.asarray(entry[f"{k}_uncertainty"])[idx] for k in KEYS},
+                     source="the package's table (data/converged.json)")
+
+
+def converged(params: ChannelParams, times, cache: Path | None = None,
+              progress=None) -> Converged:
+    """The converged solution of ``params``' scene at ``times``: from the
+    package's table where it has the scene (default scene at one of
+    :data:`ANGLES`, times among :data:`TIMES`), otherwise computed on the
+    reference family (three runs: about 3 minutes at 28 deg on 2 cores) and
+    kept in ``cache`` (a folder; nothing in it is ever removed)."""
+    times = np.asarray(times, float)
+    if _default_scene(params):
+        hit = from_table(params.angle_deg, times)
+        if hit is not None:
+            return hit
+    if cache is None:
+        raise LookupError(f"no stored converged solution for this scene at {params.angle_deg:g} "
+                          "deg and these times, and no cache to compute it into")
+    base = params.with_(ny=None, nz=None)
+    runs = {}
+    for r in FACTORS:
+        grid = family(params.angle_deg, r, base)
+        key = _cache_key(grid, times)
+        path = Path(cache) / f"converged_{key}.json"
+        if path.exists():
+            runs[r] = json.loads(path.read_text())
+            continue
+        if progress:
+            progress(f"converged solution: reference grid r = {r:g} at {params.angle_deg:g} deg")
+        runs[r] = run_family_grid(grid, times)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{_pid()}.partial")
+        tmp.write_text(json.dumps(runs[r]))
+        tmp.replace(path)
+    values, unc = {}, {}
+    for k in KEYS:
+        v, _, u = extrapolate_series(FACTORS, runs, k, times)
+        values[k], unc[k] = np.asarray(v), np.asarray(u)
+    return Converged(angle_deg=params.angle_deg, times=times, values=values, uncertainty=unc,
+                     source=f"computed on the reference family r = {FACTORS} (cache {cache})")
+
+
+def _pid() -> int:
+    import os
+
+    return os.getpid()
+
+
+def _cache_key(params: ChannelParams, times) -> str:
+    import hashlib
+
+    text = json.dumps({"scene": params.describe(), "times": [float(t) for t in times],
+                       "integrator": INTEGRATOR}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def pde_errors(values: dict, reference: Converged, since: float = ERROR_FROM,
+               keys=("Vs", "Q")) -> dict:
+    """Largest relative error of each observable in ``values`` (arrays at
+    ``reference.times``) over the times from ``since``."""
+    sel = reference.times >= since
+    return {k: float(np.max(np.abs(np.asarray(values[k], float)[sel] / reference[k][sel] - 1)))
+            for k in keys}
+
+
+def pde_error_series(values: dict, reference: Converged, keys=("Vs", "Q")) -> dict:
+    """Relative error of each observable at every output time (nan at t = 0)."""
+    out = {}
+    for k in keys:
+        r = reference[k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e = np.abs(np.asarray(values[k], float) / r - 1)
+        out[k] = np.where(reference.times > 0, e, np.nan)
+    return out
