@@ -209,6 +209,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run to t-end even if the scene says stop = \"steady\"")
     run.add_argument("--steady-window", type=float, default=20.0,
                      help="time window of --stop-steady in sqrt(d/g) (default 20)")
+    run.add_argument("--target-error", type=float, default=None, metavar="E",
+                     help="choose the grid and IDA's tolerance so that the error of Vs and Q "
+                          "against the PDE is at most E (relative, from t = 1) by the measured "
+                          "error model; the default scene at 26.1 to 32.15 deg")
+    run.add_argument("--error-estimate", action="store_true",
+                     help="estimate the run's error afterwards: again on the grid coarsened "
+                          "by 2 and at 10 x rtol (run.json, Vs_error and Q_error in run.nc)")
     _add_model_args(run)
     sweep = sub.add_parser("sweep", help="run several angles and plot them together")
     sweep.add_argument("--angles", type=float, nargs="+", default=list(PAPER_ANGLES),
@@ -491,8 +498,22 @@ def check_inputs(args, argv: list[str]) -> tuple[list[ChannelParams], dict]:
     the flags of ``argv`` (parsed into ``args``), then every check.  Returns
     the parameters at each angle and the backend options, or raises
     :class:`InputError`; nothing is written."""
-    _apply_scene(args, _explicit_dests(_attach_petsc_value(argv)))
+    explicit = _explicit_dests(_attach_petsc_value(argv))
+    _apply_scene(args, explicit)
     _warn_unused_sizes(args)
+    args.accuracy = None
+    if getattr(args, "target_error", None) is not None:
+        if args.command != "run":
+            raise InputError(f"{_name(args, 'target_error', '--target-error')} is for run: "
+                             f"allowed there only (a sweep's angles would each need a grid "
+                             f"of their own)")
+        if args.angle is None:
+            raise InputError("--angle is required: allowed degrees in (0, 90), or a scene file "
+                             "that sets [inclination] angle")
+        from .accuracy_options import choose_for_target
+
+        args.accuracy = choose_for_target(args, explicit | set(args.labels),
+                                          lambda dest, flag: _name(args, dest, flag))
     rtol, atol = default_tolerances(args.backend, args.form)
     args.rtol = rtol if args.rtol is None else args.rtol
     args.atol = atol if args.atol is None else args.atol
@@ -539,7 +560,9 @@ def main(argv=None) -> int:
                 "stop_steady": (args.stop_steady, args.steady_window)
                 if getattr(args, "stop_steady", None) is not None else None,
                 "observables": args.observables, "fields": args.fields, "formats": args.formats,
-                "force": args.force, "reduce": args.reduce, "times": args.times}
+                "force": args.force, "reduce": args.reduce, "times": args.times,
+                "accuracy": args.accuracy,
+                "error_estimate": bool(getattr(args, "error_estimate", False))}
     progress = not args.quiet and sys.stderr.isatty()
 
     def scene_of(p):

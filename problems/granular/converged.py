@@ -1,16 +1,27 @@
 """The converged solution of the channel PDE and errors against it.
 
-The converged solution is the Richardson extrapolation of Vs(t), Q(t) and
-h(t) over three grids of one graded *reference family*, finer than the default
-grid everywhere: cells of ``0.25 / r`` d through a flowing layer of
-``1.5 z_c + 2`` d, ``0.05 / r`` d at the surface and at the wall, ``0.5 / r``
-d toward the symmetry plane, ``1 / r`` d in the bed, growth ``1.1^(1/r)``,
-for r = 2, 3, 4, integrated by IDA at rtol 1e-6 (time error below 1e-5
-relative).  Per output time the order p is solved from the three values and
-the estimate is the extrapolation with that p; its uncertainty is a quarter
-of the extrapolation's correction to the finest grid.  Where the three values
-are not monotone (or p is outside [0.5, 3]) the finest value is given with
-the spread of the three as its uncertainty.
+Two independent estimates of Vs(t), Q(t) and h(t), from two grid families
+that refine differently, are combined:
+
+* the *reference family*, graded, finer than the default grid at the surface,
+  the wall and in the bed: cells of ``0.25 / r`` d through a flowing layer of
+  ``1.5 z_c + 2`` d, ``0.05 / r`` d at the surface and at the wall, ``0.5 / r``
+  d toward the symmetry plane, ``1 / r`` d in the bed, growth ``1.1^(1/r)``,
+  for r = 2, 3, 4.  Per output time the order p is solved from the three
+  values and the estimate is the extrapolation with that p, with a margin of
+  a quarter of its correction to the finest grid.  Where the three values are
+  not monotone (or p is outside [0.5, 3]) the finest value is taken, with the
+  spread of the three as its margin.
+* the *check grid*: the default grid refined by :data:`CHECK_FACTOR` (cells
+  of 0.045 d through the flowing layer, finer there than the reference
+  family's finest, 0.0625 d).  Its sequence under refinement (x1.4, x2, x2.8,
+  x4) is not monotone, so it is not extrapolated: at 28 deg x2.8 and x4
+  differ by 2e-5 in Q and 4e-5 in Vs, relative.
+
+The converged value is the mean of the two; its uncertainty the larger of
+half their difference and the reference family's margin.  Both are
+integrated by IDA at rtol 1e-6 (time error below 1e-6 relative: the r = 2
+grid at rtol 1e-8 differs by 1e-7).
 
 The regularisation (delta = eps = 1e-7) changes Vs and Q by less than 1e-5
 relative from t = 1 on when divided by 10 (docs/accuracy/space.md), far below
@@ -51,6 +62,11 @@ KEYS = ("Vs", "Q", "h")
 FAMILY = ("spacing 0.25/r, surface 0.05/r, wall 0.05/r, centre 0.5/r, bed 1/r d, "
           "growth 1.1^(1/r), layer 1.5 z_c + 2 d")
 INTEGRATOR = {"method": "ida", "rtol": 1e-6, "atol": 1e-10}
+#: The check grid: the default grid refined by this factor.
+CHECK_FACTOR = 2.8
+METHOD = ("the mean of two estimates: Richardson extrapolation over three grids of a graded "
+          "reference family, and the default grid refined by 2.8; uncertainty the larger of "
+          "half their difference and the extrapolation's margin")
 
 
 @dataclass(frozen=True)
@@ -117,9 +133,22 @@ def extrapolate_series(factors, runs: dict, key: str, times) -> tuple[list, list
     return values, orders, unc
 
 
+def combine(factors, runs: dict, check: dict, key: str, times) -> dict:
+    """The two estimates of ``key`` at ``times`` combined (module docstring):
+    ``{"": value, "_uncertainty": .., "_reference": .., "_reference_order": ..,
+    "_check": ..}``, lists over the times (order None where none fits)."""
+    ref, order, margin = extrapolate_series(factors, runs, key, times)
+    other = [float(v) for v in check[key]]
+    value = [0.5 * (a + b) for a, b in zip(ref, other)]
+    unc = [max(0.5 * abs(a - b), m) for a, b, m in zip(ref, other, margin)]
+    return {"": value, "_uncertainty": unc, "_reference": ref,
+            "_reference_order": [None if math.isnan(p) else p for p in order],
+            "_check": other}
+
+
 def run_family_grid(params: ChannelParams, times) -> dict:
-    """One reference-family grid integrated with :data:`INTEGRATOR`; raises
-    if the integration fails."""
+    """One grid of the reference family or the check grid, integrated with
+    :data:`INTEGRATOR`; raises if the integration fails."""
     import mol
 
     from .channel import GranularChannel
@@ -141,6 +170,10 @@ def stored() -> dict:
     """The package's table (``data/converged.json``)."""
     text = resources.files("problems.granular").joinpath("data/converged.json").read_text()
     return json.loads(text)
+
+
+#: The fields of ChannelParams that are the model (not the grid).
+_MODEL = ("width", "depth", "mu_s", "mu_2", "I0", "phi", "mu_w", "delta", "eps", "full_channel")
 
 
 def _default_scene(params: ChannelParams) -> bool:
@@ -187,15 +220,18 @@ def converged(params: ChannelParams, times, cache: Path | None = None,
                           "deg and these times, and no cache to compute it into")
     base = params.with_(ny=None, nz=None)
     runs = {}
-    for r in FACTORS:
-        grid = family(params.angle_deg, r, base)
+    for r in FACTORS + ("check",):
+        grid = (family(params.angle_deg, r, base) if r != "check" else
+                ChannelParams(params.angle_deg).with_(**{f: getattr(base, f) for f in _MODEL})
+                .refined(CHECK_FACTOR))
         key = _cache_key(grid, times)
         path = Path(cache) / f"converged_{key}.json"
         if path.exists():
             runs[r] = json.loads(path.read_text())
             continue
         if progress:
-            progress(f"converged solution: reference grid r = {r:g} at {params.angle_deg:g} deg")
+            progress(f"converged solution: {'the check grid' if r == 'check' else f'reference grid r = {r:g}'} "
+                     f"at {params.angle_deg:g} deg")
         runs[r] = run_family_grid(grid, times)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f"{path.name}.{_pid()}.partial")
@@ -203,10 +239,10 @@ def converged(params: ChannelParams, times, cache: Path | None = None,
         tmp.replace(path)
     values, unc = {}, {}
     for k in KEYS:
-        v, _, u = extrapolate_series(FACTORS, runs, k, times)
-        values[k], unc[k] = np.asarray(v), np.asarray(u)
+        c = combine(FACTORS, runs, runs["check"], k, times)
+        values[k], unc[k] = np.asarray(c[""]), np.asarray(c["_uncertainty"])
     return Converged(angle_deg=params.angle_deg, times=times, values=values, uncertainty=unc,
-                     source=f"computed on the reference family r = {FACTORS} (cache {cache})")
+                     source=f"computed on the reference family and the check grid (cache {cache})")
 
 
 def _pid() -> int:

@@ -45,7 +45,11 @@ VARIABLES = {
     "V_centre": ("sqrt(g d)", VELOCITY_UNIT_M_S, "m/s", "velocity profile at the channel centre"),
     "z_front": ("d", D_M, "m", "depth of the flowing/static frontier across the channel"),
     "V": ("sqrt(g d)", VELOCITY_UNIT_M_S, "m/s", "downslope velocity field V(y, z)"),
+    "Vs_error": ("1", 1.0, "1", "estimated relative error of Vs against the PDE (space + time)"),
+    "Q_error": ("1", 1.0, "1", "estimated relative error of Q against the PDE (space + time)"),
 }
+#: Series a run may add at its end (one value per output time).
+END_SERIES = ("Vs_error", "Q_error")
 
 
 def _fmt(x) -> str:
@@ -85,6 +89,7 @@ class RunWriter:
         self.field_t: list[float] = []
         self.fields: list[np.ndarray] = []
         self.interrupted = False
+        self.extra_series: dict = {}        # name -> values at the output times (END_SERIES)
         #: The output time at which the writer asked the solve to stop
         #: (``None``: it never did).
         self.stopped_at: float | None = None
@@ -145,6 +150,8 @@ class RunWriter:
         final = {**self.header, **record, "finished": _now(), "outputs_written": len(self.t)}
         g = self.system.grid
         arrays = {k: np.array(v) for k, v in self.rows.items()}
+        arrays.update({k: np.asarray(v, float) for k, v in self.extra_series.items()
+                       if len(v) == len(self.t)})
         if not self.t:                      # ended before its first output: run.json only
             self._write_json(final)
             return
@@ -175,7 +182,7 @@ def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dic
 
     data = {}
     for k, a in arrays.items():
-        dims = ("time",) if k in SCALARS else ("time", "z") if k in PROFILES else ("time", "y")
+        dims = ("time",) if k in SCALARS + END_SERIES else ("time", "z") if k in PROFILES else ("time", "y")
         data[k] = var(dims, a.reshape(len(t), -1) if dims != ("time",) else a, k)
     coords = {"time": var(("time",), t, "t"), "z": var(("z",), grid.z_centres, "z"),
               "y": var(("y",), grid.y_centres, "y")}

@@ -99,6 +99,7 @@ class Outcome:
     verdict: str
     series: np.ndarray
     signum: int | None = None
+    notes: tuple = ()
 
     @property
     def exit_status(self) -> int:
@@ -139,6 +140,12 @@ def run_one(params: ChannelParams, settings: dict, out: Path, command: list[str]
                             atol=settings["atol"], command=command)
         scene = settings["scene"]
         header.update(scene=scene, scene_toml=to_toml(scene))
+        notes = []
+        if settings.get("accuracy") is not None:
+            from .accuracy_options import describe_choice
+
+            header["target_error"] = settings["accuracy"].describe()
+            notes.append(describe_choice(settings["accuracy"], params))
         writer = RunWriter(out, system, header, fields=settings["fields"],
                            formats=settings["formats"])
         signals.ending = True               # run.json "running" and scene.toml, whole
@@ -181,6 +188,8 @@ def run_one(params: ChannelParams, settings: dict, out: Path, command: list[str]
                           message=f"interrupted at t = {sol.t[-1]:.6g} ({words}); outputs up "
                                   f"to there are kept")
             record["verdict"] = f"interrupted at t = {sol.t[-1]:.6g}"
+        if settings.get("error_estimate") and sol.success and not stopped:
+            notes.append(_estimate(params, settings, sol, writer, record))
         writer.close(record)
         if not settings["no_plots"] and "csv" in settings["formats"]:
             from .plots import plot_run
@@ -189,7 +198,22 @@ def run_one(params: ChannelParams, settings: dict, out: Path, command: list[str]
         nan = np.full(sol.t.size, np.nan)
         series = np.array([sol.t, sol["Vs"], sol["Q"], sol.observables.get("h", nan)])
         return Outcome(params.angle_deg, record["state"], record["message"], record["verdict"],
-                       series, signals.received if stopped else None)
+                       series, signals.received if stopped else None, tuple(notes))
+
+
+def _estimate(params, settings, sol, writer, record) -> str:
+    """The run's a-posteriori error estimate into ``record`` and the
+    writer's series (``Vs_error``, ``Q_error``); its summary line."""
+    from .accuracy_options import describe_estimate, estimate_record, estimate_run
+
+    print("granular-flow: estimating the error (the grid coarsened by 2, then rtol x 10)",
+          file=sys.stderr, flush=True)
+    times = np.asarray(sol.t, float)
+    extra = estimate_run(params, settings, times)
+    est, series = estimate_record({k: np.asarray(sol[k]) for k in ("Vs", "Q")}, extra, times)
+    record["error_estimate"] = est
+    writer.extra_series.update(series)
+    return describe_estimate(est)
 
 
 def _answer_no_flow(params: ChannelParams, system, writer, times) -> Outcome:
@@ -212,6 +236,8 @@ def _answer_no_flow(params: ChannelParams, system, writer, times) -> Outcome:
 def report_run(out: Path, outcome: Outcome) -> int:
     """Print how a run ended; its exit status."""
     print(f"theta = {outcome.angle:g} deg: {outcome.message}; {outcome.verdict}")
+    for note in outcome.notes:
+        print(note)
     print(f"outputs in {out}")
     if outcome.state == "interrupted":
         print(f"granular-flow: interrupted: {outcome.message} (outputs kept in {out})",

@@ -282,6 +282,8 @@ KEYS = (
     Key("numerics", "options", "option", _options, "--option"),
     Key("numerics", "petsc", "petsc", _string, "--petsc"),
     Key("numerics", "reduce", "reduce", _bool, "--reduce"),
+    Key("numerics", "target_error", "target_error", _unit_open, "--target-error"),
+    Key("numerics", "error_estimate", "error_estimate", _bool, "--error-estimate"),
     Key("output", "t_end", "t_end", _positive, "--t-end"),
     Key("output", "times", "times", _times),
     Key("output", "observables", "observables", _observables, "--observables"),
@@ -400,6 +402,8 @@ def resolved_scene(args, params) -> dict:
                 "delta": params.delta, "eps": params.eps, "backend": args.backend,
                 "form": args.form or "auto", "rtol": args.rtol, "atol": args.atol,
                 "reduce": args.reduce}
+    if getattr(args, "error_estimate", False):
+        numerics["error_estimate"] = True
     if args.dt is not None:
         numerics["dt"] = args.dt
     if args.option:

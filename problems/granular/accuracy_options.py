@@ -1,0 +1,122 @@
+"""``run --target-error E`` and ``run --error-estimate``: the inputs they
+allow, the choice of grid and tolerance, and the estimate's extra runs
+(the numbers are :mod:`.error_model`'s)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import error_model
+from .errors import InputError
+from .params import ChannelParams
+
+#: Inputs --target-error chooses itself (dest -> flag): none may be given.
+CHOSEN = {"grid": "--grid", "spacing": "--spacing", "surface_spacing": "--surface-spacing",
+          "wall_spacing": "--wall-spacing", "centre_spacing": "--centre-spacing",
+          "bed_spacing": "--bed-spacing", "growth": "--growth", "refine": "--refine",
+          "rtol": "--rtol", "atol": "--atol"}
+#: The model inputs the error model was measured at (dest -> flag): must keep their defaults.
+MEASURED_AT = {"width": "--width", "depth": "--depth", "delta": "--delta", "eps": "--eps",
+               "mu_s": "--mu-s", "mu_2": "--mu-2", "mu_w": "--mu-w", "I0": "--I0",
+               "phi": "--phi", "walls": "--no-walls", "full_channel": "--full-channel",
+               "angle_step": "--angle-step", "angle_ramp": "--angle-ramp", "form": "--form"}
+#: The error model's times reach this far.
+T_END_MAX = 200.0
+
+
+def choose_for_target(args, given: set, name) -> error_model.Choice:
+    """Check that ``--target-error`` can apply to ``args`` (the inputs it
+    chooses are not given, the scene is the one the model was measured on),
+    choose, and set ``args.refine``, ``args.rtol`` and ``args.atol``.
+    ``given``: the dests set by a flag or the scene; ``name(dest, flag)``
+    names an input as the user gave it.  Raises :class:`InputError`."""
+    target = args.target_error
+    flag = name("target_error", "--target-error")
+    if not (isinstance(target, (int, float)) and math.isfinite(target) and 0 < target < 1):
+        raise InputError(f"{flag} = {target!r} is invalid: allowed 0 < E < 1 (a relative error)")
+    for dest, other in CHOSEN.items():
+        if dest in given:
+            raise InputError(f"{flag} chooses the grid and the tolerances itself: allowed "
+                             f"without {name(dest, other)}")
+    if args.backend != "ida":
+        raise InputError(f"{flag}: the error model is IDA's: allowed {name('backend', '--backend')} "
+                         f"ida (the default), got {args.backend}")
+    for dest, other in MEASURED_AT.items():
+        default = {"walls": True, "full_channel": False, "angle_step": [], "angle_ramp": [],
+                   "form": None}.get(dest, getattr(ChannelParams, dest, None))
+        value = getattr(args, dest, default)
+        if dest == "form" and value == "ode":
+            continue
+        if value not in (default, None) or (dest in ("angle_step", "angle_ramp") and value):
+            raise InputError(f"{flag}: the error model is measured on the default scene; "
+                             f"allowed only with the default {name(dest, other)} (got {value!r})")
+    if not args.t_end <= T_END_MAX:
+        raise InputError(f"{flag}: the error model covers t <= {T_END_MAX:g}: allowed "
+                         f"{name('t_end', '--t-end')} <= {T_END_MAX:g}")
+    try:
+        choice = error_model.choose(args.angle, target)
+    except ValueError as exc:
+        low, high = error_model.angle_range()
+        raise InputError(f"{flag} {target:g}: {exc}"
+                         + ("" if low <= args.angle <= high else
+                            f"; allowed --angle in [{low:g}, {high:g}] with {flag}")) from None
+    args.refine, args.rtol, args.atol = choice.refine, choice.rtol, choice.atol
+    return choice
+
+
+def describe_choice(choice: error_model.Choice, params: ChannelParams) -> str:
+    p = choice.predicted
+    return (f"target error {choice.target:g}: the default grid refined by {choice.refine:g} "
+            f"({params.cells_y}x{params.cells_z} cells), IDA rtol {choice.rtol:g}; predicted "
+            f"error Vs {p['Vs']:.1e}, Q {p['Q']:.1e}")
+
+
+def estimate_run(params: ChannelParams, settings: dict, times) -> dict:
+    """The a-posteriori error estimate of a finished run at its output
+    ``times`` (:func:`.error_model.estimate`): the run's scene repeated on
+    its grid coarsened by 2 and at ten times its tolerances.  Returns the
+    record for ``run.json`` (with the two runs' outcomes) and the series."""
+    from .runner import run
+
+    def again(p, rtol, atol):
+        try:
+            result = run(p, backend=settings["backend"], rtol=rtol, atol=atol,
+                         options=settings["options"], times=times, form=settings["form"],
+                         schedule=tuple(settings["schedule"]), ramp=tuple(settings["ramp"]),
+                         observables=["Vs", "Q"], reduce=settings["reduce"])
+        except ValueError as exc:             # e.g. a coarse grid below the minimum size
+            return None, f"not run: {exc}"
+        sol = result.solution
+        if not sol.success or sol.t.size != len(times):
+            return None, f"failed: {sol.message}"
+        return {k: np.asarray(sol[k]) for k in ("Vs", "Q")}, f"{sol.stats.wall_time:.3g} s"
+
+    coarse_params = params.refined(1 / error_model.COARSENING)
+    coarse, coarse_how = again(coarse_params, settings["rtol"], settings["atol"])
+    loose, loose_how = again(params, settings["rtol"] * error_model.LOOSENING,
+                             settings["atol"] * error_model.LOOSENING)
+    return {"coarse": coarse, "loose": loose,
+            "how": {"space": f"Richardson, grid coarsened by {error_model.COARSENING:g} "
+                             f"({coarse_params.cells_y}x{coarse_params.cells_z} cells), formal "
+                             f"order {error_model.FORMAL_ORDER:g}: {coarse_how}",
+                    "time": f"difference from rtol x {error_model.LOOSENING:g}: {loose_how}"}}
+
+
+def estimate_record(values: dict, extra: dict, times) -> tuple[dict, dict]:
+    """``(record for run.json, {"Vs_error": series, "Q_error": series})``."""
+    est = error_model.estimate(values, extra["coarse"], extra["loose"], times)
+    record = {"method": extra["how"], "relative": True,
+              "max_from_t1": {k: est[k]["max_from_t1"] for k in est},
+              "t": [float(t) for t in times],
+              **{f"{k}_{part}": [None if not math.isfinite(v) else float(v) for v in est[k][part]]
+                 for k in est for part in ("space", "time", "total")}}
+    series = {f"{k}_error": est[k]["total"] for k in est}
+    return record, series
+
+
+def describe_estimate(record: dict) -> str:
+    m = record["max_from_t1"]
+    return ("estimated error from t = 1: " + ", ".join(
+        f"{k} {m[k]['total']:.1e} (space {m[k]['space']:.1e}, time {m[k]['time']:.1e})"
+        for k in m))

@@ -1,0 +1,81 @@
+#!/usr/bin/env python3
+"""The measured error model of the default grid family, stored with the
+package for ``granular-flow run --target-error`` (``problems.granular.error_model``).
+
+For each of the paper's angles and each refinement R of the default grid
+(``ChannelParams(angle).refined(R)``), Vs(t) and Q(t) at the converged
+solution's output times: by IDA at rtol 1e-7 (the grid's space error, its
+time error below 1e-6) and at the rtol ladder of ``error_model.RTOLS`` (their
+time errors).  The errors themselves are taken against the converged
+solution when the model is loaded, so they follow ``data/converged.json``.
+
+    .venv/bin/python scripts/error_model.py --overwrite [--angles A ...] [--jobs 2]
+
+Writes ``problems/granular/data/error_model.json``; each run is kept in
+``--cache`` (default ``.cache/error_model``), so an interrupted computation
+resumes where it stopped.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_one(angle: float, factor: float, rtol: float, cache: str) -> dict:
+    path = Path(cache) / f"theta_{angle!r}_x{factor!r}_rtol{rtol!r}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    import mol
+    from problems.granular import ChannelParams, GranularChannel
+    from problems.granular.converged import TIMES
+
+    system = GranularChannel(ChannelParams(angle).refined(factor))
+    system.select_observables(["Vs", "Q"])
+    start = time.perf_counter()
+    sol = mol.solve(system, list(TIMES), method="ida", rtol=rtol, atol=rtol * 1e-4)
+    out = {"angle": angle, "refine": factor, "rtol": rtol, "n": system.n,
+           "cells": [system.grid.ny, system.grid.nz], "success": bool(sol.success),
+           "message": sol.message, "seconds": time.perf_counter() - start,
+           "steps": sol.stats.n_steps,
+           **({k: [float(v) for v in sol[k]] for k in ("Vs", "Q")} if sol.success else {})}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".partial")
+    tmp.write_text(json.dumps(out))
+    tmp.replace(path)
+    return out
+
+
+def main(argv=None) -> int:
+    from problems.granular import error_model
+    from problems.granular.converged import ANGLES, TIMES
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--angles", type=float, nargs="+", default=list(ANGLES))
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--cache", default=str(ROOT / ".cache" / "error_model"))
+    ap.add_argument("--json", default=str(ROOT / "problems/granular/data/error_model.json"))
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace --json if it exists (never done otherwise)")
+    args = ap.parse_args(argv)
+    if Path(args.json).exists() and not args.overwrite:
+        ap.error(f"{args.json} exists: give --overwrite to replace it")
+    jobs = [(a, f, r) for a in args.angles for f in sorted(error_model.FACTORS, reverse=True)
+            for r in (error_model.SPACE_RTOL,) + error_model.RTOLS]
+    with ProcessPoolExecutor(args.jobs) as pool:
+        runs = list(pool.map(run_one, *zip(*jobs), [args.cache] * len(jobs)))
+    out = {"what": "Vs(t), Q(t) of the default grid refined by R, by IDA at rtol "
+                   f"{error_model.SPACE_RTOL:g} and at the rtol ladder",
+           "t": list(TIMES), "factors": list(error_model.FACTORS),
+           "space_rtol": error_model.SPACE_RTOL, "rtols": list(error_model.RTOLS),
+           "runs": runs}
+    Path(args.json).write_text(json.dumps(out, indent=0) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
