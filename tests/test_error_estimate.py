@@ -1,0 +1,55 @@
+"""The a-posteriori error estimate of a run (``run --error-estimate``) and
+the runs that choose their own grid (``run --target-error``), each against
+the converged solution of the PDE stored with the package."""
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from problems.granular import converged as pde
+from problems.granular.cli import main
+
+T_END = 20.0
+
+
+def _series(out) -> dict:
+    lines = [line for line in open(out / "timeseries.csv") if not line.startswith("#")]
+    rows = list(csv.DictReader(lines))
+    return {k: np.array([float(r[k]) for r in rows]) for k in ("t", "Vs", "Q")}
+
+
+def _true_errors(out, angle) -> dict:
+    """The run's relative error against the converged solution at the
+    stored times from t = 1, and the indices of those times in the run."""
+    s = _series(out)
+    ref = pde.from_table(angle, [t for t in pde.TIMES if t <= T_END])
+    sel = ref.times >= pde.ERROR_FROM
+    idx = np.array([int(np.flatnonzero(np.isclose(s["t"], t))[0]) for t in ref.times[sel]])
+    return {k: np.abs(s[k][idx] / ref[k][sel] - 1) for k in ("Vs", "Q")}, idx
+
+
+@pytest.mark.parametrize("angle", [28.0, 29.5])
+def test_the_estimate_brackets_the_true_error_within_a_factor_of_two(tmp_path, angle, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--angle", f"{angle}", "--t-end", f"{T_END}", "--error-estimate",
+                 "--out", str(out), "--quiet", "--no-plots"]) == 0
+    assert "estimated error from t = 1: Vs" in capsys.readouterr().out
+    est = json.loads((out / "run.json").read_text())["error_estimate"]
+    true, idx = _true_errors(out, angle)
+    for k in ("Vs", "Q"):
+        estimate = est["max_from_t1"][k]["total"]
+        assert 0.5 < estimate / true[k].max() < 2.0, (k, estimate, true[k].max())
+        # the time part is far below the space part at the default tolerance
+        assert est["max_from_t1"][k]["time"] < 0.2 * est["max_from_t1"][k]["space"]
+    # Q's error comes from one front and converges in one direction: its
+    # estimate holds at every output time, not only at the worst.
+    q = np.array(est["Q_total"], dtype=float)[idx]
+    assert np.all((0.5 < q / true["Q"]) & (q / true["Q"] < 2.0)), q / true["Q"]
+    import xarray as xr
+
+    with xr.open_dataset(out / "run.nc") as ds:
+        assert ds["Q_error"].attrs["units"] == "1"
+        assert np.allclose(ds["Q_error"].values[idx], q)
