@@ -59,11 +59,14 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default=str(ROOT / ".cache" / "error_model"))
     ap.add_argument("--json", default=str(ROOT / "problems/granular/data/error_model.json"))
+    ap.add_argument("--table", default=str(ROOT / "docs/accuracy/error_model.md"),
+                    help="where the markdown tables go")
     ap.add_argument("--overwrite", action="store_true",
-                    help="replace --json if it exists (never done otherwise)")
+                    help="replace --json and --table if they exist (never done otherwise)")
     args = ap.parse_args(argv)
-    if Path(args.json).exists() and not args.overwrite:
-        ap.error(f"{args.json} exists: give --overwrite to replace it")
+    existing = [p for p in (args.json, args.table) if Path(p).exists()]
+    if existing and not args.overwrite:
+        ap.error(f"{', '.join(existing)} exist: give --overwrite to replace them")
     jobs = [(a, f, r) for a in args.angles for f in sorted(error_model.FACTORS, reverse=True)
             for r in (error_model.SPACE_RTOL,) + error_model.RTOLS]
     with ProcessPoolExecutor(args.jobs) as pool:
@@ -74,7 +77,46 @@ def main(argv=None) -> int:
            "space_rtol": error_model.SPACE_RTOL, "rtols": list(error_model.RTOLS),
            "runs": runs}
     Path(args.json).write_text(json.dumps(out, indent=0) + "\n")
+    error_model.table.cache_clear()
+    Path(args.table).write_text(markdown(error_model, Path(args.json)))
     return 0
+
+
+def markdown(error_model, path: Path) -> str:
+    """The model's tables: space and time errors per angle and grid, and
+    what --target-error chooses."""
+    tab = error_model.table(path)
+    lines = ["# The error model of the default grid family", "",
+             "Largest relative error over the output times from t = 1 to 200 against the "
+             "converged solution (`docs/accuracy/converged.md`). Space: the default grid refined "
+             f"by R, IDA at rtol {error_model.SPACE_RTOL:g}. Time: IDA at rtol 1e-4 against that "
+             "run on the same grid. Made by `.venv/bin/python scripts/error_model.py "
+             "--overwrite` (2026-12-15, 2-core x86_64).", "",
+             "| angle | R | unknowns | space Vs | space Q | time Vs (1e-4) | time Q (1e-4) | "
+             "solve at rtol 1e-4 |", "|---|---|---|---|---|---|---|---|"]
+    for angle, entry in tab.items():
+        for factor in error_model.FACTORS:
+            if factor not in entry["space"]:
+                continue
+            sp, tm = entry["space"][factor], entry["time"].get((factor, 1e-4))
+            secs = entry["seconds"].get((factor, 1e-4))
+            lines.append(f"| {angle} | {factor:g} | {entry['cells'][factor]} | {sp['Vs']:.1e} | "
+                         f"{sp['Q']:.1e} | " + (f"{tm['Vs']:.1e} | {tm['Q']:.1e} | "
+                                                if tm else "failed | failed | ")
+                         + (f"{secs:.2g} s |" if secs else "— |"))
+    lines += ["", "What `granular-flow run --target-error E` chooses (predicted: space + time + "
+              "the converged solution's uncertainty, the worse of Vs and Q):", "",
+              "| angle | E | refine | rtol | predicted Vs | predicted Q |", "|---|---|---|---|---|---|"]
+    for angle in tab:
+        for target in (1e-2, 5e-3, 3e-3, 1e-3):
+            try:
+                c = error_model.choose(float(angle), target, path)
+            except ValueError:
+                lines.append(f"| {angle} | {target:g} | none | | | |")
+                continue
+            lines.append(f"| {angle} | {target:g} | {c.refine:g} | {c.rtol:g} | "
+                         f"{c.predicted['Vs']:.1e} | {c.predicted['Q']:.1e} |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

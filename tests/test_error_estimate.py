@@ -53,3 +53,63 @@ def test_the_estimate_brackets_the_true_error_within_a_factor_of_two(tmp_path, a
     with xr.open_dataset(out / "run.nc") as ds:
         assert ds["Q_error"].attrs["units"] == "1"
         assert np.allclose(ds["Q_error"].values[idx], q)
+
+
+@pytest.mark.parametrize("angle", [28.0, 31.2])
+def test_a_run_with_a_target_error_meets_it(tmp_path, angle, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--angle", f"{angle}", "--t-end", f"{T_END}", "--target-error", "1e-3",
+                 "--out", str(out), "--quiet", "--no-plots"]) == 0
+    said = capsys.readouterr().out
+    record = json.loads((out / "run.json").read_text())
+    chose = record["target_error"]
+    assert f"target error 0.001: the default grid refined by {chose['refine']:g}" in said
+    # it chose a finer grid than the default (whose Q error is 2-3e-3) ...
+    assert chose["refine"] > 1 and max(chose["predicted_error"].values()) <= 1e-3
+    true, _ = _true_errors(out, angle)
+    # ... and the run meets the target against the converged solution
+    assert true["Vs"].max() < 1e-3 and true["Q"].max() < 1e-3, true
+    # the scene it wrote reruns the same grid and tolerance without the target
+    import tomllib
+
+    scene = tomllib.loads((out / "scene.toml").read_text())["numerics"]
+    assert "target_error" not in scene and scene["rtol"] == chose["rtol"]
+
+
+def test_a_coarser_target_takes_a_cheaper_grid():
+    from problems.granular import error_model
+
+    loose, tight = error_model.choose(28.0, 1e-2), error_model.choose(28.0, 1e-3)
+    assert loose.refine < tight.refine or loose.rtol > tight.rtol
+    with pytest.raises(ValueError, match="allowed a target >="):
+        error_model.choose(28.0, 1e-5)
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--target-error", "0"], "allowed 0 < E < 1"),
+    (["--target-error", "1e-6"], "allowed a target >="),
+    (["--target-error", "1e-3", "--refine", "2"], "--refine"),
+    (["--target-error", "1e-3", "--rtol", "1e-6"], "--rtol"),
+    (["--target-error", "1e-3", "--grid", "10x40"], "--grid"),
+    (["--target-error", "1e-3", "--backend", "cvode"], "--backend"),
+    (["--target-error", "1e-3", "--width", "30"], "--width"),
+    (["--target-error", "1e-3", "--t-end", "300"], "--t-end"),
+])
+def test_a_target_error_it_cannot_meet_or_apply_exits_2(tmp_path, monkeypatch, capsys, args,
+                                                         named):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        main(["run", "--angle", "28", "--quiet"] + args)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert named in err and "target-error" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_target_error_outside_the_measured_angles_names_the_range(tmp_path, monkeypatch,
+                                                                     capsys):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        main(["run", "--angle", "35", "--target-error", "1e-2", "--quiet"])
+    assert info.value.code == 2
+    assert "allowed --angle in [26.1, 32.15]" in capsys.readouterr().err

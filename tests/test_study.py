@@ -140,5 +140,9 @@ def test_error_budget_measures_each_source(tmp_path, capsys):
     ladder = [r["error"]["Vs"] for r in record["time"]["ladder"] if r["success"]]
     assert ladder[-1] < ladder[0]
     text = (out / "error_budget.md").read_text()
-    for source in ("time", "space", "regularisation", "depth"):
+    for source in ("time", "space", "regularisation", "depth", "total"):
         assert f"| {source} |" in text
+    # against the PDE every source counts: the total is at least the space part's
+    # Richardson estimate would suggest on this coarse grid (percent-sized)
+    total = record["total"]["scene_error"]
+    assert total["Vs"] > 100 * record["time"]["scene_error"]["Vs"] and 1e-3 < total["Q"] < 0.3

@@ -125,12 +125,30 @@ def depth_part(params, times, scene_solution) -> dict:
                                 f"H > {params.H:g} d") for t in TARGETS}}
 
 
-def error_budget(params: ChannelParams, times, reference) -> dict:
+def total_part(params, times, converged) -> dict:
+    """The scene as a run makes it (the default integrator and tolerance)
+    against the converged solution of the PDE: every source together, from
+    t = 1 (:mod:`.converged`)."""
+    from . import converged as pde
+
+    sol = _run(params, times, rtol=DEFAULT_RTOL)
+    err = pde.pde_errors({k: sol[k] for k in KEYS}, converged)
+    return {"scene_error": err, "source": converged.source,
+            "uncertainty": {k: converged.relative_uncertainty(k) for k in KEYS},
+            "need": {f"{t:g}": ("the scene" if max(err.values()) <= t else
+                                "finer: see the space part, or run --target-error")
+                     for t in TARGETS}}
+
+
+def error_budget(params: ChannelParams, times, reference, converged=None) -> dict:
     scene = _run(params, times)
-    return {"t_end": float(times[-1]),
-            "time": time_part(params, times, reference), "space": space_part(params, times),
-            "regularisation": regularisation_part(params, times, scene),
-            "depth": depth_part(params, times, scene)}
+    out = {"t_end": float(times[-1]),
+           "time": time_part(params, times, reference), "space": space_part(params, times),
+           "regularisation": regularisation_part(params, times, scene),
+           "depth": depth_part(params, times, scene)}
+    if converged is not None:
+        out["total"] = total_part(params, times, converged)
+    return out
 
 
 def markdown(budget: dict, params: ChannelParams) -> str:
@@ -150,7 +168,14 @@ def markdown(budget: dict, params: ChannelParams) -> str:
                           f"{r['linear_ratio']['Vs']:.3g}, Q {r['linear_ratio']['Q']:.3g} "
                           f"(10 = linear)",
         "depth": f"H = {d['H']:g} d against {2 * d['H']:g} d"}
-    for name, part in (("time", t), ("space", s), ("regularisation", r), ("depth", d)):
+    parts = [("time", t), ("space", s), ("regularisation", r), ("depth", d)]
+    if "total" in budget:
+        u = budget["total"]["uncertainty"]
+        desc["total"] = (f"{DEFAULT_BACKEND.upper()} rtol {DEFAULT_RTOL:g} against the converged "
+                         f"solution of the PDE from t = 1 ({budget['total']['source']}; its "
+                         f"uncertainty Vs {u['Vs']:.1e}, Q {u['Q']:.1e})")
+        parts.append(("total", budget["total"]))
+    for name, part in parts:
         err = part["scene_error"] or {"Vs": math.nan, "Q": math.nan}
         rows.append(f"| {name} | {desc[name]} | {err['Vs']:.1e} | {err['Q']:.1e} | "
                     f"{part['need']['0.001']} | {part['need']['0.0001']} |")

@@ -71,12 +71,16 @@ class Choice:
                          "the default grid family (problems/granular/data/error_model.json)"}
 
 
-@lru_cache(maxsize=1)
-def table() -> dict:
+@lru_cache(maxsize=4)
+def table(path=None) -> dict:
     """Per angle (str, ``%g``): ``{"space": {R: {key: e}}, "time": {(R, rtol):
-    {key: e}}, "uncertainty": {key: u}, "cells": {R: n}}``, errors against
-    the converged solution from t = 1."""
-    text = resources.files("problems.granular").joinpath("data/error_model.json").read_text()
+    {key: e}}, "uncertainty": {key: u}, "cells": {R: n}, "seconds": {(R,
+    rtol): s}}``, errors against the converged solution from t = 1.  ``path``:
+    another model file than the package's."""
+    if path is None:
+        text = resources.files("problems.granular").joinpath("data/error_model.json").read_text()
+    else:
+        text = open(path).read()
     data = json.loads(text)
     times = np.asarray(data["t"], float)
     out = {}
@@ -87,7 +91,7 @@ def table() -> dict:
         ref = pde.from_table(angle, times)
         if ref is None:
             continue
-        entry = {"space": {}, "time": {}, "cells": {},
+        entry = {"space": {}, "time": {}, "cells": {}, "seconds": {},
                  "uncertainty": {k: ref.relative_uncertainty(k) for k in KEYS}}
         for factor in data["factors"]:
             tight = by.get((angle, factor, data["space_rtol"]))
@@ -99,6 +103,7 @@ def table() -> dict:
                 run = by.get((angle, factor, rtol))
                 if run is not None and run["success"]:
                     entry["time"][(factor, rtol)] = _relative(run, tight, times)
+                    entry["seconds"][(factor, rtol)] = run["seconds"]
         out[f"{angle:g}"] = entry
     return out
 
@@ -109,14 +114,14 @@ def _relative(run: dict, reference: dict, times) -> dict:
             for k in KEYS}
 
 
-def angle_range() -> tuple[float, float]:
-    angles = [float(a) for a in table()]
+def angle_range(path=None) -> tuple[float, float]:
+    angles = [float(a) for a in table(path)]
     return min(angles), max(angles)
 
 
-def _neighbours(angle: float) -> list[str]:
+def _neighbours(angle: float, path=None) -> list[str]:
     """The tabulated angles whose predictions bound ``angle``'s."""
-    angles = sorted(float(a) for a in table())
+    angles = sorted(float(a) for a in table(path))
     if not angles[0] - 1e-9 <= angle <= angles[-1] + 1e-9:
         raise ValueError(f"the error model is measured from {angles[0]:g} to {angles[-1]:g} deg")
     below = max(a for a in angles if a <= angle + 1e-9)
@@ -124,12 +129,12 @@ def _neighbours(angle: float) -> list[str]:
     return list(dict.fromkeys(f"{a:g}" for a in (below, above)))
 
 
-def predicted(angle: float, factor: float, rtol: float) -> dict | None:
+def predicted(angle: float, factor: float, rtol: float, path=None) -> dict | None:
     """The predicted total error per observable of the default grid refined
     by ``factor`` at ``rtol`` (None where the model has no such run)."""
     worst = {k: 0.0 for k in KEYS}
-    for a in _neighbours(angle):
-        entry = table()[a]
+    for a in _neighbours(angle, path):
+        entry = table(path)[a]
         if factor not in entry["space"] or (factor, rtol) not in entry["time"]:
             return None
         for k in KEYS:
@@ -139,31 +144,31 @@ def predicted(angle: float, factor: float, rtol: float) -> dict | None:
     return worst
 
 
-def smallest_predicted(angle: float) -> float:
+def smallest_predicted(angle: float, path=None) -> float:
     """The smallest total error (worse of Vs and Q) the model can promise at ``angle``."""
     best = math.inf
     for factor in FACTORS:
         for rtol in RTOLS:
-            p = predicted(angle, factor, rtol)
+            p = predicted(angle, factor, rtol, path)
             if p is not None:
                 best = min(best, max(p.values()))
     return best
 
 
-def choose(angle: float, target: float) -> Choice:
+def choose(angle: float, target: float, path=None) -> Choice:
     """The cheapest (refinement, rtol) whose predicted total error is at most
     ``target`` in Vs and Q at ``angle``; ValueError saying the allowed range
     when none is."""
-    neighbours = _neighbours(angle)
+    neighbours = _neighbours(angle, path)
     for factor in FACTORS:                      # fewest cells first
         for rtol in RTOLS:                      # loosest first
-            p = predicted(angle, factor, rtol)
+            p = predicted(angle, factor, rtol, path)
             if p is not None and max(p.values()) <= target:
                 return Choice(target=target, refine=factor, rtol=rtol,
                               atol=rtol * ATOL_PER_RTOL, predicted=p,
                               angles=tuple(float(a) for a in neighbours))
     raise ValueError(f"no grid of the error model reaches {target:g} at {angle:g} deg: "
-                     f"allowed a target >= {smallest_predicted(angle):.2g} there")
+                     f"allowed a target >= {smallest_predicted(angle, path):.2g} there")
 
 
 # ------------------------------------------------------------- the estimate

@@ -217,7 +217,8 @@ def _budget(args, command, params, cache, folder) -> int:
     out = folder.path
     times = study.study_times(args.t_end)
     ref, _ = study.get_time_reference(params, times, cache)
-    result = budget.error_budget(params, times, ref)
+    converged = pde.converged(params, times, cache.directory / "converged")
+    result = budget.error_budget(params, times, ref, converged)
     title = (f"{params.angle_deg:g} deg, grid {params.cells_y}x{params.cells_z}, H = "
              f"{params.H:g} d, delta = eps = {params.delta:g}, t = 0..{args.t_end:g}")
     table = budget.markdown(result, params)
