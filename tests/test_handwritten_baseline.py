@@ -65,7 +65,7 @@ def test_error_shrinks_with_the_cell_size(runs, key):
 @pytest.mark.parametrize("key", ["Vs", "Q"])
 def test_closer_to_the_product_on_the_same_grid_than_to_the_pde(runs, h, key):
     base, prod, ref = runs[h]["base"][key], runs[h]["product"][key], runs["ref"][key]
-    # measured ratios 0.31-0.50
+    # measured ratios 0.39-0.50
     assert rel(base, prod) <= 0.6 * min(rel(base, ref), rel(prod, ref))
 
 
