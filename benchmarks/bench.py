@@ -1,7 +1,7 @@
 """Speed against what a user would write by hand, side by side in one process.
 
     PYTHONPATH=. .venv/bin/python benchmarks/bench.py [--section all|time|pde] [--angle 28]
-        [--t-end 200] [--spacing 0.5] [--repeats 3] [--target 0.005] [--grids 0.5 0.25 0.125]
+        [--t-end 200] [--spacing 0.5] [--repeats 3] [--target 0.005] [--grids 0.5 0.25 0.125 0.1]
         [--pde-repeats 5] [--baseline-repeats 3]
 
 Two sections (``--section all`` runs both, the time section first).
@@ -38,12 +38,14 @@ output times t in [1, 200] at ``--angle`` against the converged solution of the
 PDE (``problems/granular/data/converged.json``), space and time errors
 together.  For the target ``--target`` (0.5 %):
 
-* the product: :func:`product_run` (the default run, graded grid and IDA at
-  rtol 1e-4), timed from the system build to the end of the solve, the median
+* the product: :func:`product_run` (what ``run --target-error`` chooses: the
+  default grid refined by R and IDA's rtol from the measured error model),
+  timed from the system build to the end of the solve, the median
   of ``--pde-repeats`` runs after a warm-up; it must meet the target;
 * the baseline, ``benchmarks/handwritten_channel.py`` (a textbook finite-volume
   scheme on a uniform grid, numpy RHS, scipy BDF with ``jac_sparsity``, rtol
-  1e-4, atol 1e-8), on each of ``--grids`` (cell sizes in d), timed from the grid
+  1e-3 (solve_ivp's default), atol 1e-8, one BLAS thread: its better settings),
+  on each of ``--grids`` (cell sizes in d), timed from the grid
   set-up to the observables, the median of ``--baseline-repeats`` runs for a
   grid whose first run takes under 10 s, else that one run;
 * the baseline's time at the target: log(time) interpolated linearly in
@@ -57,7 +59,14 @@ The section's last line is
 """
 from __future__ import annotations
 
-import argparse
+import os
+
+# One BLAS thread unless told otherwise: the baseline's vector norms and
+# sparse factorisations run about 1.6 times faster on one thread on 2 cores
+# (the product's time does not change), so this is the baseline's better setting.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
 import json
 import math
 import statistics
@@ -233,12 +242,28 @@ def time_section(args) -> None:
 # ------------------------------------------------ section pde: equal PDE error
 def product_run(angle: float, target: float, times) -> "mol.Solution":
     """The product's fastest run for a largest relative error ``target`` in Vs
-    and Q from t = 1 to 200: the default run (graded grid, IDA at rtol 1e-4,
-    within 0.5 % at the paper's angles).  Builds the system and solves; the
-    whole call is what the bench times."""
-    del target                       # one run serves every target down to 0.5 %
-    return mol.solve(GranularChannel(ChannelParams(angle)), times, method="ida", rtol=1e-4,
-                     atol=1e-8)
+    and Q from t = 1 to 200: what ``granular-flow run --target-error`` chooses
+    (the default grid refined by R and IDA's rtol, from the measured error
+    model).  Builds the system and solves; the whole call is what the bench
+    times."""
+    from problems.granular import error_model
+
+    choice = error_model.choose(angle, target)
+    return mol.solve(GranularChannel(ChannelParams(angle).refined(choice.refine)), times,
+                     method="ida", rtol=choice.rtol, atol=choice.atol)
+
+
+def product_label(angle: float, target: float) -> str:
+    from problems.granular import error_model
+
+    c = error_model.choose(angle, target)
+    return f"product: --target-error {target:g} (default grid x{c.refine:g}, IDA rtol {c.rtol:g})"
+
+
+def error_model_choice(angle: float, target: float) -> float:
+    from problems.granular import error_model
+
+    return error_model.choose(angle, target).refine
 
 
 def _sci(x: float) -> str:
@@ -394,7 +419,8 @@ def pde_section(args) -> None:
 
     print(f"\n| run | grid | unknowns | timed runs | time [s] | Vs error | Q error | error |")
     print("|---|---|---|---|---|---|---|---|")
-    print(f"| product: default run (graded grid, IDA rtol 1e-4) | {p.cells_y}x{p.cells_z} graded "
+    p = ChannelParams(args.angle).refined(error_model_choice(args.angle, target))
+    print(f"| {product_label(args.angle, target)} | {p.cells_y}x{p.cells_z} graded "
           f"| {p.cells_y * p.cells_z} | median of {args.pde_repeats} | {prod_s:.3f} | "
           f"{100 * prod_err['Vs']:.3f} % | {100 * prod_err['Q']:.3f} % | "
           f"{100 * prod_err['max']:.3f} % |")
@@ -441,14 +467,16 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=3, help="section time: runs per solver")
     ap.add_argument("--target", type=float, default=0.005,
                     help="section pde: the error to meet (relative, 0.005 = 0.5 %%)")
-    ap.add_argument("--grids", type=float, nargs="+", default=[0.5, 0.25, 0.125],
+    ap.add_argument("--grids", type=float, nargs="+", default=[0.5, 0.25, 0.125, 0.1],
                     help="section pde: the baseline's cell sizes in d, coarse to fine")
     ap.add_argument("--pde-repeats", type=int, default=5,
                     help="section pde: timed runs of the product (median)")
     ap.add_argument("--baseline-repeats", type=int, default=3,
                     help="section pde: timed runs per baseline grid (median), one run for a "
                          "grid whose first run takes 10 s or more")
-    ap.add_argument("--baseline-rtol", type=float, default=1e-4)
+    ap.add_argument("--baseline-rtol", type=float, default=1e-3,
+                    help="section pde: the baseline's rtol (default 1e-3, solve_ivp's own; its "
+                         "errors are those of 1e-4 to three digits, and it is faster)")
     ap.add_argument("--baseline-atol", type=float, default=1e-8)
     args = ap.parse_args(argv)
     args.grids = sorted(args.grids, reverse=True)

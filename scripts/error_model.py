@@ -27,7 +27,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_one(angle: float, factor: float, rtol: float, cache: str) -> dict:
-    path = Path(cache) / f"theta_{angle!r}_x{factor!r}_rtol{rtol!r}.json"
+    from problems.granular.error_model import atol_of
+
+    atol = atol_of(rtol)
+    path = Path(cache) / f"theta_{angle!r}_x{factor!r}_rtol{rtol!r}_atol{atol!r}.json"
     if path.exists():
         return json.loads(path.read_text())
     import mol
@@ -37,8 +40,8 @@ def run_one(angle: float, factor: float, rtol: float, cache: str) -> dict:
     system = GranularChannel(ChannelParams(angle).refined(factor))
     system.select_observables(["Vs", "Q"])
     start = time.perf_counter()
-    sol = mol.solve(system, list(TIMES), method="ida", rtol=rtol, atol=rtol * 1e-4)
-    out = {"angle": angle, "refine": factor, "rtol": rtol, "n": system.n,
+    sol = mol.solve(system, list(TIMES), method="ida", rtol=rtol, atol=atol)
+    out = {"angle": angle, "refine": factor, "rtol": rtol, "atol": atol, "n": system.n,
            "cells": [system.grid.ny, system.grid.nz], "success": bool(sol.success),
            "message": sol.message, "seconds": time.perf_counter() - start,
            "steps": sol.stats.n_steps,
@@ -72,7 +75,7 @@ def main(argv=None) -> int:
     with ProcessPoolExecutor(args.jobs) as pool:
         runs = list(pool.map(run_one, *zip(*jobs), [args.cache] * len(jobs)))
     out = {"what": "Vs(t), Q(t) of the default grid refined by R, by IDA at rtol "
-                   f"{error_model.SPACE_RTOL:g} and at the rtol ladder",
+                   f"{error_model.SPACE_RTOL:g} and at the rtol ladder, atol = min(1e-4 rtol, 1e-8)",
            "t": list(TIMES), "factors": list(error_model.FACTORS),
            "space_rtol": error_model.SPACE_RTOL, "rtols": list(error_model.RTOLS),
            "runs": runs}

@@ -40,8 +40,14 @@ FACTORS = (0.5, 0.7, 1.0, 1.4, 2.0)
 #: rtol of the runs that measure the space error, and the ladder of the time error.
 SPACE_RTOL = 1e-7
 RTOLS = (1e-3, 1e-4, 1e-5, 1e-6)
-#: atol of a run = ATOL_PER_RTOL * rtol (the product's default ratio).
+#: atol of a run = ATOL_PER_RTOL * rtol (the product's default ratio), at
+#: most ATOL_MAX (the bound the command line allows, below the creep scale).
 ATOL_PER_RTOL = 1e-4
+ATOL_MAX = 1e-8
+
+
+def atol_of(rtol: float) -> float:
+    return min(ATOL_PER_RTOL * rtol, ATOL_MAX)
 KEYS = ("Vs", "Q")
 #: Formal order of the discretisation, used by the Richardson estimate.
 FORMAL_ORDER = 2.0
@@ -165,7 +171,7 @@ def choose(angle: float, target: float, path=None) -> Choice:
             p = predicted(angle, factor, rtol, path)
             if p is not None and max(p.values()) <= target:
                 return Choice(target=target, refine=factor, rtol=rtol,
-                              atol=rtol * ATOL_PER_RTOL, predicted=p,
+                              atol=atol_of(rtol), predicted=p,
                               angles=tuple(float(a) for a in neighbours))
     raise ValueError(f"no grid of the error model reaches {target:g} at {angle:g} deg: "
                      f"allowed a target >= {smallest_predicted(angle, path):.2g} there")
