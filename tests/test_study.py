@@ -109,7 +109,10 @@ def test_bad_study_input_exits_2_and_writes_nothing(tmp_path, monkeypatch, capsy
     monkeypatch.chdir(tmp_path)
     for args, name in ((["--methods", "euler"], "methods"), (["--fixed", "cvode"], "fixed"),
                        (["--tolerances", "2"], "tolerances"), (["--dts", "-1"], "dts"),
-                       (["--delta", "0"], "delta")):
+                       (["--delta", "0"], "delta"), (["--grids", "x0"], "--grids"),
+                       (["--grids", "coarse"], "--grids"), (["--grids", "uniform:0"], "--grids"),
+                       (["--grids", "x1", "x1"], "--grids"),
+                       (["--grids", "x8", "--max-unknowns", "1000"], "--grids x8")):
         with pytest.raises(SystemExit) as info:
             main(["study", "--angle", "28", "--cache", str(tmp_path / "c")] + args + TINY)
         assert info.value.code == 2
@@ -146,3 +149,16 @@ def test_error_budget_measures_each_source(tmp_path, capsys):
     # Richardson estimate would suggest on this coarse grid (percent-sized)
     total = record["total"]["scene_error"]
     assert total["Vs"] > 100 * record["time"]["scene_error"]["Vs"] and 1e-3 < total["Q"] < 0.3
+
+
+def test_grid_specs_of_the_study():
+    from problems.granular.study import grid_of
+
+    base = ChannelParams(28)
+    assert (grid_of(base, "uniform:0.5").cells_y, grid_of(base, "uniform:0.5").cells_z) == (19, 70)
+    assert grid_of(base, "x1") == base
+    fine = grid_of(base, "x2")
+    assert fine.spacing == base.spacing / 2 and fine.cells_y * fine.cells_z == 12160
+    assert (grid_of(base, "10x40").ny, grid_of(base, "10x40").nz) == (10, 40)
+    # on a uniform scene xR multiplies the cells
+    assert grid_of(base.with_(ny=4, nz=20), "x2").nz == 40

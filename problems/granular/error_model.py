@@ -174,7 +174,7 @@ def choose(angle: float, target: float, path=None) -> Choice:
                               atol=atol_of(rtol), predicted=p,
                               angles=tuple(float(a) for a in neighbours))
     raise ValueError(f"no grid of the error model reaches {target:g} at {angle:g} deg: "
-                     f"allowed a target >= {smallest_predicted(angle, path):.2g} there")
+                     f"allowed a target >= {smallest_predicted(angle, path):.3g} there")
 
 
 # ------------------------------------------------------------- the estimate
