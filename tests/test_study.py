@@ -74,10 +74,14 @@ def test_study_writes_every_output_and_keeps_failures(tmp_path, capsys):
         ratio = (float(by[grid, "bdf2", "dt=0.2"]["error_Vs"])
                  / float(by[grid, "bdf2", "dt=0.1"]["error_Vs"]))
         assert 2.8 < ratio < 5.5
-        # The unstable explicit runs are rows with their status, and no error.
+        # The unstable explicit runs are rows with their status, and no error;
+        # on the finer grid they are not run again.
         for dt in ("0.2", "0.1"):
             row = by[grid, "euler", f"dt={dt}"]
-            assert row["status"].startswith("failed") and "unstable" in row["status"]
+            if grid == "x1":
+                assert row["status"].startswith("failed") and "unstable" in row["status"]
+            else:
+                assert row["status"] == "skipped: failed on the coarser grid x1 (4x20)"
             assert row["error_Vs"] == "" and row["error_total_Vs"] == ""
     record = json.loads((out / "work_precision.json").read_text())
     space_of = {g["spec"]: g["error_space"] for g in record["grids"]}

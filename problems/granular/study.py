@@ -224,9 +224,15 @@ def prepare_grids(params: ChannelParams, specs, times, cache: ReferenceCache,
 def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, fixed=FIXED,
               tolerances=TOLERANCES, steps=STEPS, repeats: int = 3, progress=None) -> list:
     """Every method at every setting on every grid (:class:`StudyRow`s);
-    failures and unavailable methods stay in the list with their status."""
+    failures and unavailable methods stay in the list with their status.
+    The grids run from the fewest unknowns up, and a (method, setting) that
+    failed on a grid is not run on the finer ones (a row "skipped: failed on
+    ..."): a method that cannot take a setting on a coarse grid does not on a
+    finer one (measured: CVODE at rtol 1e-3 fails at the onset on every grid,
+    after 21 s on x0.5, 78 s on x1 and longer on each finer one)."""
     rows = []
-    for grid in grids:
+    failed: dict = {}                       # (method, setting) -> the grid it failed on
+    for grid in sorted(grids, key=lambda g: g.unknowns):
         def make(p=grid.params):
             return GranularChannel(p)
 
@@ -244,11 +250,16 @@ def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, 
         for spec, setting, options in settings:
             if not available(spec):
                 point = _unavailable(spec, setting)
+            elif (spec, setting) in failed:
+                point = _unavailable(spec, setting,
+                                     f"skipped: failed on the coarser grid {failed[spec, setting]}")
             else:
                 point = work_point(make, times, spec.split(":")[0], setting, grid.reference,
                                    KEYS, repeats=repeats, **options)
                 if spec != point.method:
                     point.method = spec
+                if not point.ok:
+                    failed[spec, setting] = grid.label
             total = (pde.pde_errors(point.values, converged_ref) if point.ok
                      else {k: math.nan for k in KEYS})
             rows.append(StudyRow(grid=grid, point=point, total=total))
@@ -257,7 +268,8 @@ def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, 
     return rows
 
 
-def _unavailable(method: str, setting: str):
+def _unavailable(method: str, setting: str,
+                 status: str = "unavailable: petsc4py is not installed"):
     return WorkPoint(method=method, setting=setting, errors={}, seconds=float("nan"),
                      setup_seconds=float("nan"), repeats=0, steps=None, rhs_evals=0,
-                     jac_evals=0, status="unavailable: petsc4py is not installed")
+                     jac_evals=0, status=status)
