@@ -227,9 +227,10 @@ def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, 
     failures and unavailable methods stay in the list with their status.
     The grids run from the fewest unknowns up, and a (method, setting) that
     failed on a grid is not run on the finer ones (a row "skipped: failed on
-    ..."): a method that cannot take a setting on a coarse grid does not on a
-    finer one (measured: CVODE at rtol 1e-3 fails at the onset on every grid,
-    after 21 s on x0.5, 78 s on x1 and longer on each finer one)."""
+    ..."), where it would cost more to fail again (measured at 28 deg: CVODE at
+    rtol 1e-3 fails at the onset on x0.5 after 21 s, on x1 after 78 s, and
+    longer on each finer grid).  A setting that would succeed only on a finer
+    grid is then not seen: give that grid alone in ``--grids`` to try it."""
     rows = []
     failed: dict = {}                       # (method, setting) -> the grid it failed on
     for grid in sorted(grids, key=lambda g: g.unknowns):
