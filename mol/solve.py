@@ -1,36 +1,18 @@
 """The front door: ``mol.solve(system, times, method=..., rtol=..., atol=..., **options)``.
 
-Contract a backend module must meet
------------------------------------
-1. It defines ``OPTIONS``: a dict of every option it accepts and its default.
-   :func:`solve` rejects any other option before the backend runs.
-2. It defines ``run(system, times, u0, rtol, atol, options, recorder)`` where
-   ``system`` counts its own ``rhs``/``jacobian`` calls, ``times`` is the
-   strictly increasing output grid (``times[0]`` is the initial time, already
-   recorded), and ``options`` is complete (defaults filled in).
-3. ``run`` calls ``recorder.record(t, u)`` at every output time after the
-   first, in order, with the state at exactly that time (and
-   ``recorder.amend_first(t0, u)`` if it corrected the initial state), and
-   ``recorder.step(t)`` after each accepted internal step if it knows them.
-   It stops early, with status 1, when ``record`` returns ``True``.
-4. ``run`` never raises for an integration failure: it returns a
-   :class:`BackendOutcome` with a negative status and a message saying why,
-   and the time and last step size reached.  Programming errors do raise.
-5. ``run`` imports its library lazily, so a missing optional backend fails
-   only when chosen.
-6. It may define ``validate(options)``, which raises
-   :class:`UnknownOptionError` for option values the library would reject;
-   :func:`check_options` calls it, so that bad input fails before a run.
+:data:`METHODS` names the backend module of each method; what a backend
+module defines, receives and returns is :mod:`mol.backends.base`.  Its types
+(:class:`BackendOutcome` and the errors) are importable from here too.
 """
 from __future__ import annotations
 
 import importlib
 import time as _time
-from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
 
+from .backends.base import BackendOutcome, BackendUnavailableError, UnknownOptionError
 from .solution import CountingSystem, Solution, SolverFailure, SolverStats
 
 #: method name -> (backend module, fixed options that select the method)
@@ -51,30 +33,6 @@ METHODS: dict[str, tuple[str, dict]] = {
 }
 #: The methods that take a fixed step ``dt`` instead of choosing their steps.
 FIXED_STEP_METHODS = ("euler", "rk4", "beuler", "bdf2", "cn", "trbdf2")
-
-
-class UnknownOptionError(ValueError):
-    """An option that the chosen backend does not accept."""
-
-
-class BackendUnavailableError(RuntimeError):
-    """The chosen backend's library is not installed."""
-
-
-@dataclass
-class BackendOutcome:
-    status: int
-    message: str
-    n_steps: int | None = None
-    n_lin_setups: int | None = None
-    n_err_test_fails: int | None = None
-    n_nonlin_fails: int | None = None
-    n_nonlin_iters: int | None = None
-    n_lin_iters: int | None = None
-    reason: str | None = None
-    t_fail: float | None = None
-    last_step: float | None = None
-    extra: dict = field(default_factory=dict)
 
 
 class Recorder:

@@ -1,2 +1,2 @@
-"""One thin adapter module per integrator library; see :mod:`mol.solve` for
-the contract each one meets.  Libraries are imported inside the adapters."""
+"""One thin adapter module per integrator library; :mod:`.base` is the
+contract each one meets.  Libraries are imported inside the adapters."""

@@ -23,7 +23,7 @@ import warnings
 import numpy as np
 
 from ..option_specs import Choice, Integer, Real
-from ..solve import BackendOutcome
+from .base import BackendOutcome, UnknownOptionError
 
 OPTIONS = {
     # BDF order limit, 1..5.  3, not CVODE's 5: on the channel (a kink at
@@ -65,8 +65,6 @@ RESTARTABLE = (-3, -4)
 
 def validate(options) -> None:
     """The linear-solver options' values (before a run writes anything)."""
-    from ..solve import UnknownOptionError
-
     if options["linear_solver"] not in LINEAR_SOLVERS:
         raise UnknownOptionError(f"linear_solver = {options['linear_solver']!r} is invalid: "
                                  f"allowed {', '.join(LINEAR_SOLVERS)}")

@@ -43,7 +43,7 @@ import math
 import numpy as np
 
 from ..option_specs import Choice, Integer, Real
-from ..solve import BackendOutcome, UnknownOptionError
+from .base import BackendOutcome, UnknownOptionError
 
 OPTIONS = {
     "scheme": "beuler",

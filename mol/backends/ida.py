@@ -29,7 +29,7 @@ import warnings
 
 import numpy as np
 
-from ..solve import BackendOutcome
+from .base import BackendOutcome
 from ..option_specs import Choice, Real
 from .cvode import OPTION_SPECS as CVODE_SPECS
 from .cvode import drive, linear_solver, linear_solver_args

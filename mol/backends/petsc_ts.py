@@ -43,7 +43,7 @@ import sys
 import numpy as np
 
 from ..option_specs import Choice, Integer, Real, Text
-from ..solve import BackendOutcome, BackendUnavailableError, UnknownOptionError
+from .base import BackendOutcome, BackendUnavailableError, UnknownOptionError
 
 OPTIONS = {
     "petsc": "",             # PETSc options, e.g. "-ts_type arkimex -ts_arkimex_type 4"

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..option_specs import Choice, Integer, Real
-from ..solve import BackendOutcome
+from .base import BackendOutcome
 
 OPTIONS = {
     "method": "BDF",
