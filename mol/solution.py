@@ -1,8 +1,8 @@
-"""The one result type that every backend returns."""
+"""What :func:`mol.solve` returns, the same for every backend: the solution,
+its counters, and the exception that carries a failed one."""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from time import perf_counter
 
 import numpy as np
 
@@ -11,9 +11,9 @@ import numpy as np
 class SolverStats:
     """Counters with the same names for every backend.
 
-    ``n_rhs`` and ``n_jac`` are counted by our own wrapper around the system,
-    so they compare across backends.  A counter a library does not expose is
-    ``None`` (never a guessed number).  ``n_err_test_fails`` counts steps
+    ``n_rhs`` and ``n_jac`` are counted by our own wrapper around the system
+    (:class:`mol.system.CountingSystem`), so they compare across backends.
+    A counter a library does not expose is ``None`` (never a guessed number).  ``n_err_test_fails`` counts steps
     rejected by the error test, ``n_nonlin_fails`` failed nonlinear solves,
     ``n_nonlin_iters``/``n_lin_iters`` Newton and Krylov iterations, and
     ``reason`` is the library's own name for how the run ended.
@@ -40,38 +40,6 @@ class SolverStats:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-
-class CountingSystem:
-    """Wraps a system and counts and times its ``rhs`` and ``jacobian`` calls
-    (seconds in ``rhs_time`` and ``jac_time``)."""
-
-    def __init__(self, system) -> None:
-        self.system = system
-        self.n_rhs = 0
-        self.n_jac = 0
-        self.rhs_time = 0.0
-        self.jac_time = 0.0
-
-    def __getattr__(self, name):
-        # Everything but the two counted calls is the wrapped system's own.
-        return getattr(self.system, name)
-
-    def rhs(self, t, u):
-        self.n_rhs += 1
-        start = perf_counter()
-        try:
-            return self.system.rhs(t, u)
-        finally:
-            self.rhs_time += perf_counter() - start
-
-    def jacobian(self, t, u):
-        self.n_jac += 1
-        start = perf_counter()
-        try:
-            return self.system.jacobian(t, u)
-        finally:
-            self.jac_time += perf_counter() - start
 
 
 @dataclass

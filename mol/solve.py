@@ -13,7 +13,8 @@ from typing import Sequence
 import numpy as np
 
 from .backends.base import BackendOutcome, BackendUnavailableError, UnknownOptionError
-from .solution import CountingSystem, Solution, SolverFailure, SolverStats
+from .solution import Solution, SolverFailure, SolverStats
+from .system import CountingSystem
 
 #: method name -> (backend module, fixed options that select the method)
 METHODS: dict[str, tuple[str, dict]] = {

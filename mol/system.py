@@ -2,7 +2,9 @@
 
 A system knows its unknowns, its right-hand side, its Jacobian values in a fixed
 pattern and how to turn a state into observables.  It knows nothing of
-integrators; integrators know nothing of the physics behind it.
+integrators; integrators know nothing of the physics behind it.  Times are in
+the system's own time unit, which every backend and :func:`mol.solve` use as
+given.
 
 Contract a system must meet
 ---------------------------
@@ -18,14 +20,51 @@ Contract a system must meet
    same keys and shapes for every state; ``observable_names`` lists them.
 6. ``describe()`` returns a JSON-serialisable dict of everything that defines
    the system (parameters, grid, regularisation) for provenance records.
+
+Optional attributes (:data:`OPTIONAL_ATTRIBUTES` holds the value a system
+that does not set one is taken to have):
+
 7. ``algebraic_mask`` is ``None`` for an ODE system, or a boolean array of shape
-   ``(n,)`` marking algebraic components of a DAE (used by the IDA backend).
+   ``(n,)`` marking algebraic components of a DAE (read by IDA, PETSc TS and
+   the fixed-step methods, which refuse a DAE).
+8. ``grid`` is ``None``, or a :class:`~mol.grid.Grid2D` whose cells carry the
+   unknowns one each in its order (``grid.ny * grid.nz == n``): PETSc TS then
+   lays the system out on a DMDA of that shape.  A system whose unknowns are
+   not one per cell may still name its grid; the backends check the count.
+9. ``stencil_width`` (int, default 1) is the reach of the stencil in cells,
+   the width of the DMDA's box stencil.
+
+What a backend reads
+--------------------
+A backend receives the system wrapped in :class:`CountingSystem` and reads
+exactly ``n``, ``pattern``, the optional attributes above, ``rhs`` and
+``jacobian`` from it, nothing else.  :func:`mol.solve` itself calls
+``initial_state`` and ``observables`` (the latter through its recorder).
 """
 from __future__ import annotations
+
+from time import perf_counter
 
 import numpy as np
 
 from .sparsity import SparsityPattern
+
+#: The attributes a backend may read besides ``rhs`` and ``jacobian``.
+REQUIRED_ATTRIBUTES = ("n", "pattern")
+#: The optional attributes a backend may read, with the value a system that
+#: does not set one is taken to have.
+OPTIONAL_ATTRIBUTES = {"algebraic_mask": None, "grid": None, "stencil_width": 1}
+
+
+def system_attribute(system, name: str):
+    """The contract's attribute ``name`` of ``system``: its own value, or the
+    default of :data:`OPTIONAL_ATTRIBUTES` for an optional one it lacks.
+    Raises for a name outside the contract."""
+    if name in REQUIRED_ATTRIBUTES:
+        return getattr(system, name)
+    if name in OPTIONAL_ATTRIBUTES:
+        return getattr(system, name, OPTIONAL_ATTRIBUTES[name])
+    raise AttributeError(f"{name!r} is not an attribute of the system contract (mol.system)")
 
 
 class SemiDiscreteSystem:
@@ -35,7 +74,9 @@ class SemiDiscreteSystem:
 
     n: int
     pattern: SparsityPattern
-    algebraic_mask: np.ndarray | None = None
+    algebraic_mask: np.ndarray | None = OPTIONAL_ATTRIBUTES["algebraic_mask"]
+    grid = OPTIONAL_ATTRIBUTES["grid"]
+    stencil_width: int = OPTIONAL_ATTRIBUTES["stencil_width"]
     observable_names: tuple[str, ...] = ()
 
     def rhs(self, t: float, u: np.ndarray) -> np.ndarray:  # pragma: no cover - interface
@@ -52,3 +93,56 @@ class SemiDiscreteSystem:
 
     def describe(self) -> dict:
         return {"n": self.n, "nnz": self.pattern.nnz}
+
+
+class _Forwarded:
+    """A contract attribute of :class:`CountingSystem`, read from the wrapped
+    system on each access (:func:`system_attribute`)."""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name = name
+
+    def __get__(self, wrapper, owner=None):
+        if wrapper is None:
+            return self
+        return system_attribute(wrapper.uncounted, self.name)
+
+
+class CountingSystem:
+    """What a backend receives as ``system``: the contract's attributes of the
+    wrapped system (see the module docstring) and its ``rhs`` and
+    ``jacobian``, whose calls are counted (``n_rhs``, ``n_jac``) and timed
+    (``rhs_time``, ``jac_time``, seconds).
+
+    ``uncounted`` is the wrapped system itself, for an evaluation that is the
+    backend's set-up rather than the integration (PETSc's first-step
+    estimate), which the counters leave out."""
+
+    n = _Forwarded()
+    pattern = _Forwarded()
+    algebraic_mask = _Forwarded()
+    grid = _Forwarded()
+    stencil_width = _Forwarded()
+
+    def __init__(self, system) -> None:
+        self.uncounted = system
+        self.n_rhs = 0
+        self.n_jac = 0
+        self.rhs_time = 0.0
+        self.jac_time = 0.0
+
+    def rhs(self, t, u):
+        self.n_rhs += 1
+        start = perf_counter()
+        try:
+            return self.uncounted.rhs(t, u)
+        finally:
+            self.rhs_time += perf_counter() - start
+
+    def jacobian(self, t, u):
+        self.n_jac += 1
+        start = perf_counter()
+        try:
+            return self.uncounted.jacobian(t, u)
+        finally:
+            self.jac_time += perf_counter() - start

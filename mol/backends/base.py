@@ -22,9 +22,11 @@ What a backend module defines
 What ``run`` receives
 ---------------------
 ``system``
-    The system wrapped so that its ``rhs`` and ``jacobian`` calls are counted
-    and timed for :class:`mol.SolverStats` (:class:`mol.solution.CountingSystem`);
-    what else a backend may read of a system is :mod:`mol.system`.
+    A :class:`mol.system.CountingSystem`: the attributes of the system
+    contract (:mod:`mol.system`: ``n``, ``pattern``, ``algebraic_mask``,
+    ``grid``, ``stencil_width``) and ``rhs``/``jacobian``, whose calls it
+    counts and times for :class:`mol.SolverStats`.  Nothing else of the
+    system is there.
 ``times``
     The output times, a strictly increasing float array of length >= 2 in
     the system's time unit; ``times[0]`` is the initial time, whose output is

@@ -108,7 +108,7 @@ def linear_solver_args(pattern, kind: str, lower: int, upper: int,
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     import sksundae as sun
 
-    pattern = system.system.pattern
+    pattern = system.pattern
     kind, lower, upper = linear_solver(pattern, options)
     solver_args, fill = linear_solver_args(pattern, kind, lower, upper, int(options["nthreads"]))
 

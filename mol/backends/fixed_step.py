@@ -173,7 +173,7 @@ class _Outputs:
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     scheme = options["scheme"]
-    mask = getattr(system, "algebraic_mask", None)
+    mask = system.algebraic_mask
     if mask is not None and np.any(mask):
         raise ValueError(f"the fixed-step method {scheme} integrates ODE systems only; this "
                          f"system has {int(np.sum(mask))} algebraic unknowns (use the ODE form)")
@@ -193,7 +193,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
 def _explicit(system, times, u, h, n_steps, options, recorder) -> BackendOutcome:
     scheme = options["scheme"]
     a, b, c, interval = TABLEAUX[scheme]
-    pattern = system.system.pattern
+    pattern = system.pattern
     t = float(times[0])
     f = system.rhs(t, u)
     rho, gersh = spectral_radius(pattern.to_csc(system.jacobian(t, u)),
@@ -261,7 +261,7 @@ class _NewtonMatrix:
     def refresh(self, t, u, hg) -> None:
         from scipy.sparse.linalg import splu
 
-        jac = self.system.system.pattern.to_csc(self.system.jacobian(t, u))
+        jac = self.system.pattern.to_csc(self.system.jacobian(t, u))
         self.lu = splu((self.eye - hg * jac).tocsc())
         self.hg = hg
         self.n_factor += 1

@@ -65,10 +65,9 @@ def validate(options) -> None:
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     import sksundae as sun
 
-    inner = system.system
-    pattern = inner.pattern
-    n = inner.n
-    mask = getattr(inner, "algebraic_mask", None)
+    pattern = system.pattern
+    n = system.n
+    mask = system.algebraic_mask
     algebraic = np.zeros(n, bool) if mask is None else np.asarray(mask, dtype=bool)
     mass = (~algebraic).astype(float)
     diag = pattern.slots(np.arange(n), np.arange(n))

@@ -43,6 +43,9 @@ import sys
 import numpy as np
 
 from ..option_specs import Choice, Integer, Real, Text
+from ..grid import Grid2D
+from ..sparsity import SparsityPattern
+from ..system import SemiDiscreteSystem
 from .base import BackendOutcome, BackendUnavailableError, UnknownOptionError
 
 OPTIONS = {
@@ -239,12 +242,12 @@ class _Callbacks:
 def _layout(PETSc, system, prefix: str):
     """A DMDA and its matrix for a grid system, else a plain AIJ matrix."""
     pattern = system.pattern
-    grid = getattr(system, "grid", None)
+    grid = system.grid
     comm = PETSc.COMM_SELF
     dm = None
     if grid is not None and getattr(grid, "ny", 0) * getattr(grid, "nz", 0) == system.n:
         dm = PETSc.DMDA().create(dim=2, sizes=(grid.ny, grid.nz), dof=1,
-                                 stencil_width=int(getattr(system, "stencil_width", 1)),
+                                 stencil_width=int(system.stencil_width),
                                  stencil_type=PETSc.DMDA.StencilType.BOX, comm=comm)
         dm.setUp()
         J = dm.createMat()
@@ -273,7 +276,7 @@ def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: _Opt
     form = _resolve_form(form, pairs)
     dm, J = _layout(PETSc, system, scope.prefix)
     n = system.n
-    mask = getattr(system, "algebraic_mask", None)
+    mask = system.algebraic_mask
     mass = np.ones(n) if mask is None else (~np.asarray(mask, dtype=bool)).astype(float)
     if form == "rhs" and mask is not None and np.any(mask):
         raise ValueError("form='rhs' cannot integrate a DAE (the system has algebraic "
@@ -407,13 +410,11 @@ def _stdout_discarded():
         os.close(devnull)
 
 
-class _TinySystem:
+class _TinySystem(SemiDiscreteSystem):
     """u' = -u on a 3 x 3 grid with the box pattern: enough for PETSc to read
     every option that a real run would read."""
 
     def __init__(self) -> None:
-        from ..grid import Grid2D
-        from ..sparsity import SparsityPattern
 
         self.grid = Grid2D(3, 3, 0.0, 1.0, 0.0, 1.0)
         self.n = 9
@@ -449,7 +450,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
         ts.setMaxSteps(int(options["max_steps"]))
         if not {n for n, _ in pairs} & STEP_OPTIONS:
             ts.setTimeStep(float(options["first_step"]) or
-                           _first_step(system.system, t0, u0, rtol, atol, t_end - t0))
+                           _first_step(system.uncounted, t0, u0, rtol, atol, t_end - t0))
         outcome = _drive(PETSc, ts, u, cb, times, recorder)
         outcome.extra.update(form=form, ts_type=ts.getType(),
                              petsc_options=" ".join(

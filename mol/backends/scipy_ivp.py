@@ -37,7 +37,7 @@ def _banded(pattern, values, lower, upper):
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     from scipy.integrate import BDF, LSODA, Radau
 
-    pattern = system.system.pattern
+    pattern = system.pattern
     method = options["method"]
     classes = {"BDF": BDF, "Radau": Radau, "LSODA": LSODA}
     kwargs = dict(rtol=rtol, atol=atol, max_step=options["max_step"],
