@@ -1,12 +1,13 @@
 """CVODE restarts from the last accepted step after a step that failed by
-repeated error-test or corrector failures (mol.backends.cvode.drive)."""
+repeated error-test or corrector failures (mol.backends.sundials.drive)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 import mol
-from mol.backends.cvode import OPTIONS, drive
+from mol.backends.cvode import OPTIONS
+from mol.backends.sundials import drive
 from problems.granular import ChannelParams, GranularChannel
 from problems.granular.runner import output_times
 

@@ -1,29 +1,14 @@
 """SUNDIALS CVODE (variable-order BDF) through scikit-sundae, with a direct
 linear solver and the system's analytic Jacobian in its fixed CSC pattern.
 
-The linear solver (option ``linear_solver``): ``band`` (SUNDIALS' band LU) or
-``sparse`` (SuperLU_MT).  ``auto`` takes band when the pattern is narrow
-(bandwidth at most a quarter of the unknowns) and there are at most
-``band_max_unknowns`` unknowns, else sparse.  Band is measured faster per run
-on the channel grids (README "Speed": 2.7 times at 1,330 unknowns, 1.6 times
-at 5,320, 1.08 times at 8,084): SuperLU_MT redoes its column ordering at every
-factorisation.  scikit-sundae hands a band Jacobian over as a dense ``n x n``
-array, so band costs ``8 n^2`` bytes (288 MB at the default limit of 6,000
-unknowns); hence the limit.
-
-CVODE is driven one internal step at a time (``onestep``) so that steps are
-counted and observers see them; each output time is then reached by CVODE's
-own interpolation (``normal`` mode to a time inside the last step), which does
-not restrict the step size the way a stop time would.
+The linear solver (band LU or SuperLU_MT, option ``linear_solver``), the
+stepping to the output times and the restarts after failed steps are those
+of :mod:`.sundials`, shared with IDA.
 """
 from __future__ import annotations
 
-import warnings
-
-import numpy as np
-
-from ..option_specs import Choice, Integer, Real
-from .base import BackendOutcome, UnknownOptionError
+from . import sundials
+from .base import BackendOutcome
 
 OPTIONS = {
     # BDF order limit, 1..5.  3, not CVODE's 5: on the channel (a kink at
@@ -38,79 +23,24 @@ OPTIONS = {
     "min_step": 0.0,
     "max_steps": 500_000,    # total internal steps before giving up
     "nthreads": 1,           # SuperLU_MT threads
-    "linear_solver": "auto",  # "auto", "band" or "sparse" (see the module docstring)
+    "linear_solver": "auto",  # "auto", "band" or "sparse" (see mol.backends.sundials)
     "band_max_unknowns": 6000,
-    "max_restarts": 10,      # restarts from the last accepted step after a failed step (see drive)
+    "max_restarts": 10,      # restarts from the last accepted step after a failed step (sundials.drive)
 }
-LINEAR_SOLVERS = ("auto", "band", "sparse")
 #: Allowed values of every option (:mod:`mol.option_specs`); times in the
 #: system's time unit.
-OPTION_SPECS = {
-    "max_order": Integer(1, 5, "the BDF order limit"),
-    "max_nonlin_iters": Integer(1),
-    "max_conv_fails": Integer(1),
-    "first_step": Real(0.0, note="0: CVODE estimates it"),
-    "max_step": Real(0.0, note="0: unbounded"),
-    "min_step": Real(0.0),
-    "max_steps": Integer(1),
-    "nthreads": Integer(1, 1024),
-    "linear_solver": Choice(*LINEAR_SOLVERS),
-    "band_max_unknowns": Integer(1),
-    "max_restarts": Integer(0, note="0: no restart after a failed step"),
-}
-#: SUNDIALS flags after which a restart from the last accepted step is tried:
-#: the error test (-3) or the corrector (-4) failed repeatedly in one step.
-RESTARTABLE = (-3, -4)
+OPTION_SPECS = sundials.option_specs("CVODE")
 
 
 def validate(options) -> None:
     """The linear-solver options' values (before a run writes anything)."""
-    if options["linear_solver"] not in LINEAR_SOLVERS:
-        raise UnknownOptionError(f"linear_solver = {options['linear_solver']!r} is invalid: "
-                                 f"allowed {', '.join(LINEAR_SOLVERS)}")
-    for key, low in (("band_max_unknowns", 1), ("max_restarts", 0)):
-        value = options.get(key, low)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise UnknownOptionError(f"{key} = {value!r} is invalid: allowed an integer >= {low}")
-
-
-def linear_solver(pattern, options) -> tuple[str, int, int]:
-    """``(kind, lower, upper)``: the direct solver for ``pattern`` under the
-    ``linear_solver`` option, with the pattern's bandwidths."""
-    choice = options["linear_solver"]
-    if choice not in LINEAR_SOLVERS:
-        raise ValueError(f"linear_solver must be one of {', '.join(LINEAR_SOLVERS)}, got {choice!r}")
-    lower, upper = pattern.bandwidths()
-    if choice == "auto":
-        narrow = lower + upper + 1 <= max(pattern.n // 4, 3)
-        choice = "band" if narrow and pattern.n <= options["band_max_unknowns"] else "sparse"
-    return choice, lower, upper
-
-
-def linear_solver_args(pattern, kind: str, lower: int, upper: int,
-                       nthreads: int) -> tuple[dict, object]:
-    """scikit-sundae's linear-solver arguments, and ``fill(JJ, values)``
-    writing CSC values in ``pattern`` order into the solver's Jacobian array
-    (dense ``n x n`` for band, the CSC value array for sparse)."""
-    if kind == "band":
-        rows, cols = pattern.indices, pattern.cols
-
-        def fill(JJ, values):
-            JJ[rows, cols] = values
-        return {"linsolver": "band", "lband": lower, "uband": upper}, fill
-
-    def fill(jj, values):
-        jj[:] = values
-    return {"linsolver": "sparse", "sparsity": pattern.to_csc(np.ones(pattern.nnz)),
-            "nthreads": nthreads}, fill
+    sundials.validate(options)
 
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     import sksundae as sun
 
-    pattern = system.pattern
-    kind, lower, upper = linear_solver(pattern, options)
-    solver_args, fill = linear_solver_args(pattern, kind, lower, upper, int(options["nthreads"]))
+    solver_args, fill, described = sundials.direct_solver(system.pattern, options)
 
     def rhsfn(t, u, du):
         du[:] = system.rhs(t, u)
@@ -118,97 +48,10 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     def jacfn(t, u, du, jj):
         fill(jj, system.jacobian(t, u))
 
-    order = int(options["max_order"])
-    if not 1 <= order <= 5:
-        raise ValueError(f"max_order must be in 1..5 for BDF, got {order}")
-    with warnings.catch_warnings():
-        # scikit-sundae warns that its own sparse FD Jacobian is unused: intended.
-        warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
-        solver = _make(sun, rhsfn, jacfn, solver_args, rtol, atol, order, options)
-    outcome = drive(solver, times, lambda: solver.init_step(float(times[0]), u0), options,
+    common = sundials.settings(options, rtol, atol)
+    solver = sundials.built(lambda: sun.cvode.CVODE(rhsfn, method="BDF", jacfn=jacfn,
+                                                    **solver_args, **common))
+    outcome = sundials.drive(solver, times, lambda: solver.init_step(float(times[0]), u0), options,
                     recorder, "CVODE", restart=solver.init_step)
-    outcome.extra["linear_solver"] = f"{kind} (bandwidths {lower}, {upper})"
+    outcome.extra["linear_solver"] = described
     return outcome
-
-
-def _make(sun, rhsfn, jacfn, solver_args, rtol, atol, order, options):
-    return sun.cvode.CVODE(
-        rhsfn, method="BDF", jacfn=jacfn, **solver_args,
-        rtol=rtol, atol=atol, max_order=order,
-        max_nonlin_iters=int(options["max_nonlin_iters"]),
-        max_conv_fails=int(options["max_conv_fails"]),
-        first_step=float(options["first_step"]), max_step=float(options["max_step"]),
-        min_step=float(options["min_step"]), max_num_steps=1_000_000,
-    )
-
-
-def drive(solver, times, start, options, recorder, name: str, restart=None) -> BackendOutcome:
-    """Step a scikit-sundae solver (CVODE or IDA) one internal step at a time
-    and interpolate to each output time; ``start()`` initialises it.
-
-    ``restart(t, y)``, when given, re-initialises the solver at an accepted
-    state (order 1, no history).  A step that fails by repeated error-test
-    or corrector-convergence failures (SUNDIALS status -3 or -4) is then
-    retried once from the last accepted step, at most ``max_restarts`` times
-    in the run; the restart times are returned in ``extra["restarts"]``.
-    A restart that fails again before taking a step is the failure reported.
-    The message says how many restarts there were, and when."""
-    res = start()
-    if not res.success:
-        return BackendOutcome(res.status, f"{name} could not start: {res.message}",
-                              n_steps=0, t_fail=float(times[0]))
-    t_cur, t_prev = float(times[0]), float(times[0])
-    y_cur = None
-    steps = 0
-    restarts: list[float] = []
-    since_restart = 1
-    t_end = float(times[-1])
-
-    def outcome(status, message, **kw):
-        if restarts:
-            at = ", ".join(f"{t:.4g}" for t in restarts)
-            many = "s" * (len(restarts) > 1)
-            message += (f" ({len(restarts)} restart{many} after failed steps, at t = {at})"
-                        if status >= 0 else
-                        f"; it had restarted {len(restarts)} time{many} after failed steps, "
-                        f"at t = {at}")
-        out = BackendOutcome(status, message, n_steps=steps, **kw)
-        if restarts:
-            out.extra["restarts"] = restarts
-        return out
-
-    for t_out in times[1:]:
-        while t_cur < t_out:
-            if steps >= options["max_steps"]:
-                return outcome(-1, f"{name} stopped at t = {t_cur:.6g} after "
-                               f"max_steps = {steps} steps (last step "
-                               f"{t_cur - t_prev:.3g})", t_fail=t_cur, last_step=t_cur - t_prev)
-            res = solver.step(t_end, method="onestep", tstop=t_end)
-            if not res.success:
-                if (restart is not None and res.status in RESTARTABLE and since_restart > 0
-                        and y_cur is not None and len(restarts) < options["max_restarts"]):
-                    restarts.append(t_cur)
-                    since_restart = 0
-                    restart(t_cur, y_cur)
-                    continue
-                return outcome(res.status, f"{name} failed after t = {t_cur:.6g} "
-                               f"(last accepted step {t_cur - t_prev:.3g}, "
-                               f"{steps} steps): {res.message}",
-                               t_fail=t_cur, last_step=t_cur - t_prev)
-            if float(res.t) == t_cur:
-                # After a normal-mode (interpolated) return, SUNDIALS' next
-                # one-step call hands back the step it had already taken
-                # instead of taking a new one: not a step.
-                continue
-            steps += 1
-            since_restart += 1
-            t_prev, t_cur = t_cur, float(res.t)
-            y_cur = res.y
-            recorder.step(t_cur)
-        out = solver.step(float(t_out), method="normal")
-        if not out.success:
-            return outcome(out.status, f"{name} interpolation to t = {t_out:.6g} "
-                           f"failed: {out.message}", t_fail=t_cur)
-        if recorder.record(float(t_out), out.y):
-            return outcome(1, f"stopped by an observer at t = {t_out:.6g}")
-    return outcome(0, "reached the final time", last_step=t_cur - t_prev)

@@ -16,24 +16,20 @@ and the derivatives before the first step; the corrected state replaces the
 recorded initial output.  ``calc_ic="auto"`` does that exactly when some
 algebraic residual is nonzero at ``y0``.
 
-Restarts (option ``max_restarts``, as for CVODE): a step that fails by repeated
-error-test or corrector failures is retried from the last accepted step,
-re-initialised at order 1 with its own derivative there.
+Restarts (option ``max_restarts``, :mod:`.sundials` as for CVODE): a step
+that fails by repeated error-test or corrector failures is retried from the
+last accepted step, re-initialised at order 1 with its own derivative there.
 
 scikit-sundae 1.2 does not expose ``IDASetSuppressAlg``: the algebraic
 components always take part in IDA's local error test.
 """
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
+from ..option_specs import Choice
+from . import sundials
 from .base import BackendOutcome
-from ..option_specs import Choice, Real
-from .cvode import OPTION_SPECS as CVODE_SPECS
-from .cvode import drive, linear_solver, linear_solver_args
-from .cvode import validate as _validate_linear_solver
 
 OPTIONS = {
     "max_order": 5,          # BDF order limit, 1..5
@@ -50,16 +46,14 @@ OPTIONS = {
     "band_max_unknowns": 6000,
 }
 CALC_IC = ("auto", "always", "never")
-#: Allowed values of every option (:mod:`mol.option_specs`), as for CVODE.
-OPTION_SPECS = {
-    **{k: v for k, v in CVODE_SPECS.items() if k in OPTIONS},
-    "first_step": Real(0.0, note="0: IDA estimates it"),
-    "calc_ic": Choice(*CALC_IC),
-}
+#: Allowed values of every option (:mod:`mol.option_specs`), as for CVODE;
+#: times in the system's time unit.
+OPTION_SPECS = {**sundials.option_specs("IDA"), "calc_ic": Choice(*CALC_IC)}
 
 
 def validate(options) -> None:
-    _validate_linear_solver(options)
+    """The linear-solver options' values (before a run writes anything)."""
+    sundials.validate(options)
 
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
@@ -72,17 +66,14 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     mass = (~algebraic).astype(float)
     diag = pattern.slots(np.arange(n), np.arange(n))
 
-    order = int(options["max_order"])
-    if not 1 <= order <= 5:
-        raise ValueError(f"max_order must be in 1..5 for BDF, got {order}")
+    common = sundials.settings(options, rtol, atol)
     if options["calc_ic"] not in CALC_IC:
         raise ValueError(f"calc_ic must be one of {', '.join(CALC_IC)}, got {options['calc_ic']!r}")
 
     def resfn(t, y, yp, res):
         res[:] = mass * yp - system.rhs(t, y)
 
-    kind, lower, upper = linear_solver(pattern, options)
-    solver_args, fill = linear_solver_args(pattern, kind, lower, upper, int(options["nthreads"]))
+    solver_args, fill, described = sundials.direct_solver(pattern, options)
 
     def jacfn(t, y, yp, res, cj, jj):
         vals = -system.jacobian(t, y)
@@ -95,20 +86,13 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     inconsistent = bool(np.any(f0[algebraic] != 0))
     calc = {"auto": inconsistent, "always": algebraic.any(), "never": False}[options["calc_ic"]]
     span = float(times[-1]) - t0
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Custom sparse Jacobian")
-        solver = sun.ida.IDA(
-            resfn, jacfn=jacfn, **solver_args,
-            rtol=rtol, atol=atol, max_order=order,
-            algebraic_idx=[int(i) for i in np.flatnonzero(algebraic)] or None,
-            calc_initcond="yp0" if calc else None,
-            calc_init_dt=min(1e-3 * span, float(times[1]) - t0),
-            max_nonlin_iters=int(options["max_nonlin_iters"]),
-            max_conv_fails=int(options["max_conv_fails"]),
-            first_step=float(options["first_step"]), max_step=float(options["max_step"]),
-            min_step=float(options["min_step"]), max_num_steps=1_000_000)
-    info = {"linear_solver": f"{kind} (bandwidths {lower}, {upper})", "calc_ic": calc, "initial_algebraic_residual": float(np.max(np.abs(f0[algebraic]),
-                                                                     initial=0.0))}
+    solver = sundials.built(lambda: sun.ida.IDA(
+        resfn, jacfn=jacfn, **solver_args, **common,
+        algebraic_idx=[int(i) for i in np.flatnonzero(algebraic)] or None,
+        calc_initcond="yp0" if calc else None,
+        calc_init_dt=min(1e-3 * span, float(times[1]) - t0)))
+    info = {"linear_solver": described, "calc_ic": calc,
+            "initial_algebraic_residual": float(np.max(np.abs(f0[algebraic]), initial=0.0))}
 
     def start():
         try:
@@ -126,7 +110,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
         y = np.asarray(y, dtype=float)
         return solver.init_step(float(t), y, np.where(algebraic, 0.0, system.rhs(float(t), y)))
 
-    outcome = drive(solver, times, start, options, recorder, "IDA", restart=restart)
+    outcome = sundials.drive(solver, times, start, options, recorder, "IDA", restart=restart)
     outcome.extra.update(info)
     return outcome
 
