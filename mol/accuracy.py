@@ -183,14 +183,16 @@ def _plain(obj):
     return obj
 
 
-def csv_columns(keys=("Vs", "Q")) -> tuple[str, ...]:
+def csv_columns(keys) -> tuple[str, ...]:
+    """The columns of :func:`write_csv` for the observables ``keys``."""
     return ("method", "setting", *(f"error_{k}" for k in keys), "seconds", "steps",
             "rhs_evals", "jac_evals", "status")
 
 
-def write_csv(points, path, keys=("Vs", "Q")) -> None:
-    """``method,setting,error_<key>...,seconds,steps,rhs_evals,jac_evals,status``;
-    errors in the max_rel norm, empty for a failed setting."""
+def write_csv(points, path, keys) -> None:
+    """``method,setting,error_<key>...,seconds,steps,rhs_evals,jac_evals,status``
+    for the observables ``keys``; errors in the max_rel norm, empty for a
+    failed setting; seconds of solve time."""
     with open(path, "w", newline="") as fh:
         wr = csv.writer(fh)
         wr.writerow(csv_columns(keys))
@@ -215,7 +217,7 @@ def _num(x: float) -> str:
     return "" if not math.isfinite(x) else f"{x:.4e}"
 
 
-def fastest_within(points, target: float, key: str = "Vs", fixed: bool | None = None):
+def fastest_within(points, target: float, key: str, fixed: bool | None = None):
     """The quickest successful point with ``max_rel`` error of ``key`` at
     most ``target``; ``fixed`` restricts to fixed-step (True) or adaptive
     (False) methods."""
@@ -228,7 +230,9 @@ def _base(method: str) -> str:
     return method.split(":", 1)[0]
 
 
-def markdown_table(points, keys=("Vs", "Q")) -> str:
+def markdown_table(points, keys) -> str:
+    """One row per point: both norms of the error of each observable in
+    ``keys``, solve time (seconds), counters and status."""
     head = " | ".join(f"err {k} ({n.split('_')[0]})" for k in keys for n in NORMS)
     rows = [f"| method | setting | {head} | solve [s] | steps | RHS | Jac | status |",
             "|---|---|" + "---|" * (len(keys) * len(NORMS)) + "---|---|---|---|---|"]
@@ -240,7 +244,7 @@ def markdown_table(points, keys=("Vs", "Q")) -> str:
     return "\n".join(rows)
 
 
-def plot(points, path, title: str, reference: Reference | None = None, key: str = "Vs") -> None:
+def plot(points, path, title: str, reference: Reference | None = None, *, key: str) -> None:
     """Log-log error of ``key`` (max_rel) against solve time, one curve per
     method; failed settings are left out of the curves (they are in the
     table and the CSV)."""

@@ -3,8 +3,8 @@
 Unknowns are stored with ``y`` varying fastest: the cell ``(i, k)`` (``i`` along
 ``y``, ``k`` along ``z``) has flat index ``k * ny + i``, so ``u.reshape(nz, ny)``
 gives ``u[k, i]``.  With this ordering a box stencil of width 1 has a Jacobian
-bandwidth of ``ny + 1``, the smaller one when ``ny < nz`` (our channels are
-narrower than they are deep).
+bandwidth of ``ny + 1``, the smaller one when ``ny < nz`` (order the longer
+direction as ``z``).
 
 A grid is a tensor product of two sets of cell faces.  Cell centres are the
 midpoints of their faces, so a cell's mean of a linear function is its value

@@ -47,20 +47,25 @@ class SteadyStop:
     """Observer of :func:`mol.solve` that stops the integration at a steady
     state: when, over the last ``window`` time units of outputs, every
     observable in ``keys`` changed at a relative rate ``|dx/dt| / |x|`` of at
-    most ``rel_rate`` (per time unit) between consecutive outputs.
+    most ``rel_rate`` (per time unit) between consecutive outputs; time in
+    the system's unit.  ``keys`` ``None``: every observable the system
+    reports as a scalar (taken from the first output).
 
     After the stop, ``t_steady`` is the output time at which the criterion
     first held (``None`` if it never did)."""
 
-    def __init__(self, keys=("Vs", "Q"), rel_rate: float = 1e-4, window: float = 20.0) -> None:
+    def __init__(self, keys=None, rel_rate: float = 1e-4, window: float = 20.0) -> None:
         if not (rel_rate > 0 and window > 0):
             raise ValueError("rel_rate and window must be > 0")
-        self.keys, self.rel_rate, self.window = tuple(keys), float(rel_rate), float(window)
+        self.keys = None if keys is None else tuple(keys)
+        self.rel_rate, self.window = float(rel_rate), float(window)
         self.t: list[float] = []
         self.x: list[np.ndarray] = []
         self.t_steady: float | None = None
 
     def on_output(self, t, u, observables) -> bool:
+        if self.keys is None:
+            self.keys = tuple(k for k, v in observables.items() if np.ndim(v) == 0)
         self.t.append(float(t))
         self.x.append(np.array([float(observables[k]) for k in self.keys]))
         start = float(t) - self.window

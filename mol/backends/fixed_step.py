@@ -17,8 +17,8 @@ error (``O(h^4)``) is below that of every method here.
   state, or ``max|u|`` above ``blowup_factor`` times the scale
   ``max(max|u0|, (t_end - t0) max|f(t0, u0)|)``, stops it with a failure that
   states the limit.  Where the stiffness depends on the state the instability
-  can saturate instead of growing (the regularised yield of the granular
-  channel does that: an unstable Euler run there stays bounded and wrong), so
+  can saturate instead of growing (a right-hand side with a regularised
+  threshold does that: an unstable Euler run stays bounded and wrong), so
   ``h`` is also checked against the limit of ``df/du`` at the current state
   after the first step and every ``stability_check_every`` steps.  Numbers
   from an unstable run are never returned.
@@ -224,7 +224,7 @@ def _explicit(system, times, u, h, n_steps, options, recorder) -> BackendOutcome
                 f"(spectral radius {rho:.3g} of df/du at t0; Gershgorin {gersh:.3g})",
                 n_steps=step, reason="blow-up", t_fail=t, last_step=h, extra=info)
         if every and (step + 1) % every == 1 % every:
-            # The stiffness depends on the state (the regularised yield
+            # The stiffness depends on the state (a regularised threshold
             # saturates), so an unstable run can stay bounded and wrong
             # instead of blowing up: check h against the limit of df/du here.
             # Power iteration approaches rho from below, so h rho_est > r
@@ -375,9 +375,9 @@ def _modified_newton(system, matrix, t1, guess, psi, hg, weights, max_newton, to
 def _full_newton(system, matrix, t1, guess, psi, hg, weights, max_newton, tol):
     """The same equation by Newton with a new Jacobian and LU at every
     iteration and a backtracking line search on the weighted residual norm
-    (Armijo, step halved up to 12 times).  The regularised yield makes the
-    residual nearly a kink where a cell starts to flow, and plain Newton
-    cycles there; the line search is what makes it converge."""
+    (Armijo, step halved up to 12 times).  A regularised threshold in ``f``
+    makes the residual nearly a kink, and plain Newton cycles there; the
+    line search is what makes it converge."""
     u = guess.copy()
     residual = u - psi - hg * system.rhs(t1, u)
     r_norm, rate, previous = _wrms(residual, weights), 0.0, None

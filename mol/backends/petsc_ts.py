@@ -56,12 +56,12 @@ OPTIONS = {
 }
 
 #: What a run with no -ts_type gets: BDF of order 4, the fastest and most
-#: accurate of the orders measured on the default scene (README table).
+#: accurate of the orders measured (README table).
 DEFAULT_METHOD = [("ts_type", "bdf"), ("ts_bdf_order", "4")]
 #: Options that keep the Jacobian and its LU for 5 Newton iterations across
 #: steps (modified Newton, as CVODE does).  Not a default: measured 2.4x faster
-#: on the default scene (521 -> 190 factorisations, the same error) but the DAE
-#: form at 31.2 deg then fails (the stale shift; step size down to 1e-45).
+#: on the README's default run (521 -> 190 factorisations, the same error),
+#: but a measured DAE then fails (the stale shift; step size down to 1e-45).
 LAGGED_JACOBIAN = ("-snes_lag_jacobian 5 -snes_lag_jacobian_persists "
                    "-snes_lag_preconditioner 5 -snes_lag_preconditioner_persists")
 #: TS types that call only the right-hand side (explicit methods).

@@ -161,7 +161,8 @@ def _write_study(args, command, params, grids, rows, summary, converged, uncerta
                             f"error against the converged PDE solution: {title}", uncertainty)
     own = next((g for g in grids if g.spec == "x1"), grids[0])
     plot([r.point for r in rows if r.grid is own], tmp / "work_precision_time.png",
-         f"time-integration error alone on {own.label}: {params.angle_deg:g} deg", own.reference)
+         f"time-integration error alone on {own.label}: {params.angle_deg:g} deg", own.reference,
+         key="Vs")
     fronts = {k: study_report.pareto(rows, k) for k in study.KEYS}
     front_lines = [f"- {k}: " + "; ".join(
         f"{r.point.method} {r.point.setting} on {r.grid.spec} ({r.point.seconds:.3g} s, "
