@@ -6,40 +6,38 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .backends.base import LibraryCounters
 
-@dataclass
-class SolverStats:
-    """Counters with the same names for every backend.
+
+@dataclass(kw_only=True)
+class SolverStats(LibraryCounters):
+    """Counters with the same names for every backend: the library's own
+    (:class:`~mol.backends.base.LibraryCounters`, the fields it inherits)
+    and those counted around the system.
 
     ``n_rhs`` and ``n_jac`` are counted by our own wrapper around the system
     (:class:`mol.system.CountingSystem`), so they compare across backends.
-    A counter a library does not expose is ``None`` (never a guessed number).  ``n_err_test_fails`` counts steps
-    rejected by the error test, ``n_nonlin_fails`` failed nonlinear solves,
-    ``n_nonlin_iters``/``n_lin_iters`` Newton and Krylov iterations, and
-    ``reason`` is the library's own name for how the run ended.
 
     ``rhs_time``, ``jac_time`` and ``observables_time`` are the seconds spent
     inside the system's ``rhs``, ``jacobian`` and ``observables`` during the
     solve (the model's own work, in Python and its compiled kernels); the rest
-    of ``wall_time`` is the integrator, its linear solver and the glue.
+    of ``wall_time`` (the seconds of the whole solve) is the integrator, its
+    linear solver and the glue.
     """
 
-    n_steps: int | None = None
     n_rhs: int = 0
     n_jac: int = 0
-    n_lin_setups: int | None = None
-    n_err_test_fails: int | None = None
-    n_nonlin_fails: int | None = None
-    n_nonlin_iters: int | None = None
-    n_lin_iters: int | None = None
-    reason: str | None = None
     wall_time: float = 0.0
     rhs_time: float = 0.0
     jac_time: float = 0.0
     observables_time: float = 0.0
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """Every counter by name, ``n_steps``, ``n_rhs`` and ``n_jac`` first
+        (the order of the run records)."""
+        values = asdict(self)
+        first = {k: values.pop(k) for k in ("n_steps", "n_rhs", "n_jac")}
+        return {**first, **values}
 
 
 @dataclass

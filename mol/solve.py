@@ -6,6 +6,7 @@ module defines, receives and returns is :mod:`mol.backends.base`.  Its types
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import time as _time
 from typing import Sequence
@@ -188,12 +189,7 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
         outcome = BackendOutcome(-99, f"integration produced a non-finite state: {exc}",
                                  t_fail=recorder.t[-1])
     wall = _time.perf_counter() - start
-    stats = SolverStats(n_steps=outcome.n_steps, n_rhs=counted.n_rhs, n_jac=counted.n_jac,
-                        n_lin_setups=outcome.n_lin_setups,
-                        n_err_test_fails=outcome.n_err_test_fails,
-                        n_nonlin_fails=outcome.n_nonlin_fails,
-                        n_nonlin_iters=outcome.n_nonlin_iters,
-                        n_lin_iters=outcome.n_lin_iters, reason=outcome.reason,
+    stats = SolverStats(**outcome.library_counters(), n_rhs=counted.n_rhs, n_jac=counted.n_jac,
                         wall_time=wall, rhs_time=counted.rhs_time, jac_time=counted.jac_time,
                         observables_time=recorder.observables_time)
     sol = Solution(t=np.array(recorder.t), observables=recorder.stacked(),
@@ -266,11 +262,9 @@ def _joined(parts, keep_fields: bool) -> Solution:
         values = [getattr(p.stats, name) for p in parts]
         return None if any(v is None for v in values) else sum(values)
 
-    stats = SolverStats(**{name: total(name) for name in
-                           ("n_steps", "n_rhs", "n_jac", "n_lin_setups", "n_err_test_fails",
-                            "n_nonlin_fails", "n_nonlin_iters", "n_lin_iters", "wall_time",
-                            "rhs_time", "jac_time", "observables_time")},
-                        reason=last.stats.reason)
+    # every counter and time is summed over the segments; the reason is the last one's
+    stats = SolverStats(**{f.name: total(f.name) for f in dataclasses.fields(SolverStats)
+                           if f.name != "reason"}, reason=last.stats.reason)
     return Solution(t=t, observables=observables, fields=fields, success=last.success,
                     status=last.status, message=last.message, stats=stats, method=last.method,
                     options=last.options, t_fail=last.t_fail, last_step=last.last_step,

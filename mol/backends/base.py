@@ -55,7 +55,7 @@ negative status with a message saying where (time, last step) and why, and
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 
 class UnknownOptionError(ValueError):
@@ -67,9 +67,37 @@ class BackendUnavailableError(RuntimeError):
     """The chosen backend's library is not installed."""
 
 
+@dataclass(kw_only=True)
+class LibraryCounters:
+    """The counters a backend takes from its library, with the same names
+    for every backend; :class:`mol.SolverStats` adds the ones counted
+    around the system.  A counter a library does not expose is ``None``
+    (never a guessed number).
+
+    ``n_steps`` counts accepted internal steps, ``n_lin_setups`` the
+    set-ups (factorisations) of the linear solver, ``n_err_test_fails``
+    steps rejected by the error test, ``n_nonlin_fails`` failed nonlinear
+    solves, ``n_nonlin_iters``/``n_lin_iters`` Newton and Krylov
+    iterations; ``reason`` is the library's own name for how the run ended.
+    """
+
+    n_steps: int | None = None
+    n_lin_setups: int | None = None
+    n_err_test_fails: int | None = None
+    n_nonlin_fails: int | None = None
+    n_nonlin_iters: int | None = None
+    n_lin_iters: int | None = None
+    reason: str | None = None
+
+    def library_counters(self) -> dict:
+        """The fields of :class:`LibraryCounters` by name."""
+        return {f.name: getattr(self, f.name) for f in fields(LibraryCounters)}
+
+
 @dataclass
-class BackendOutcome:
-    """How a backend's run ended, and the counters its library reports.
+class BackendOutcome(LibraryCounters):
+    """How a backend's run ended, and the counters its library reports
+    (:class:`LibraryCounters`, given by keyword).
 
     ``status``: 0 reached the final time, 1 stopped by an observer, negative
     a failure (the library's own code where it has one).  ``t_fail`` (the
@@ -80,13 +108,6 @@ class BackendOutcome:
 
     status: int
     message: str
-    n_steps: int | None = None
-    n_lin_setups: int | None = None
-    n_err_test_fails: int | None = None
-    n_nonlin_fails: int | None = None
-    n_nonlin_iters: int | None = None
-    n_lin_iters: int | None = None
-    reason: str | None = None
     t_fail: float | None = None
     last_step: float | None = None
     extra: dict = field(default_factory=dict)
