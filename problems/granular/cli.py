@@ -13,23 +13,19 @@ import sys
 
 import mol
 
+from .command_params import input_label as _name
+from .command_params import schedule_angles as _schedule_angles
+from .command_params import scene_params
 from .errors import InputError
 from .observables import OBSERVABLE_NAMES, selected_observables
 from .output_folder import path_type
-from .options import (T_END_MAX, check_backend_options, check_regularisation,
-                      check_tolerances, parse_option, warn_shallow)
+from .options import check_backend_options, check_tolerances, parse_option, warn_shallow
 from .params import (DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_RTOL, DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING, DEFAULT_DELTA, DEFAULT_EPS,
                      DEFAULT_GROWTH, DEFAULT_SPACING, DEFAULT_SURFACE_SPACING,
-                     DEFAULT_WALL_SPACING, GRID_SIZES, ChannelParams, ParameterError,
-                     default_tolerances)
-from .size_guard import check_size
+                     DEFAULT_WALL_SPACING, GRID_SIZES, ChannelParams, default_tolerances)
 from .scene import FORMATS, SceneError, read_scene
 
 PAPER_ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15)
-
-
-#: ChannelParams names whose command-line flag is spelled differently.
-_FLAG_OF_PARAMETER = {"ny": "grid", "nz": "grid"}
 
 
 # InputError is defined in .errors; importing it here keeps `cli.InputError`.
@@ -326,36 +322,6 @@ def _apply_scene(args, explicit: set[str]) -> None:
             args.labels[dest] = scene.labels[dest]
 
 
-def _params(args, angle: float) -> ChannelParams:
-    extra = {}
-    for name in ("mu_s", "mu_2", "mu_w", "I0", "phi"):
-        if getattr(args, name, None) is not None:
-            extra[name] = getattr(args, name)
-    if not getattr(args, "walls", True):
-        if extra.get("mu_w", 0) != 0:
-            raise InputError(f"{_name(args, 'mu_w', '--mu-w')} = {extra['mu_w']!r} with "
-                             f"{_name(args, 'walls', '--no-walls')}: allowed mu_w = 0 or none "
-                             f"(no walls, no wall friction)")
-        extra["mu_w"] = 0.0
-    ny, nz = args.grid if args.grid else (None, None)
-    refine = getattr(args, "refine", 1.0)
-    if not (isinstance(refine, (int, float)) and math.isfinite(refine) and 0.1 <= refine <= 64):
-        raise InputError(f"{_name(args, 'refine', '--refine')} = {refine!r} is invalid: allowed "
-                         f"a factor in [0.1, 64]")
-    grid = {k: getattr(args, k) for k in GRID_SIZES if getattr(args, k, None) is not None}
-    params = ChannelParams(angle_deg=angle, width=args.width, depth=args.depth,
-                           delta=args.delta, eps=args.eps, ny=ny, nz=nz,
-                           full_channel=args.full_channel, **grid, **extra)
-    if refine == 1:
-        return params
-    try:
-        return params.refined(refine)
-    except ParameterError as exc:
-        raise InputError(f"{_name(args, 'refine', '--refine')} = {refine!r} is invalid here: the "
-                         f"refined grid's {exc}; allowed a factor that keeps every cell size "
-                         f"in range") from None
-
-
 def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
     """Every check that can fail on input, before anything is written.  An
     error names the flag, or the scene key when the value came from the scene."""
@@ -425,49 +391,6 @@ def _validate(args, angles) -> tuple[list[ChannelParams], dict]:
     for p in params:
         warn_shallow(p, _schedule_angles(args, p.angle_deg))
     return params, options
-
-
-def _schedule_angles(args, angle: float) -> list[float]:
-    """The angles a run passes through (the valid ones of its steps or ramp)."""
-    changes = getattr(args, "angle_step", []) + getattr(args, "angle_ramp", [])
-    return [angle] + [a for _, a in changes if isinstance(a, float) and 0 < a < 90]
-
-
-def scene_params(args, angles, scale: float = 1.0) -> list[ChannelParams]:
-    """The scene at each angle; a parameter out of range is an
-    :class:`InputError` naming its flag.  The run's size is checked here too,
-    before anything is built (:mod:`.size_guard`; ``scale``: the factor on
-    the unknowns of the largest grid the command builds)."""
-    if not (math.isfinite(args.t_end) and 0 < args.t_end <= T_END_MAX):
-        raise InputError(f"{_name(args, 't_end', '--t-end')} = {args.t_end!r} is invalid: "
-                         f"allowed 0 < t-end <= {T_END_MAX:g} (sqrt(d/g))")
-    limit = getattr(args, "max_unknowns", None)
-    if limit is not None and limit < 1:
-        raise InputError(f"--max-unknowns = {limit} is invalid: allowed an integer >= 1")
-    params = _checked_params(args, angles)
-    check_regularisation(args.delta, args.eps, lambda dest, flag: _name(args, dest, flag))
-    for p in params:
-        check_size(p, _schedule_angles(args, p.angle_deg), form=getattr(args, "form", None) or "ode",
-                   reduce=getattr(args, "reduce", True), scale=scale, max_unknowns=limit,
-                   labels=lambda dest, flag: _name(args, dest, flag))
-    return params
-
-
-def _checked_params(args, angles) -> list[ChannelParams]:
-    try:
-        return [_params(args, a) for a in angles]
-    except ParameterError as exc:
-        dest = "grid" if exc.name in ("ny", "nz") else exc.name
-        flag = _FLAG_OF_PARAMETER.get(exc.name, exc.name.replace("_", "-"))
-        if exc.name == "angle" and getattr(args, "command", None) == "sweep":
-            flag = "angles"
-        raise InputError(f"{_name(args, dest, '--' + flag)}: {exc}") from None
-
-
-def _name(args, dest: str, flag: str) -> str:
-    """How to name an input in an error: its scene key if the scene set it,
-    else its flag."""
-    return getattr(args, "labels", {}).get(dest, flag)
 
 
 def _attach_petsc_value(argv: list[str]) -> list[str]:

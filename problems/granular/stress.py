@@ -141,7 +141,7 @@ def check_accelerating(case, run) -> tuple[bool, str]:
 def check_bagnold(case, run) -> tuple[bool, str]:
     """The steady centre-line profile against Bagnold's (2-D -> 1-D as the
     walls vanish).  The steady state comes from Newton from the last state."""
-    from problems.verification.bagnold import bagnold_profile
+    from .bagnold import bagnold_profile
 
     system = run["last_system"]
     steady = mol.steady_state(system, run["last_state"])

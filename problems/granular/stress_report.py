@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import stress
+from .errors import InputError
 
 #: The files the command writes into its --out folder (what --overwrite replaces).
 STRESS_FILES = ("stress.csv", "stress.md", "stress.json")
@@ -121,8 +122,6 @@ def write(rows, out: Path, header: str, convergence=()) -> None:
 
 
 def stress_command(args, command) -> int:
-    from .cli import InputError
-
     if args.jobs < 1:
         raise InputError(f"--jobs = {args.jobs} is invalid: allowed an integer >= 1")
     cases = stress.cases(quick=args.quick)

@@ -12,7 +12,8 @@ from mol.accuracy import ReferenceCache, plot, write_json
 
 from . import budget, study, study_report
 from . import converged as pde
-from .cli import InputError, scene_params
+from .command_params import scene_params
+from .errors import InputError
 from .size_guard import check_size
 from .output_folder import check_target, claim_out, folder_label
 from .runner import _jsonable, _versions
