@@ -31,7 +31,7 @@ def channel():
 def _ts_for(system, petsc="", form="implicit"):
     PETSc = petsc_ts._petsc()
     pairs = petsc_ts.parse_options(petsc)
-    with petsc_ts._OptionScope(PETSc, pairs) as scope:
+    with petsc_ts.OptionScope(PETSc, pairs) as scope:
         ts, u, cb, J, form = petsc_ts.build_ts(PETSc, system, pairs, form, 1e-6, 1e-10, 0.0, scope)
     return PETSc, ts, u, J
 

@@ -29,24 +29,26 @@ LU solve (``-ksp_type preonly -pc_type lu``), no limit on nonlinear-solve
 failures (each one halves the step), at most 50 rejections per step, and a
 first step from a weighted norm of ``f(t0, u0)``.  rtol and atol go to
 ``TSSetTolerances``.  :data:`LAGGED_JACOBIAN` is a measured speed option, not a
-default.  Options are checked before a run by :func:`validate`.
+default.  Options are checked before a run by :func:`validate`; their
+parsing and scoping is :mod:`.petsc_options`.
 """
 from __future__ import annotations
 
 import contextlib
 import ctypes
-import itertools
 import os
-import shlex
 import sys
 
 import numpy as np
 
-from ..option_specs import Choice, Integer, Real, Text
 from ..grid import Grid2D
+from ..option_specs import Choice, Integer, Real, Text
 from ..sparsity import SparsityPattern
 from ..system import SemiDiscreteSystem
-from .base import BackendOutcome, BackendUnavailableError, UnknownOptionError
+from .base import BackendOutcome, BackendUnavailableError
+from .petsc_options import (DEFAULT_METHOD, FORMS, STEP_OPTIONS, OptionScope, PetscOptionError,
+                            effective_options, parse_options, petsc_reason, rejected_message,
+                            resolve_form)
 
 OPTIONS = {
     "petsc": "",             # PETSc options, e.g. "-ts_type arkimex -ts_arkimex_type 4"
@@ -55,20 +57,12 @@ OPTIONS = {
     "max_steps": 500_000,    # accepted steps before giving up
 }
 
-#: What a run with no -ts_type gets: BDF of order 4, the fastest and most
-#: accurate of the orders measured (README table).
-DEFAULT_METHOD = [("ts_type", "bdf"), ("ts_bdf_order", "4")]
 #: Options that keep the Jacobian and its LU for 5 Newton iterations across
 #: steps (modified Newton, as CVODE does).  Not a default: measured 2.4x faster
 #: on the README's default run (521 -> 190 factorisations, the same error),
 #: but a measured DAE then fails (the stale shift; step size down to 1e-45).
 LAGGED_JACOBIAN = ("-snes_lag_jacobian 5 -snes_lag_jacobian_persists "
                    "-snes_lag_preconditioner 5 -snes_lag_preconditioner_persists")
-#: TS types that call only the right-hand side (explicit methods).
-EXPLICIT_TYPES = {"euler", "rk", "ssp"}
-#: Options PETSc reads from the global database, not from a solver's prefix.
-GLOBAL_OPTIONS = {"log_view"}
-FORMS = ("auto", "implicit", "rhs")
 #: Allowed values of every option (:mod:`mol.option_specs`); the PETSc
 #: options themselves are checked by :func:`validate`.
 OPTION_SPECS = {
@@ -77,53 +71,6 @@ OPTION_SPECS = {
     "first_step": Real(0.0, note="0: estimated from f(t0, u0)"),
     "max_steps": Integer(1),
 }
-#: Options that set the (first) time step; -ts_dt is the spelling before 3.22.
-STEP_OPTIONS = {"ts_time_step", "ts_dt"}
-
-_prefix_counter = itertools.count()
-
-
-class PetscOptionError(UnknownOptionError):
-    """A PETSc option that PETSc rejects or that no solver object read."""
-
-
-# --------------------------------------------------------------------- options
-def parse_options(text: str) -> list[tuple[str, str | None]]:
-    """Split a PETSc options string into ``(name, value)`` pairs (names without
-    the leading ``-``; ``value`` is ``None`` for a bare flag).
-
-    Raises :class:`PetscOptionError` for a token that is neither.
-    """
-    pairs: list[tuple[str, str | None]] = []
-    for token in shlex.split(text or ""):  # shlex: quoted values stay whole
-        if token.startswith("-") and not _is_number(token):
-            name = token.lstrip("-")
-            if not name:
-                raise PetscOptionError(f"PETSc options {text!r}: a lone '-' is not an option")
-            pairs.append((name, None))
-        elif pairs and pairs[-1][1] is None:
-            pairs[-1] = (pairs[-1][0], token)
-        else:
-            raise PetscOptionError(f"PETSc options {text!r}: {token!r} is a value with no "
-                                   f"option name before it (write -name value)")
-    return pairs
-
-
-def effective_options(text: str) -> list[tuple[str, str | None]]:
-    """The options a run uses: the user's, after :data:`DEFAULT_METHOD`
-    when they name no ``-ts_type``."""
-    pairs = parse_options(text)
-    if not any(name == "ts_type" for name, _ in pairs):
-        pairs = DEFAULT_METHOD + pairs
-    return pairs
-
-
-def _is_number(token: str) -> bool:
-    try:
-        float(token)
-    except ValueError:
-        return False
-    return True
 
 
 def _petsc():
@@ -140,45 +87,6 @@ def _petsc():
     from petsc4py import PETSc
 
     return PETSc
-
-
-def _ts_type(pairs) -> str:
-    for name, value in pairs:
-        if name == "ts_type":
-            return value or ""
-    return "bdf"
-
-
-def _resolve_form(form: str, pairs) -> str:
-    if form not in FORMS:
-        raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
-    if form == "auto":
-        return "rhs" if _ts_type(pairs) in EXPLICIT_TYPES else "implicit"
-    return form
-
-
-class _OptionScope:
-    """Puts the user's options into PETSc's global database under a fresh
-    prefix for one solver, and takes them out again, so that one solve's
-    options never leak into the next."""
-
-    def __init__(self, PETSc, pairs) -> None:
-        self.db = PETSc.Options()
-        self.prefix = f"mol{next(_prefix_counter)}_"
-        self.pairs = [(n, v) for n, v in pairs if n not in GLOBAL_OPTIONS]
-        self.keys = [self.prefix + n for n, _ in self.pairs]
-
-    def __enter__(self):
-        for key, (_, value) in zip(self.keys, self.pairs):
-            self.db.setValue(key, value)
-        return self
-
-    def unused(self) -> list[str]:
-        return [f"-{n}" for key, (n, _) in zip(self.keys, self.pairs) if not self.db.used(key)]
-
-    def __exit__(self, *exc) -> None:
-        for key in self.keys:
-            self.db.delValue(key)
 
 
 # --------------------------------------------------------------------- solver
@@ -268,12 +176,12 @@ def _layout(PETSc, system, prefix: str):
     return dm, J
 
 
-def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: _OptionScope,
+def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: OptionScope,
              events=None):
     """A TS set up for ``system`` with the options of ``scope``; returns
     ``(ts, u, callbacks, J)``.  Raises :class:`PetscOptionError` for an option
     PETSc rejects or that nothing read."""
-    form = _resolve_form(form, pairs)
+    form = resolve_form(form, pairs)
     dm, J = _layout(PETSc, system, scope.prefix)
     n = system.n
     mask = system.algebraic_mask
@@ -320,24 +228,8 @@ def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: _Opt
     try:
         ts.setFromOptions()
     except PETSc.Error as exc:
-        raise PetscOptionError(_rejected_message(PETSc, exc, pairs)) from None
+        raise PetscOptionError(rejected_message(PETSc, exc, pairs)) from None
     return ts, u, cb, J, form
-
-
-def _rejected_message(PETSc, exc, pairs) -> str:
-    ts_type = _ts_type(pairs)
-    known = sorted(v for k, v in vars(PETSc.TS.Type).items() if k.isupper() and isinstance(v, str))
-    if ts_type not in known:
-        return f"PETSc option -ts_type {ts_type}: not a TS type; choose one of {', '.join(known)}"
-    given = " ".join("-" + n + ("" if v is None else " " + v) for n, v in pairs)
-    return f"PETSc rejected the options {given!r}: {_petsc_reason(exc)}"
-
-
-def _petsc_reason(exc) -> str:
-    """PETSc's own explanation from an error, without the call traceback."""
-    lines = [ln.removeprefix("[0] ").strip() for ln in str(exc).splitlines()]
-    reason = [ln for ln in lines[1:] if ln and "() at " not in ln]
-    return "; ".join(reason) or lines[0]
 
 
 class _NullEvent:
@@ -358,9 +250,9 @@ def validate(options: dict) -> None:
     chosen method.  What PETSc prints meanwhile (monitors) is discarded.
     """
     pairs = effective_options(options.get("petsc", ""))
-    _resolve_form(options.get("form", "auto"), pairs)
+    resolve_form(options.get("form", "auto"), pairs)
     PETSc = _petsc()
-    with _OptionScope(PETSc, pairs) as scope, _stdout_discarded():
+    with OptionScope(PETSc, pairs) as scope, _stdout_discarded():
         ts, u, *_ = build_ts(PETSc, _TinySystem(), pairs, options.get("form", "auto"),
                              1e-6, 1e-10, 0.0, scope)
         try:
@@ -371,7 +263,7 @@ def validate(options: dict) -> None:
             ts.setErrorIfStepFails(False)
             ts.solve(u)
         except PETSc.Error as exc:
-            raise PetscOptionError(_rejected_message(PETSc, exc, pairs)) from None
+            raise PetscOptionError(rejected_message(PETSc, exc, pairs)) from None
         finally:
             method = ts.getType()
             # petsc4py has no TSAdapt binding: a step that stayed exactly
@@ -441,7 +333,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     else:
         events = None
     t0, t_end = float(times[0]), float(times[-1])
-    with _OptionScope(PETSc, pairs) as scope:
+    with OptionScope(PETSc, pairs) as scope:
         ts, u, cb, J, form = build_ts(PETSc, system, pairs, options["form"], rtol, atol, t0,
                                       scope, events)
     try:
@@ -519,7 +411,7 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
                 raise cb.error from None
             return _outcome(PETSc, ts, -90, f"PETSc TS raised an error after t = "
                             f"{state['t']:.6g} (last step {state['t'] - state['t_prev']:.3g}): "
-                            f"{_petsc_reason(exc)}", state)
+                            f"{petsc_reason(exc)}", state)
         reason = ts.getConvergedReason()
         if state["stopped"]:
             return _outcome(PETSc, ts, 1, f"stopped by an observer at t = "
