@@ -12,7 +12,8 @@ from mol.accuracy import ReferenceCache, plot, write_json
 
 from . import budget, study, study_report
 from . import converged as pde
-from .cli import InputError, scene_params
+from .command_params import scene_params
+from .errors import InputError
 from .size_guard import check_size
 from .output_folder import check_target, claim_out, folder_label
 from .runner import _jsonable, _versions
@@ -161,7 +162,8 @@ def _write_study(args, command, params, grids, rows, summary, converged, uncerta
                             f"error against the converged PDE solution: {title}", uncertainty)
     own = next((g for g in grids if g.spec == "x1"), grids[0])
     plot([r.point for r in rows if r.grid is own], tmp / "work_precision_time.png",
-         f"time-integration error alone on {own.label}: {params.angle_deg:g} deg", own.reference)
+         f"time-integration error alone on {own.label}: {params.angle_deg:g} deg", own.reference,
+         key="Vs")
     fronts = {k: study_report.pareto(rows, k) for k in study.KEYS}
     front_lines = [f"- {k}: " + "; ".join(
         f"{r.point.method} {r.point.setting} on {r.grid.spec} ({r.point.seconds:.3g} s, "
