@@ -32,15 +32,21 @@ def _value(row, key: str | None, kind: str = "total") -> float:
     return _worst(row, kind) if key is None else row.error(kind, key)
 
 
+#: A run joins the Pareto front when its error is below every faster run's by
+#: more than this factor: smaller gains are below what the errors resolve
+#: (the time references' own error, the converged solution's uncertainty).
+PARETO_GAIN = 0.99
+
+
 def pareto(rows, key: str | None = None, kind: str = "total") -> list:
     """The lower envelope of error against solve time: the successful rows,
-    fastest first, each with a smaller error (of ``key``, or of the worse of
-    Vs and Q for None) than every faster one."""
+    fastest first, each with an error (of ``key``, or of the worse of Vs and
+    Q for None) below :data:`PARETO_GAIN` times every faster one's."""
     good = sorted((r for r in rows if r.point.ok and math.isfinite(_value(r, key, kind))),
                   key=lambda r: r.point.seconds)
     front, best = [], math.inf
     for r in good:
-        if _value(r, key, kind) < best:
+        if _value(r, key, kind) < PARETO_GAIN * best:
             front.append(r)
             best = _value(r, key, kind)
     return front
