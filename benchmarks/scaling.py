@@ -2,7 +2,7 @@
 in Python, from 2k to 128k unknowns, with the fitted exponent of time against
 unknowns.
 
-    .venv/bin/python scripts/scaling.py [--sizes 2000 8000 32000 128000]
+    .venv/bin/python benchmarks/scaling.py [--sizes 2000 8000 32000 128000]
         [--configs cvode ida petsc petsc-gmres-ilu] [--t-end 20] [--wide]
         [--budget 300] [--out docs/scaling]
 

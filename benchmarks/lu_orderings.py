@@ -1,7 +1,7 @@
 """Fill and factorisation time of the channel's iteration matrix under the
 orderings and direct solvers at hand, side by side.
 
-    .venv/bin/python scripts/lu_orderings.py [--spacings 0.5 0.25 0.125]
+    .venv/bin/python benchmarks/lu_orderings.py [--spacings 0.5 0.25 0.125]
 
 The matrix is ``I - gamma J`` with ``gamma = 0.05`` and ``J`` the exact
 Jacobian of the default scene (28 deg, half channel) at the state IDA reaches

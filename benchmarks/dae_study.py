@@ -9,7 +9,7 @@
    per-component atol can take them out; IDA through scikit-sundae cannot).
 4. Grid refinement (1, 0.5, 0.25 d) of Vs(10) and Q(10) for both forms.
 
-    .venv/bin/python scripts/dae_study.py [--t-end 200] [--skip-grid]
+    .venv/bin/python benchmarks/dae_study.py [--t-end 200] [--skip-grid]
 """
 from __future__ import annotations
 

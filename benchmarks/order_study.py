@@ -1,6 +1,6 @@
 """Work against precision of the BDF order limit, on the paper's seven angles.
 
-    .venv/bin/python scripts/order_study.py [--angles ...] [--rtols 1e-5 1e-6 1e-7 1e-8]
+    .venv/bin/python benchmarks/order_study.py [--angles ...] [--rtols 1e-5 1e-6 1e-7 1e-8]
         [--orders 2 3 4 5] [--repeats 2] [--t-end 200] [--out docs/order_study.csv]
 
 The channel problem is not smooth at the regularisation scale (every cell

@@ -1,6 +1,6 @@
 """What each reduced build of a scene saves, measured side by side in one run.
 
-    .venv/bin/python scripts/bench_scenes.py [--t-end 200] [--repeats 2]
+    .venv/bin/python benchmarks/bench_scenes.py [--t-end 200] [--repeats 2]
 
 Pairs (the reduced build first, the full one second), each on the default
 grid (spacing 0.5 d), CVODE at rtol 1e-6, t = 0..t_end:
