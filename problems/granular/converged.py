@@ -18,22 +18,18 @@ that refine differently, are combined:
   x4) is not monotone, so it is not extrapolated: at 28 deg x2.8 and x4
   differ by 2e-5 in Q and 4e-5 in Vs, relative.
 
-The converged value is the mean of the two; its uncertainty the larger of
-half their difference and the reference family's margin.  Both are
-integrated by IDA at rtol 1e-6 (time error below 1e-6 relative: the r = 2
-grid at rtol 1e-8 differs by 1e-7).
-
-The regularisation (delta = eps = 1e-7) changes Vs and Q by less than 1e-5
-relative from t = 1 on when divided by 10 (docs/accuracy/space.md), far below
-the space error, so the extrapolation stands for the PDE itself.
-
-The package stores it for the paper's seven angles at :data:`TIMES`
-(``data/converged.json``, made by ``scripts/converged_solution.py``);
-:func:`converged` computes it for any other angle or time set into a cache.
-
-Errors "against the PDE" are relative, largest over the output times from
-``t = ERROR_FROM`` (1 sqrt(d/g)) on, where Vs and Q are well above the
-creep level and the start-up transient is over.
+The converged value is the mean of the two, carried to the regularisation's
+limit (delta, eps -> 0): the scene is run on its default grid at delta = eps and
+at a tenth of them (IDA rtol 1e-8); the change is linear in delta (measured:
+the differences of 1e-6 -> 1e-7 and 1e-7 -> 1e-8 differ by a factor 10.0-10.2),
+so the limit is the tenth's value plus a ninth of the change, and the
+correction relative to the scene's value is 10/9 of the relative change.  At
+28 deg it is -1.4e-4 in Q(1) and -1.9e-5 in Vs(1), below 1e-5 from t = 20 on
+(creep of the static bed adds to Q).  The uncertainty is the larger of half
+the two estimates' difference and the reference family's margin, plus a
+quarter of the regularisation correction.  The grid runs are integrated by
+IDA at rtol 1e-6 (time error below 1e-6 relative: the r = 2 grid at rtol 1e-8
+differs by 1e-7).
 """
 from __future__ import annotations
 
@@ -64,9 +60,14 @@ FAMILY = ("spacing 0.25/r, surface 0.05/r, wall 0.05/r, centre 0.5/r, bed 1/r d,
 INTEGRATOR = {"method": "ida", "rtol": 1e-6, "atol": 1e-10}
 #: The check grid: the default grid refined by this factor.
 CHECK_FACTOR = 2.8
-METHOD = ("the mean of two estimates: Richardson extrapolation over three grids of a graded "
-          "reference family, and the default grid refined by 2.8; uncertainty the larger of "
-          "half their difference and the extrapolation's margin")
+#: The regularisation runs: delta and eps divided by this, on the default grid.
+REGULARISATION_FACTOR = 10.0
+REGULARISATION_INTEGRATOR = {"method": "ida", "rtol": 1e-8, "atol": 1e-13}
+METHOD = ("the mean of two estimates (Richardson extrapolation over three grids of a graded "
+          "reference family, and the default grid refined by 2.8), carried to delta, eps -> 0 "
+          "by the linear change from delta = eps to a tenth of them; uncertainty the larger of "
+          "half their difference and the extrapolation's margin, plus a quarter of the "
+          "regularisation correction")
 
 
 @dataclass(frozen=True)
@@ -133,22 +134,39 @@ def extrapolate_series(factors, runs: dict, key: str, times) -> tuple[list, list
     return values, orders, unc
 
 
-def combine(factors, runs: dict, check: dict, key: str, times) -> dict:
-    """The two estimates of ``key`` at ``times`` combined (module docstring):
-    ``{"": value, "_uncertainty": .., "_reference": .., "_reference_order": ..,
-    "_check": ..}``, lists over the times (order None where none fits)."""
+def regularisation_correction(scene: dict, tenth: dict, key: str) -> list:
+    """Relative correction of ``key`` from the scene's delta, eps to their
+    limit 0, from runs at delta and at delta / 10 (module docstring)."""
+    f = REGULARISATION_FACTOR
+    return [0.0 if a == 0 else (b / a - 1) * f / (f - 1)
+            for a, b in zip(scene[key], tenth[key])]
+
+
+def combine(factors, runs: dict, check: dict, key: str, times,
+            regularisation: tuple | None = None) -> dict:
+    """The two estimates of ``key`` at ``times`` combined and carried to the
+    regularisation's limit (module docstring; ``regularisation``: the runs
+    at delta and at delta / 10): ``{"": value, "_uncertainty": ..,
+    "_reference": .., "_reference_order": .., "_check": ..,
+    "_regularisation": ..}``, lists over the times (order None where none
+    fits; the regularisation correction relative)."""
     ref, order, margin = extrapolate_series(factors, runs, key, times)
     other = [float(v) for v in check[key]]
-    value = [0.5 * (a + b) for a, b in zip(ref, other)]
-    unc = [max(0.5 * abs(a - b), m) for a, b, m in zip(ref, other, margin)]
+    corr = (regularisation_correction(*regularisation, key) if regularisation is not None
+            else [0.0] * len(other))
+    mean = [0.5 * (a + b) for a, b in zip(ref, other)]
+    value = [m * (1 + c) for m, c in zip(mean, corr)]
+    unc = [max(0.5 * abs(a - b), m) + 0.25 * abs(c * v)
+           for a, b, m, c, v in zip(ref, other, margin, corr, mean)]
     return {"": value, "_uncertainty": unc, "_reference": ref,
             "_reference_order": [None if math.isnan(p) else p for p in order],
-            "_check": other}
+            "_check": other, "_regularisation": corr}
 
 
-def run_family_grid(params: ChannelParams, times) -> dict:
-    """One grid of the reference family or the check grid, integrated with
-    :data:`INTEGRATOR`; raises if the integration fails."""
+def run_family_grid(params: ChannelParams, times, integrator: dict | None = None) -> dict:
+    """One grid of the reference family, the check grid or a regularisation
+    run, integrated with ``integrator`` (default :data:`INTEGRATOR`); raises if
+    the integration fails."""
     import mol
 
     from .channel import GranularChannel
@@ -156,7 +174,7 @@ def run_family_grid(params: ChannelParams, times) -> dict:
     system = GranularChannel(params)
     system.select_observables(list(KEYS))
     start = time.perf_counter()
-    sol = mol.solve(system, list(times), **INTEGRATOR)
+    sol = mol.solve(system, list(times), **(integrator or INTEGRATOR))
     if not sol.success:
         raise RuntimeError(f"the reference grid {system.grid.ny}x{system.grid.nz} at "
                            f"{params.angle_deg:g} deg failed: {sol.message}")
@@ -220,26 +238,30 @@ def converged(params: ChannelParams, times, cache: Path | None = None,
                           "deg and these times, and no cache to compute it into")
     base = params.with_(ny=None, nz=None)
     runs = {}
-    for r in FACTORS + ("check",):
-        grid = (family(params.angle_deg, r, base) if r != "check" else
-                ChannelParams(params.angle_deg).with_(**{f: getattr(base, f) for f in _MODEL})
-                .refined(CHECK_FACTOR))
-        key = _cache_key(grid, times)
+    scene = ChannelParams(params.angle_deg).with_(**{f: getattr(base, f) for f in _MODEL})
+    tenth = scene.with_(delta=scene.delta / REGULARISATION_FACTOR,
+                        eps=scene.eps / REGULARISATION_FACTOR)
+    grids = {**{r: family(params.angle_deg, r, base) for r in FACTORS},
+             "check": scene.refined(CHECK_FACTOR), "delta": scene, "delta/10": tenth}
+    for r, grid in grids.items():
+        integrator = REGULARISATION_INTEGRATOR if r in ("delta", "delta/10") else INTEGRATOR
+        key = _cache_key(grid, times, integrator)
         path = Path(cache) / f"converged_{key}.json"
         if path.exists():
             runs[r] = json.loads(path.read_text())
             continue
         if progress:
-            progress(f"converged solution: {'the check grid' if r == 'check' else f'reference grid r = {r:g}'} "
+            progress(f"converged solution: {r if isinstance(r, str) else f'reference grid r = {r:g}'} "
                      f"at {params.angle_deg:g} deg")
-        runs[r] = run_family_grid(grid, times)
+        runs[r] = run_family_grid(grid, times, integrator)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f"{path.name}.{_pid()}.partial")
         tmp.write_text(json.dumps(runs[r]))
         tmp.replace(path)
     values, unc = {}, {}
     for k in KEYS:
-        c = combine(FACTORS, runs, runs["check"], k, times)
+        c = combine(FACTORS, runs, runs["check"], k, times,
+                    regularisation=(runs["delta"], runs["delta/10"]))
         values[k], unc[k] = np.asarray(c[""]), np.asarray(c["_uncertainty"])
     return Converged(angle_deg=params.angle_deg, times=times, values=values, uncertainty=unc,
                      source=f"computed on the reference family and the check grid (cache {cache})")
@@ -251,11 +273,11 @@ def _pid() -> int:
     return os.getpid()
 
 
-def _cache_key(params: ChannelParams, times) -> str:
+def _cache_key(params: ChannelParams, times, integrator: dict | None = None) -> str:
     import hashlib
 
     text = json.dumps({"scene": params.describe(), "times": [float(t) for t in times],
-                       "integrator": INTEGRATOR}, sort_keys=True, default=str)
+                       "integrator": integrator or INTEGRATOR}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
