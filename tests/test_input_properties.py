@@ -15,8 +15,9 @@ from hypothesis import strategies as st
 
 import mol
 from problems.granular.cli import build_parser, check_inputs
+from problems.granular.config import to_toml
 from problems.granular.errors import InputError
-from problems.granular.scene import KEYS, parse_scene, resolved_scene, to_toml
+from problems.granular.scene import KEYS, parse_scene
 
 FAST = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -50,11 +51,11 @@ def _input_layer(argv: list[str]):
     """The run's input layer end to end, without a solve: the checks, then
     the resolved scene as the run would write it, read back."""
     args = build_parser().parse_args(argv)
-    params, options = check_inputs(args, argv)
-    for p in params:
-        scene = resolved_scene(args, p)
+    checked = check_inputs(args)
+    for p in checked.params:
+        scene = checked.config.at_angle(p.angle_deg).to_scene(p)
         parse_scene(tomllib.loads(to_toml(scene)))
-    return params, options
+    return checked.params, checked.config.numerics.solver_options
 
 
 @pytest.fixture(scope="module")

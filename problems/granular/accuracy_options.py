@@ -25,44 +25,46 @@ MEASURED_AT = {"width": "--width", "depth": "--depth", "delta": "--delta", "eps"
 T_END_MAX = 200.0
 
 
-def choose_for_target(args, given: set, name) -> error_model.Choice:
-    """Check that ``--target-error`` can apply to ``args`` (the inputs it
-    chooses are not given, the scene is the one the model was measured on),
-    choose, and set ``args.refine``, ``args.rtol`` and ``args.atol``.
-    ``given``: the dests set by a flag or the scene; ``name(dest, flag)``
-    names an input as the user gave it.  Raises :class:`InputError`."""
-    target = args.target_error
+def choose_for_target(config, name) -> error_model.Choice:
+    """Check that ``--target-error`` can apply to ``config`` (a
+    :class:`~.config.RunConfig`: the inputs it chooses are not given, the
+    scene is the one the model was measured on) and choose the refinement and
+    IDA's tolerances (the caller puts them into the configuration).
+    ``name(dest, flag)`` names an input as the user gave it.  Raises
+    :class:`InputError`."""
+    target = config.numerics.target_error
     flag = name("target_error", "--target-error")
     if not (isinstance(target, (int, float)) and math.isfinite(target) and 0 < target < 1):
         raise InputError(f"{flag} = {target!r} is invalid: allowed 0 < E < 1 (a relative error)")
     for dest, other in CHOSEN.items():
-        if dest in given:
+        if dest in config.given:
             raise InputError(f"{flag} chooses the grid and the tolerances itself: allowed "
                              f"without {name(dest, other)}")
-    if args.backend != "ida":
+    backend = config.numerics.backend
+    if backend != "ida":
         raise InputError(f"{flag}: the error model is IDA's: allowed {name('backend', '--backend')} "
-                         f"ida (the default), got {args.backend}")
+                         f"ida (the default), got {backend}")
     for dest, other in MEASURED_AT.items():
-        default = {"walls": True, "full_channel": False, "angle_step": [], "angle_ramp": [],
+        default = {"walls": True, "full_channel": False, "angle_step": (), "angle_ramp": (),
                    "form": None}.get(dest, getattr(ChannelParams, dest, None))
-        value = getattr(args, dest, default)
+        value = config.get(dest)
         if dest == "form" and value == "ode":
             continue
         if value not in (default, None) or (dest in ("angle_step", "angle_ramp") and value):
+            shown = [list(v) for v in value] if isinstance(value, tuple) else value
             raise InputError(f"{flag}: the error model is measured on the default scene; "
-                             f"allowed only with the default {name(dest, other)} (got {value!r})")
-    if not args.t_end <= T_END_MAX:
+                             f"allowed only with the default {name(dest, other)} (got {shown!r})")
+    t_end, angle = config.output.t_end, config.inclination.angle
+    if not t_end <= T_END_MAX:
         raise InputError(f"{flag}: the error model covers t <= {T_END_MAX:g}: allowed "
                          f"{name('t_end', '--t-end')} <= {T_END_MAX:g}")
     try:
-        choice = error_model.choose(args.angle, target)
+        return error_model.choose(angle, target)
     except ValueError as exc:
         low, high = error_model.angle_range()
         raise InputError(f"{flag} {target:g}: {exc}"
-                         + ("" if low <= args.angle <= high else
+                         + ("" if low <= angle <= high else
                             f"; allowed --angle in [{low:g}, {high:g}] with {flag}")) from None
-    args.refine, args.rtol, args.atol = choice.refine, choice.rtol, choice.atol
-    return choice
 
 
 def describe_choice(choice: error_model.Choice, params: ChannelParams) -> str:
@@ -72,19 +74,23 @@ def describe_choice(choice: error_model.Choice, params: ChannelParams) -> str:
             f"error Vs {p['Vs']:.1e}, Q {p['Q']:.1e}")
 
 
-def estimate_run(params: ChannelParams, settings: dict, times) -> dict:
+def estimate_run(params: ChannelParams, config, times) -> dict:
     """The a-posteriori error estimate of a finished run at its output
-    ``times`` (:func:`.error_model.estimate`): the run's scene repeated on
-    its grid coarsened by 2 and at ten times its tolerances.  Returns the
-    record for ``run.json`` (with the two runs' outcomes) and the series."""
+    ``times`` (:func:`.error_model.estimate`): the run's configuration
+    repeated on its grid coarsened by 2 and at ten times its tolerances.
+    Returns the record for ``run.json`` (with the two runs' outcomes) and
+    the series."""
+    from dataclasses import replace
+
     from .runner import run
 
     def again(p, rtol, atol):
+        # the same history and solver, only Vs and Q, to the same times, integrated
+        one = replace(config, output=replace(config.output, times=tuple(times),
+                                             observables=("Vs", "Q"), fields="none",
+                                             stop_steady=None, force=True))
         try:
-            result = run(p, backend=settings["backend"], rtol=rtol, atol=atol,
-                         options=settings["options"], times=times, form=settings["form"],
-                         schedule=tuple(settings["schedule"]), ramp=tuple(settings["ramp"]),
-                         observables=["Vs", "Q"], reduce=settings["reduce"])
+            result = run(one.with_channel(p).replace(rtol=rtol, atol=atol))
         except ValueError as exc:             # e.g. a coarse grid below the minimum size
             return None, f"not run: {exc}"
         sol = result.solution
@@ -92,10 +98,11 @@ def estimate_run(params: ChannelParams, settings: dict, times) -> dict:
             return None, f"failed: {sol.message}"
         return {k: np.asarray(sol[k]) for k in ("Vs", "Q")}, f"{sol.stats.wall_time:.3g} s"
 
+    n = config.numerics
     coarse_params = params.refined(1 / error_model.COARSENING)
-    coarse, coarse_how = again(coarse_params, settings["rtol"], settings["atol"])
-    loose, loose_how = again(params, settings["rtol"] * error_model.LOOSENING,
-                             settings["atol"] * error_model.LOOSENING)
+    coarse, coarse_how = again(coarse_params, n.rtol, n.atol)
+    loose, loose_how = again(params, n.rtol * error_model.LOOSENING,
+                             n.atol * error_model.LOOSENING)
     return {"coarse": coarse, "loose": loose,
             "how": {"space": f"Richardson, grid coarsened by {error_model.COARSENING:g} "
                              f"({coarse_params.cells_y}x{coarse_params.cells_z} cells), formal "

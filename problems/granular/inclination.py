@@ -61,3 +61,28 @@ class AngleRamp:
 
     def describe(self) -> list:
         return [list(k) for k in self.knots]
+
+
+def initial_theta(angle: float, ramp=()):
+    """theta(t) of a run that starts at ``angle`` degrees: the constant
+    ``angle``, or with a ramp ``((t, degrees), ...)`` its :class:`AngleRamp`."""
+    return AngleRamp([(0.0, angle), *ramp]) if ramp else angle
+
+
+def segments(params, build, t_end: float, *, steps=(), ramp=(), first=None):
+    """The solve's segments of an inclination history: ``([(system,
+    t_stop), ...], stops)``, one segment per constant angle of ``steps``
+    ``((t, degrees), ...)``, or one system following a ``ramp`` that
+    restarts at its knots (where theta has a kink).  Changes at or after
+    ``t_end`` (sqrt(d/g)) are left out.  ``build(params, theta)`` makes a
+    system (``theta``: degrees or an :class:`AngleRamp`); ``first``: the
+    first segment's system when the caller has built it already."""
+    changes = steps or ramp
+    stops = [float(t) for t, _ in changes if t < t_end] + [float(t_end)]
+    if ramp:
+        system = first if first is not None else build(params, initial_theta(params.angle_deg,
+                                                                              ramp))
+        return [(system, t) for t in stops], stops
+    angles = [params.angle_deg] + [a for _, a in steps]
+    return [(first if k == 0 and first is not None else build(params.with_(angle_deg=a), a), t)
+            for k, (a, t) in enumerate(zip(angles, stops))], stops

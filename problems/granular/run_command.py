@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import RunConfig
 from .params import ChannelParams
 
 #: Exit status of a run ended by a signal (128 + the signal number).
@@ -108,66 +109,46 @@ class Outcome:
         return 1 if self.state == "failed" else 0
 
 
-def output_times_of(settings: dict) -> np.ndarray:
-    """The scene's output times (or the default set), with 0, t_end and any
-    field times added."""
-    from .runner import output_times
-
-    t_end = settings["t_end"]
-    listed = settings["times"]
-    times = output_times(t_end) if listed is None else np.asarray(listed, float)
-    fields = settings["fields"]
-    extra = [0.0, t_end] + (list(fields) if isinstance(fields, list) else [])
-    return np.unique(np.concatenate([times, extra]))
-
-
-def run_one(params: ChannelParams, settings: dict, out: Path, command: list[str],
+def run_one(config: RunConfig, accuracy, out: Path, command: list[str],
             progress: bool) -> Outcome:
-    """Run one scene, streaming its outputs into ``out`` (a folder claimed by
-    the caller)."""
+    """Run one checked configuration (``accuracy``: the --target-error
+    choice, or ``None``), streaming its outputs into ``out`` (a folder
+    claimed by the caller)."""
+    from .config import to_toml
     from .outputs import RunWriter
-    from .runner import (build_system, default_form, run, run_header, run_record,
-                         with_schedule_depth)
-    from .scene import to_toml
+    from .runner import run, run_header, run_record
+
+    opened = {}
 
     with Signals() as signals:
-        # the depth a schedule or ramp runs at, so that the writer's grid is the run's
-        params = with_schedule_depth(params, settings["schedule"] or settings["ramp"])
-        times = output_times_of(settings)
-        system = build_system(params, settings["form"] or default_form(settings["backend"]),
-                              observables=settings["observables"], reduce=settings["reduce"])
-        header = run_header(system, backend=settings["backend"], rtol=settings["rtol"],
-                            atol=settings["atol"], command=command)
-        scene = settings["scene"]
-        header.update(scene=scene, scene_toml=to_toml(scene))
-        notes = []
-        if settings.get("accuracy") is not None:
-            from .accuracy_options import describe_choice
+        def open_writer(system, params, static):
+            """run.json "running", scene.toml, then the writer observes the solve."""
+            n = config.numerics
+            header = run_header(system, backend=n.backend, rtol=n.rtol, atol=n.atol,
+                                command=command)
+            scene = config.to_scene(params)
+            header.update(scene=scene, scene_toml=to_toml(scene))
+            if accuracy is not None:
+                from .accuracy_options import describe_choice
 
-            header["target_error"] = settings["accuracy"].describe()
-            notes.append(describe_choice(settings["accuracy"], params))
-        writer = RunWriter(out, system, header, fields=settings["fields"],
-                           formats=settings["formats"])
-        signals.ending = True               # run.json "running" and scene.toml, whole
-        writer.open()
-        (out / "scene.toml").write_text(header["scene_toml"])
-        signals.ending = False
-        signals.attach(writer)
-        angles = [params.angle_deg] + [a for _, a in settings["schedule"] + settings["ramp"]]
-        static = not settings["force"] and all(params.with_(angle_deg=a).below_threshold
-                                               for a in angles)
-        if static:
-            signals.ending = True
-            return _answer_no_flow(params, system, writer, times)
+                header["target_error"] = accuracy.describe()
+                opened["notes"] = [describe_choice(accuracy, params)]
+            writer = RunWriter(out, system, header, fields=config.output.fields,
+                               formats=config.output.formats)
+            signals.ending = True               # run.json "running" and scene.toml, whole
+            writer.open()
+            (out / "scene.toml").write_text(header["scene_toml"])
+            signals.ending = static             # the answer below the threshold, whole
+            signals.attach(writer)
+            opened.update(writer=writer, params=params)
+            return [writer]
+
         try:
-            result = run(params, backend=settings["backend"], rtol=settings["rtol"],
-                         atol=settings["atol"], options=settings["options"], progress=progress,
-                         times=times, form=settings["form"],
-                         schedule=tuple(settings["schedule"]), ramp=tuple(settings["ramp"]),
-                         stop_steady=settings["stop_steady"],
-                         observables=settings["observables"], reduce=settings["reduce"],
-                         observers=[writer], first_system=system)
+            result = run(config, progress=progress, on_built=open_writer)
         except BaseException as exc:
+            writer = opened.get("writer")
+            if writer is None:
+                raise
             signals.ending = True
             stopped = isinstance(exc, KeyboardInterrupt)
             state = "interrupted" if stopped else "crashed"
@@ -178,30 +159,39 @@ def run_one(params: ChannelParams, settings: dict, out: Path, command: list[str]
                           "t_reached": writer.t[-1] if writer.t else 0.0})
             raise
         signals.ending = True
+        writer, params, notes = opened["writer"], opened["params"], opened.get("notes", [])
+        if not result.integrated:
+            return _answer_no_flow(params, result, writer)
         record = run_record(result)
         sol = result.solution
-        stopped = (writer.stopped_at is not None and sol.t[-1] < times[-1]
-                   and result.t_steady is None)
+        stopped = (writer.stopped_at is not None and result.t_steady is None
+                   and sol.t[-1] < _last_time(config))
         if stopped:
             words = SIGNAL_WORDS.get(signals.received, "a signal")
             record.update(state="interrupted", success=False,
                           message=f"interrupted at t = {sol.t[-1]:.6g} ({words}); outputs up "
                                   f"to there are kept")
             record["verdict"] = f"interrupted at t = {sol.t[-1]:.6g}"
-        if settings.get("error_estimate") and sol.success and not stopped:
-            notes.append(_estimate(params, settings, sol, writer, record))
+        if config.numerics.error_estimate and sol.success and not stopped:
+            notes.append(_estimate(params, config, sol, writer, record))
         writer.close(record)
-        if not settings["no_plots"] and "csv" in settings["formats"]:
+        if config.output.plots and "csv" in config.output.formats:
             from .plots import plot_run
 
-            plot_run(sol, system.grid.z_centres, out, result.params.angle_deg)
+            plot_run(sol, result.system.grid.z_centres, out, result.params.angle_deg)
         nan = np.full(sol.t.size, np.nan)
         series = np.array([sol.t, sol["Vs"], sol["Q"], sol.observables.get("h", nan)])
         return Outcome(params.angle_deg, record["state"], record["message"], record["verdict"],
                        series, signals.received if stopped else None, tuple(notes))
 
 
-def _estimate(params, settings, sol, writer, record) -> str:
+def _last_time(config: RunConfig) -> float:
+    from .runner import output_times_of
+
+    return float(output_times_of(config)[-1])
+
+
+def _estimate(params, config, sol, writer, record) -> str:
     """The run's a-posteriori error estimate into ``record`` and the
     writer's series (``Vs_error``, ``Q_error``); its summary line."""
     from .accuracy_options import describe_estimate, estimate_record, estimate_run
@@ -209,27 +199,22 @@ def _estimate(params, settings, sol, writer, record) -> str:
     print("granular-flow: estimating the error (the grid coarsened by 2, then rtol x 10)",
           file=sys.stderr, flush=True)
     times = np.asarray(sol.t, float)
-    extra = estimate_run(params, settings, times)
+    extra = estimate_run(params, config, times)
     est, series = estimate_record({k: np.asarray(sol[k]) for k in ("Vs", "Q")}, extra, times)
     record["error_estimate"] = est
     writer.extra_series.update(series)
     return describe_estimate(est)
 
 
-def _answer_no_flow(params: ChannelParams, system, writer, times) -> Outcome:
-    """Below the threshold the pile stays at rest (known answer 2):
-    the outputs are the rest state at the output times, not integrated."""
-    rest = np.zeros(system.n)
-    for t in times:
-        writer.on_output(float(t), rest, system.observables(float(t), rest))
-    said = (f"no flow: tan(theta) = {math.tan(params.theta):.4f} <= mu_s = {params.mu_s:.4f}, "
-            f"so the pile stays at rest; answered without integrating (--force integrates "
-            f"the regularised model, which creeps at the scale delta H + eps)")
+def _answer_no_flow(params: ChannelParams, result, writer) -> Outcome:
+    """Below the threshold the pile stays at rest (known answer 2): the
+    run gave the writer the rest state at the output times; the end record."""
+    times = result.times
     message = "not integrated: below the threshold angle"
     writer.close({"state": "not integrated", "integrated": False, "success": True, "status": 0,
-                  "message": message, "verdict": said, "t_reached": float(times[-1])})
+                  "message": message, "verdict": result.verdict, "t_reached": float(times[-1])})
     zeros = np.zeros(times.size)
-    return Outcome(params.angle_deg, "not integrated", message, said,
+    return Outcome(params.angle_deg, "not integrated", message, result.verdict,
                    np.array([times, zeros, zeros, zeros]))
 
 
@@ -285,7 +270,8 @@ class _SweepSignals:
         return False
 
 
-def run_sweep(args, params, scene_of, command: list[str], progress: bool) -> int:
+def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
+              progress: bool) -> int:
     """Every angle of a sweep, each in a process of its own and a folder of
     its own (``theta_<angle>``, claimed here), then the sweep's plots.
     Raises :class:`~problems.granular.errors.InputError` before anything
@@ -300,22 +286,23 @@ def run_sweep(args, params, scene_of, command: list[str], progress: bool) -> int
     from .plots import plot_sweep
 
     with ExitStack() as held:
-        folder = held.enter_context(claim_out(args.out, overwrite=args.overwrite,
+        folder = held.enter_context(claim_out(out_arg, overwrite=overwrite,
                                               default="sweep", names=SWEEP_FILES))
         out = folder.path
         folder.clear_known()
         runs = []
-        for p in params:
+        for p in checked.params:
             sub = held.enter_context(OutputFolder(out / f"theta_{folder_label(p.angle_deg)}",
-                                                  overwrite=args.overwrite).claim())
+                                                  overwrite=overwrite).claim())
             sub.clear_known()
             runs.append((p, sub.path))
         series, failures, stopped = {}, [], []
         # spawn, not fork: forking a process whose BLAS or SuperLU threads hold
         # locks can deadlock the children.
-        with ProcessPoolExecutor(max_workers=args.jobs,
+        with ProcessPoolExecutor(max_workers=jobs,
                                  mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = [pool.submit(run_one, p, scene_of(p), path, command, False)
+            futures = [pool.submit(run_one, checked.config.at_angle(p.angle_deg), None, path,
+                                   command, False)
                        for p, path in runs]
             with _SweepSignals(pool, futures) as signals:
                 for fut in tqdm(as_completed(futures), total=len(futures), desc="angles",
@@ -330,7 +317,7 @@ def run_sweep(args, params, scene_of, command: list[str], progress: bool) -> int
                         failures.append(outcome.angle)
                     elif outcome.state == "interrupted":
                         stopped.append(outcome)
-        if not args.no_plots and series:
+        if checked.config.output.plots and series:
             plot_sweep(series, out)
         print(f"outputs in {out}")
         if signals.received is not None or stopped:

@@ -14,10 +14,10 @@ import mol
 from .channel import GranularChannel
 from .channel_dae import GranularChannelDAE
 from .column import GranularColumn
-from .inclination import AngleRamp
+from .config import RunConfig
+from .inclination import AngleRamp, initial_theta, segments
 from .outputs import _jsonable
-from .params import (DEFAULT_BACKEND, TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams,
-                     default_tolerances)
+from .params import TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams
 
 #: Output times the paper's figures need (t in sqrt(d/g)).
 KEY_TIMES = (0.5, 1, 2, 3, 5, 7.5, 10, 15, 20, 30, 40, 60, 80, 100, 125, 150, 175, 200)
@@ -56,12 +56,19 @@ class Progress:
 
 @dataclass
 class RunResult:
+    """How a run ended: the channel at its last angle, the last segment's
+    system, the solution (``None`` when the run was answered without
+    integrating, below the threshold: ``integrated`` false, the rest state
+    at ``times``), the verdict, the steps and the steady-stop time."""
+
     params: ChannelParams
     system: GranularChannel | GranularChannelDAE
-    solution: mol.Solution
+    solution: mol.Solution | None
     verdict: str
     schedule: tuple = ()
     t_steady: float | None = None
+    integrated: bool = True
+    times: np.ndarray | None = None
 
 
 def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -> str:
@@ -84,91 +91,110 @@ def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -
     return f"still evolving at t = {t[-1]:.3g}: Vs or Q changed by {change:.1e} over the last fifth"
 
 
-def run(params: ChannelParams, *, backend: str = DEFAULT_BACKEND, rtol: float | None = None,
-        atol: float | None = None, t_end: float = 200.0, options: dict | None = None,
-        progress: bool = False, times=None, form: str | None = None,
-        schedule=(), stop_steady: tuple[float, float] | None = None,
-        observables=None, reduce: bool = True, observers=(), ramp=(),
-        first_system=None) -> RunResult:
+def output_times_of(config: RunConfig) -> np.ndarray:
+    """The run's output times (sqrt(d/g)): the listed ones or the default
+    set, with 0, t_end and any field times added."""
+    o = config.output
+    times = output_times(o.t_end) if o.times is None else np.asarray(o.times, float)
+    extra = [0.0, o.t_end] + (list(o.fields) if isinstance(o.fields, (list, tuple)) else [])
+    return np.unique(np.concatenate([times, extra]))
+
+
+def run_params(config: RunConfig) -> ChannelParams:
+    """The channel the run integrates at its initial angle: with steps or a
+    ramp and no explicit depth, the default depth of the steepest angle, for
+    the whole run (one grid for every segment)."""
+    params = config.params()
+    angles = config.inclination.angles()
+    if len(angles) == 1 or params.depth is not None:
+        return params
+    return params.with_(depth=max(params.with_(angle_deg=a).H for a in angles))
+
+
+def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=(),
+        on_built=None, first_system=None, u0=None, **settings) -> RunResult:
     """Integrate the channel from rest and return solution and verdict.
 
-    ``form`` is ``"ode"`` (wall-face velocities from the closure inside the
-    RHS) or ``"dae"`` (wall-face velocities as algebraic unknowns, for IDA
-    and PETSc); the default is ``"ode"`` (:func:`default_form`).
-    ``schedule``: ``((t1, angle1), ...)``, the inclination jumps to
-    ``angle_k`` (degrees) at ``t_k``; each jump restarts the integration from
-    the state reached (:func:`mol.solve_piecewise`).  The depth (if not
-    given) is then the default depth of the steepest angle, for every
-    segment.  ``stop_steady = (rel_rate, window)`` stops the run once Vs and
-    Q change at relative rates below ``rel_rate`` per time unit over the last
-    ``window`` (:class:`mol.SteadyStop`).  ``observables``: the names to
-    compute and keep (``None``: all; ``Vs`` and ``Q`` always).  ``reduce``:
-    build the 1-D column when the walls carry no friction (``mu_w = 0``);
-    ``False`` keeps the 2-D grid (to check the reduction).  ``observers`` are
-    passed on to the solve (e.g. an output writer).  ``ramp``: ``((t1,
-    angle1), ...)``, the inclination goes linearly from ``params.angle_deg``
-    at t = 0 through ``angle_k`` at ``t_k`` and stays at the last one
-    (:class:`~problems.granular.inclination.AngleRamp`); the solve restarts
-    at each knot.  ``schedule`` and ``ramp`` exclude each other.
-    ``first_system``: the system of the first segment when the caller has
-    already built it with :func:`build_system` from the same arguments (the
-    CLI builds it for its output writer); ignored with a ramp, whose system
-    carries theta(t)."""
-    if rtol is None or atol is None:        # the backend's own defaults
-        r, a = default_tolerances(backend, form or default_form(backend))
-        rtol = r if rtol is None else rtol
-        atol = a if atol is None else atol
-    form = form or default_form(backend)
-    if form not in FORMS:
-        raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
-    if schedule and ramp:
-        raise ValueError("an inclination schedule has steps or a ramp, not both")
+    ``config``: the run (:class:`~.config.RunConfig`), or a channel's
+    parameters with the settings of :meth:`RunConfig.of` as keywords.  The
+    run owns its inclination history (constant, steps: each jump restarts the
+    integration from the state reached; a ramp: one system following theta(t),
+    restarted at the knots), its depth (:func:`run_params`), the answer below
+    the threshold (unless ``force``: the rest state at every output time, not
+    integrated), the system (the 1-D column when the walls carry no friction
+    and ``reduce`` is set), the solve, and its observers: a progress bar, the
+    steady stop, ``observers``, and those ``on_built(system, params, static)``
+    returns once the first system is built (the CLI's writer; ``static``:
+    the run is answered without integrating).  ``first_system``: the first
+    segment's system, already built by the caller from the same
+    configuration; ``u0``: the start state (default rest)."""
+    if not isinstance(config, RunConfig):
+        config = RunConfig.of(config, **settings)
+    elif settings:
+        raise TypeError(f"run(config) takes no settings: {', '.join(settings)}")
+    n, o, inc = config.numerics, config.output, config.inclination
+    params = run_params(config)
+    times = output_times_of(config)
+    static = not o.force and all(params.with_(angle_deg=a).below_threshold
+                                 for a in inc.angles())
 
-    def build(p, theta_of_t=None):
-        return build_system(p, form, observables=observables, reduce=reduce, ramp=theta_of_t)
+    def build(p, theta=None):
+        return build_system(p, n.solve_form, observables=o.observables, reduce=n.reduce,
+                            theta=theta)
 
-    times = output_times(t_end) if times is None else np.asarray(times, float)
-    changes = schedule or ramp
-    angles = [params.angle_deg] + [a for _, a in changes]
-    params = with_schedule_depth(params, changes)
-    stops = [float(t) for t, _ in changes if t < times[-1]] + [float(times[-1])]
-    if ramp:
-        theta_of_t = AngleRamp([(0.0, params.angle_deg), *ramp])
-        system = build(params, theta_of_t)
-        segments = [(system, t) for t in stops]
-    else:
-        segments = [(first_system if k == 0 and first_system is not None
-                     else build(params.with_(angle_deg=a)), t)
-                    for k, (a, t) in enumerate(zip(angles, stops))]
+    theta = initial_theta(params.angle_deg, inc.ramp)
+    first = first_system or build(params, theta)
+    extra = list(on_built(first, params, static) or ()) if on_built is not None else []
+    observers = [*observers, *extra]
+    if static:
+        return _answer_no_flow(params, first, times, observers)
+    segs, stops = segments(params, build, float(times[-1]), steps=inc.steps, ramp=inc.ramp,
+                           first=first)
     times = np.unique(np.concatenate([times, stops]))
     bar = Progress(float(times[-1]), f"theta={params.angle_deg:g}", progress)
-    stopper = mol.SteadyStop(("Vs", "Q"), *stop_steady) if stop_steady else None
+    stopper = mol.SteadyStop(("Vs", "Q"), o.stop_steady, o.steady_window) \
+        if o.stop_steady is not None else None
     try:
-        sol = mol.solve_piecewise(segments, times, method=backend, rtol=rtol, atol=atol,
-                                  observers=[bar] + ([stopper] if stopper else []) + list(observers),
-                                  **(options or {}))
+        sol = mol.solve_piecewise(segs, times, method=n.backend, rtol=n.rtol, atol=n.atol,
+                                  u0=u0, observers=[bar] + ([stopper] if stopper else []) + observers,
+                                  **(n.solver_options or {}))
     finally:
         bar.close()
-    reached = min(int(np.searchsorted(stops, sol.t[-1])), len(segments) - 1)
-    if ramp:
-        final = params.with_(angle_deg=theta_of_t.degrees(float(sol.t[-1])))
-        t_below = theta_of_t.last_fall_below(math.degrees(math.atan(params.mu_s)),
+    reached = min(int(np.searchsorted(stops, sol.t[-1])), len(segs) - 1)
+    angles = inc.angles()
+    if inc.ramp:
+        final = params.with_(angle_deg=theta.degrees(float(sol.t[-1])))
+        t_below = theta.last_fall_below(math.degrees(math.atan(params.mu_s)),
                                              float(sol.t[-1]))
     else:
         final = params.with_(angle_deg=angles[reached])
         t_below = stops[reached - 1] if reached > 0 else None
-    system = segments[reached][0]
+    system = segs[reached][0]
     said = verdict(final, system, sol)
     flowed = any(not params.with_(angle_deg=a).below_threshold for a in angles)
     if flowed and final.below_threshold and t_below is not None:
         said = stopping_verdict(final, t_below, system, sol,
-                                cause="theta(t) fell to the threshold" if ramp else None)
+                                cause="theta(t) fell to the threshold" if inc.ramp else None)
     if stopper is not None and stopper.t_steady is not None:
         said = (f"steady state reached at t = {stopper.t_steady:.4g}: Vs and Q changed at "
                 f"relative rates below {stopper.rel_rate:g} per time unit over the last "
                 f"{stopper.window:g}; the run stopped there")
-    return RunResult(final, system, sol, said, tuple(schedule),
+    return RunResult(final, system, sol, said, tuple(inc.steps),
                      stopper.t_steady if stopper is not None else None)
+
+
+def _answer_no_flow(params: ChannelParams, system, times, observers) -> RunResult:
+    """Below the threshold the pile stays at rest: the rest state at the
+    output times, given to the observers, not integrated."""
+    rest = np.zeros(system.n)
+    for t in times:
+        obs = system.observables(float(t), rest)
+        for observer in observers:
+            observer.on_output(float(t), rest, obs)
+    said = (f"no flow: tan(theta) = {math.tan(params.theta):.4f} <= mu_s = {params.mu_s:.4f}, "
+            f"so the pile stays at rest; answered without integrating (--force integrates "
+            f"the regularised model, which creeps at the scale delta H + eps)")
+    return RunResult(params, system, None, said, integrated=False, times=np.asarray(times))
 
 
 def stopping_verdict(params: ChannelParams, t_step: float, system, sol,
@@ -185,36 +211,18 @@ def stopping_verdict(params: ChannelParams, t_step: float, system, sol,
             f"{params.angle_deg:g} deg (below the threshold): Vs = {sol['Vs'][-1]:.3g}")
 
 
-FORMS = ("ode", "dae")
-
-
-def with_schedule_depth(params: ChannelParams, changes) -> ChannelParams:
-    """With a schedule or ramp ``((t, degrees), ...)`` and no explicit depth:
-    the default depth of the steepest angle, for the whole run."""
-    if not changes or params.depth is not None:
-        return params
-    angles = [params.angle_deg] + [a for _, a in changes]
-    return params.with_(depth=max(params.with_(angle_deg=a).H for a in angles))
-
-
 def build_system(params: ChannelParams, form: str = "ode", *, observables=None,
-                 reduce: bool = True, ramp=None):
+                 reduce: bool = True, theta=None):
     """The smallest system that represents the scene: the 1-D column when the
     walls carry no friction and ``reduce`` is set (there is nothing algebraic
-    then, so ``form`` does not apply), else the 2-D channel in ``form``."""
+    then, so ``form`` does not apply), else the 2-D channel in ``form``.
+    ``theta``: the inclination, degrees or an :class:`AngleRamp` (default
+    ``params.angle_deg``)."""
+    ramp = theta if isinstance(theta, AngleRamp) else None
     if reduce and params.mu_w == 0:
         return GranularColumn(params, observables=observables, ramp=ramp)
     build = GranularChannelDAE if form == "dae" else GranularChannel
     return build(params, observables=observables, ramp=ramp)
-
-
-def default_form(backend: str) -> str:
-    """Every backend integrates the ODE form unless asked for the DAE form.
-    With the compiled wall closure and the band LU, the ODE form under IDA
-    is 1.9 times faster than the DAE form on the 0.5 d grid at the same error, and finishes at every rtol from
-    1e-3 to 1e-8 where the DAE form fails at 1e-3 to 1e-5 (README "DAE
-    form")."""
-    return "ode"
 
 
 def _versions() -> dict:

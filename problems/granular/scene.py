@@ -56,8 +56,9 @@ Lengths are in grain diameters d, times in sqrt(d/g) (see ``params.py``)::
     plots = true
     force = false           # integrate even below the threshold tan(theta) <= mu_s
 
-A scene resolves into the command line's argument names (``dest``); the
-command line then overrides it key by key.
+A scene resolves into the command line's argument names (``dest``), the
+inputs of a :class:`~.config.RunConfig`; the command line then overrides it
+key by key (:func:`.config.from_inputs`).
 """
 from __future__ import annotations
 
@@ -68,11 +69,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Callable
 
+from .config import FORMATS
 from .observables import OBSERVABLE_NAMES
-from .params import GRID_SIZES
-
-#: Output formats a run can write beside run.json.
-FORMATS = ("csv", "netcdf")
 
 
 class SceneError(ValueError):
@@ -379,67 +377,3 @@ def resolve_scene_path(path_or_name: str | Path) -> Path:
         return shipped[str(path_or_name)]
     raise SceneError(f"scene {str(path_or_name)!r}: no such file, and not a shipped scene: "
                      f"allowed a path or one of {', '.join(shipped)}")
-
-
-# ---------------------------------------------------------- resolved scene
-def resolved_scene(args, params) -> dict:
-    """The scene as it ran (every key, ``auto`` values resolved where the
-    run fixed them), as a TOML-ready nested dict."""
-    # a rerun must build the same grid: the uniform counts, or the graded sizes
-    grid = [params.cells_y, params.cells_z] if not params.graded else "auto"
-    fields = args.fields
-    rate = getattr(args, "stop_steady", None)
-    stop = "steady" if rate is not None else "end"
-    output = {"t_end": args.t_end, "times": "auto" if args.times is None else list(args.times),
-              "observables": list(args.observables or OBSERVABLE_NAMES),
-              "fields": {"all": True, "none": False}.get(fields, fields) if isinstance(fields, str)
-              else list(fields),
-              "stop": stop, "formats": list(args.formats), "plots": not args.no_plots,
-              "force": args.force}
-    if stop == "steady":
-        output.update(steady_rate=rate, steady_window=args.steady_window)
-    numerics = {"grid": grid, **({k: getattr(params, k) for k in GRID_SIZES} if params.graded else {}),
-                "delta": params.delta, "eps": params.eps, "backend": args.backend,
-                "form": args.form or "auto", "rtol": args.rtol, "atol": args.atol,
-                "reduce": args.reduce}
-    if getattr(args, "error_estimate", False):
-        numerics["error_estimate"] = True
-    if args.dt is not None:
-        numerics["dt"] = args.dt
-    if args.option:
-        numerics["options"] = dict(args.option)
-    if args.petsc is not None:
-        numerics["petsc"] = args.petsc
-    inclination = {"angle": args.angle}
-    if getattr(args, "angle_step", None):
-        inclination["steps"] = [[t, a] for t, a in args.angle_step]
-    if getattr(args, "angle_ramp", None):
-        inclination["ramp"] = [[t, a] for t, a in args.angle_ramp]
-    from .output_folder import folder_label
-
-    scene = {"name": args.scene_name or f"theta_{folder_label(args.angle)}"}
-    if args.scene_description:
-        scene["description"] = args.scene_description
-    scene.update({
-        "geometry": {"width": params.width, "depth": params.H,
-                     "channel": "full" if params.full_channel else "half"},
-        "walls": {"present": params.mu_w > 0 or args.walls, "mu_w": params.mu_w},
-        "material": {"mu_s": params.mu_s, "mu_2": params.mu_2, "I0": params.I0, "phi": params.phi},
-        "inclination": inclination, "numerics": numerics, "output": output})
-    return scene
-
-
-def to_toml(scene: dict) -> str:
-    """TOML text of a scene dict, through ``tomli_w``, so that every string
-    (newlines, quotes, control characters) reads back as written.  ``None``
-    values (an option left to its default) are left out."""
-    import tomli_w
-
-    def clean(v):
-        if isinstance(v, dict):
-            return {str(k): clean(x) for k, x in v.items() if x is not None}
-        if isinstance(v, (list, tuple)):
-            return [clean(x) for x in v]
-        return v
-
-    return tomli_w.dumps(clean(scene))

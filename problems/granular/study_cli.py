@@ -12,11 +12,12 @@ from mol.accuracy import ReferenceCache, plot, write_json
 
 from . import budget, study, study_report
 from . import converged as pde
-from .command_params import scene_params
+from .arguments import config_of
 from .errors import InputError
 from .size_guard import check_size
 from .output_folder import check_target, claim_out, folder_label
 from .runner import _jsonable, _versions
+from .validate import check_params
 
 ADAPTIVE_METHODS = tuple(m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS)
 #: The files each command writes into its --out folder (what --overwrite replaces).
@@ -33,9 +34,17 @@ def _cache(args) -> ReferenceCache:
     return ReferenceCache(path)
 
 
+def _scene(args, scale: float = 1.0):
+    """The command's scene from its flags, checked: ``(t_end, params)``
+    (``scale``: the factor on the unknowns of the largest grid it builds)."""
+    config = config_of(args)
+    (params,) = check_params(config, [config.inclination.angle], scale=scale)
+    return config.output.t_end, params
+
+
 def reference_command(args, command) -> int:
-    (params,) = scene_params(args, [args.angle], scale=1 if args.kind == "time" else 4)
-    times = study.study_times(args.t_end)
+    t_end, params = _scene(args, scale=1 if args.kind == "time" else 4)
+    times = study.study_times(t_end)
     cache = _cache(args)
     ref, cached = study.get_time_reference(params, times, cache)
     print(f"time reference (CVODE rtol {ref.how['rtol']:g}, checked at {ref.how['check_rtol']:g}"
@@ -71,7 +80,7 @@ def _check_adaptive(flag: str, spec: str) -> None:
             raise InputError(f"{flag} {spec!r}: {exc}") from None
 
 
-def _check_study_args(args) -> tuple[list, list, list, list]:
+def _check_study_args(args, t_end: float) -> tuple[list, list, list, list]:
     adaptive = list(args.methods) if args.methods is not None else list(study.ADAPTIVE)
     fixed = list(args.fixed) if args.fixed is not None else list(study.FIXED)
     for spec in adaptive:
@@ -84,8 +93,8 @@ def _check_study_args(args) -> tuple[list, list, list, list]:
     if not all(0 < t < 1 for t in tolerances):
         raise InputError(f"--tolerances {tolerances}: allowed values 0 < rtol < 1")
     dts = list(args.dts or study.STEPS)
-    if not all(math.isfinite(d) and 0 < d <= args.t_end for d in dts):
-        raise InputError(f"--dts {dts}: allowed values 0 < dt <= t-end ({args.t_end:g})")
+    if not all(math.isfinite(d) and 0 < d <= t_end for d in dts):
+        raise InputError(f"--dts {dts}: allowed values 0 < dt <= t-end ({t_end:g})")
     if args.repeats < 1:
         raise InputError(f"--repeats = {args.repeats} is invalid: allowed an integer >= 1")
     return adaptive, fixed, tolerances, dts
@@ -100,7 +109,7 @@ def _check_grids(args, params) -> list:
             grid = study.grid_of(params, spec)
         except ValueError as exc:
             raise InputError(f"--grids: {exc}") from None
-        check_size(grid, max_unknowns=getattr(args, "max_unknowns", None),
+        check_size(grid, max_unknowns=args.max_unknowns,
                    labels=lambda dest, flag: "--grids " + spec)
     if len(set(specs)) != len(specs):
         raise InputError(f"--grids {' '.join(specs)}: a grid is given twice; allowed distinct grids")
@@ -108,20 +117,20 @@ def _check_grids(args, params) -> list:
 
 
 def study_command(args, command) -> int:
-    (params,) = scene_params(args, [args.angle])
-    adaptive, fixed, tolerances, dts = _check_study_args(args)
+    t_end, params = _scene(args)
+    adaptive, fixed, tolerances, dts = _check_study_args(args, t_end)
     specs = _check_grids(args, params)
     cache = _cache(args)
     with claim_out(args.out, overwrite=args.overwrite, names=STUDY_FILES,
                    default=f"study_theta_{folder_label(args.angle)}") as folder:
-        return _study(args, command, params, specs, adaptive, fixed, tolerances, dts, cache,
-                      folder)
+        return _study(args, t_end, command, params, specs, adaptive, fixed, tolerances, dts,
+                      cache, folder)
 
 
-def _study(args, command, params, specs, adaptive, fixed, tolerances, dts, cache,
+def _study(args, t_end, command, params, specs, adaptive, fixed, tolerances, dts, cache,
            folder) -> int:
     out = folder.path
-    times = study.study_times(args.t_end)
+    times = study.study_times(t_end)
 
     def note(text):
         if not args.quiet:
@@ -156,7 +165,7 @@ def _study(args, command, params, specs, adaptive, fixed, tolerances, dts, cache
 def _write_study(args, command, params, grids, rows, summary, converged, uncertainty, times,
                  tmp) -> None:
     study_report.write_csv(rows, tmp / "work_precision.csv")
-    title = (f"{params.angle_deg:g} deg, delta {params.delta:g}, t = 0..{args.t_end:g}, grids "
+    title = (f"{params.angle_deg:g} deg, delta {params.delta:g}, t = 0..{times[-1]:g}, grids "
              + ", ".join(g.label for g in grids))
     study_report.plot_total(rows, tmp / "work_precision.png",
                             f"error against the converged PDE solution: {title}", uncertainty)
@@ -208,21 +217,21 @@ def _write_study(args, command, params, grids, rows, summary, converged, uncerta
 
 
 def budget_command(args, command) -> int:
-    (params,) = scene_params(args, [args.angle], scale=4)     # the refined grid of its space part
+    t_end, params = _scene(args, scale=4)     # the refined grid of its space part
     cache = _cache(args)
     with claim_out(args.out, overwrite=args.overwrite, names=BUDGET_FILES,
                    default=f"budget_theta_{folder_label(args.angle)}") as folder:
-        return _budget(args, command, params, cache, folder)
+        return _budget(t_end, command, params, cache, folder)
 
 
-def _budget(args, command, params, cache, folder) -> int:
+def _budget(t_end, command, params, cache, folder) -> int:
     out = folder.path
-    times = study.study_times(args.t_end)
+    times = study.study_times(t_end)
     ref, _ = study.get_time_reference(params, times, cache)
     converged = pde.converged(params, times, cache.directory / "converged")
     result = budget.error_budget(params, times, ref, converged)
     title = (f"{params.angle_deg:g} deg, grid {params.cells_y}x{params.cells_z}, H = "
-             f"{params.H:g} d, delta = eps = {params.delta:g}, t = 0..{args.t_end:g}")
+             f"{params.H:g} d, delta = eps = {params.delta:g}, t = 0..{t_end:g}")
     table = budget.markdown(result, params)
     with folder.staged() as tmp:
         (tmp / "error_budget.md").write_text(
