@@ -10,6 +10,7 @@ import pytest
 
 from problems.granular import stress
 from problems.granular.cli import main
+from problems.granular.inclination import segments
 
 QUICK = {c.name: c for c in stress.cases(quick=True)}
 
@@ -54,7 +55,8 @@ def test_flow_stops_after_a_step_down_below_the_threshold():
 
 def test_schedule_segments_restart_at_the_jumps():
     case = QUICK["28 -> 20 deg at t = 200"]
-    assert stress._angle_times(case) == [(0.0, 200.0, 28.0), (200.0, 400.0, 20.0)]
+    segs, stops = segments(case.params, lambda p, theta: theta, case.t_end, steps=case.schedule)
+    assert segs == [(28.0, 200.0), (20.0, 400.0)] and stops == [200.0, 400.0]
 
 
 def test_stress_command_writes_the_report(tmp_path):

@@ -23,7 +23,9 @@ import mol
 from mol.accuracy import relative_errors
 
 from .channel import GranularChannel
+from .config import RunConfig
 from .params import DEFAULT_BACKEND, DEFAULT_RTOL, ChannelParams
+from .runner import run
 from .study import KEYS
 
 BUDGET_RTOL = 1e-8
@@ -32,8 +34,8 @@ TARGETS = (1e-3, 1e-4)
 
 
 def _run(params: ChannelParams, times, rtol=BUDGET_RTOL):
-    sol = mol.solve(GranularChannel(params), times, method=DEFAULT_BACKEND, rtol=rtol,
-                    atol=rtol * 1e-4)
+    sol = run(RunConfig.of(params, backend=DEFAULT_BACKEND, rtol=rtol, atol=rtol * 1e-4,
+                           times=times, reduce=False)).solution
     if not sol.success:
         raise RuntimeError(f"budget run failed ({params.cells_y}x{params.cells_z}, delta "
                            f"{params.delta:g}, rtol {rtol:g}): {sol.message}")

@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
+from .atomic import write_text_atomically
 from .params import ChannelParams
 
 #: Output times of the stored converged solution (sqrt(d/g)).
@@ -234,9 +235,9 @@ def converged(params: ChannelParams, times, cache: Path | None = None,
                      f"at {params.angle_deg:g} deg")
         runs[r] = run_family_grid(grid, times)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.name}.{_pid()}.partial")
-        tmp.write_text(json.dumps(runs[r]))
-        tmp.replace(path)
+        # the process id in the name: two processes may fill the same cache
+        write_text_atomically(path, json.dumps(runs[r]),
+                              path.with_name(f"{path.name}.{_pid()}.partial"))
     values, unc = {}, {}
     for k in KEYS:
         c = combine(FACTORS, runs, runs["check"], k, times)

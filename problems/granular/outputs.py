@@ -17,14 +17,14 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
 from .params import GRAIN_DIAMETER_M as D_M, TIME_UNIT_S, VELOCITY_UNIT_M_S
-from .scene import FORMATS
+from .atomic import replace_atomically, write_text_atomically
+from .config import FORMATS
 
 #: Scalar observables (one number per output time), in column order.
 SCALARS = ("Vs", "Q", "h", "lambda")
@@ -165,9 +165,8 @@ class RunWriter:
         self._write_json(final)
 
     def _write_json(self, record: dict) -> None:
-        tmp = self.out / ".run.json.tmp"
-        tmp.write_text(json.dumps(_jsonable(record), indent=2, allow_nan=False, default=str) + "\n")
-        os.replace(tmp, self.out / "run.json")
+        write_text_atomically(self.out / "run.json", json.dumps(
+            _jsonable(record), indent=2, allow_nan=False, default=str) + "\n")
 
 
 def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dict) -> None:
@@ -212,9 +211,7 @@ def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dic
                     attrs[f"scene_{section}_{key}"] = (str(value).lower()
                                                        if isinstance(value, bool) else value)
     ds = xr.Dataset(data, coords=coords, attrs=attrs)
-    tmp = path.with_name(f".{path.name}.tmp")
-    ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
-    os.replace(tmp, path)
+    replace_atomically(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4"))
 
 
 def _package_version() -> str:

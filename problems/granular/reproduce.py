@@ -19,7 +19,8 @@ import mol
 
 from .channel import GranularChannel
 from .params import TIME_UNIT_S, ChannelParams
-from .runner import output_times
+from .config import RunConfig
+from .runner import output_times, run
 
 FIG3_ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2)
 FIG4_ANGLES = (26.1, 28.0, 31.2)
@@ -54,16 +55,15 @@ def times_for(angle: float) -> np.ndarray:
     return np.unique(np.round(np.concatenate([output_times(T_END), extra]), 12))
 
 
-class _Keep:
-    """Observer: the last state, and the states at ``wanted`` times."""
+class _Keep(mol.LastState):
+    """Observer: the last state (``u``), and the states at ``wanted`` times."""
 
     def __init__(self, wanted) -> None:
         self.wanted = {round(float(t), 9) for t in wanted}
         self.fields: dict[float, np.ndarray] = {}
-        self.last = None
 
     def on_output(self, t, u, obs) -> bool:
-        self.last = np.array(u)
+        super().on_output(t, u, obs)
         if round(float(t), 9) in self.wanted:
             self.fields[float(t)] = np.array(u)
         return False
@@ -85,13 +85,13 @@ class AngleRun:
 def run_angle(angle: float, spacing: float | None, backend: str = "ida", rtol: float = 1e-6,
               atol: float = 1e-10) -> AngleRun:
     params = scene(angle, spacing)
-    system = GranularChannel(params)
     keep = _Keep(FIG5[1] if angle == FIG5[0] else ())
-    sol = mol.solve(system, times_for(angle), method=backend, rtol=rtol, atol=atol,
-                    observers=[keep])
+    ran = run(RunConfig.of(params, backend=backend, rtol=rtol, atol=atol,
+                           times=times_for(angle), reduce=False), observers=[keep])
+    system, sol = ran.system, ran.solution
     steady, converged = None, False
     if sol.success and params.has_steady_state:
-        result = mol.steady_state(system, keep.last)
+        result = mol.steady_state(system, keep.u)
         converged = result.converged
         if converged:
             steady = system.observables(0.0, result.u)

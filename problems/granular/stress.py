@@ -21,8 +21,9 @@ import numpy as np
 import mol
 
 from .channel import GranularChannel
+from .config import RunConfig
 from .params import ChannelParams
-from .runner import output_times
+from .runner import build_system, run
 
 ADAPTIVE = ("cvode", "ida", "petsc", "scipy-bdf")
 #: Step limit per run: a backend crawling at tiny steps fails instead of hanging.
@@ -54,16 +55,6 @@ class Case:
     options: dict = field(default_factory=dict, hash=False, compare=False)
 
 
-def _angle_times(case: Case) -> list[tuple[float, float, float]]:
-    """Segments ``(t_start, t_stop, angle)`` of the schedule."""
-    edges = [(0.0, case.params.angle_deg)] + list(case.schedule)
-    out = []
-    for (t0, a), nxt in zip(edges, edges[1:] + [(case.t_end, None)]):
-        if nxt[0] > t0:
-            out.append((t0, min(nxt[0], case.t_end), a))
-    return out
-
-
 def start_state(case: Case, system: GranularChannel) -> np.ndarray:
     """The case's initial field: rest, or ``"discontinuous"``: 1 sqrt(g d)
     above z = 5 d in the outer half of the channel, 0 elsewhere (a jump in
@@ -78,28 +69,24 @@ def start_state(case: Case, system: GranularChannel) -> np.ndarray:
 
 
 def integrate(case: Case, method: str, rtol: float, atol: float, **options) -> dict:
-    """Integrate ``case`` with ``method`` over its schedule
-    (:func:`mol.solve_piecewise`: each jump of the angle restarts the solve
-    from the state reached, so it is not smoothed over).  Returns the series
-    of Vs, Q, h and the stats."""
-    spans = _angle_times(case)
-    segments = [(GranularChannel(case.params.with_(angle_deg=a)), t1) for _, t1, a in spans]
-    times = output_times(case.t_end)
-    times = np.unique(np.concatenate([times, [t1 for _, t1, _ in spans]]))
+    """Integrate ``case`` with ``method`` through the run path
+    (:func:`~.runner.run`: each jump of the schedule restarts the solve from
+    the state reached, so it is not smoothed over), from its start state, on
+    the 2-D grid.  Returns the series of Vs, Q, h and the stats."""
     # A fixed-step method's max_steps refuses a grid; only the adaptive ones
     # get the crawl limit.
     limit = {} if method in mol.FIXED_STEP_METHODS else {"max_steps": MAX_STEPS}
+    config = RunConfig.of(case.params, backend=method, rtol=rtol, atol=atol, t_end=case.t_end,
+                          schedule=case.schedule, reduce=False, options={**limit, **options})
+    first = build_system(case.params, reduce=False)
     last = mol.LastState()
-    sol = mol.solve_piecewise(segments, times, method=method, rtol=rtol, atol=atol,
-                              u0=start_state(case, segments[0][0]), observers=[last],
-                              **limit, **options)
-    st = sol.stats
+    result = run(config, first_system=first, u0=start_state(case, first), observers=[last])
+    sol, st = result.solution, result.solution.stats
     failures = None if st.n_err_test_fails is None and st.n_nonlin_fails is None else \
         (st.n_err_test_fails or 0) + (st.n_nonlin_fails or 0)
     return {"t": sol.t, **{k: np.asarray(sol[k]) for k in ("Vs", "Q", "h")},
             "success": sol.success, "message": sol.message, "t_fail": sol.t_fail,
-            "last_state": last.u, "last_system": segments[min(sol.info.get("segments", 1),
-                                                               len(segments)) - 1][0],
+            "last_state": last.u, "last_system": result.system,
             "steps": st.n_steps, "failures": failures, "rhs": st.n_rhs, "jac": st.n_jac,
             "seconds": st.wall_time, "reason": st.reason, "info": sol.info}
 
