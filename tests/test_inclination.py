@@ -22,7 +22,7 @@ def test_the_ramped_rhs_and_jacobian_at_t_are_those_of_the_constant_angle_theta_
     extra = {} if mu_w is None else {"mu_w": mu_w}
     params = ChannelParams(angle_deg=26.0, ny=4, nz=12, depth=20.0, **extra)
     ramp = AngleRamp([(0.0, 26.0), (10.0, 30.0), (20.0, 22.0)])
-    ramped = build(params, ramp=ramp)
+    ramped = build(params, theta=ramp)
     rng = np.random.default_rng(3)
     u = rng.random(ramped.n) * 0.5
     for t, deg in ((0.0, 26.0), (5.0, 28.0), (10.0, 30.0), (17.5, 24.0), (50.0, 22.0)):

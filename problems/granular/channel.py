@@ -31,16 +31,17 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from mol import FluxJacobian, SemiDiscreteSystem, SparsityPattern
+from mol import FluxJacobian, SparsityPattern
 
-from .observables import OBSERVABLE_NAMES, selected_observables, wall_observables
+from .inclined import FRONT_SHEAR_RATE, InclinedFlow, front_depth  # noqa: F401 (re-exported)
+from .observables import OBSERVABLE_NAMES
 from .params import ChannelParams, channel_grid
 from . import kernels
 from .stencils import Rows, cell_derivatives, centre_weights, one_sided_gradient
 from .rheology import shear_stress, wall_face_velocity
 
 
-class GranularChannel(SemiDiscreteSystem):
+class GranularChannel(InclinedFlow):
     """The semi-discrete channel model ``dV/dt = f(t, V)``.
 
     Parameters
@@ -50,12 +51,15 @@ class GranularChannel(SemiDiscreteSystem):
         Extra acceleration added to every cell (manufactured solutions).
     wall_source : ndarray, shape ``(n_wall_faces,)``, optional
         Extra outward wall stress (manufactured solutions).
+    theta : None, degrees or :class:`~problems.granular.inclination.AngleRamp`
+        The inclination, constant or theta(t) (default ``params.angle_deg``).
     """
 
+    MODEL = "granular channel, mu(I) rheology, Coulomb side walls"
     observable_names = OBSERVABLE_NAMES
 
     def __init__(self, params: ChannelParams, body_source=None, wall_source=None,
-                 observables=None, ramp=None) -> None:
+                 observables=None, theta=None) -> None:
         self.params = p = params
         self.select_observables(observables)
         self.grid = g = channel_grid(p)
@@ -66,11 +70,8 @@ class GranularChannel(SemiDiscreteSystem):
         self.body = np.zeros(self.n) if body_source is None else np.asarray(body_source, float)
         self.wall_src = (np.zeros(self.n_wall) if wall_source is None
                          else np.asarray(wall_source, float))
-        self._gravity = math.sin(p.theta)
         self._w_guess = None
-        self.ramp = ramp                 # theta(t), an AngleRamp, or None: constant
-        if ramp is not None:
-            ramp.attach(self, self.P_face)
+        self._incline(theta, self.P_face)
 
     # ------------------------------------------------------------ operators
     def _build_operators(self) -> None:
@@ -183,15 +184,13 @@ class GranularChannel(SemiDiscreteSystem):
 
     def rhs(self, t: float, u: np.ndarray) -> np.ndarray:
         """``dV/dt`` in ``sqrt(g d) / sqrt(d/g)``, shape ``(n,)``."""
-        if self.ramp is not None:
-            self.ramp.apply(self, t)
+        self.follow(t)
         flux, _ = self._fluxes(np.asarray(u, dtype=float), False)
-        return self._gravity + self.D @ flux + self.body
+        return self.gravity + self.D @ flux + self.body
 
     def jacobian(self, t: float, u: np.ndarray) -> np.ndarray:
         """Exact ``d rhs / dV`` as CSC values in :attr:`pattern` order."""
-        if self.ramp is not None:
-            self.ramp.apply(self, t)
+        self.follow(t)
         _, _, dgn, dgt = self._fluxes(np.asarray(u, dtype=float), True)
         return self._jac.values([dgn, dgt])
 
@@ -231,14 +230,8 @@ class GranularChannel(SemiDiscreteSystem):
         gy, gz = self.Dy_cell @ u, self.Dz_cell @ u
         return np.hypot(gy, gz).reshape(self.grid.nz, self.grid.ny)
 
-    def select_observables(self, names=None) -> None:
-        """Compute only ``names`` (plus ``Vs`` and ``Q``, which every verdict
-        needs) at each output; ``None`` computes all of :data:`OBSERVABLE_NAMES`."""
-        self.observable_names = selected_observables(names)
-
     def observables(self, t: float, u: np.ndarray) -> dict:
-        if self.ramp is not None:
-            self.ramp.apply(self, t)
+        self.follow(t)
         return self.observables_from(u, self.wall_velocity(u))
 
     def observables_from(self, u: np.ndarray, wall: np.ndarray) -> dict:
@@ -248,51 +241,5 @@ class GranularChannel(SemiDiscreteSystem):
         w = np.asarray(wall)[: g.nz]                   # east wall
         V = np.asarray(u).reshape(g.nz, g.ny)
         cols, weights = self._centre
-        centre = V[:, cols] @ weights
-        want = self.observable_names
-        obs = wall_observables(w, g.z_centres, g.z_widths, self.flow_threshold,
-                               with_tail="lambda" in want)
-        obs["V_wall"] = w
-        obs["V_centre"] = centre
-        if "z_front" in want:
-            obs["z_front"] = front_depth(self.shear_rate_cells(u), g.z_centres)
-        return {k: obs[k] for k in want}
+        return self.profile_observables(u, w, V[:, cols] @ weights)
 
-    @property
-    def flow_threshold(self) -> float:
-        """:attr:`ChannelParams.flow_threshold` (creep level, sqrt(g d))."""
-        return self.params.flow_threshold
-
-    def describe(self) -> dict:
-        return {"model": "granular channel, mu(I) rheology, Coulomb side walls",
-                "params": self.params.describe(),
-                "angle_ramp": None if self.ramp is None else self.ramp.describe(), "grid": self.grid.describe(),
-                "n": self.n, "nnz": self.pattern.nnz,
-                "flow_threshold": self.flow_threshold,
-                "front_shear_rate_threshold": FRONT_SHEAR_RATE}
-
-
-#: Shear rate (in sqrt(g/d)) below which a cell counts as rigid for the
-#: flowing/static frontier z_f; far above the creep rate (~delta), far below
-#: the flowing rates (> 1e-2 from t = 0.5 on).
-FRONT_SHEAR_RATE = 1e-3
-
-
-def front_depth(shear: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Depth ``z_f(y)`` below which every cell has ``|gdot| < FRONT_SHEAR_RATE``,
-    linearly interpolated in ``ln |gdot|`` between the last flowing and the
-    first rigid centre (0 where nothing flows; ``z[-1]`` where the bottom row
-    still flows).  ``shear`` has shape ``(nz, ny)``; vectorised over columns."""
-    nz, ny = shear.shape
-    flowing = shear >= FRONT_SHEAR_RATE
-    any_flow = flowing.any(axis=0)
-    deepest = nz - 1 - np.argmax(flowing[::-1], axis=0)        # last flowing row
-    below = np.minimum(deepest + 1, nz - 1)
-    cols = np.arange(ny)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s0 = np.log(shear[deepest, cols])
-        s1 = np.log(np.maximum(shear[below, cols], 1e-300))
-        frac = np.where(s0 > s1, (s0 - math.log(FRONT_SHEAR_RATE)) / (s0 - s1), 0.0)
-    zf = z[deepest] + frac * (z[below] - z[deepest])
-    zf = np.where(deepest == nz - 1, z[-1], zf)
-    return np.where(any_flow, zf, 0.0)

@@ -39,8 +39,8 @@ class GranularChannelDAE(SemiDiscreteSystem):
     :class:`GranularChannel`, whose operators it reuses."""
 
     def __init__(self, params: ChannelParams, body_source=None, wall_source=None,
-                 observables=None, ramp=None) -> None:
-        self.ode = ode = GranularChannel(params, body_source, wall_source, observables, ramp)
+                 observables=None, theta=None) -> None:
+        self.ode = ode = GranularChannel(params, body_source, wall_source, observables, theta)
         self.params = params
         self.grid = ode.grid
         self.n_cells, self.n_wall = ode.n, ode.n_wall
@@ -97,7 +97,7 @@ class GranularChannelDAE(SemiDiscreteSystem):
         balance residual (stress, ``rho_s g d``).  Shape ``(n,)``."""
         self._follow(t)
         (tau_i, _, _), _, (flux_w, balance, _) = self._terms(y)
-        cells = self.ode._gravity + self.ode.D @ np.concatenate([tau_i, flux_w]) + self.ode.body
+        cells = self.ode.gravity + self.ode.D @ np.concatenate([tau_i, flux_w]) + self.ode.body
         return np.concatenate([cells, balance])
 
     def jacobian(self, t: float, y: np.ndarray) -> np.ndarray:
@@ -112,8 +112,7 @@ class GranularChannelDAE(SemiDiscreteSystem):
         return self._jac.values([d_gn, d_gt, d_sw])
 
     def _follow(self, t: float) -> None:
-        if self.ode.ramp is not None:
-            self.ode.ramp.apply(self.ode, t)
+        self.ode.follow(t)
 
     # ------------------------------------------------------- consistency
     def constraint_residual(self, y: np.ndarray) -> np.ndarray:

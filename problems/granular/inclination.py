@@ -2,14 +2,12 @@
 
 The angle enters the model in two places: the driving ``sin(theta)`` and the
 lithostatic pressure ``P = phi cos(theta) z``.  A system built with a ramp
-sets both from ``theta(t)`` before every evaluation at time ``t``
-(:meth:`AngleRamp.apply`), so the integrators see a smooth, non-autonomous
-right-hand side; the solve restarts at the ramp's knots, where ``theta`` has
-a kink.  Steps (jumps) are :func:`mol.solve_piecewise` segments instead.
+sets both itself from ``theta(t)`` before every evaluation at time ``t``
+(:meth:`~.inclined.InclinedFlow.follow`), so the integrators see a smooth,
+non-autonomous right-hand side; the solve restarts at the ramp's knots, where
+``theta`` has a kink.  Steps (jumps) are :func:`mol.solve_piecewise` segments instead.
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -44,20 +42,6 @@ class AngleRamp:
                 if t <= t_max:
                     found = float(t)
         return found
-
-    def attach(self, system, P_face: np.ndarray) -> None:
-        """Make ``system`` follow the ramp: it keeps the pressure per unit
-        ``cos(theta)`` and gets ``_gravity`` and ``P_face`` set per time."""
-        system._P_per_cos = P_face / math.cos(system.params.theta)
-        system._ramp_deg = None
-
-    def apply(self, system, t: float) -> None:
-        deg = self.degrees(t)
-        if deg != system._ramp_deg:
-            theta = math.radians(deg)
-            system._gravity = math.sin(theta)
-            system.P_face = system._P_per_cos * math.cos(theta)
-            system._ramp_deg = deg
 
     def describe(self) -> list:
         return [list(k) for k in self.knots]

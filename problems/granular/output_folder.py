@@ -149,12 +149,14 @@ class OutputFolder:
     command writes there (what ``--overwrite`` may replace)."""
 
     def __init__(self, path, *, flag: str = "--out", overwrite: bool = False,
-                 names=RUN_FILES) -> None:
+                 names=RUN_FILES, made=()) -> None:
         self.path = Path(path)
         self.flag = flag
         self.overwrite = overwrite
         self.names = tuple(names)
-        self._made: list[Path] = []
+        # the folders this claim created (``made``: already, by the caller),
+        # removed again if they are still empty at the end
+        self._made: list[Path] = [Path(d) for d in made]
         self._locked = False
 
     # ----------------------------------------------------------- claiming
@@ -302,9 +304,7 @@ def claim_new(base, *, flag: str = "--out", names=RUN_FILES) -> OutputFolder:
         except OSError as exc:
             raise InputError(f"the output folder {path} cannot be created: {exc.strerror}; "
                              f"give {flag} DIR") from None
-        folder = OutputFolder(path, flag=flag, names=names)
-        folder._made = [path]
-        return folder.claim()
+        return OutputFolder(path, flag=flag, names=names, made=[path]).claim()
     raise InputError(f"{base}, {base}-2 ... {base}-{MAX_SUFFIX} all exist: give {flag} DIR")
 
 

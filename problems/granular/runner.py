@@ -15,7 +15,7 @@ from .channel import GranularChannel
 from .channel_dae import GranularChannelDAE
 from .column import GranularColumn
 from .config import RunConfig
-from .inclination import AngleRamp, initial_theta, segments
+from .inclination import initial_theta, segments
 from .outputs import _jsonable
 from .params import TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams
 
@@ -216,13 +216,12 @@ def build_system(params: ChannelParams, form: str = "ode", *, observables=None,
     """The smallest system that represents the scene: the 1-D column when the
     walls carry no friction and ``reduce`` is set (there is nothing algebraic
     then, so ``form`` does not apply), else the 2-D channel in ``form``.
-    ``theta``: the inclination, degrees or an :class:`AngleRamp` (default
+    ``theta``: the inclination, degrees or an :class:`~.inclination.AngleRamp` (default
     ``params.angle_deg``)."""
-    ramp = theta if isinstance(theta, AngleRamp) else None
     if reduce and params.mu_w == 0:
-        return GranularColumn(params, observables=observables, ramp=ramp)
+        return GranularColumn(params, observables=observables, theta=theta)
     build = GranularChannelDAE if form == "dae" else GranularChannel
-    return build(params, observables=observables, ramp=ramp)
+    return build(params, observables=observables, theta=theta)
 
 
 def _versions() -> dict:
