@@ -83,7 +83,7 @@ import handwritten_channel as hc
 import mol
 from mol.backends.cvode import OPTIONS as CVODE_OPTIONS
 from problems.granular import ChannelParams, GranularChannel
-from problems.granular.runner import output_times
+from problems.granular.app.runner import output_times
 
 RTOL, ATOL = 1e-6, 1e-10
 CONVERGED = Path(__file__).resolve().parents[1] / "problems/granular/data/converged.json"
@@ -246,7 +246,7 @@ def product_run(angle: float, target: float, times) -> "mol.Solution":
     (the default grid refined by R and IDA's rtol, from the measured error
     model).  Builds the system and solves; the whole call is what the bench
     times."""
-    from problems.granular import error_model
+    from problems.granular.model import error_model
 
     choice = error_model.choose(angle, target)
     return mol.solve(GranularChannel(ChannelParams(angle).refined(choice.refine)), times,
@@ -254,14 +254,14 @@ def product_run(angle: float, target: float, times) -> "mol.Solution":
 
 
 def product_label(angle: float, target: float) -> str:
-    from problems.granular import error_model
+    from problems.granular.model import error_model
 
     c = error_model.choose(angle, target)
     return f"product: --target-error {target:g} (default grid x{c.refine:g}, IDA rtol {c.rtol:g})"
 
 
 def error_model_choice(angle: float, target: float) -> float:
-    from problems.granular import error_model
+    from problems.granular.model import error_model
 
     return error_model.choose(angle, target).refine
 

@@ -27,7 +27,7 @@ import numpy as np
 
 import mol
 from problems.granular import ChannelParams
-from problems.granular.runner import build_system, output_times
+from problems.granular.app.runner import build_system, output_times
 
 
 def one(params, times, *, reduce=True, observables=None, keep_fields=False):

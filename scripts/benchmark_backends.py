@@ -16,7 +16,7 @@ import numpy as np
 
 import mol
 from problems.granular import ChannelParams, GranularChannel
-from problems.granular.runner import output_times
+from problems.granular.app.runner import output_times
 
 
 def main() -> None:

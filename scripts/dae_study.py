@@ -19,7 +19,7 @@ import numpy as np
 
 import mol
 from problems.granular import ChannelParams, GranularChannel, GranularChannelDAE
-from problems.granular.runner import output_times
+from problems.granular.app.runner import output_times
 
 
 def rel_err(sol, ref, key):

@@ -25,7 +25,7 @@ import numpy as np
 
 import mol
 from problems.granular import ChannelParams, GranularChannel
-from problems.granular.runner import output_times
+from problems.granular.app.runner import output_times
 
 PAPER_ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15)
 

@@ -57,7 +57,7 @@ def one_run(config: str, unknowns: int, t_end: float, wide: bool) -> dict:
 
     import mol
     from problems.granular import ChannelParams, GranularChannel
-    from problems.granular.runner import output_times
+    from problems.granular.app.runner import output_times
 
     # warm up (imports, the numba cache, PETSc's first set-up) outside the timing
     method, options = CONFIGS[config]

@@ -167,7 +167,7 @@ GRAPH = import_graph()
 def test_the_graph_sees_the_packages_and_their_lazy_imports():
     assert {"mol", "mol.solve", "mol.backends.base", "problems.granular.cli"} <= set(GRAPH)
     assert "mol.backends.cvode" in GRAPH["mol.solve"]           # by name, through METHODS
-    assert "problems.granular.study_cli" in GRAPH["problems.granular.cli"]   # inside main()
+    assert "problems.granular.app.cli.study" in GRAPH["problems.granular.app.cli"]   # inside main()
     assert "mol.backends.base" in GRAPH["mol.backends.cvode"]   # relative
 
 
@@ -201,6 +201,24 @@ def test_the_packages_of_problems_depend_one_way():
     granular = [f"{a} -> {b}" for a, deps in GRAPH.items() if _in("problems.granular")(a)
                 for b in deps if _in("problems.verification")(b)]
     assert not granular, f"the model imports its verification problems: {'; '.join(granular)}"
+
+
+def test_the_layers_of_granular_depend_one_way():
+    """model/ (the equations and their discretisation) imports neither the
+    application nor the studies; the studies use the run path of app/ but
+    not its command line; app/ outside its command line never imports the
+    studies (the command line calls them)."""
+    model, app, cli, studies = (_in(f"problems.granular.{p}")
+                                for p in ("model", "app", "app.cli", "studies"))
+    rules = [("model/ imports app/ or studies/", model, lambda b: app(b) or studies(b)),
+             ("studies/ imports the command line", studies, cli),
+             ("app/ imports studies/ outside the command line",
+              lambda a: app(a) and not cli(a), studies)]
+    for what, source, target in rules:
+        bad = sorted(f"{a} -> {b}" for a, deps in GRAPH.items() if source(a)
+                     for b in deps if target(b))
+        assert not bad, f"{what}: {'; '.join(bad)}"
+    assert any(model(name) for name in GRAPH) and any(studies(name) for name in GRAPH)
 
 
 def test_a_cycle_is_found_however_it_is_imported(tmp_path):

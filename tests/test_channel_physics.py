@@ -9,7 +9,7 @@ import pytest
 
 import mol
 from problems.granular import ChannelParams, GranularChannel
-from problems.granular.runner import KEY_TIMES, run
+from problems.granular.app.runner import KEY_TIMES, run
 
 from .conftest import coarse
 

@@ -156,7 +156,7 @@ def test_stop_steady_ends_the_run_at_the_steady_state(tmp_path):
 def test_the_run_reuses_the_system_built_for_the_writer():
     """runner.run takes the caller's first-segment system instead of building
     it again (the CLI builds one for its output writer)."""
-    from problems.granular.runner import build_system, run
+    from problems.granular.app.runner import build_system, run
 
     params = ChannelParams(28.0, ny=4, nz=20)
     built = build_system(params, "ode")

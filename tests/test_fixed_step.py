@@ -10,7 +10,7 @@ import mol
 from mol import SparsityPattern
 from mol.backends.fixed_step import ORDER, TABLEAUX, step_grid
 from problems.granular import GranularChannel
-from problems.granular.channel_dae import GranularChannelDAE
+from problems.granular.model.channel_dae import GranularChannelDAE
 
 from .conftest import AGREE_TIMES, coarse, fit_order, max_rel_error
 

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from problems.granular import ChannelParams
-from problems.granular.channel import GranularChannel
-from problems.granular.channel_dae import GranularChannelDAE
+from problems.granular.model.channel import GranularChannel
+from problems.granular.model.channel_dae import GranularChannelDAE
 from problems.granular.cli import main
-from problems.granular.column import GranularColumn
-from problems.granular.inclination import AngleRamp
-from problems.granular.runner import run
+from problems.granular.model.column import GranularColumn
+from problems.granular.model.inclination import AngleRamp
+from problems.granular.app.runner import run
 
 
 @pytest.mark.parametrize("build,mu_w", [(GranularChannel, None), (GranularChannelDAE, None),

@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 
 import mol
 from problems.granular.cli import build_parser, check_inputs
-from problems.granular.config import to_toml
+from problems.granular.app.config import to_toml
 from problems.granular.errors import InputError
-from problems.granular.scene import KEYS, parse_scene
+from problems.granular.app.scene import KEYS, parse_scene
 
 FAST = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from problems.granular import kernels
-from problems.granular.params import ChannelParams
-from problems.granular.rheology import wall_face_velocity
+from problems.granular.model import kernels
+from problems.granular.model.params import ChannelParams
+from problems.granular.model.rheology import wall_face_velocity
 
 
 def test_numba_is_installed_so_the_compiled_kernels_run():
@@ -39,9 +39,9 @@ def test_the_compiled_wall_newton_equals_the_numpy_one(seed):
 @pytest.mark.parametrize("method", ["cvode", "ida"])
 def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
     import mol
-    from problems.granular.channel import GranularChannel
-    from problems.granular.channel_dae import GranularChannelDAE
-    from problems.granular.runner import output_times
+    from problems.granular.model.channel import GranularChannel
+    from problems.granular.model.channel_dae import GranularChannelDAE
+    from problems.granular.app.runner import output_times
 
     params = ChannelParams(28.0, ny=6, nz=30)
     times = output_times(20.0)
@@ -66,7 +66,7 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
 
 
 def test_the_compiled_face_stress_equals_the_numpy_one():
-    from problems.granular.rheology import shear_stress
+    from problems.granular.model.rheology import shear_stress
 
     p = ChannelParams(28.0)
     rng = np.random.default_rng(7)
@@ -84,7 +84,7 @@ def test_front_depth_is_exact_for_an_exponential_shear_profile():
     to the bottom gives the last centre."""
     import math
 
-    from problems.granular.channel import FRONT_SHEAR_RATE, front_depth
+    from problems.granular.model.channel import FRONT_SHEAR_RATE, front_depth
 
     z = np.arange(40) * 0.37 + 0.185
     shear = np.stack([np.exp(-z), np.full_like(z, 1e-6), np.full_like(z, 1.0)], axis=1)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from problems.granular.cli import main
-from problems.granular.params import TIME_UNIT_S
-from problems.granular.reproduce import FIG2A_TIMES, FIG3_ANGLES, tail_depths
+from problems.granular.model.params import TIME_UNIT_S
+from problems.granular.studies.reproduce import FIG2A_TIMES, FIG3_ANGLES, tail_depths
 
 FIGURES = ("fig2a_wall_profiles", "fig2b_wall_profiles", "fig2c_wall_profiles", "fig3_Vs_Q",
            "fig4_h_lambda", "fig5_field")

@@ -9,7 +9,7 @@ import mol
 from mol.backends.cvode import OPTIONS
 from mol.backends.sundials import drive
 from problems.granular import ChannelParams, GranularChannel
-from problems.granular.runner import output_times
+from problems.granular.app.runner import output_times
 
 
 class _Result:

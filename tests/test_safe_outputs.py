@@ -279,7 +279,7 @@ def test_a_signal_after_the_solve_still_lets_the_end_files_be_written(signum, st
     the writer starts them): they are still all written, and the run, whose
     solve had finished, says so."""
     from problems.granular.cli import main
-    from problems.granular.outputs import RunWriter
+    from problems.granular.app.outputs import RunWriter
 
     real = RunWriter.close
 
@@ -313,7 +313,7 @@ def test_a_scene_with_any_description_reruns_from_its_scene_toml(tmp_path):
 
 def test_an_error_of_the_program_is_a_message_and_exit_3_unless_debug(tmp_path, monkeypatch,
                                                                       capsys):
-    from problems.granular import run_command
+    from problems.granular.app import run_command
     from problems.granular.entry import entry
 
     def broken(*args, **kwargs):

@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from problems.granular.cli import PAPER_ANGLES, main
-from problems.granular.params import ChannelParams
-from problems.granular.runner import build_system, run
-from problems.granular.scene import read_scene, shipped_scenes
+from problems.granular.model.params import ChannelParams
+from problems.granular.app.runner import build_system, run
+from problems.granular.app.scene import read_scene, shipped_scenes
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL_SCENE = """
@@ -290,7 +290,7 @@ def test_stop_steady_in_a_scene_reports_when_the_flow_became_steady(tmp_path):
 
 
 def test_the_readme_scene_example_is_a_valid_scene():
-    from problems.granular.scene import parse_scene
+    from problems.granular.app.scene import parse_scene
 
     text = (ROOT / "README.md").read_text()
     block = text.split("```toml\n", 1)[1].split("```", 1)[0]
@@ -348,7 +348,7 @@ def test_every_scene_choice_can_be_undone_from_the_command_line(tmp_path):
 
 
 def test_a_writer_closed_before_any_output_still_writes_run_json(tmp_path):
-    from problems.granular.outputs import RunWriter
+    from problems.granular.app.outputs import RunWriter
 
     system = build_system(ChannelParams(28.0, ny=4, nz=20))
     writer = RunWriter(tmp_path / "w", system, {"command": ["x"]}).open()
@@ -361,7 +361,7 @@ def test_a_writer_closed_before_any_output_still_writes_run_json(tmp_path):
 def test_a_crash_keeps_the_outputs_and_says_where(tmp_path, monkeypatch):
     """An exception inside the run (here from the observables at t > 1) ends
     it: the rows written so far stay, run.json says crashed and where."""
-    from problems.granular.channel import GranularChannel
+    from problems.granular.model.channel import GranularChannel
 
     real = GranularChannel.observables
 

@@ -8,9 +8,9 @@ import csv
 import numpy as np
 import pytest
 
-from problems.granular import stress
+from problems.granular.studies import stress
 from problems.granular.cli import main
-from problems.granular.inclination import segments
+from problems.granular.model.inclination import segments
 
 QUICK = {c.name: c for c in stress.cases(quick=True)}
 
@@ -75,7 +75,7 @@ def test_a_crashing_run_is_a_row_not_the_end_of_the_suite():
     import sys
     from concurrent.futures.process import BrokenProcessPool
 
-    from problems.granular.stress_report import _crash_row
+    from problems.granular.studies.stress_report import _crash_row
 
     # A library that kills its process: in a fresh interpreter of its own, as
     # the stress command's main process is (it never loads PETSc).  Not in
@@ -84,7 +84,7 @@ def test_a_crashing_run_is_a_row_not_the_end_of_the_suite():
     # PETSc's signal handler exits with on SIGTERM (measured).
     code = ("import os\n"
             "from concurrent.futures.process import BrokenProcessPool\n"
-            "from problems.granular.stress_report import _isolated\n"
+            "from problems.granular.studies.stress_report import _isolated\n"
             "try:\n    _isolated(os._exit, 3)\nexcept BrokenProcessPool:\n    print('broken')\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           start_new_session=True, timeout=120)

@@ -12,7 +12,7 @@ import pytest
 from mol.accuracy import ReferenceCache, relative_errors
 from problems.granular import ChannelParams
 from problems.granular.cli import main
-from problems.granular.study import get_refinement_reference, get_time_reference, study_times
+from problems.granular.studies.study import get_refinement_reference, get_time_reference, study_times
 
 TINY = ["--grid", "4x20", "--t-end", "10"]
 
@@ -156,7 +156,7 @@ def test_error_budget_measures_each_source(tmp_path, capsys):
 
 
 def test_grid_specs_of_the_study():
-    from problems.granular.study import grid_of
+    from problems.granular.studies.study import grid_of
 
     base = ChannelParams(28)
     assert (grid_of(base, "uniform:0.5").cells_y, grid_of(base, "uniform:0.5").cells_z) == (19, 70)

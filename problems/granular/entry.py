@@ -7,9 +7,9 @@ import sys
 
 import mol
 
-from .cli import main
+from .app.cli import main
 from .errors import InputError
-from .params import ParameterError
+from .model.params import ParameterError
 
 
 def entry(argv=None) -> int:

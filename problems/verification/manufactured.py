@@ -19,9 +19,9 @@ import math
 
 import numpy as np
 
-from problems.granular.channel import GranularChannel
-from problems.granular.params import ChannelParams
-from problems.granular.rheology import coulomb_sign, shear_stress
+from problems.granular.model.channel import GranularChannel
+from problems.granular.model.params import ChannelParams
+from problems.granular.model.rheology import coulomb_sign, shear_stress
 
 AMPLITUDE = 1.0
 MODULATION = 0.5

@@ -10,7 +10,6 @@ written.  While the end files are being written every signal is deferred, so
 they are always complete."""
 from __future__ import annotations
 
-import math
 import signal
 import sys
 import threading
@@ -20,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import RunConfig
-from .params import ChannelParams
+from ..model.params import ChannelParams
 
 #: Exit status of a run ended by a signal (128 + the signal number).
 EXIT_OF_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}

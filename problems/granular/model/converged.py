@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from .atomic import write_text_atomically
+from ..atomic import write_text_atomically
 from .params import ChannelParams
 
 #: Output times of the stored converged solution (sqrt(d/g)).

@@ -12,11 +12,11 @@ from dataclasses import dataclass, replace
 import mol
 
 from .config import RunConfig
-from .errors import InputError
-from .observables import selected_observables
+from ..errors import InputError
+from ..model.observables import selected_observables
 from .options import (T_END_MAX, check_backend_options, check_regularisation, check_tolerances,
                       warn_shallow)
-from .params import GRID_SIZES, ChannelParams, ParameterError, default_tolerances
+from ..model.params import GRID_SIZES, ChannelParams, ParameterError, default_tolerances
 from .size_guard import check_size
 
 #: ChannelParams names whose command-line flag is spelled differently.

@@ -20,10 +20,10 @@ import numpy as np
 
 import mol
 
-from .channel import GranularChannel
-from .config import RunConfig
-from .params import ChannelParams
-from .runner import build_system, run
+from ..model.channel import GranularChannel
+from ..app.config import RunConfig
+from ..model.params import ChannelParams
+from ..app.runner import build_system, run
 
 ADAPTIVE = ("cvode", "ida", "petsc", "scipy-bdf")
 #: Step limit per run: a backend crawling at tiny steps fails instead of hanging.
@@ -128,7 +128,7 @@ def check_accelerating(case, run) -> tuple[bool, str]:
 def check_bagnold(case, run) -> tuple[bool, str]:
     """The steady centre-line profile against Bagnold's (2-D -> 1-D as the
     walls vanish).  The steady state comes from Newton from the last state."""
-    from .bagnold import bagnold_profile
+    from ..model.bagnold import bagnold_profile
 
     system = run["last_system"]
     steady = mol.steady_state(system, run["last_state"])

@@ -11,13 +11,13 @@ import numpy as np
 
 import mol
 
-from .channel import GranularChannel
-from .channel_dae import GranularChannelDAE
-from .column import GranularColumn
+from ..model.channel import GranularChannel
+from ..model.channel_dae import GranularChannelDAE
+from ..model.column import GranularColumn
 from .config import RunConfig
-from .inclination import initial_theta, segments
+from ..model.inclination import initial_theta, segments
 from .outputs import _jsonable
-from .params import TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams
+from ..model.params import TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams
 
 #: Output times the paper's figures need (t in sqrt(d/g)).
 KEY_TIMES = (0.5, 1, 2, 3, 5, 7.5, 10, 15, 20, 30, 40, 60, 80, 100, 125, 150, 175, 200)

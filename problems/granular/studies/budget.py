@@ -22,10 +22,10 @@ import math
 import mol
 from mol.accuracy import relative_errors
 
-from .channel import GranularChannel
-from .config import RunConfig
-from .params import DEFAULT_BACKEND, DEFAULT_RTOL, ChannelParams
-from .runner import run
+from ..model.channel import GranularChannel
+from ..app.config import RunConfig
+from ..model.params import DEFAULT_BACKEND, DEFAULT_RTOL, ChannelParams
+from ..app.runner import run
 from .study import KEYS
 
 BUDGET_RTOL = 1e-8
@@ -131,7 +131,7 @@ def total_part(params, times, converged) -> dict:
     """The scene as a run makes it (the default integrator and tolerance)
     against the converged solution of the PDE: every source together, from
     t = 1 (:mod:`.converged`)."""
-    from . import converged as pde
+    from ..model import converged as pde
 
     sol = _run(params, times, rtol=DEFAULT_RTOL)
     err = pde.pde_errors({k: sol[k] for k in KEYS}, converged)

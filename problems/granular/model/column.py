@@ -6,10 +6,10 @@ the 2-D semi-discretisation reduces exactly to this one column (the same
 z-faces, the same bottom closure, the same regularised mu(I) stress).  It has
 ``nz`` unknowns instead of ``ny * nz`` and a tridiagonal Jacobian.  The
 profile through the glass is then the column's own profile, so the
-observables are those of :class:`~problems.granular.channel.GranularChannel`
+observables are those of :class:`~problems.granular.model.channel.GranularChannel`
 with ``V_wall = V_centre = V``.
 
-Units as in :mod:`problems.granular.params`.
+Units as in :mod:`problems.granular.model.params`.
 """
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ final ``run.json`` from what it has.  So an interrupted run keeps every output
 time it reached, and ``run.json`` says where it stopped; a process killed
 outright keeps the CSV rows and a ``run.json`` that still says ``running``.
 
-Units (dimensionless, as in :mod:`problems.granular.params`): lengths in d,
+Units (dimensionless, as in :mod:`problems.granular.model.params`): lengths in d,
 times in sqrt(d/g), velocities in sqrt(g d), flow rate in d sqrt(g d).
 """
 from __future__ import annotations
@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import GRAIN_DIAMETER_M as D_M, TIME_UNIT_S, VELOCITY_UNIT_M_S
-from .atomic import replace_atomically, write_text_atomically
+from ..model.params import GRAIN_DIAMETER_M as D_M, TIME_UNIT_S, VELOCITY_UNIT_M_S
+from ..atomic import replace_atomically, write_text_atomically
 from .config import FORMATS
 
 #: Scalar observables (one number per output time), in column order.
@@ -64,7 +64,7 @@ class RunWriter:
     ----------
     out : Path
         Output folder; created if missing.  Nothing in it is removed: the
-        caller claims it (:mod:`problems.granular.output_folder`), so that it
+        caller claims it (:mod:`problems.granular.app.output_folder`), so that it
         is new or empty, or holds only an earlier run's files that
         ``--overwrite`` replaces.
     system : the channel system (its grid and ``observable_names``).
@@ -72,7 +72,7 @@ class RunWriter:
         What ``run.json`` says from the start (command, scene, backend, ...).
     fields : "none", "all" or a sequence of times
         When to keep the full field ``V(y, z)`` (memory grows only with these).
-    formats : sequence from :data:`~problems.granular.scene.FORMATS`
+    formats : sequence from :data:`~problems.granular.app.config.FORMATS`
     """
 
     def __init__(self, out: Path, system, header: dict, fields="none",

@@ -17,10 +17,10 @@ import numpy as np
 
 import mol
 
-from .channel import GranularChannel
-from .params import TIME_UNIT_S, ChannelParams
-from .config import RunConfig
-from .runner import output_times, run
+from ..model.channel import GranularChannel
+from ..model.params import TIME_UNIT_S, ChannelParams
+from ..app.config import RunConfig
+from ..app.runner import output_times, run
 
 FIG3_ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2)
 FIG4_ANGLES = (26.1, 28.0, 31.2)

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .params import GRID_SIZES, ChannelParams, flowing_depth_estimate, flowing_layer_depth
+from ..errors import InputError
+from ..model.params import GRID_SIZES, ChannelParams, flowing_depth_estimate, flowing_layer_depth
 
 #: Share of the physical memory a run may plan to use by default.
 MEMORY_SHARE = 0.5

@@ -14,8 +14,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from .observables import OBSERVABLE_NAMES
-from .params import (DEFAULT_BACKEND, DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING, DEFAULT_DELTA,
+from ..model.observables import OBSERVABLE_NAMES
+from ..model.params import (DEFAULT_BACKEND, DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING, DEFAULT_DELTA,
                      DEFAULT_EPS, DEFAULT_GROWTH, DEFAULT_SPACING, DEFAULT_SURFACE_SPACING,
                      DEFAULT_WALL_SPACING, GRID_SIZES, ChannelParams)
 
@@ -185,7 +185,7 @@ class RunConfig:
         ``options`` as the backend takes them, output ``times`` (sqrt(d/g),
         default the standard set to ``t_end``).  ``force`` (default here:
         integrate even below the threshold, as a program asks for)."""
-        from .params import default_tolerances
+        from ..model.params import default_tolerances
 
         form = form or None
         if form not in (None, *FORMS):

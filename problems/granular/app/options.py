@@ -1,5 +1,5 @@
 """Checks of the command line's and the scene's values beyond what
-:class:`~problems.granular.params.ChannelParams` checks: the tolerances'
+:class:`~problems.granular.model.params.ChannelParams` checks: the tolerances'
 and the regularisation's ranges, the backend options' values, the number
 of fixed steps, and the warning for a depth the flow reaches.
 
@@ -13,8 +13,8 @@ import sys
 
 import mol
 
-from .errors import InputError
-from .params import ChannelParams
+from ..errors import InputError
+from ..model.params import ChannelParams
 
 #: Largest absolute tolerance (velocity, sqrt(g d)).  The static region
 #: creeps at the scale ``delta H + eps`` (3.6e-6 at 28 deg with the default

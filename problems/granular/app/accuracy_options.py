@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 
-from . import error_model
-from .errors import InputError
-from .params import ChannelParams
+from ..model import error_model
+from ..errors import InputError
+from ..model.params import ChannelParams
 
 #: Inputs --target-error chooses itself (dest -> flag): none may be given.
 CHOSEN = {"grid": "--grid", "spacing": "--spacing", "surface_spacing": "--surface-spacing",

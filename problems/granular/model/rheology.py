@@ -78,7 +78,7 @@ def wall_face_velocity(a1, gt, P, c: float, mu_w: float, eps: float, source,
     guess : ndarray, optional
         Starting point (e.g. the previous solution); used when inside the bracket.
     compiled : bool
-        Use the numba kernel (:mod:`~problems.granular.kernels`) when
+        Use the numba kernel (:mod:`~problems.granular.model.kernels`) when
         there is no source; ``False`` forces the numpy iteration.
 
     Returns

@@ -3,13 +3,13 @@ iteration, one scalar loop per wall face instead of a dozen numpy operations
 per iteration on short arrays, and the face stress without derivatives.
 
 It solves the same safeguarded Newton iteration as the numpy path in
-:func:`problems.granular.rheology.wall_face_velocity` (same bracket, same
+:func:`problems.granular.model.rheology.wall_face_velocity` (same bracket, same
 steps, same stopping tests), for the case without a manufactured wall source.
 On the default grid it is what the right-hand side spent most of its time in
 (0.5 s of a 1.3 s run; see README "Speed").  ``AVAILABLE`` is False where
 numba cannot be imported; the numpy path is then used.
 
-Units as in :mod:`problems.granular.rheology`.
+Units as in :mod:`problems.granular.model.rheology`.
 """
 from __future__ import annotations
 
@@ -106,7 +106,7 @@ def wall_newton(a1, gt, P, c, mu_w, eps, mu_s, mu_2, I0, delta, guess, use_guess
 @njit(cache=True, nogil=True)
 def face_stress(gn, gt, P, mu_s, mu_2, I0, delta):
     """``tau_n = mu(I) P g_n / |gdot|_r`` per face, as
-    :func:`~problems.granular.rheology.shear_stress` without its derivatives
+    :func:`~problems.granular.model.rheology.shear_stress` without its derivatives
     (the right-hand side needs none)."""
     tau = np.empty(gn.size)
     d2 = delta * delta

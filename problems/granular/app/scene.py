@@ -2,7 +2,7 @@
 
 A scene file has the sections below; every key is optional (its default is
 the command line's) and an unknown section or key is an error that names it.
-Lengths are in grain diameters d, times in sqrt(d/g) (see ``params.py``)::
+Lengths are in grain diameters d, times in sqrt(d/g) (see ``model/params.py``)::
 
     name = "paper-28.0"
     description = "Fig. 3 of the paper: 28 degrees"
@@ -70,7 +70,7 @@ from pathlib import Path
 from typing import Callable
 
 from .config import FORMATS
-from .observables import OBSERVABLE_NAMES
+from ..model.observables import OBSERVABLE_NAMES
 
 
 class SceneError(ValueError):

@@ -1,4 +1,4 @@
-"""The paper's figures from :mod:`problems.granular.reproduce` runs, each with
+"""The paper's figures from :mod:`problems.granular.studies.reproduce` runs, each with
 a CSV holding exactly what is plotted.  Axes are dimensionless (d, sqrt(d/g),
 sqrt(g d)) on the bottom and left, SI (mm, s, m/s) on the top and right."""
 from __future__ import annotations
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import GRAIN_DIAMETER_M, TIME_UNIT_S, VELOCITY_UNIT_M_S
+from ..model.params import GRAIN_DIAMETER_M, TIME_UNIT_S, VELOCITY_UNIT_M_S
 from .reproduce import FIG2A_ANGLE, FIG2A_TIMES, FIG2B, FIG2C, FIG3_ANGLES, FIG4_ANGLES, FIG5
 
 MM = GRAIN_DIAMETER_M * 1e3                       # one d in mm

@@ -26,7 +26,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import InputError
+from ..errors import InputError
 
 #: The lock file of a folder a command is writing into.
 LOCK_NAME = ".granular-flow.lock"

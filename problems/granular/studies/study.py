@@ -33,9 +33,9 @@ import numpy as np
 import mol
 from mol.accuracy import Reference, ReferenceCache, WorkPoint, time_reference, work_point
 
-from . import converged as pde
-from .channel import GranularChannel
-from .params import ChannelParams
+from ..model import converged as pde
+from ..model.channel import GranularChannel
+from ..model.params import ChannelParams
 
 KEYS = ("Vs", "Q")
 #: The time reference is CVODE a decade below the study's tightest tolerance,

@@ -2,7 +2,7 @@
 unknowns of their own.
 
 Unknowns ``y = [V, w]``: the ``n_cells`` cell velocities (differential, in the
-order of :class:`~problems.granular.channel.GranularChannel`) followed by the
+order of :class:`~problems.granular.model.channel.GranularChannel`) followed by the
 ``n_wall`` wall-face velocities (algebraic; east wall first, then the west wall
 of a full channel, each top to bottom).  The equations are
 

@@ -17,7 +17,7 @@ Faces and their fluxes (outward stress ``tau . n``):
 * side-wall faces: the Coulomb friction ``-mu_w P sign_eps(V_w)``, where the
   wall-face velocity ``V_w`` solves the flux balance ``tau_n = -mu_w P
   sign_eps(V_w)`` with ``g_n = (8 V_w - 9 V_1 + V_2) / (3 dy)``
-  (:func:`~problems.granular.rheology.wall_face_velocity`).  The same ``V_w``
+  (:func:`~problems.granular.model.rheology.wall_face_velocity`).  The same ``V_w``
   gives the observables at the wall face;
 * free surface (``P = 0``) and symmetry faces: zero flux.
 
@@ -51,7 +51,7 @@ class GranularChannel(InclinedFlow):
         Extra acceleration added to every cell (manufactured solutions).
     wall_source : ndarray, shape ``(n_wall_faces,)``, optional
         Extra outward wall stress (manufactured solutions).
-    theta : None, degrees or :class:`~problems.granular.inclination.AngleRamp`
+    theta : None, degrees or :class:`~problems.granular.model.inclination.AngleRamp`
         The inclination, constant or theta(t) (default ``params.angle_deg``).
     """
 

@@ -1,0 +1,59 @@
+"""The ``granular-flow`` command line: one module per subcommand (``run``,
+``sweep``, ``reference``, ``study``, ``budget``, ``reproduce``, ``stress``,
+``scenes``), the parser in :mod:`.arguments`.
+
+Exit status: 0 done, 1 the integration failed (partial outputs are written and
+say so), 2 bad input (nothing is written).
+"""
+from __future__ import annotations
+
+import sys
+
+from ...errors import InputError
+from .arguments import PAPER_ANGLES, build_parser
+from .run import check_inputs
+
+__all__ = ["PAPER_ANGLES", "InputError", "build_parser", "check_inputs", "main"]
+
+
+def _attach_petsc_value(argv: list[str]) -> list[str]:
+    """``--petsc "-ts_type rosw"`` -> ``--petsc=-ts_type rosw``: argparse would
+    take a value that starts with '-' for an option of its own."""
+    out, it = [], iter(argv)
+    for arg in it:
+        value = next(it, None) if arg == "--petsc" else None
+        out.append(arg if value is None else f"--petsc={value}")
+    return out
+
+
+def _handler(command: str):
+    """The subcommand's function ``(args, command) -> exit status``, imported
+    when it runs (the studies load numba and scipy, which a bad input need
+    not wait for)."""
+    if command == "run":
+        from .run import run_command as handler
+    elif command == "sweep":
+        from .sweep import sweep_command as handler
+    elif command == "reference":
+        from .reference import reference_command as handler
+    elif command == "study":
+        from .study import study_command as handler
+    elif command == "budget":
+        from .budget import budget_command as handler
+    elif command == "reproduce":
+        from .reproduce import reproduce_command as handler
+    elif command == "stress":
+        from .stress import stress_command as handler
+    else:
+        from .scenes import scenes_command as handler
+    return handler
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(_attach_petsc_value(argv))
+    try:
+        return _handler(args.command)(args, ["granular-flow"] + argv)
+    except InputError as exc:
+        parser.error(str(exc))          # exit status 2, nothing written

@@ -1,0 +1,49 @@
+"""``granular-flow run``: one angle (or one inclination history) into a new
+output folder; and the input layer it shares with ``sweep``."""
+from __future__ import annotations
+
+import sys
+
+from ...errors import InputError
+from ..output_folder import claim_out, folder_label
+from ..validate import Checked, check_run
+from .arguments import config_of
+
+
+def check_inputs(args) -> Checked:
+    """The input layer of ``run`` and ``sweep``: the scene file under the
+    flags given, then every check.  Returns the checked configuration and
+    the parameters at each angle, or raises :class:`InputError`; nothing is
+    written."""
+    config = config_of(args)
+    if args.command == "run":
+        return check_run(config)
+    angles = list(args.angles)
+    if args.jobs < 1:
+        raise InputError(f"--jobs = {args.jobs} is invalid: allowed an integer >= 1")
+    twice = sorted({a for a in angles if angles.count(a) > 1})
+    if twice:
+        raise InputError(f"--angles {' '.join(f'{a!r}' for a in twice)} given twice: "
+                         f"allowed distinct angles (each has a folder of its own)")
+    return check_run(config, angles, sweep=True)
+
+
+def run_command(args, command: list[str]) -> int:
+    """Check, claim the folder, run; raises :class:`InputError` before
+    anything is written."""
+    from ..run_command import exit_status_of, report_run, run_one
+
+    checked = check_inputs(args)
+    config = checked.config
+    folder = claim_out(args.out, overwrite=args.overwrite,
+                       default=config.name or f"theta_{folder_label(config.inclination.angle)}")
+    with folder:
+        folder.clear_known()
+        try:
+            outcome = run_one(config, checked.accuracy, folder.path, command,
+                              progress=not args.quiet and sys.stderr.isatty())
+        except KeyboardInterrupt as exc:
+            print(f"granular-flow: aborted; outputs up to there kept in {folder.path}",
+                  file=sys.stderr)
+            return exit_status_of(exc)
+    return report_run(folder.path, outcome)

@@ -1,0 +1,17 @@
+"""``granular-flow sweep``: several angles, each a run of its own in a
+folder of its own, plotted together."""
+from __future__ import annotations
+
+import sys
+
+from .run import check_inputs
+
+
+def sweep_command(args, command: list[str]) -> int:
+    """Check every angle, then run them (:func:`~..run_command.run_sweep`);
+    raises :class:`InputError` before anything is written."""
+    from ..run_command import run_sweep
+
+    checked = check_inputs(args)
+    return run_sweep(checked, args.out, args.overwrite, args.jobs, command,
+                     progress=not args.quiet and sys.stderr.isatty())
