@@ -103,7 +103,7 @@ def default_depth(angle_deg: float, width: float, mu_s: float, mu_w: float) -> f
     """Depth ``H`` of the pile (in d) chosen from the scene so that the bottom
     never matters: twice the flowing-depth estimate plus 10 d, at least 20 d,
     rounded up to a whole d.  (The model's choice; the doubling test in
-    ``tests/test_channel_physics.py`` checks it.)"""
+    ``tests/granular/model/test_channel_physics.py`` checks it.)"""
     zc = flowing_depth_estimate(angle_deg, width, mu_s, mu_w)
     if not math.isfinite(zc):
         return 20.0

@@ -12,7 +12,7 @@ from mol.backends.fixed_step import ORDER, TABLEAUX, step_grid
 from problems.granular import GranularChannel
 from problems.granular.model.channel_dae import GranularChannelDAE
 
-from .conftest import AGREE_TIMES, coarse, fit_order, max_rel_error
+from tests.conftest import AGREE_TIMES, coarse, fit_order, max_rel_error
 
 
 class _Smooth(mol.SemiDiscreteSystem):

@@ -12,7 +12,7 @@ import mol
 from mol.backends import petsc_ts
 from problems.granular import GranularChannel
 
-from .conftest import AGREE_TIMES, coarse, flowing_state, max_rel_error
+from tests.conftest import AGREE_TIMES, coarse, flowing_state, max_rel_error
 
 TIMES = AGREE_TIMES
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 SMALL = ["--grid", "4x20", "--t-end", "3", "--quiet", "--no-plots"]
 #: A run long enough to be caught while it runs (minutes to t = 2000).
 LONG = ["run", "--angle", "28", "--backend", "scipy-bdf", "--rtol", "1e-10", "--grid", "38x140",

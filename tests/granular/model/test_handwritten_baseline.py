@@ -25,7 +25,7 @@ import mol
 from benchmarks import handwritten_channel as hc
 from problems.granular import ChannelParams, GranularChannel
 
-CONVERGED = Path(__file__).resolve().parents[1] / "problems/granular/data/converged.json"
+CONVERGED = Path(__file__).resolve().parents[3] / "problems/granular/data/converged.json"
 T_END = 20.0
 GRIDS = (0.5, 0.25)
 

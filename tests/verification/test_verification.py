@@ -10,7 +10,7 @@ from problems.granular import ChannelParams, GranularChannel
 from problems.verification.bagnold import bagnold_profile
 from problems.verification.manufactured import ManufacturedSolution
 
-from .conftest import fit_order
+from tests.conftest import fit_order
 
 
 def test_bagnold_steady_profile_without_walls():

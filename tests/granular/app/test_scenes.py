@@ -22,7 +22,7 @@ from problems.granular.model.params import ChannelParams
 from problems.granular.app.runner import build_system, run
 from problems.granular.app.scene import read_scene, shipped_scenes
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 SMALL_SCENE = """
 name = "small"
 [geometry]

@@ -7,7 +7,7 @@ import pytest
 import mol
 from problems.granular import GranularChannel
 
-from .conftest import AGREE_TIMES, coarse
+from tests.conftest import AGREE_TIMES, coarse
 
 TIMES = AGREE_TIMES
 RTOL = 1e-6

@@ -11,7 +11,7 @@ import mol
 from problems.granular import ChannelParams, GranularChannel
 from problems.granular.app.runner import KEY_TIMES, run
 
-from .conftest import coarse
+from tests.conftest import coarse
 
 
 @pytest.mark.parametrize("grid", [dict(ny=6, nz=20), dict()], ids=["uniform", "graded"])

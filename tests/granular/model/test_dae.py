@@ -9,7 +9,7 @@ import pytest
 import mol
 from problems.granular import GranularChannel, GranularChannelDAE
 
-from .conftest import AGREE_TIMES, coarse, flowing_state, max_rel_error
+from tests.conftest import AGREE_TIMES, coarse, flowing_state, max_rel_error
 
 TIMES = AGREE_TIMES
 
