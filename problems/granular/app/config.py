@@ -107,8 +107,21 @@ class Numerics:
 
     @property
     def solve_form(self) -> str:
-        """The form the solve uses: the ODE form unless the DAE form is asked for."""
+        """The form the solve uses: the ODE form unless the DAE form is asked
+        for, on every backend.  With the compiled wall closure and the band
+        LU, the ODE form under IDA is 1.9 times faster than the DAE form on
+        the 0.5 d grid at the same error, and finishes at every rtol from 1e-3
+        to 1e-8 where the DAE form fails at 1e-3 to 1e-5 (README "DAE form")."""
         return self.form or "ode"
+
+    def with_default_tolerances(self) -> "Numerics":
+        """The tolerances not given set to the backend's defaults
+        (:func:`~..model.params.default_tolerances`)."""
+        from ..model.params import default_tolerances
+
+        rtol, atol = default_tolerances(self.backend, self.form)
+        return dataclasses.replace(self, rtol=rtol if self.rtol is None else self.rtol,
+                                   atol=atol if self.atol is None else self.atol)
 
 
 @dataclass(frozen=True)
@@ -185,25 +198,22 @@ class RunConfig:
         ``options`` as the backend takes them, output ``times`` (sqrt(d/g),
         default the standard set to ``t_end``).  ``force`` (default here:
         integrate even below the threshold, as a program asks for)."""
-        from ..model.params import default_tolerances
-
         form = form or None
         if form not in (None, *FORMS):
             raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
         if schedule and ramp:
             raise ValueError("an inclination schedule has steps or a ramp, not both")
-        r, a = default_tolerances(backend, form or "ode")
         if times is not None:
             times = tuple(float(t) for t in times)
             t_end = times[-1]
         rate, window = stop_steady if stop_steady else (None, 20.0)
+        numerics = Numerics(backend=backend, form=form, rtol=rtol, atol=atol, reduce=reduce,
+                            solver_options=dict(options or {}))
         return cls(
             channel=params,
             inclination=Inclination(params.angle_deg, tuple(map(tuple, schedule)),
                                     tuple(map(tuple, ramp))),
-            numerics=Numerics(backend=backend, form=form, rtol=r if rtol is None else rtol,
-                              atol=a if atol is None else atol,
-                              reduce=reduce, solver_options=dict(options or {})),
+            numerics=numerics.with_default_tolerances(),
             output=Output(t_end=t_end, times=times,
                           observables=None if observables is None else tuple(observables),
                           stop_steady=rate, steady_window=window, force=force))

@@ -16,7 +16,7 @@ from ..errors import InputError
 from ..model.observables import selected_observables
 from .options import (T_END_MAX, check_backend_options, check_regularisation, check_tolerances,
                       warn_shallow)
-from ..model.params import GRID_SIZES, ChannelParams, ParameterError, default_tolerances
+from ..model.params import GRID_SIZES, ChannelParams, ParameterError
 from .size_guard import check_size
 
 #: ChannelParams names whose command-line flag is spelled differently.
@@ -51,10 +51,7 @@ def check_run(config: RunConfig, angles=None, *, sweep: bool = False) -> Checked
 
         accuracy = choose_for_target(config, name)
         config = config.replace(refine=accuracy.refine, rtol=accuracy.rtol, atol=accuracy.atol)
-    n = config.numerics
-    rtol, atol = default_tolerances(n.backend, n.form)
-    config = config.replace(rtol=rtol if n.rtol is None else n.rtol,
-                            atol=atol if n.atol is None else n.atol)
+    config = replace(config, numerics=config.numerics.with_default_tolerances())
     if angles is None:
         if config.inclination.angle is None:
             raise InputError(_ANGLE_REQUIRED)
