@@ -15,9 +15,10 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from ..model.observables import OBSERVABLE_NAMES
-from ..model.params import (DEFAULT_BACKEND, DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING, DEFAULT_DELTA,
-                     DEFAULT_EPS, DEFAULT_GROWTH, DEFAULT_SPACING, DEFAULT_SURFACE_SPACING,
-                     DEFAULT_WALL_SPACING, GRID_SIZES, ChannelParams)
+from ..model.params import (DEFAULT_BACKEND, DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING,
+                            DEFAULT_DELTA, DEFAULT_EPS, DEFAULT_GROWTH, DEFAULT_SPACING,
+                            DEFAULT_SURFACE_SPACING, DEFAULT_WALL_SPACING, GRID_SIZES,
+                            ChannelParams)
 
 #: Output formats a run can write beside run.json.
 FORMATS = ("csv", "netcdf")

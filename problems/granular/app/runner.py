@@ -156,7 +156,8 @@ def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=
         if o.stop_steady is not None else None
     try:
         sol = mol.solve_piecewise(segs, times, method=n.backend, rtol=n.rtol, atol=n.atol,
-                                  u0=u0, observers=[bar] + ([stopper] if stopper else []) + observers,
+                                  u0=u0, observers=[bar, *([stopper] if stopper else []),
+                                                    *observers],
                                   **(n.solver_options or {}))
     finally:
         bar.close()
@@ -165,7 +166,7 @@ def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=
     if inc.ramp:
         final = params.with_(angle_deg=theta.degrees(float(sol.t[-1])))
         t_below = theta.last_fall_below(math.degrees(math.atan(params.mu_s)),
-                                             float(sol.t[-1]))
+                                        float(sol.t[-1]))
     else:
         final = params.with_(angle_deg=angles[reached])
         t_below = stops[reached - 1] if reached > 0 else None

@@ -17,9 +17,10 @@ from ...errors import InputError
 from ...model.observables import OBSERVABLE_NAMES
 from ..options import parse_option
 from ..output_folder import path_type
-from ...model.params import (DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING,
-                     DEFAULT_DELTA, DEFAULT_EPS, DEFAULT_GROWTH, DEFAULT_RTOL, DEFAULT_SPACING,
-                     DEFAULT_SURFACE_SPACING, DEFAULT_WALL_SPACING)
+from ...model.params import (DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_BED_SPACING,
+                             DEFAULT_CENTRE_SPACING, DEFAULT_DELTA, DEFAULT_EPS, DEFAULT_GROWTH,
+                             DEFAULT_RTOL, DEFAULT_SPACING, DEFAULT_SURFACE_SPACING,
+                             DEFAULT_WALL_SPACING)
 from ..config import FORMATS
 from ..scene import SceneError, read_scene
 
