@@ -1,0 +1,331 @@
+"""One run of ``granular-flow run`` (or one angle of a sweep) into an output
+folder the caller has claimed: the writer, the solve, the end files, and the
+signals that end a run early.
+
+Signals: the first Ctrl-C (SIGINT) or SIGTERM (what batch schedulers send)
+asks the solve to stop at the next output time, and everything so far is
+kept (``run.json`` says ``interrupted``; exit 130 for SIGINT, 143 for
+SIGTERM); a second one aborts the solve at once, and the end files are still
+written.  While the end files are being written every signal is deferred, so
+they are always complete."""
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config import RunConfig
+from ..model.params import ChannelParams
+
+#: Exit status of a run ended by a signal (128 + the signal number).
+EXIT_OF_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
+#: How a signal is named in messages.
+SIGNAL_WORDS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
+
+
+class Aborted(KeyboardInterrupt):
+    """A second signal: the solve is abandoned at once."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(SIGNAL_WORDS.get(signum, f"signal {signum}"))
+        self.signum = signum
+
+
+def exit_status_of(exc: BaseException) -> int:
+    """The exit status of a run ended by ``exc`` (a KeyboardInterrupt)."""
+    return EXIT_OF_SIGNAL.get(getattr(exc, "signum", signal.SIGINT), 130)
+
+
+class Signals:
+    """SIGINT and SIGTERM during one run (see the module docstring).
+    ``received`` is the first signal's number (``None``: none came);
+    ``ending`` is set once the end files are being written."""
+
+    HANDLED = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.writer = None
+        self.received: int | None = None
+        self.ending = False
+        self._previous: dict = {}
+
+    def __enter__(self) -> "Signals":
+        if threading.current_thread() is threading.main_thread():
+            for s in self.HANDLED:
+                self._previous[s] = signal.signal(s, self._handle)
+        return self
+
+    def attach(self, writer) -> None:
+        """The writer whose next output stops the solve (at once if a signal
+        came while the system was being built)."""
+        self.writer = writer
+        if self.received is not None:
+            writer.interrupted = True
+
+    def _handle(self, signum, frame) -> None:
+        words = SIGNAL_WORDS.get(signum, f"signal {signum}")
+        if self.ending:
+            self.received = self.received or signum
+            print(f"\ngranular-flow: {words}: writing the end files first", file=sys.stderr)
+            return
+        if self.received is not None:
+            raise Aborted(signum)
+        self.received = signum
+        if self.writer is not None:
+            self.writer.interrupted = True
+        print(f"\ngranular-flow: {words}: stopping at the next output time (again to abort "
+              f"at once; the end files are still written)", file=sys.stderr)
+
+    def __exit__(self, *exc) -> bool:
+        for s, previous in self._previous.items():
+            signal.signal(s, previous)
+        self._previous = {}
+        return False
+
+
+@dataclass
+class Outcome:
+    """How one run ended: its angle (degrees), state (finished, failed,
+    interrupted, not integrated), message, verdict, the (t, Vs, Q, h) series
+    and the signal that stopped it (``None``: none did)."""
+
+    angle: float
+    state: str
+    message: str
+    verdict: str
+    series: np.ndarray
+    signum: int | None = None
+    notes: tuple = ()
+
+    @property
+    def exit_status(self) -> int:
+        if self.state == "interrupted":
+            return EXIT_OF_SIGNAL.get(self.signum, 130)
+        return 1 if self.state == "failed" else 0
+
+
+def run_one(config: RunConfig, accuracy, out: Path, command: list[str],
+            progress: bool) -> Outcome:
+    """Run one checked configuration (``accuracy``: the --target-error
+    choice, or ``None``), streaming its outputs into ``out`` (a folder
+    claimed by the caller)."""
+    from .config import to_toml
+    from .outputs import RunWriter
+    from .runner import run, run_header, run_record
+
+    opened = {}
+
+    with Signals() as signals:
+        def open_writer(system, params, static):
+            """run.json "running", scene.toml, then the writer observes the solve."""
+            n = config.numerics
+            header = run_header(system, backend=n.backend, rtol=n.rtol, atol=n.atol,
+                                command=command)
+            scene = config.to_scene(params)
+            header.update(scene=scene, scene_toml=to_toml(scene))
+            if accuracy is not None:
+                from .accuracy_options import describe_choice
+
+                header["target_error"] = accuracy.describe()
+                opened["notes"] = [describe_choice(accuracy, params)]
+            writer = RunWriter(out, system, header, fields=config.output.fields,
+                               formats=config.output.formats)
+            signals.ending = True               # run.json "running" and scene.toml, whole
+            writer.open()
+            (out / "scene.toml").write_text(header["scene_toml"])
+            signals.ending = static             # the answer below the threshold, whole
+            signals.attach(writer)
+            opened.update(writer=writer, params=params)
+            return [writer]
+
+        try:
+            result = run(config, progress=progress, on_built=open_writer)
+        except BaseException as exc:
+            writer = opened.get("writer")
+            if writer is None:
+                raise
+            signals.ending = True
+            stopped = isinstance(exc, KeyboardInterrupt)
+            state = "interrupted" if stopped else "crashed"
+            how = f" ({exc})" if isinstance(exc, Aborted) else ""
+            writer.close({"state": state, "success": False, "integrated": True,
+                          "message": f"{state} at t = {writer.t[-1] if writer.t else 0:.6g}"
+                                     f"{how}: {type(exc).__name__}: {exc}",
+                          "t_reached": writer.t[-1] if writer.t else 0.0})
+            raise
+        signals.ending = True
+        writer, params, notes = opened["writer"], opened["params"], opened.get("notes", [])
+        if not result.integrated:
+            return _answer_no_flow(params, result, writer)
+        record = run_record(result)
+        sol = result.solution
+        stopped = (writer.stopped_at is not None and result.t_steady is None
+                   and sol.t[-1] < _last_time(config))
+        if stopped:
+            words = SIGNAL_WORDS.get(signals.received, "a signal")
+            record.update(state="interrupted", success=False,
+                          message=f"interrupted at t = {sol.t[-1]:.6g} ({words}); outputs up "
+                                  f"to there are kept")
+            record["verdict"] = f"interrupted at t = {sol.t[-1]:.6g}"
+        if config.numerics.error_estimate and sol.success and not stopped:
+            notes.append(_estimate(params, config, sol, writer, record))
+        writer.close(record)
+        if config.output.plots and "csv" in config.output.formats:
+            from .plots import plot_run
+
+            plot_run(sol, result.system.grid.z_centres, out, result.params.angle_deg)
+        nan = np.full(sol.t.size, np.nan)
+        series = np.array([sol.t, sol["Vs"], sol["Q"], sol.observables.get("h", nan)])
+        return Outcome(params.angle_deg, record["state"], record["message"], record["verdict"],
+                       series, signals.received if stopped else None, tuple(notes))
+
+
+def _last_time(config: RunConfig) -> float:
+    from .runner import output_times_of
+
+    return float(output_times_of(config)[-1])
+
+
+def _estimate(params, config, sol, writer, record) -> str:
+    """The run's a-posteriori error estimate into ``record`` and the
+    writer's series (``Vs_error``, ``Q_error``); its summary line."""
+    from .accuracy_options import describe_estimate, estimate_record, estimate_run
+
+    print("granular-flow: estimating the error (the grid coarsened by 2, then rtol x 10)",
+          file=sys.stderr, flush=True)
+    times = np.asarray(sol.t, float)
+    extra = estimate_run(params, config, times)
+    est, series = estimate_record({k: np.asarray(sol[k]) for k in ("Vs", "Q")}, extra, times)
+    record["error_estimate"] = est
+    writer.extra_series.update(series)
+    return describe_estimate(est)
+
+
+def _answer_no_flow(params: ChannelParams, result, writer) -> Outcome:
+    """Below the threshold the pile stays at rest (known answer 2): the
+    run gave the writer the rest state at the output times; the end record."""
+    times = result.times
+    message = "not integrated: below the threshold angle"
+    writer.close({"state": "not integrated", "integrated": False, "success": True, "status": 0,
+                  "message": message, "verdict": result.verdict, "t_reached": float(times[-1])})
+    zeros = np.zeros(times.size)
+    return Outcome(params.angle_deg, "not integrated", message, result.verdict,
+                   np.array([times, zeros, zeros, zeros]))
+
+
+def report_run(out: Path, outcome: Outcome) -> int:
+    """Print how a run ended; its exit status."""
+    print(f"theta = {outcome.angle:g} deg: {outcome.message}; {outcome.verdict}")
+    for note in outcome.notes:
+        print(note)
+    print(f"outputs in {out}")
+    if outcome.state == "interrupted":
+        print(f"granular-flow: interrupted: {outcome.message} (outputs kept in {out})",
+              file=sys.stderr)
+    elif outcome.state == "failed":
+        print(f"granular-flow: integration failed: {outcome.message} (partial outputs kept in "
+              f"{out})", file=sys.stderr)
+    return outcome.exit_status
+
+
+class _SweepSignals:
+    """The sweep's own process: a SIGTERM is passed on once to the runs'
+    processes (each then stops at its next output time and writes its end
+    files); Ctrl-C reaches them from the terminal by itself.  The runs not
+    yet started are cancelled."""
+
+    def __init__(self, pool, futures) -> None:
+        self.pool, self.futures = pool, futures
+        self.received: int | None = None
+        self._previous: dict = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in Signals.HANDLED:
+                self._previous[s] = signal.signal(s, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        first = self.received is None
+        self.received = self.received or signum
+        for fut in self.futures:
+            fut.cancel()
+        if first and signum == signal.SIGTERM:
+            import os
+
+            for pid in list(getattr(self.pool, "_processes", None) or {}):
+                try:
+                    os.kill(pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+
+    def __exit__(self, *exc) -> bool:
+        for s, previous in self._previous.items():
+            signal.signal(s, previous)
+        return False
+
+
+def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
+              progress: bool) -> int:
+    """Every angle of a sweep, each in a process of its own and a folder of
+    its own (``theta_<angle>``, claimed here), then the sweep's plots.
+    Raises :class:`~problems.granular.errors.InputError` before anything
+    runs if a folder cannot be claimed."""
+    import multiprocessing
+    from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
+    from contextlib import ExitStack
+
+    from tqdm import tqdm
+
+    from .output_folder import SWEEP_FILES, OutputFolder, claim_out, folder_label
+    from .plots import plot_sweep
+
+    with ExitStack() as held:
+        folder = held.enter_context(claim_out(out_arg, overwrite=overwrite,
+                                              default="sweep", names=SWEEP_FILES))
+        out = folder.path
+        folder.clear_known()
+        runs = []
+        for p in checked.params:
+            sub = held.enter_context(OutputFolder(out / f"theta_{folder_label(p.angle_deg)}",
+                                                  overwrite=overwrite).claim())
+            sub.clear_known()
+            runs.append((p, sub.path))
+        series, failures, stopped = {}, [], []
+        # spawn, not fork: forking a process whose BLAS or SuperLU threads hold
+        # locks can deadlock the children.
+        with ProcessPoolExecutor(max_workers=jobs,
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(run_one, checked.config.at_angle(p.angle_deg), None, path,
+                                   command, False)
+                       for p, path in runs]
+            with _SweepSignals(pool, futures) as signals:
+                for fut in tqdm(as_completed(futures), total=len(futures), desc="angles",
+                                disable=not progress, file=sys.stderr):
+                    try:
+                        outcome = fut.result()
+                    except CancelledError:
+                        continue
+                    series[outcome.angle] = outcome.series
+                    print(f"theta = {outcome.angle:g} deg: {outcome.message}; {outcome.verdict}")
+                    if outcome.state == "failed":
+                        failures.append(outcome.angle)
+                    elif outcome.state == "interrupted":
+                        stopped.append(outcome)
+        if checked.config.output.plots and series:
+            plot_sweep(series, out)
+        print(f"outputs in {out}")
+        if signals.received is not None or stopped:
+            signum = signals.received or stopped[0].signum
+            print(f"granular-flow: interrupted ({SIGNAL_WORDS.get(signum, 'a signal')}); the "
+                  f"outputs reached are kept in {out}", file=sys.stderr)
+            return EXIT_OF_SIGNAL.get(signum, 130)
+        if failures:
+            print(f"granular-flow: integration failed at "
+                  f"{', '.join(f'{a:g}' for a in failures)} deg", file=sys.stderr)
+            return 1
+        return 0

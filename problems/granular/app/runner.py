@@ -1,0 +1,271 @@
+"""One run of the channel model at one angle: output times, the solve, the
+verdict on flow and steady state, and the output files."""
+from __future__ import annotations
+
+import math
+import platform
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+import mol
+
+from ..model.channel import GranularChannel
+from ..model.channel_dae import GranularChannelDAE
+from ..model.column import GranularColumn
+from .config import RunConfig
+from ..model.inclination import initial_theta, segments
+from .outputs import _jsonable
+from ..model.params import TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams
+
+#: Output times the paper's figures need (t in sqrt(d/g)).
+KEY_TIMES = (0.5, 1, 2, 3, 5, 7.5, 10, 15, 20, 30, 40, 60, 80, 100, 125, 150, 175, 200)
+#: Extra output times per run for smooth plots.
+DENSE_POINTS = 120
+#: A run counts as steady when Vs and Q changed by less than this (relative)
+#: over the last fifth of the run.
+STEADY_REL_CHANGE = 2e-3
+
+
+def output_times(t_end: float) -> np.ndarray:
+    """0, the key times up to ``t_end``, a log-spaced dense set, and ``t_end``."""
+    dense = np.geomspace(min(0.05, t_end / 10), t_end, DENSE_POINTS)
+    t = np.concatenate([[0.0], [k for k in KEY_TIMES if k <= t_end], dense, [t_end]])
+    return np.unique(np.round(t, 12))
+
+
+class Progress:
+    """tqdm progress bar over simulated time (an observer of the solve)."""
+
+    def __init__(self, t_end: float, label: str, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=t_end, desc=label, unit="t", disable=not enabled,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3g}/{total:g} [{elapsed}<{remaining}]",
+                        file=sys.stderr)
+        self.t = 0.0
+
+    def on_step(self, t: float) -> None:
+        self.bar.update(t - self.t)
+        self.t = t
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+@dataclass
+class RunResult:
+    """How a run ended: the channel at its last angle, the last segment's
+    system, the solution (``None`` when the run was answered without
+    integrating, below the threshold: ``integrated`` false, the rest state
+    at ``times``), the verdict, the steps and the steady-stop time."""
+
+    params: ChannelParams
+    system: GranularChannel | GranularChannelDAE
+    solution: mol.Solution | None
+    verdict: str
+    schedule: tuple = ()
+    t_steady: float | None = None
+    integrated: bool = True
+    times: np.ndarray | None = None
+
+
+def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -> str:
+    """What the run shows: no flow, steady, still evolving, or no steady state."""
+    if params.below_threshold:
+        return ("no flow develops: tan(theta) <= mu_s; the surface velocity stays at the "
+                f"creep level set by the regularisation (max Vs = {np.max(sol['Vs']):.2e})")
+    if not params.has_steady_state:
+        zacc = params.width * (math.tan(params.theta) - params.mu_2) / params.mu_w if params.mu_w else math.inf
+        return ("no steady state exists: tan(theta) > mu_2, the layer z < "
+                f"{zacc:.3g} d keeps accelerating")
+    t, vs, q = sol.t, sol["Vs"], sol["Q"]
+    if t[-1] <= 0 or vs[-1] <= system.flow_threshold:
+        return "no flow reached"
+    j = int(np.searchsorted(t, 0.8 * t[-1]))
+    change = max(abs(vs[-1] - vs[j]) / vs[-1], abs(q[-1] - q[j]) / q[-1])
+    if change < STEADY_REL_CHANGE:
+        return (f"steady state reached: Vs and Q changed by {change:.1e} over "
+                f"t in [{t[j]:.3g}, {t[-1]:.3g}]")
+    return f"still evolving at t = {t[-1]:.3g}: Vs or Q changed by {change:.1e} over the last fifth"
+
+
+def output_times_of(config: RunConfig) -> np.ndarray:
+    """The run's output times (sqrt(d/g)): the listed ones or the default
+    set, with 0, t_end and any field times added."""
+    o = config.output
+    times = output_times(o.t_end) if o.times is None else np.asarray(o.times, float)
+    extra = [0.0, o.t_end] + (list(o.fields) if isinstance(o.fields, (list, tuple)) else [])
+    return np.unique(np.concatenate([times, extra]))
+
+
+def run_params(config: RunConfig) -> ChannelParams:
+    """The channel the run integrates at its initial angle: with steps or a
+    ramp and no explicit depth, the default depth of the steepest angle, for
+    the whole run (one grid for every segment)."""
+    params = config.params()
+    angles = config.inclination.angles()
+    if len(angles) == 1 or params.depth is not None:
+        return params
+    return params.with_(depth=max(params.with_(angle_deg=a).H for a in angles))
+
+
+def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=(),
+        on_built=None, first_system=None, u0=None, **settings) -> RunResult:
+    """Integrate the channel from rest and return solution and verdict.
+
+    ``config``: the run (:class:`~.config.RunConfig`), or a channel's
+    parameters with the settings of :meth:`RunConfig.of` as keywords.  The
+    run owns its inclination history (constant, steps: each jump restarts the
+    integration from the state reached; a ramp: one system following theta(t),
+    restarted at the knots), its depth (:func:`run_params`), the answer below
+    the threshold (unless ``force``: the rest state at every output time, not
+    integrated), the system (the 1-D column when the walls carry no friction
+    and ``reduce`` is set), the solve, and its observers: a progress bar, the
+    steady stop, ``observers``, and those ``on_built(system, params, static)``
+    returns once the first system is built (the CLI's writer; ``static``:
+    the run is answered without integrating).  ``first_system``: the first
+    segment's system, already built by the caller from the same
+    configuration; ``u0``: the start state (default rest)."""
+    if not isinstance(config, RunConfig):
+        config = RunConfig.of(config, **settings)
+    elif settings:
+        raise TypeError(f"run(config) takes no settings: {', '.join(settings)}")
+    n, o, inc = config.numerics, config.output, config.inclination
+    params = run_params(config)
+    times = output_times_of(config)
+    static = not o.force and all(params.with_(angle_deg=a).below_threshold
+                                 for a in inc.angles())
+
+    def build(p, theta=None):
+        return build_system(p, n.solve_form, observables=o.observables, reduce=n.reduce,
+                            theta=theta)
+
+    theta = initial_theta(params.angle_deg, inc.ramp)
+    first = first_system or build(params, theta)
+    extra = list(on_built(first, params, static) or ()) if on_built is not None else []
+    observers = [*observers, *extra]
+    if static:
+        return _answer_no_flow(params, first, times, observers)
+    segs, stops = segments(params, build, float(times[-1]), steps=inc.steps, ramp=inc.ramp,
+                           first=first)
+    times = np.unique(np.concatenate([times, stops]))
+    bar = Progress(float(times[-1]), f"theta={params.angle_deg:g}", progress)
+    stopper = mol.SteadyStop(("Vs", "Q"), o.stop_steady, o.steady_window) \
+        if o.stop_steady is not None else None
+    try:
+        sol = mol.solve_piecewise(segs, times, method=n.backend, rtol=n.rtol, atol=n.atol,
+                                  u0=u0, observers=[bar, *([stopper] if stopper else []),
+                                                    *observers],
+                                  **(n.solver_options or {}))
+    finally:
+        bar.close()
+    reached = min(int(np.searchsorted(stops, sol.t[-1])), len(segs) - 1)
+    angles = inc.angles()
+    if inc.ramp:
+        final = params.with_(angle_deg=theta.degrees(float(sol.t[-1])))
+        t_below = theta.last_fall_below(math.degrees(math.atan(params.mu_s)),
+                                        float(sol.t[-1]))
+    else:
+        final = params.with_(angle_deg=angles[reached])
+        t_below = stops[reached - 1] if reached > 0 else None
+    system = segs[reached][0]
+    said = verdict(final, system, sol)
+    flowed = any(not params.with_(angle_deg=a).below_threshold for a in angles)
+    if flowed and final.below_threshold and t_below is not None:
+        said = stopping_verdict(final, t_below, system, sol,
+                                cause="theta(t) fell to the threshold" if inc.ramp else None)
+    if stopper is not None and stopper.t_steady is not None:
+        said = (f"steady state reached at t = {stopper.t_steady:.4g}: Vs and Q changed at "
+                f"relative rates below {stopper.rel_rate:g} per time unit over the last "
+                f"{stopper.window:g}; the run stopped there")
+    return RunResult(final, system, sol, said, tuple(inc.steps),
+                     stopper.t_steady if stopper is not None else None)
+
+
+def _answer_no_flow(params: ChannelParams, system, times, observers) -> RunResult:
+    """Below the threshold the pile stays at rest: the rest state at the
+    output times, given to the observers, not integrated."""
+    rest = np.zeros(system.n)
+    for t in times:
+        obs = system.observables(float(t), rest)
+        for observer in observers:
+            observer.on_output(float(t), rest, obs)
+    said = (f"no flow: tan(theta) = {math.tan(params.theta):.4f} <= mu_s = {params.mu_s:.4f}, "
+            f"so the pile stays at rest; answered without integrating (--force integrates "
+            f"the regularised model, which creeps at the scale delta H + eps)")
+    return RunResult(params, system, None, said, integrated=False, times=np.asarray(times))
+
+
+def stopping_verdict(params: ChannelParams, t_step: float, system, sol,
+                     cause: str | None = None) -> str:
+    """After a step down below the threshold: when the flow stopped (Vs back
+    at the creep level), or that it has not yet."""
+    after = np.flatnonzero((sol.t > t_step) & (sol["Vs"] <= system.flow_threshold))
+    if after.size:
+        t_stop = float(sol.t[after[0]])
+        cause = cause or f"the step to {params.angle_deg:g} deg"
+        return (f"the flow stopped at t = {t_stop:.4g} ({t_stop - t_step:.4g} after {cause} at "
+                f"t = {t_step:.4g}; below the threshold tan(theta) <= mu_s)")
+    return (f"the flow has not stopped by t = {sol.t[-1]:.4g} after the step to "
+            f"{params.angle_deg:g} deg (below the threshold): Vs = {sol['Vs'][-1]:.3g}")
+
+
+def build_system(params: ChannelParams, form: str = "ode", *, observables=None,
+                 reduce: bool = True, theta=None):
+    """The smallest system that represents the scene: the 1-D column when the
+    walls carry no friction and ``reduce`` is set (there is nothing algebraic
+    then, so ``form`` does not apply), else the 2-D channel in ``form``.
+    ``theta``: the inclination, degrees or an :class:`~.inclination.AngleRamp` (default
+    ``params.angle_deg``)."""
+    if reduce and params.mu_w == 0:
+        return GranularColumn(params, observables=observables, theta=theta)
+    build = GranularChannelDAE if form == "dae" else GranularChannel
+    return build(params, observables=observables, theta=theta)
+
+
+def _versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for name in ("numpy", "scipy", "scikit-sundae", "matplotlib", "tqdm", "petsc", "petsc4py"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def run_header(system, *, backend: str, rtol: float, atol: float, command: list[str]) -> dict:
+    """What ``run.json`` records before the first step: how the run is set up."""
+    return {
+        "command": command, "backend": backend, "rtol": rtol, "atol": atol,
+        "form": "dae" if isinstance(system, GranularChannelDAE) else "ode",
+        "build": build_name(system), "system": _jsonable(system.describe()),
+        "observables": list(system.observable_names), "versions": _versions(),
+        "units": {"length": "d", "time": "sqrt(d/g)", "velocity": "sqrt(g d)",
+                  "time_unit_s": TIME_UNIT_S, "velocity_unit_m_s": VELOCITY_UNIT_M_S},
+    }
+
+
+def run_record(result: RunResult) -> dict:
+    """What ``run.json`` adds at the end: the outcome, the verdict, the counters."""
+    sol = result.solution
+    return {
+        "state": "finished" if sol.success else "failed",
+        "integrated": True, "backend_options": _jsonable(sol.options),
+        "success": sol.success, "status": sol.status, "message": sol.message,
+        "t_reached": float(sol.t[-1]), "t_fail": sol.t_fail, "last_step": sol.last_step,
+        "verdict": result.verdict, "t_steady": result.t_steady, "stats": sol.stats.as_dict(),
+        "angle_schedule": [[t, a] for t, a in result.schedule],
+        "system": _jsonable(result.system.describe()),
+        "backend_info": _jsonable(sol.info), "wall_time_s": sol.stats.wall_time,
+    }
+
+
+def build_name(system) -> str:
+    """``column`` (1-D, no wall friction), ``half channel`` or ``full channel``."""
+    if isinstance(system, GranularColumn):
+        return "column"
+    return "full channel" if system.params.full_channel else "half channel"

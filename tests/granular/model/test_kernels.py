@@ -1,0 +1,93 @@
+"""The numba wall-face kernel against the numpy iteration it replaces."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from problems.granular.model import kernels
+from problems.granular.model.params import ChannelParams
+from problems.granular.model.rheology import wall_face_velocity
+
+
+def test_numba_is_installed_so_the_compiled_kernels_run():
+    """numba is a dependency: without it the kernels would silently fall back
+    to numpy and the comparisons below would test nothing new.  Fail, never skip."""
+    assert kernels.AVAILABLE, "numba is not importable: install the project's dependencies"
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_compiled_wall_newton_equals_the_numpy_one(seed):
+    """Sliding and stuck faces (a1 over nine decades), with and without a warm
+    guess: root, flux and both derivatives agree to round-off."""
+    p = ChannelParams(28.0)
+    args = (p.mu_s, p.mu_2, p.I0, p.delta)
+    rng = np.random.default_rng(seed)
+    m = 200
+    a1 = rng.normal(size=m) * 10.0 ** rng.uniform(-8, 1, m)
+    gt = rng.normal(size=m) * 0.1
+    P = rng.uniform(1e-3, 30, m)
+    for guess in (None, rng.normal(size=m)):
+        ref = wall_face_velocity(a1, gt, P, 16 / 3, p.mu_w, p.eps, 0.0, args, guess=guess,
+                                 compiled=False)
+        got = wall_face_velocity(a1, gt, P, 16 / 3, p.mu_w, p.eps, 0.0, args, guess=guess,
+                                 compiled=True)
+        for r, g in zip(ref, got):
+            np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-300)
+
+
+# ------------------------------------------------ band and sparse LU
+@pytest.mark.parametrize("method", ["cvode", "ida"])
+def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
+    import mol
+    from problems.granular.model.channel import GranularChannel
+    from problems.granular.model.channel_dae import GranularChannelDAE
+    from problems.granular.app.runner import output_times
+
+    params = ChannelParams(28.0, ny=6, nz=30)
+    times = output_times(20.0)
+    runs = {kind: mol.solve(GranularChannel(params), times, method=method, rtol=1e-8,
+                            atol=1e-12, linear_solver=kind)
+            for kind in ("auto", "band", "sparse")}
+    # lower bandwidth ny + 2: the wall column's one-sided y-derivative reaches
+    # two columns in, one row up or down
+    assert runs["band"].info["linear_solver"] == "band (bandwidths 8, 7)"
+    assert runs["sparse"].info["linear_solver"].startswith("sparse")
+    assert runs["auto"].info["linear_solver"].startswith("band")     # 8 << 180
+    for key in ("Vs", "Q"):
+        np.testing.assert_allclose(runs["band"][key], runs["sparse"][key], rtol=2e-6, atol=1e-10)
+    small = mol.solve(GranularChannel(params), times[:20], method=method,
+                      linear_solver="auto", band_max_unknowns=100)
+    assert small.info["linear_solver"].startswith("sparse")          # 180 > 100 unknowns
+    if method == "ida":                                              # wall unknowns last: wide
+        dae = mol.solve(GranularChannelDAE(params), times[:20], method="ida")
+        assert dae.info["linear_solver"].startswith("sparse")
+    with pytest.raises(mol.UnknownOptionError, match="linear_solver"):
+        mol.check_options(method, {"linear_solver": "lapack"})
+
+
+def test_the_compiled_face_stress_equals_the_numpy_one():
+    from problems.granular.model.rheology import shear_stress
+
+    p = ChannelParams(28.0)
+    rng = np.random.default_rng(7)
+    gn = rng.normal(size=5000) * 10.0 ** rng.uniform(-9, 1, 5000)
+    gt = rng.normal(size=5000) * 10.0 ** rng.uniform(-9, 1, 5000)
+    P = rng.uniform(0, 30, 5000)
+    args = (p.mu_s, p.mu_2, p.I0, p.delta)
+    np.testing.assert_allclose(kernels.face_stress(gn, gt, P, *args),
+                               shear_stress(gn, gt, P, *args)[0], rtol=1e-13, atol=1e-300)
+
+
+def test_front_depth_is_exact_for_an_exponential_shear_profile():
+    """ln |gdot| interpolation is exact when |gdot| = exp(-z): the frontier is
+    at z = ln(1 / FRONT_SHEAR_RATE); a rigid column gives 0, a column flowing
+    to the bottom gives the last centre."""
+    import math
+
+    from problems.granular.model.channel import FRONT_SHEAR_RATE, front_depth
+
+    z = np.arange(40) * 0.37 + 0.185
+    shear = np.stack([np.exp(-z), np.full_like(z, 1e-6), np.full_like(z, 1.0)], axis=1)
+    zf = front_depth(shear, z)
+    assert zf[0] == pytest.approx(math.log(1 / FRONT_SHEAR_RATE), rel=1e-12)
+    assert zf[1] == 0.0 and zf[2] == z[-1]
