@@ -153,6 +153,30 @@ def get_refinement_reference(params: ChannelParams, times, cache: ReferenceCache
     return cache.get(definition, compute)
 
 
+def method_options(spec: str) -> tuple[str, dict]:
+    """A study method ``NAME`` or ``NAME:OPTIONS``: ``petsc:-ts_type rosw``
+    (PETSc's options string) or, for the other backends,
+    ``cvode:max_order=3,max_steps=1e5`` (backend options, values as Python
+    literals).  Returns ``(name, options)``; ValueError on a malformed one."""
+    import ast
+
+    name, colon, rest = spec.partition(":")
+    if not colon:
+        return name, {}
+    if name == "petsc":
+        return name, {"petsc": rest}
+    options = {}
+    for item in rest.split(","):
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ValueError(f"{spec!r}: expected NAME:KEY=VALUE[,KEY=VALUE...]")
+        try:
+            options[key.strip()] = ast.literal_eval(value.strip())
+        except (ValueError, SyntaxError):
+            options[key.strip()] = value.strip()
+    return name, options
+
+
 def available(method: str) -> bool:
     if method.split(":")[0] != "petsc":
         return True
@@ -239,8 +263,7 @@ def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, 
 
         settings = []
         for spec in adaptive:
-            method, _, petsc = spec.partition(":")
-            extra = {"petsc": petsc} if petsc else {}
+            _, extra = method_options(spec)
             for rtol in tolerances:
                 settings.append((spec, f"rtol={rtol:.0e}", dict(
                     rtol=rtol, atol=rtol * 1e-4, max_steps=ADAPTIVE_MAX_STEPS, **extra)))

@@ -166,3 +166,28 @@ def test_grid_specs_of_the_study():
     assert (grid_of(base, "10x40").ny, grid_of(base, "10x40").nz) == (10, 40)
     # on a uniform scene xR multiplies the cells
     assert grid_of(base.with_(ny=4, nz=20), "x2").nz == 40
+
+
+def test_a_method_with_backend_options_is_its_own_curve(tmp_path):
+    """``cvode:max_order=2`` runs CVODE at BDF order 2: its own rows, with
+    more steps than the default order 3 at the same tolerance."""
+    out = tmp_path / "study"
+    assert main(["study", "--angle", "28", "--out", str(out), "--cache", str(tmp_path / "c"),
+                 "--methods", "cvode", "cvode:max_order=2", "--tolerances", "1e-6",
+                 "--fixed", "--grids", "x1", "--repeats", "1", "--quiet"] + TINY) == 0
+    rows = {r["method"]: r for r in csv.DictReader(open(out / "work_precision.csv"))}
+    assert set(rows) == {"cvode", "cvode:max_order=2"}
+    assert int(rows["cvode:max_order=2"]["steps"]) > int(rows["cvode"]["steps"])
+
+
+@pytest.mark.parametrize("spec, says", [("cvode:max_order=9", "max_order"),
+                                        ("cvode:colour=1", "unknown option"),
+                                        ("ida:max_order", "KEY=VALUE")])
+def test_bad_backend_options_of_a_study_method_exit_2(tmp_path, monkeypatch, capsys, spec, says):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        main(["study", "--angle", "28", "--cache", str(tmp_path / "c"), "--methods", spec] + TINY)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--methods" in err and says in err
+    assert os.listdir(tmp_path) == []

@@ -232,7 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
     study.add_argument("--methods", nargs="+", default=None, metavar="METHOD",
                        help="adaptive methods (default: cvode ida petsc scipy-bdf; "
-                            "petsc:OPTIONS for PETSc with options)")
+                            "NAME:KEY=VALUE,... with backend options, e.g. cvode:max_order=3; "
+                            "petsc:OPTIONS for PETSc's options string)")
     study.add_argument("--fixed", nargs="*", default=None, metavar="METHOD",
                        help="fixed-step methods (default: beuler bdf2 trbdf2 cn euler rk4)")
     study.add_argument("--tolerances", type=float, nargs="+", default=None, metavar="RTOL",

@@ -32,20 +32,24 @@ def checked_scene(args, scale: float = 1.0):
 
 
 def check_adaptive(flag: str, spec: str) -> None:
-    """``spec`` (``name``, or ``petsc:OPTIONS`` with ``--methods``) must name
-    an adaptive method; PETSc's options are checked by PETSc itself where it
-    is installed (where it is not, the study reports the method unavailable)."""
-    method, colon, petsc = spec.partition(":")
+    """``spec`` must name an adaptive method: ``name``, or with ``--methods``
+    ``petsc:OPTIONS`` (PETSc's options string, checked by PETSc itself where it
+    is installed; where it is not, the study reports the method unavailable)
+    or ``name:KEY=VALUE,...`` (backend options, checked against the backend's
+    own ranges)."""
+    method, colon, rest = spec.partition(":")
+    forms = " (NAME:KEY=VALUE,... for backend options, petsc:OPTIONS for PETSc's)"
     if method not in ADAPTIVE_METHODS:
         raise InputError(f"{flag} {spec!r} is not an adaptive method: allowed "
                          f"{', '.join(ADAPTIVE_METHODS)}"
-                         + (" (petsc:OPTIONS for PETSc options)" if flag == "--methods" else ""))
-    if colon and (method != "petsc" or flag != "--methods"):
-        raise InputError(f"{flag} {spec!r}: only petsc takes :OPTIONS; allowed "
-                         f"{', '.join(ADAPTIVE_METHODS)}"
-                         + (" or petsc:OPTIONS" if flag == "--methods" else ""))
-    if colon and study.available(spec):
-        try:
-            mol.check_options("petsc", {"petsc": petsc})
-        except mol.UnknownOptionError as exc:
-            raise InputError(f"{flag} {spec!r}: {exc}") from None
+                         + (forms if flag == "--methods" else ""))
+    if colon and flag != "--methods":
+        raise InputError(f"{flag} {spec!r}: options are for --methods only; allowed "
+                         f"{', '.join(ADAPTIVE_METHODS)}")
+    if not colon or not study.available(spec):
+        return
+    try:
+        _, options = study.method_options(spec)
+        mol.check_options(method, options)
+    except (ValueError, TypeError, mol.UnknownOptionError) as exc:
+        raise InputError(f"{flag} {spec!r}: {exc}") from None
