@@ -3,7 +3,10 @@ structured (y, z) grids: grids, stencil sparsity, Jacobian tools, the system
 interface, integrator backends behind one front door, and solution objects."""
 from __future__ import annotations
 
-from . import accuracy
+#: The version of the distribution (``granular-mol``), the same in ``problems``.
+__version__ = "0.2.0"
+
+from . import accuracy  # noqa: E402
 from .grid import Grid2D
 from .jacobian import FluxJacobian, fd_jacobian
 from .solution import Solution, SolverFailure, SolverStats

@@ -1,4 +1,5 @@
 """Onset of a granular surface flow in a narrow inclined channel (docs/model.md)."""
+from .. import __version__  # noqa: F401  (the distribution's version)
 from .model.params import ChannelParams, ParameterError
 
 __all__ = ["GranularChannel", "GranularChannelDAE", "ChannelParams", "ParameterError"]

@@ -186,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="granular-flow",
         description="Onset of a granular surface flow in a narrow inclined channel "
                     "(mu(I) rheology, Coulomb side walls), integrated by the method of lines.")
+    from problems import __version__
+
+    parser.add_argument("--version", action="version", version=f"granular-flow {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run one inclination angle")
     run.add_argument("--angle", type=float, default=None,
