@@ -10,7 +10,7 @@ import shlex
 from .base import UnknownOptionError
 
 #: What a run with no -ts_type gets: BDF of order 4, the fastest and most
-#: accurate of the orders measured (README table).
+#: accurate of the orders measured (docs/numerics.md, "PETSc TS backend").
 DEFAULT_METHOD = [("ts_type", "bdf"), ("ts_bdf_order", "4")]
 #: TS types that call only the right-hand side (explicit methods).
 EXPLICIT_TYPES = {"euler", "rk", "ssp"}

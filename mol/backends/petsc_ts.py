@@ -59,7 +59,7 @@ OPTIONS = {
 
 #: Options that keep the Jacobian and its LU for 5 Newton iterations across
 #: steps (modified Newton, as CVODE does).  Not a default: measured 2.4x faster
-#: on the README's default run (521 -> 190 factorisations, the same error),
+#: on the default run of docs/numerics.md (521 -> 190 factorisations, the same error),
 #: but a measured DAE then fails (the stale shift; step size down to 1e-45).
 LAGGED_JACOBIAN = ("-snes_lag_jacobian 5 -snes_lag_jacobian_persists "
                    "-snes_lag_preconditioner 5 -snes_lag_preconditioner_persists")

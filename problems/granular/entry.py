@@ -1,5 +1,5 @@
 """The ``granular-flow`` program: :func:`~problems.granular.cli.main` with
-every error turned into a message and an exit status (README "Exit
+every error turned into a message and an exit status (docs/cli.md "Exit
 status"); ``--debug`` shows the traceback instead."""
 from __future__ import annotations
 

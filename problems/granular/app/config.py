@@ -112,7 +112,7 @@ class Numerics:
         for, on every backend.  With the compiled wall closure and the band
         LU, the ODE form under IDA is 1.9 times faster than the DAE form on
         the 0.5 d grid at the same error, and finishes at every rtol from 1e-3
-        to 1e-8 where the DAE form fails at 1e-3 to 1e-5 (README "DAE form")."""
+        to 1e-8 where the DAE form fails at 1e-3 to 1e-5 (docs/numerics.md "DAE form")."""
         return self.form or "ode"
 
     def with_default_tolerances(self) -> "Numerics":

@@ -1,6 +1,6 @@
 """Output folders that never lose a user's files.
 
-The rules every command follows (README "Outputs"):
+The rules every command follows (docs/cli.md "Outputs"):
 
 * Nothing is deleted that the same invocation did not create, except that
   ``--overwrite`` replaces the files of the command's own output set (the

@@ -13,7 +13,7 @@ at most the band of half-width ``b`` (the cells across), ``n (2 b + 1)``
 entries of 8 bytes plus as many for indices; the dense ``n x n`` template of
 SUNDIALS' band solver below its ``band_max_unknowns`` (6,000); and some
 40 vectors of length ``n`` (state, history, Jacobian values).  Measured for
-comparison (README "Scaling"): 641 MB peak for IDA at 128k unknowns, of
+comparison (docs/performance.md "Scaling"): 641 MB peak for IDA at 128k unknowns, of
 which about 200 MB is the interpreter and libraries.
 """
 from __future__ import annotations

@@ -6,7 +6,7 @@ It solves the same safeguarded Newton iteration as the numpy path in
 :func:`problems.granular.model.rheology.wall_face_velocity` (same bracket, same
 steps, same stopping tests), for the case without a manufactured wall source.
 On the default grid it is what the right-hand side spent most of its time in
-(0.5 s of a 1.3 s run; see README "Speed").  ``AVAILABLE`` is False where
+(0.5 s of a 1.3 s run; see docs/performance.md "Speed").  ``AVAILABLE`` is False where
 numba cannot be imported; the numpy path is then used.
 
 Units as in :mod:`problems.granular.model.rheology`.

@@ -19,7 +19,7 @@ GRAIN_DENSITY_KG_M3 = 2450.0
 TIME_UNIT_S = math.sqrt(GRAIN_DIAMETER_M / GRAVITY_M_S2)
 VELOCITY_UNIT_M_S = math.sqrt(GRAVITY_M_S2 * GRAIN_DIAMETER_M)
 
-#: The default grid, graded (README "Discretisation"; sizes in d).  In z: cells
+#: The default grid, graded (docs/numerics.md "Discretisation"; sizes in d).  In z: cells
 #: of DEFAULT_SURFACE_SPACING at the free surface, growing to DEFAULT_SPACING,
 #: which holds through the flowing layer (down to ``LAYER_DEPTH_FACTOR * z_c +
 #: LAYER_DEPTH_MARGIN``, where the yield front lives at every time), then
@@ -44,7 +44,7 @@ SPACING_RANGE = (1e-3, 100.0)
 
 #: The default integrator and its tolerances: IDA (BDF) at rtol 1e-4, the
 #: loosest setting whose time error stays below a tenth of the default grid's
-#: space error (README "Accuracy against the PDE"); IDA takes fewer steps than
+#: space error (docs/accuracy.md "Accuracy against the PDE"); IDA takes fewer steps than
 #: CVODE at loose tolerances and finishes at every paper angle.
 DEFAULT_BACKEND = "ida"
 DEFAULT_RTOL = 1e-4
@@ -67,7 +67,7 @@ def default_tolerances(backend: str, form: str | None = None) -> tuple[float, fl
 
 #: Default regularisation of the yield (delta, in 1/time units) and of the wall
 #: friction (eps, in velocity units).  Chosen by the measurement recorded in
-#: README.md ("Regularisation"): dividing both by 10 changes no observable by
+#: docs/accuracy.md ("Regularisation"): dividing both by 10 changes no observable by
 #: more than 0.2 % from t = 0.5 on.
 DEFAULT_DELTA = 1e-7
 DEFAULT_EPS = 1e-7

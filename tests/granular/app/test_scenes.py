@@ -289,12 +289,12 @@ def test_stop_steady_in_a_scene_reports_when_the_flow_became_steady(tmp_path):
     assert 20 < record["t_steady"] <= record["t_reached"] < 1000
 
 
-def test_the_readme_scene_example_is_a_valid_scene():
+def test_the_manual_scene_example_is_a_valid_scene():
     from problems.granular.app.scene import parse_scene
 
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "cli.md").read_text()
     block = text.split("```toml\n", 1)[1].split("```", 1)[0]
-    scene = parse_scene(tomllib.loads(block), "README")
+    scene = parse_scene(tomllib.loads(block), "docs/cli.md")
     assert scene.values["walls"] is False and scene.values["angle_step"] == [(100.0, 22.0)]
     assert scene.values["fields"] == [100.0, 400.0] and scene.values["stop"] == "steady"
 

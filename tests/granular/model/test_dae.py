@@ -164,7 +164,7 @@ def test_cli_ida_writes_a_dae_run_when_asked_and_the_ode_form_by_default(tmp_pat
     from problems.granular.cli import main
 
     # the DAE form at rtol 1e-6 (at the default 1e-4 IDA's DAE form fails on this
-    # coarse grid at t = 2: README "DAE form")
+    # coarse grid at t = 2: docs/numerics.md "DAE form")
     args = ["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet", "--no-plots",
             "--backend", "ida", "--rtol", "1e-6", "--atol", "1e-10"]
     assert main(args + ["--out", str(tmp_path / "d"), "--form", "dae"]) == 0
