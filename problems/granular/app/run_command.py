@@ -100,6 +100,7 @@ class Outcome:
     series: np.ndarray
     signum: int | None = None
     notes: tuple = ()
+    summary: str = ""
 
     @property
     def exit_status(self) -> int:
@@ -181,7 +182,9 @@ def run_one(config: RunConfig, accuracy, out: Path, command: list[str],
         nan = np.full(sol.t.size, np.nan)
         series = np.array([sol.t, sol["Vs"], sol["Q"], sol.observables.get("h", nan)])
         return Outcome(params.angle_deg, record["state"], record["message"], record["verdict"],
-                       series, signals.received if stopped else None, tuple(notes))
+                       series, signals.received if stopped else None, tuple(notes),
+                       _summary(series, result.t_steady, config.numerics.backend,
+                                sol.stats.n_steps, sol.stats.wall_time))
 
 
 def _last_time(config: RunConfig) -> float:
@@ -217,9 +220,29 @@ def _answer_no_flow(params: ChannelParams, result, writer) -> Outcome:
                    np.array([times, zeros, zeros, zeros]))
 
 
+def _summary(series, t_steady, backend: str, steps, wall_time: float) -> str:
+    """The end-of-run lines: Vs, Q and h at the end (or at the steady state,
+    and when), in model and SI units, and what the integration cost."""
+    from ..model.params import GRAIN_DIAMETER_M, VELOCITY_UNIT_M_S
+
+    t = series[0]
+    j = int(np.argmin(np.abs(t - t_steady))) if t_steady is not None else t.size - 1
+    _, vs, q, h = series[:, j]
+    when = (f"at the steady state, reached at t = {t_steady:.4g}" if t_steady is not None
+            else f"at t = {t[j]:.4g}")
+    depth = "" if not np.isfinite(h) else (f", h = {h:.4g} d "
+                                           f"({h * GRAIN_DIAMETER_M * 1e3:.3g} mm)")
+    return (f"  {when} sqrt(d/g): Vs = {vs:.5g} sqrt(g d) ({vs * VELOCITY_UNIT_M_S:.4g} m/s), "
+            f"Q = {q:.5g} d sqrt(g d) ({q * VELOCITY_UNIT_M_S * GRAIN_DIAMETER_M * 1e6:.4g} "
+            f"mm^2/s){depth}\n"
+            f"  {backend}: {steps if steps is not None else '?'} steps in {wall_time:.3g} s")
+
+
 def report_run(out: Path, outcome: Outcome) -> int:
     """Print how a run ended; its exit status."""
     print(f"theta = {outcome.angle:g} deg: {outcome.message}; {outcome.verdict}")
+    if outcome.summary:
+        print(outcome.summary)
     for note in outcome.notes:
         print(note)
     print(f"outputs in {out}")

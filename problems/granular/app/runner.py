@@ -252,10 +252,14 @@ def run_header(system, *, backend: str, rtol: float, atol: float, command: list[
 def run_record(result: RunResult) -> dict:
     """What ``run.json`` adds at the end: the outcome, the verdict, the counters."""
     sol = result.solution
+    message = sol.message
+    if result.t_steady is not None and sol.success and message.startswith("stopped by"):
+        # the solve was ended by the steady-state stop, not by a failure or a signal
+        message = f"stopped at the steady state at t = {sol.t[-1]:.6g}"
     return {
         "state": "finished" if sol.success else "failed",
         "integrated": True, "backend_options": _jsonable(sol.options),
-        "success": sol.success, "status": sol.status, "message": sol.message,
+        "success": sol.success, "status": sol.status, "message": message,
         "t_reached": float(sol.t[-1]), "t_fail": sol.t_fail, "last_step": sol.last_step,
         "verdict": result.verdict, "t_steady": result.t_steady, "stats": sol.stats.as_dict(),
         "angle_schedule": [[t, a] for t, a in result.schedule],
