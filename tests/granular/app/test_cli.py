@@ -174,3 +174,30 @@ def test_graded_sizes_with_a_uniform_grid_are_said_to_be_unused(tmp_path, capsys
     assert "--spacing not used" in err and "uniform grid" in err
     record = json.loads((tmp_path / "u" / "run.json").read_text())
     assert record["system"]["grid"]["ny"] == 4 and record["system"]["grid"]["nz"] == 20
+
+
+def test_the_command_line_is_consistent_across_subcommands():
+    from problems.granular.app.cli.arguments import build_parser
+
+    parser = build_parser()
+    for name, sub in parser.subcommands.items():
+        flags = {f for a in sub._actions for f in a.option_strings}
+        if name != "scenes":
+            assert "--quiet" in flags, name
+    study = {f for a in parser.subcommands["study"]._actions for f in a.option_strings}
+    stress = {f for a in parser.subcommands["stress"]._actions for f in a.option_strings}
+    assert {"--methods", "--backends"} <= study and {"--methods", "--backends"} <= stress
+    assert (parser.parse_args(["study", "--angle", "28", "--backends", "ida"]).methods
+            == ["ida"])
+    text = parser.subcommands["run"].format_help()
+    for section in ("inclination:", "model (channel and material):",
+                    "numerics (grid, regularisation, integrator):", "output:"):
+        assert section in text
+
+
+def test_an_input_error_prints_the_subcommands_usage(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["run", "--angle", "95", "--quiet"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: granular-flow run") and "granular-flow run: error: --angle" in err

@@ -56,4 +56,5 @@ def main(argv=None) -> int:
     try:
         return _handler(args.command)(args, ["granular-flow"] + argv)
     except InputError as exc:
-        parser.error(str(exc))          # exit status 2, nothing written
+        # the subcommand's usage with the message; exit status 2, nothing written
+        parser.subcommands.get(args.command, parser).error(str(exc))

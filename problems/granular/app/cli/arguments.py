@@ -62,6 +62,43 @@ def _angle_step(text: str) -> tuple[float, float]:
     return t, deg
 
 
+#: The help sections of the scene's flags, in the order ``--help`` shows them.
+GROUP_TITLES = {"inclination": "inclination", "model": "model (channel and material)",
+                "numerics": "numerics (grid, regularisation, integrator)",
+                "output": "output"}
+GROUP_OF = {
+    **{f: "inclination" for f in ("--angle", "--angles", "--angle-step", "--angle-ramp")},
+    **{f: "model" for f in ("--depth", "--width", "--mu-s", "--mu-2", "--mu-w", "--I0",
+                            "--phi", "--walls", "--full-channel")},
+    **{f: "numerics" for f in ("--backend", "--rtol", "--atol", "--grid", "--spacing",
+                               "--surface-spacing", "--wall-spacing", "--centre-spacing",
+                               "--bed-spacing", "--growth", "--refine", "--delta", "--eps",
+                               "--dt", "--option", "--form", "--petsc", "--max-unknowns",
+                               "--reduce", "--force", "--target-error", "--error-estimate")},
+    **{f: "output" for f in ("--t-end", "--observables", "--fields", "--formats", "--no-plots",
+                             "--quiet", "--out", "--overwrite", "--stop-steady",
+                             "--no-stop-steady", "--steady-window", "--jobs")},
+}
+
+
+class _Grouped:
+    """A parser whose flags go into the help sections of :data:`GROUP_OF`
+    (the others into the parser's own), so that ``--help`` reads by topic."""
+
+    def __init__(self, parser: argparse.ArgumentParser) -> None:
+        self.parser = parser
+        self.groups = {name: parser.add_argument_group(title)
+                       for name, title in GROUP_TITLES.items()}
+
+    def add_argument(self, *flags, **kwargs):
+        name = GROUP_OF.get(flags[0]) if flags else None
+        target = self.groups[name] if name else self.parser
+        return target.add_argument(*flags, **kwargs)
+
+    def set_defaults(self, **kwargs) -> None:
+        self.parser.set_defaults(**kwargs)
+
+
 def _add_output_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", nargs="?", default=None,
                    help="a scene file (TOML), or the name of a shipped scene (granular-flow "
@@ -190,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"granular-flow {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run one inclination angle")
+    run = _Grouped(sub.add_parser("run", help="run one inclination angle"))
     run.add_argument("--angle", type=float, default=None,
                      help="inclination in degrees, in (0, 90) (required without a scene)")
     _add_out_args(run, "a new folder here named after the scene, or theta_<angle>")
@@ -218,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="estimate the run's error afterwards: again on the grid coarsened "
                           "by 2 and at 10 x rtol (run.json, Vs_error and Q_error in run.nc)")
     _add_model_args(run)
-    sweep = sub.add_parser("sweep", help="run several angles and plot them together")
+    sweep = _Grouped(sub.add_parser("sweep", help="run several angles and plot them together"))
     sweep.add_argument("--angles", type=float, nargs="+", default=list(PAPER_ANGLES),
                        help="inclinations in degrees (default: the paper's seven)")
     sweep.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
@@ -230,10 +267,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="time: same grid, CVODE rtol 1e-11 checked against 1e-10; refinement: "
                           "grid x2 both ways, delta and eps / 10 (default both)")
     _add_cache_arg(ref)
+    ref.add_argument("--quiet", action="store_true", help="no progress lines")
     _add_scene_args(ref)
     study = sub.add_parser("study", help="work-precision study: error against run time per method")
     study.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
-    study.add_argument("--methods", nargs="+", default=None, metavar="METHOD",
+    study.add_argument("--methods", "--backends", dest="methods", nargs="+", default=None,
+                       metavar="METHOD",
                        help="adaptive methods (default: cvode ida petsc scipy-bdf; "
                             "NAME:KEY=VALUE,... with backend options, e.g. cvode:max_order=3; "
                             "petsc:OPTIONS for PETSc's options string)")
@@ -257,6 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     budget.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
     _add_out_args(budget, "a new folder budget_theta_<angle> here")
     _add_cache_arg(budget)
+    budget.add_argument("--quiet", action="store_true", help="no progress lines")
     _add_scene_args(budget)
     rep = sub.add_parser("reproduce", help="the paper's figures and its claims about the model, "
                                            "from the model")
@@ -274,7 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--quick", action="store_true", help="the fast cases on coarse grids")
     st.add_argument("--cases", nargs="+", default=None, metavar="TEXT",
                     help="only cases whose name or group contains one of these")
-    st.add_argument("--backends", nargs="+", default=None, metavar="METHOD",
+    st.add_argument("--backends", "--methods", dest="backends", nargs="+", default=None,
+                    metavar="METHOD",
                     help="adaptive backends (default: cvode ida petsc scipy-bdf)")
     st.add_argument("--jobs", type=int, default=1,
                     help="parallel processes (default 1, so the times do not compete)")
