@@ -143,6 +143,8 @@ class Output:
     formats: tuple = FORMATS
     plots: bool = True
     force: bool = False
+    log_time: bool = True           # the figures' time axis logarithmic (a run from rest)
+    plot_format: str = "png"        # png, pdf or svg
 
 
 #: Each input's name (the scene key's and the flag's ``dest``) -> (part, field).
@@ -159,7 +161,8 @@ FIELD_OF = {
                                     "target_error", "error_estimate", "max_unknowns")},
     "option": ("numerics", "options"),
     **{k: ("output", k) for k in ("t_end", "times", "observables", "fields", "stop_steady",
-                                  "steady_window", "formats", "force")},
+                                  "steady_window", "formats", "force", "log_time",
+                                  "plot_format")},
     "plots": ("output", "plots"),
 }
 _TUPLES = {"angle_step", "angle_ramp", "option", "times", "observables", "formats", "grid"}
@@ -294,7 +297,8 @@ class RunConfig:
                   "observables": list(o.observables or OBSERVABLE_NAMES),
                   "fields": {"all": True, "none": False}.get(fields, fields)
                   if isinstance(fields, str) else list(fields),
-                  "stop": stop, "formats": list(o.formats), "plots": o.plots, "force": o.force}
+                  "stop": stop, "formats": list(o.formats), "plots": o.plots, "force": o.force,
+                  "log_time": o.log_time, "plot_format": o.plot_format}
         if stop == "steady":
             output.update(steady_rate=o.stop_steady, steady_window=o.steady_window)
         numerics = {"grid": grid,

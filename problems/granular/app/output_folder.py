@@ -34,9 +34,10 @@ LOCK_NAME = ".granular-flow.lock"
 #: Every file a run can write into its folder (``--overwrite`` replaces
 #: these and only these); the dot files are the temporary names of the
 #: files replaced atomically.
+FIGURES = ("summary", "Vs", "Q", "h", "wall_profiles")
 RUN_FILES = ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "profiles.npz",
-             "run.nc", "Vs.png", "Q.png", "h.png", "wall_profiles.png", ".run.json.tmp",
-             ".run.nc.tmp")
+             "run.nc", *(f"{name}.{fmt}" for name in FIGURES for fmt in ("png", "pdf", "svg")),
+             ".run.json.tmp", ".run.nc.tmp")
 #: What a sweep writes beside its runs' folders.
 SWEEP_FILES = ("sweep_Vs.png", "sweep_Q.png", "sweep_h.png")
 #: Highest suffix tried for a default folder name (``theta_28-9999``).

@@ -178,7 +178,9 @@ def run_one(config: RunConfig, accuracy, out: Path, command: list[str],
         if config.output.plots and "csv" in config.output.formats:
             from .plots import plot_run
 
-            plot_run(sol, result.system.grid.z_centres, out, result.params.angle_deg)
+            plot_run(sol, result.system.grid.z_centres, out, result.params.angle_deg,
+                     t_steady=result.t_steady, log_time=config.output.log_time,
+                     fmt=config.output.plot_format)
         nan = np.full(sol.t.size, np.nan)
         series = np.array([sol.t, sol["Vs"], sol["Q"], sol.observables.get("h", nan)])
         return Outcome(params.angle_deg, record["state"], record["message"], record["verdict"],

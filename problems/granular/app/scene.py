@@ -292,6 +292,8 @@ KEYS = (
     Key("output", "formats", "formats", _formats, "--formats"),
     Key("output", "plots", "plots", _bool, "--no-plots"),
     Key("output", "force", "force", _bool, "--force"),
+    Key("output", "log_time", "log_time", _bool, "--log-time"),
+    Key("output", "plot_format", "plot_format", _choice("png", "pdf", "svg"), "--plot-format"),
 )
 SECTIONS = tuple(dict.fromkeys(k.section for k in KEYS if k.section))
 KEY_OF_DEST = {k.dest: k for k in KEYS}

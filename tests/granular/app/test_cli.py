@@ -201,3 +201,16 @@ def test_an_input_error_prints_the_subcommands_usage(capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith("usage: granular-flow run") and "granular-flow run: error: --angle" in err
+
+
+def test_the_run_figures_in_the_format_asked(tmp_path):
+    out = tmp_path / "r"
+    assert main(["run", "--angle", "28", "--grid", "4x20", "--t-end", "5", "--quiet",
+                 "--plot-format", "svg", "--no-log-time", "--out", str(out)]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"summary.svg", "Vs.svg", "Q.svg", "h.svg", "wall_profiles.svg"} <= names
+    assert not any(n.endswith(".png") for n in names)
+    import tomllib
+
+    scene = tomllib.loads((out / "scene.toml").read_text())["output"]
+    assert scene["plot_format"] == "svg" and scene["log_time"] is False

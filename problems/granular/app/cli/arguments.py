@@ -76,6 +76,7 @@ GROUP_OF = {
                                "--dt", "--option", "--form", "--petsc", "--max-unknowns",
                                "--reduce", "--force", "--target-error", "--error-estimate")},
     **{f: "output" for f in ("--t-end", "--observables", "--fields", "--formats", "--no-plots",
+                             "--log-time", "--plot-format",
                              "--quiet", "--out", "--overwrite", "--stop-steady",
                              "--no-stop-steady", "--steady-window", "--jobs")},
 }
@@ -200,7 +201,12 @@ def _add_solver_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--petsc", default=None, metavar="OPTIONS",
                    help='PETSc options for --backend petsc, one quoted string, e.g. '
                         '"-ts_type rosw" or "-ts_type bdf -ts_bdf_order 3 -log_view"')
-    p.add_argument("--no-plots", action="store_true", default=None, help="skip the PNG plots")
+    p.add_argument("--no-plots", action="store_true", default=None, help="skip the figures")
+    p.add_argument("--log-time", action=argparse.BooleanOptionalAction, default=None,
+                   help="the figures' time axis logarithmic (default: on; the onset from rest "
+                        "is where the dynamics are)")
+    p.add_argument("--plot-format", choices=("png", "pdf", "svg"), default=None,
+                   help="the figures' file format (default png)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
