@@ -104,6 +104,8 @@ class Numerics:
     target_error: float | None = None
     error_estimate: bool = False
     max_unknowns: int | None = None
+    initial: str | None = None           # a run folder or run.nc to start from
+    initial_time: float | None = None    # its stored field time (None: the last)
     solver_options: dict | None = field(default=None, compare=False)
 
     @property
@@ -158,7 +160,8 @@ FIELD_OF = {
     "angle_ramp": ("inclination", "ramp"),
     **{k: ("numerics", k) for k in ("grid", *GRID_SIZES, "refine", "delta", "eps", "backend",
                                     "form", "rtol", "atol", "dt", "petsc", "reduce",
-                                    "target_error", "error_estimate", "max_unknowns")},
+                                    "target_error", "error_estimate", "max_unknowns",
+                                    "initial", "initial_time")},
     "option": ("numerics", "options"),
     **{k: ("output", k) for k in ("t_end", "times", "observables", "fields", "stop_steady",
                                   "steady_window", "formats", "force", "log_time",
@@ -307,6 +310,10 @@ class RunConfig:
                     "form": n.form or "auto", "rtol": n.rtol, "atol": n.atol, "reduce": n.reduce}
         if n.error_estimate:
             numerics["error_estimate"] = True
+        if n.initial is not None:
+            numerics["initial"] = str(n.initial)
+            if n.initial_time is not None:
+                numerics["initial_time"] = n.initial_time
         if n.dt is not None:
             numerics["dt"] = n.dt
         if n.options:

@@ -91,13 +91,14 @@ def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -
     return f"still evolving at t = {t[-1]:.3g}: Vs or Q changed by {change:.1e} over the last fifth"
 
 
-def output_times_of(config: RunConfig) -> np.ndarray:
-    """The run's output times (sqrt(d/g)): the listed ones or the default
-    set, with 0, t_end and any field times added."""
+def output_times_of(config: RunConfig, t0: float = 0.0) -> np.ndarray:
+    """The run's output times (sqrt(d/g)) from its start ``t0``: the listed
+    ones or the default set, with t0, t_end and any field times added."""
     o = config.output
     times = output_times(o.t_end) if o.times is None else np.asarray(o.times, float)
-    extra = [0.0, o.t_end] + (list(o.fields) if isinstance(o.fields, (list, tuple)) else [])
-    return np.unique(np.concatenate([times, extra]))
+    extra = [t0, o.t_end] + (list(o.fields) if isinstance(o.fields, (list, tuple)) else [])
+    times = np.unique(np.concatenate([times, extra]))
+    return times[times >= t0]
 
 
 def run_params(config: RunConfig) -> ChannelParams:
@@ -134,9 +135,16 @@ def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=
         raise TypeError(f"run(config) takes no settings: {', '.join(settings)}")
     n, o, inc = config.numerics, config.output, config.inclination
     params = run_params(config)
-    times = output_times_of(config)
-    static = not o.force and all(params.with_(angle_deg=a).below_threshold
-                                 for a in inc.angles())
+    t0 = 0.0
+    if n.initial is not None and u0 is None:
+        from .initial import load_initial
+
+        t0, u0 = load_initial(config, params, config.label)
+    times = output_times_of(config, t0)
+    # below the threshold a pile at rest stays at rest; one that starts from a
+    # stored flowing state must be integrated to see it stop
+    static = (not o.force and u0 is None
+              and all(params.with_(angle_deg=a).below_threshold for a in inc.angles()))
 
     def build(p, theta=None):
         return build_system(p, n.solve_form, observables=o.observables, reduce=n.reduce,

@@ -282,6 +282,8 @@ KEYS = (
     Key("numerics", "reduce", "reduce", _bool, "--reduce"),
     Key("numerics", "target_error", "target_error", _unit_open, "--target-error"),
     Key("numerics", "error_estimate", "error_estimate", _bool, "--error-estimate"),
+    Key("numerics", "initial", "initial", _string, "--initial"),
+    Key("numerics", "initial_time", "initial_time", _non_negative, "--initial-time"),
     Key("output", "t_end", "t_end", _positive, "--t-end"),
     Key("output", "times", "times", _times),
     Key("output", "observables", "observables", _observables, "--observables"),

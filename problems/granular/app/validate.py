@@ -60,6 +60,15 @@ def check_run(config: RunConfig, angles=None, *, sweep: bool = False) -> Checked
     config = replace(config, numerics=replace(config.numerics,
                                               solver_options=_check_solver(config)))
     _check_output(config)
+    if config.numerics.initial is not None:
+        if sweep:
+            raise InputError(f"{name('initial', '--initial')} is for run: allowed there only")
+        from .initial import load_initial
+
+        load_initial(config, params[0], name)
+    elif config.numerics.initial_time is not None:
+        raise InputError(f"{name('initial_time', '--initial-time')} needs "
+                         f"{name('initial', '--initial')}: allowed only with it")
     for p in params:
         warn_shallow(p, schedule_angles(config, p.angle_deg))
     return Checked(config, tuple(params), accuracy)

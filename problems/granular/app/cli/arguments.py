@@ -74,7 +74,8 @@ GROUP_OF = {
                                "--surface-spacing", "--wall-spacing", "--centre-spacing",
                                "--bed-spacing", "--growth", "--refine", "--delta", "--eps",
                                "--dt", "--option", "--form", "--petsc", "--max-unknowns",
-                               "--reduce", "--force", "--target-error", "--error-estimate")},
+                               "--reduce", "--force", "--target-error", "--error-estimate",
+                               "--initial", "--initial-time")},
     **{f: "output" for f in ("--t-end", "--observables", "--fields", "--formats", "--no-plots",
                              "--log-time", "--plot-format",
                              "--quiet", "--out", "--overwrite", "--stop-steady",
@@ -257,6 +258,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="choose the grid and IDA's tolerance so that the error of Vs and Q "
                           "against the PDE is at most E (relative, from t = 1) by the measured "
                           "error model; the default scene at 26.1 to 32.15 deg")
+    run.add_argument("--initial", default=None, metavar="RUN",
+                     help="start from the field another run stored (a run folder or its "
+                          "run.nc, made with --fields), at its last stored time or "
+                          "--initial-time; the same grid and depth")
+    run.add_argument("--initial-time", type=float, default=None, metavar="T",
+                     help="the stored field time --initial starts from (default the last)")
     run.add_argument("--error-estimate", action="store_true", default=None,
                      help="estimate the run's error afterwards: again on the grid coarsened "
                           "by 2 and at 10 x rtol (run.json, Vs_error and Q_error in run.nc)")
