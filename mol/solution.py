@@ -66,7 +66,10 @@ class Solution:
         On failure: the time reached and the last successful step size.
     info : dict
         What else the backend reports about the run (e.g. PETSc's TS type,
-        residual form and the count of mallocs during matrix assembly).
+        residual form and the count of mallocs during matrix assembly, or
+        ``info["jacobian"]`` when the Jacobian was approximated).
+    u_final : ndarray, shape ``(n,)``, or None
+        The state at the last output time ``t[-1]``.
     """
 
     t: np.ndarray
@@ -81,6 +84,69 @@ class Solution:
     t_fail: float | None = None
     last_step: float | None = None
     info: dict = field(default_factory=dict)
+    u_final: np.ndarray | None = None
+
+    def to_xarray(self, *, final_state: bool = False, grid=None, attrs: dict | None = None):
+        """The solution as an :class:`xarray.Dataset`.
+
+        Parameters
+        ----------
+        final_state : bool
+            Also hold the state at ``t[-1]`` as the variable ``u_final``.
+        grid : mol.Grid2D, optional
+            The system's grid: ``u_final`` and the kept fields ``u`` are then
+            laid out on it, dims ``(z, y)`` with the cell centres as
+            coordinates, instead of one flat ``unknown`` dim (the state must
+            have ``grid.n`` unknowns).
+        attrs : dict, optional
+            Extra global attributes (e.g. units), merged over the defaults.
+
+        Returns
+        -------
+        xarray.Dataset
+            Coordinate ``time`` (the output times, in the system's time
+            unit); each observable a variable over ``time`` (an array
+            observable gets dims ``time, <name>_0, <name>_1, ...``); the
+            kept fields as ``u`` (``time`` then the state's dims);
+            attributes: method, success, status, message, the counters
+            (``stats_*``), options and info as JSON text.
+        """
+        import json
+
+        import xarray as xr
+
+        data = {}
+        for name, values in self.observables.items():
+            a = np.asarray(values)
+            data[name] = (("time", *(f"{name}_{i}" for i in range(a.ndim - 1))), a)
+        coords = {"time": ("time", np.asarray(self.t, float))}
+
+        def state(values, lead=()):
+            values = np.asarray(values, float)
+            if grid is None:
+                return (*lead, "unknown"), values
+            if values.shape[-1] != grid.n:
+                raise ValueError(f"the state has {values.shape[-1]} unknowns, the grid "
+                                 f"{grid.ny}x{grid.nz} has {grid.n} cells")
+            coords.update(z=("z", grid.z_centres), y=("y", grid.y_centres))
+            return (*lead, "z", "y"), values.reshape(*values.shape[:-1], grid.nz, grid.ny)
+
+        if self.fields is not None:
+            data["u"] = state(self.fields, ("time",))
+        if final_state:
+            if self.u_final is None:
+                raise ValueError("this solution holds no final state")
+            data["u_final"] = state(self.u_final)
+        meta = {"method": self.method, "success": int(self.success), "status": self.status,
+                "message": self.message,
+                "options": json.dumps(self.options, default=str),
+                "info": json.dumps(self.info, default=str)}
+        meta.update({f"stats_{k}": v for k, v in self.stats.as_dict().items() if v is not None})
+        if self.t_fail is not None:
+            meta["t_fail"] = float(self.t_fail)
+        if self.last_step is not None:
+            meta["last_step"] = float(self.last_step)
+        return xr.Dataset(data, coords=coords, attrs={**meta, **(attrs or {})})
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.observables[name]

@@ -52,6 +52,7 @@ class Recorder:
         self.t: list[float] = []
         self.obs: list[dict] = []
         self.fields: list[np.ndarray] = []
+        self.last: np.ndarray | None = None  # the state at the latest output time
         self.observables_time = 0.0      # seconds inside system.observables
 
     def _observe(self, t: float, u: np.ndarray) -> dict:
@@ -68,6 +69,7 @@ class Recorder:
         obs = self._observe(t, u)
         self.t.append(float(t))
         self.obs.append(obs)
+        self.last = u
         if self.keep_fields:
             self.fields.append(u)
         stop = False
@@ -83,6 +85,8 @@ class Recorder:
         u = np.array(u, dtype=float)
         self.t[0] = float(t)
         self.obs[0] = self._observe(t, u)
+        if len(self.t) == 1:
+            self.last = u
         if self.keep_fields:
             self.fields[0] = u
 
@@ -197,8 +201,8 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
                    success=outcome.status >= 0, status=outcome.status,
                    message=outcome.message, stats=stats, method=method,
                    options={k: v for k, v in opts.items()},
-                   t_fail=outcome.t_fail, last_step=outcome.last_step,
-                   info=dict(outcome.extra))
+                   t_fail=outcome.t_fail, last_step=outcome.last_step, u_final=recorder.last,
+                   info={**outcome.extra, **counted.jacobian_note()})
     if throw and not sol.success:
         raise SolverFailure(sol)
     return sol
@@ -268,7 +272,7 @@ def _joined(parts, keep_fields: bool) -> Solution:
     return Solution(t=t, observables=observables, fields=fields, success=last.success,
                     status=last.status, message=last.message, stats=stats, method=last.method,
                     options=last.options, t_fail=last.t_fail, last_step=last.last_step,
-                    info={**last.info, "segments": len(parts), **_restarts(parts)})
+                    u_final=last.u_final, info={**last.info, "segments": len(parts), **_restarts(parts)})
 
 
 def _restarts(parts) -> dict:

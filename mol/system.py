@@ -14,7 +14,12 @@ Contract a system must meet
    never modifies ``u``.
 3. ``jacobian(t, u)`` returns ``d rhs / du`` as CSC values aligned with
    ``pattern.indices`` (shape ``(pattern.nnz,)``); entries outside the pattern
-   are structurally zero.
+   are structurally zero.  A system may leave it out (or not override the
+   base class's, or raise :class:`NotImplementedError`): a backend that needs
+   a Jacobian then gets the coloured finite-difference one of ``rhs`` in
+   ``pattern`` (:func:`mol.jacobian.fd_jacobian`, central differences, two
+   evaluations of ``rhs`` per colour), and the solution says so in
+   ``info["jacobian"]``.
 4. ``initial_state()`` returns the state at the initial time, shape ``(n,)``.
 5. ``observables(t, u)`` returns a dict of named float scalars or arrays, the
    same keys and shapes for every state; ``observable_names`` lists them.
@@ -43,10 +48,12 @@ exactly ``n``, ``pattern``, the optional attributes above, ``rhs`` and
 """
 from __future__ import annotations
 
+import weakref
 from time import perf_counter
 
 import numpy as np
 
+from .jacobian import fd_jacobian
 from .sparsity import SparsityPattern
 
 #: The attributes a backend may read besides ``rhs`` and ``jacobian``.
@@ -95,6 +102,33 @@ class SemiDiscreteSystem:
         return {"n": self.n, "nnz": self.pattern.nnz}
 
 
+def has_analytic_jacobian(system) -> bool:
+    """Whether ``system`` defines a Jacobian of its own: a ``jacobian`` that
+    is not the base class's placeholder."""
+    method = getattr(type(system), "jacobian", None)
+    if method is None:
+        return callable(getattr(system, "jacobian", None))
+    return method is not SemiDiscreteSystem.jacobian
+
+
+#: The column colouring of each pattern the finite-difference Jacobian has
+#: used, kept while the pattern lives (a piecewise solve builds one
+#: :class:`CountingSystem` per segment on the same pattern).
+_COLOURINGS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _colouring(pattern: SparsityPattern) -> np.ndarray:
+    try:
+        return _COLOURINGS[pattern]
+    except (KeyError, TypeError):
+        colour = pattern.column_colouring()
+        try:
+            _COLOURINGS[pattern] = colour
+        except TypeError:                  # a pattern that cannot be weakly referenced
+            pass
+        return colour
+
+
 class _Forwarded:
     """A contract attribute of :class:`CountingSystem`, read from the wrapped
     system on each access (:func:`system_attribute`)."""
@@ -116,7 +150,14 @@ class CountingSystem:
 
     ``uncounted`` is the wrapped system itself, for an evaluation that is the
     backend's set-up rather than the integration (PETSc's first-step
-    estimate), which the counters leave out."""
+    estimate), which the counters leave out.
+
+    A system without a Jacobian of its own (:func:`has_analytic_jacobian`,
+    or one whose ``jacobian`` raises :class:`NotImplementedError`) gets the
+    coloured finite-difference Jacobian of its ``rhs`` in its pattern:
+    ``fd_colours`` is then the number of colours (``None`` while the
+    analytic one serves) and ``fd_rhs`` counts the evaluations of ``rhs``
+    it made (not in ``n_rhs``; their time is in ``jac_time``)."""
 
     n = _Forwarded()
     pattern = _Forwarded()
@@ -130,6 +171,9 @@ class CountingSystem:
         self.n_jac = 0
         self.rhs_time = 0.0
         self.jac_time = 0.0
+        self.fd_colours: int | None = None
+        self.fd_rhs = 0
+        self._analytic = has_analytic_jacobian(system)
 
     def rhs(self, t, u):
         self.n_rhs += 1
@@ -143,6 +187,32 @@ class CountingSystem:
         self.n_jac += 1
         start = perf_counter()
         try:
-            return self.uncounted.jacobian(t, u)
+            if self._analytic:
+                try:
+                    return self.uncounted.jacobian(t, u)
+                except NotImplementedError:
+                    self._analytic = False
+            return self._fd_jacobian(t, u)
         finally:
             self.jac_time += perf_counter() - start
+
+    def _fd_jacobian(self, t, u) -> np.ndarray:
+        """The coloured central-difference Jacobian of ``rhs`` at ``(t, u)``,
+        CSC values in ``pattern``."""
+        pattern = self.pattern
+        colour = _colouring(pattern)
+        self.fd_colours = int(colour.max()) + 1 if colour.size else 0
+
+        def f(v):
+            self.fd_rhs += 1
+            return np.asarray(self.uncounted.rhs(t, v), dtype=float)
+
+        return fd_jacobian(f, np.asarray(u, dtype=float), pattern, colour)
+
+    def jacobian_note(self) -> dict:
+        """What :attr:`mol.Solution.info` says about the Jacobian: nothing
+        while the system's own served, else how it was approximated."""
+        if self.fd_colours is None:
+            return {}
+        return {"jacobian": f"coloured finite differences ({self.fd_colours} colours)",
+                "jacobian_fd_rhs_calls": self.fd_rhs}
