@@ -65,12 +65,14 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Callable
 
 from .config import FORMATS
 from ..model.observables import OBSERVABLE_NAMES
+
+#: The folder of the package ``problems.granular`` (its shipped ``scenes/``).
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
 
 class SceneError(ValueError):
@@ -352,7 +354,7 @@ def parse_scene(data: dict, source: str = "scene") -> Scene:
 
 # ----------------------------------------------------------- shipped scenes
 def _scene_dir() -> Path:
-    return Path(str(resources.files("problems.granular") / "scenes"))
+    return PACKAGE_DIR / "scenes"
 
 
 def shipped_scenes() -> dict[str, Path]:

@@ -38,7 +38,6 @@ import math
 import time
 from dataclasses import dataclass
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +45,9 @@ from scipy.optimize import brentq
 
 from ..atomic import write_text_atomically
 from .params import ChannelParams
+
+#: The folder of the package ``problems.granular`` (its ``data/``).
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
 #: Output times of the stored converged solution (sqrt(d/g)).
 TIMES = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 150.0, 200.0)
@@ -187,7 +189,7 @@ def run_family_grid(params: ChannelParams, times, integrator: dict | None = None
 @lru_cache(maxsize=1)
 def stored() -> dict:
     """The package's table (``data/converged.json``)."""
-    text = resources.files("problems.granular").joinpath("data/converged.json").read_text()
+    text = (PACKAGE_DIR / "data" / "converged.json").read_text()
     return json.loads(text)
 
 

@@ -29,7 +29,6 @@ import json
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from importlib import resources
 
 import numpy as np
 
@@ -84,7 +83,7 @@ def table(path=None) -> dict:
     rtol): s}}``, errors against the converged solution from t = 1.  ``path``:
     another model file than the package's."""
     if path is None:
-        text = resources.files("problems.granular").joinpath("data/error_model.json").read_text()
+        text = (pde.PACKAGE_DIR / "data" / "error_model.json").read_text()
     else:
         text = open(path).read()
     data = json.loads(text)
