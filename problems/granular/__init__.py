@@ -1,12 +1,26 @@
-"""Onset of a granular surface flow in a narrow inclined channel (docs/model.md)."""
+"""Onset of a granular surface flow in a narrow inclined channel (docs/model.md).
+
+``problems.granular.run(...)`` runs the model once from Python, as
+``granular-flow run`` does (:func:`problems.granular.app.api.run`)."""
+from .errors import InputError
 from .model.params import ChannelParams, ParameterError
 
-__all__ = ["GranularChannel", "GranularChannelDAE", "ChannelParams", "ParameterError"]
+__all__ = ["run", "RunResult", "RunConfig", "InputError", "GranularChannel",
+           "GranularChannelDAE", "ChannelParams", "ParameterError"]
 
 
 def __getattr__(name):
     # The systems import numba and scipy (0.4 s); loaded when first used, so
     # that the command line answers a bad input without waiting for them.
+    if name == "run":
+        from .app.api import run
+        return run
+    if name == "RunResult":
+        from .app.runner import RunResult
+        return RunResult
+    if name == "RunConfig":
+        from .app.config import RunConfig
+        return RunConfig
     if name == "GranularChannel":
         from .model.channel import GranularChannel
         return GranularChannel

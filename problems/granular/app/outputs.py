@@ -171,7 +171,16 @@ class RunWriter:
 
 def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dict) -> None:
     """``run.nc``: the time series, profiles and fields with their units, and
-    the scene and provenance as global attributes."""
+    the scene and provenance as global attributes (:func:`dataset`)."""
+    ds = dataset(t, arrays, grid, field_t, fields, record)
+    replace_atomically(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4"))
+
+
+def dataset(t, arrays: dict, grid, field_t, fields, record: dict):
+    """The :class:`xarray.Dataset` that ``run.nc`` holds: ``arrays`` (name ->
+    values at the output times ``t``, sqrt(d/g)) on ``grid``, the fields
+    ``V(y, z)`` at ``field_t``, and ``record`` (what ``run.json`` says) as
+    global attributes."""
     import xarray as xr
 
     def var(dims, data, name):
@@ -210,8 +219,7 @@ def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dic
                 if isinstance(value, (bool, int, float, str)):
                     attrs[f"scene_{section}_{key}"] = (str(value).lower()
                                                        if isinstance(value, bool) else value)
-    ds = xr.Dataset(data, coords=coords, attrs=attrs)
-    replace_atomically(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4"))
+    return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
 def _package_version() -> str:

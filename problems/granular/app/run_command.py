@@ -109,10 +109,12 @@ class Outcome:
 
 
 def run_one(config: RunConfig, accuracy, out: Path, command: list[str],
-            progress: bool) -> Outcome:
+            progress: bool, on_result=None) -> Outcome:
     """Run one checked configuration (``accuracy``: the --target-error
     choice, or ``None``), streaming its outputs into ``out`` (a folder
-    claimed by the caller)."""
+    claimed by the caller).  ``on_result(result, writer)``, if given, is
+    called with the :class:`~.runner.RunResult` and the writer once the end
+    files are written."""
     from .config import to_toml
     from .outputs import RunWriter
     from .runner import run, run_header, run_record
@@ -160,7 +162,10 @@ def run_one(config: RunConfig, accuracy, out: Path, command: list[str],
         signals.ending = True
         writer, params, notes = opened["writer"], opened["params"], opened.get("notes", [])
         if not result.integrated:
-            return _answer_no_flow(params, result, writer)
+            outcome = _answer_no_flow(params, result, writer)
+            if on_result is not None:
+                on_result(result, writer)
+            return outcome
         record = run_record(result)
         sol = result.solution
         stopped = (writer.stopped_at is not None and result.t_steady is None
@@ -174,6 +179,8 @@ def run_one(config: RunConfig, accuracy, out: Path, command: list[str],
         if config.numerics.error_estimate and sol.success and not stopped:
             notes.append(_estimate(params, config, sol, writer, record))
         writer.close(record)
+        if on_result is not None:
+            on_result(result, writer)
         if config.output.plots and "csv" in config.output.formats:
             from .plots import plot_run
 
@@ -209,12 +216,19 @@ def _answer_no_flow(params: ChannelParams, result, writer) -> Outcome:
     """Below the threshold the pile stays at rest (known answer 2): the
     run gave the writer the rest state at the output times; the end record."""
     times = result.times
-    message = "not integrated: below the threshold angle"
-    writer.close({"state": "not integrated", "integrated": False, "success": True, "status": 0,
-                  "message": message, "verdict": result.verdict, "t_reached": float(times[-1])})
+    record = no_flow_record(result)
+    writer.close(record)
     zeros = np.zeros(times.size)
-    return Outcome(params.angle_deg, "not integrated", message, result.verdict,
+    return Outcome(params.angle_deg, "not integrated", record["message"], result.verdict,
                    np.array([times, zeros, zeros, zeros]))
+
+
+def no_flow_record(result) -> dict:
+    """What ``run.json`` says at the end of a run answered without
+    integrating (below the threshold)."""
+    return {"state": "not integrated", "integrated": False, "success": True, "status": 0,
+            "message": "not integrated: below the threshold angle", "verdict": result.verdict,
+            "t_reached": float(result.times[-1])}
 
 
 def report_run(out: Path, outcome: Outcome) -> int:

@@ -55,11 +55,30 @@ class Progress:
 
 
 @dataclass
+class RunOutputs:
+    """What a run's ``run.nc`` is built from (:func:`.outputs.dataset`): the
+    output times ``t`` (sqrt(d/g)), the observables (and end series) at
+    them, the grid, the fields ``V(y, z)`` kept at ``field_t``, and the
+    record ``run.json`` holds."""
+
+    t: np.ndarray
+    arrays: dict
+    grid: object
+    field_t: np.ndarray
+    fields: list
+    record: dict
+
+
+@dataclass
 class RunResult:
     """How a run ended: the channel at its last angle, the last segment's
     system, the solution (``None`` when the run was answered without
     integrating, below the threshold: ``integrated`` false, the rest state
-    at ``times``), the verdict, the steps and the steady-stop time."""
+    at ``times``), the verdict, the steps and the steady-stop time.
+
+    A run through :func:`problems.granular.run` also carries its checked
+    configuration, its output folder (``out``, ``None``: nothing written)
+    and what its ``run.nc`` holds (``outputs``, :meth:`to_xarray`)."""
 
     params: ChannelParams
     system: GranularChannel | GranularChannelDAE
@@ -69,6 +88,42 @@ class RunResult:
     t_steady: float | None = None
     integrated: bool = True
     times: np.ndarray | None = None
+    config: RunConfig | None = None
+    out: object = None
+    outputs: RunOutputs | None = None
+
+    def to_xarray(self):
+        """The run as the :class:`xarray.Dataset` its ``run.nc`` holds.
+
+        Returns
+        -------
+        xarray.Dataset
+            Coordinates ``time`` (sqrt(d/g)), ``z`` and ``y`` (cell centres,
+            d; ``field_time`` with fields), the observables (``Vs``, ``Q``,
+            ``h``, ``lambda`` over ``time``; the profiles over ``time, z``;
+            ``z_front`` over ``time, y``), the cell faces, ``V`` when fields
+            were kept, each with ``units``, ``long_name``, ``si_scale`` and
+            ``si_units``; the scene and provenance as global attributes.
+            A result of :func:`run` alone (not through
+            :func:`problems.granular.run`) has no scene: the dataset is then
+            built from the solution, without the scene's attributes.
+        """
+        from .outputs import dataset
+
+        o = self.outputs
+        if o is None:
+            o = self._outputs_of_solution()
+        return dataset(o.t, o.arrays, o.grid, o.field_t, o.fields, o.record)
+
+    def _outputs_of_solution(self) -> RunOutputs:
+        if self.solution is None:
+            raise ValueError("a run answered without integrating holds no solution: run it "
+                             "through problems.granular.run to keep its outputs")
+        sol = self.solution
+        record = {**run_record(self), "backend": sol.method}
+        arrays = {k: np.asarray(v, float) for k, v in sol.observables.items()}
+        return RunOutputs(np.asarray(sol.t, float), arrays, self.system.grid, np.array([]), [],
+                          record)
 
 
 def verdict(params: ChannelParams, system: GranularChannel, sol: mol.Solution) -> str:

@@ -168,6 +168,8 @@ def check_params(config: RunConfig, angles, scale: float = 1.0,
 
 def _params(config: RunConfig, angle: float) -> ChannelParams:
     name, refine = config.label, config.numerics.refine
+    if config.channel is not None:          # a program's channel, checked when it was made
+        return config.channel.with_(angle_deg=angle)
     if not config.walls.present and config.walls.mu_w not in (None, 0):
         raise InputError(f"{name('mu_w', '--mu-w')} = {config.walls.mu_w!r} with "
                          f"{name('walls', '--no-walls')}: allowed mu_w = 0 or "
