@@ -3,8 +3,8 @@
 their largest relative difference.
 
 Usage: ``python examples/run_28deg.py [--quick] [--out DIR]``; ``--quick``
-runs a coarse grid to t = 5 (seconds) instead of the default grid to
-t = 200 (a minute or so)."""
+runs a coarse uniform grid to t = 5 instead of the default graded grid to
+t = 200.  Both backends at rtol 1e-6, atol 1e-9."""
 import argparse
 from pathlib import Path
 

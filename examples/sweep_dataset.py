@@ -3,7 +3,10 @@ along an ``angle`` dimension (the runs' ``to_xarray()`` concatenated),
 saved to NetCDF (``sweep.nc``).
 
 Usage: ``python examples/sweep_dataset.py [--quick] [--out DIR]``;
-``--quick``: three angles on a coarse grid to t = 5."""
+``--quick``: three angles on one coarse uniform grid to t = 5 (every
+variable along ``angle``); without it the paper's angles on their default
+graded grids to t = 200 (the series over time along ``angle``; each angle's
+grid follows its flowing depth)."""
 import argparse
 from pathlib import Path
 
@@ -15,10 +18,18 @@ import problems.granular as granular
 
 def main(quick: bool, out: Path) -> xr.Dataset:
     angles = (27.0, 28.0, 29.0) if quick else (26.1, 27.03, 28.0, 28.85, 29.5, 31.2)
-    settings = dict(grid=(6, 30), depth=30.0, t_end=5) if quick else dict(depth=40.0)
+    settings = dict(grid=(6, 30), depth=30.0, t_end=5) if quick else {}
     runs = [granular.run(angle=a, **settings) for a in angles]
-    # each run's scene is a global attribute of its own: kept per angle
-    datasets = [r.to_xarray().assign(verdict=r.verdict) for r in runs]
+    datasets = [r.to_xarray() for r in runs]
+    if any(not (ds["z"].equals(datasets[0]["z"]) and ds["y"].equals(datasets[0]["y"]))
+           for ds in datasets):
+        # the graded default grid follows the flowing depth of each angle:
+        # along angle, only the series over time share their coordinates
+        datasets = [ds[[k for k in ds.data_vars if ds[k].dims == ("time",)]]
+                    for ds in datasets]
+    # what differs between the runs is kept per angle, the rest as global attributes
+    datasets = [ds.assign(verdict=r.verdict, scene=ds.attrs["scene"])
+                for ds, r in zip(datasets, runs)]
     sweep = xr.concat(datasets, dim=xr.DataArray(list(angles), dims="angle", name="angle",
                                                  attrs={"units": "degree",
                                                         "long_name": "inclination"}),

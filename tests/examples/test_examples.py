@@ -46,6 +46,8 @@ def test_sweep_dataset_has_an_angle_dimension(tmp_path):
     final = ds["Vs"].isel(time=-1).values
     assert np.all(final > 0) and np.all(np.diff(final) > 0)
     assert ds["Vs"].attrs["units"] == "sqrt(g d)" and ds.sizes["time"] > 100
+    assert "angle = 28.0" in str(ds["scene"].sel(angle=28.0).values)
+    assert ds["verdict"].dims == ("angle",)
 
 
 def test_heat_2d_meets_the_analytic_decay_on_every_backend(tmp_path):

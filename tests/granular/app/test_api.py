@@ -136,3 +136,14 @@ def test_the_entry_point_is_loaded_only_when_used():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     assert done.stdout.split() == ["False", "True", "False", "False"]
+
+
+def test_a_result_of_the_run_path_alone_has_a_dataset_of_its_solution():
+    from problems.granular import ChannelParams
+    from problems.granular.app.runner import run
+
+    result = run(ChannelParams(28.0, ny=4, nz=20), backend="cvode", t_end=2)
+    ds = result.to_xarray()
+    np.testing.assert_array_equal(ds["Vs"], result.solution["Vs"])
+    assert ds["V_wall"].dims == ("time", "z") and ds.attrs["backend"] == "cvode"
+    assert ds.attrs["state"] == "finished" and ds.attrs["scene"] == ""
