@@ -85,6 +85,9 @@ def run(scene_or_config=None, **overrides):
     if out is None:
         result = _run_in_memory(config, checked.accuracy, command, progress)
     else:
+        from .output_folder import check_text
+
+        check_text(str(out), "out")
         result = _run_into(Path(out), overwrite, config, checked.accuracy, command, progress)
     result.config = config
     return result
@@ -96,10 +99,11 @@ def configure(scene_or_config=None, **overrides) -> RunConfig:
     settings by name, see :func:`run`) on top.  Raises :class:`InputError`
     on a scene that cannot be read, an unknown setting or a value of the
     wrong type."""
-    values = {}
+    values, names = {}, {}
     for name, value in overrides.items():
         dest = ALIASES.get(name, name)
         values[dest] = _converted(name, dest, value)
+        names[dest] = name
     if isinstance(scene_or_config, RunConfig):
         base = _with_options_as_inputs(scene_or_config)
         if "option" in values:              # merged key by key, as a flag's on a scene's
@@ -120,7 +124,7 @@ def configure(scene_or_config=None, **overrides) -> RunConfig:
         config = from_inputs(scene, values)
         labels, given = config.labels, config.given
     # a value set here is named by its keyword; one from a scene by its key
-    labels = {**{dest: dest for dest in FIELD_OF}, **labels}
+    labels = {**{dest: dest for dest in FIELD_OF}, **labels, **names}
     return dataclasses.replace(config, labels=labels, given=given)
 
 

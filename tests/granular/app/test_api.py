@@ -90,6 +90,8 @@ def test_below_the_threshold_the_answer_is_at_rest_and_has_a_dataset():
     (dict(angle=28, backend="foo"), "backend = 'foo' is invalid: allowed \"cvode\""),
     (dict(angle=28, options={"max_order": 9}), "max_order"),
     (dict(angle=28, backend="euler"), "dt"),
+    (dict(angle=28, steps=[(5, 20)]), "steps times [5.0]: allowed increasing times in (0, "),
+    (dict(angle=28, out=""), "out '' is empty"),
     (dict(angel=28), "'angel' is not a setting of a run (did you mean 'angle'?)"),
     ({}, "angle is required"),
     (dict(angle=28, error_estimate=True), "error_estimate = True writes"),
