@@ -35,8 +35,8 @@ LOCK_NAME = ".granular-flow.lock"
 #: these and only these); the dot files are the temporary names of the
 #: files replaced atomically.
 RUN_FILES = ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "profiles.npz",
-             "run.nc", "Vs.png", "Q.png", "h.png", "wall_profiles.png", ".run.json.tmp",
-             ".run.nc.tmp")
+             "run.nc", "units.csv", "Vs.png", "Q.png", "h.png", "wall_profiles.png",
+             ".run.json.tmp", ".run.nc.tmp", ".units.csv.tmp")
 #: What a sweep writes beside its runs' folders.
 SWEEP_FILES = ("sweep_Vs.png", "sweep_Q.png", "sweep_h.png")
 #: Highest suffix tried for a default folder name (``theta_28-9999``).

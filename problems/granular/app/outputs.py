@@ -2,8 +2,8 @@
 
 :class:`RunWriter` is an observer of the solve.  It writes ``run.json`` with
 ``"state": "running"`` before the first step, appends a row to
-``timeseries.csv`` (and ``profiles.csv``) at every output time and flushes it,
-and at the end, however the run ended (finished, failed, interrupted, or a
+``timeseries.csv`` (and ``profiles.csv``) at every output time and flushes it
+(``units.csv`` beside them gives every column's units), and at the end, however the run ended (finished, failed, interrupted, or a
 crash), writes ``profiles.npz``, ``run.nc`` (NetCDF-4 through xarray) and the
 final ``run.json`` from what it has.  So an interrupted run keeps every output
 time it reached, and ``run.json`` says where it stopped; a process killed
@@ -11,6 +11,20 @@ outright keeps the CSV rows and a ``run.json`` that still says ``running``.
 
 Units (dimensionless, as in :mod:`problems.granular.model.params`): lengths in d,
 times in sqrt(d/g), velocities in sqrt(g d), flow rate in d sqrt(g d).
+
+``run.nc`` follows the CF conventions (CF-1.10).  Every variable keeps the
+model's dimensionless value with ``units = "1"``, and says in attributes what
+it is measured in (``model_units``, e.g. ``"sqrt(g d)"``) and how to get SI
+(``si_scale`` times the value is in ``si_units``).  Why "1" rather than a
+scaled SI unit such as ``"0.00053 m"``: the solution is the same for every
+grain size d (it depends on the angle and the material's dimensionless
+parameters only), so binding the numbers to one d in ``units`` would state
+more than the model knows; and the model's own names (``"d"``, read by UDUNITS
+as a day, ``"sqrt(d/g)"``) are not units a CF reader can parse.  The one
+exception is ``time_s``, the output times in seconds for d = 0.53 mm, an
+auxiliary coordinate on the ``time`` axis with ``standard_name = "time"``,
+for tools that look for a CF time.  ``field_time`` (the times at which the
+field ``V`` was kept) is a subset of ``time``: the same values.
 """
 from __future__ import annotations
 
@@ -25,6 +39,7 @@ import numpy as np
 from ..model.params import GRAIN_DIAMETER_M as D_M, TIME_UNIT_S, VELOCITY_UNIT_M_S
 from ..atomic import replace_atomically, write_text_atomically
 from .config import FORMATS
+from .provenance import git_commit, package_version
 
 #: Scalar observables (one number per output time), in column order.
 SCALARS = ("Vs", "Q", "h", "lambda")
@@ -50,6 +65,34 @@ VARIABLES = {
 }
 #: Series a run may add at its end (one value per output time).
 END_SERIES = ("Vs_error", "Q_error")
+#: The CF version ``run.nc`` and ``sweep.nc`` follow.
+CONVENTIONS = "CF-1.10"
+#: ``axis`` (and ``positive``) of the coordinates; z is depth measured down
+#: from the free surface, normal to the inclined bed.  No CF standard name
+#: fits z or y (``depth`` is vertical, z is not on a slope), nor the flow
+#: variables; ``time_s`` is the one ``standard_name``.
+AXES = {"time": {"axis": "T"}, "z": {"axis": "Z", "positive": "down"}, "y": {"axis": "Y"}}
+
+
+def cf_attrs(name: str) -> dict:
+    """The CF attributes of a variable measured as ``VARIABLES[name]``:
+    ``units = "1"`` (dimensionless; see the module docstring), the model's
+    unit, the SI scale and unit, and the long name."""
+    units, si, si_units, long_name = VARIABLES[name]
+    return {"units": "1", "model_units": units, "si_scale": si, "si_units": si_units,
+            "long_name": long_name}
+
+
+def units_rows(columns: dict) -> list[list[str]]:
+    """Rows of ``units.csv``: ``file, column, model_units, si_scale,
+    si_units, long_name`` for each ``{file: [column, ...]}`` (a column
+    named as in :data:`VARIABLES`, ``t`` the time)."""
+    rows = [["file", "column", "model_units", "si_scale", "si_units", "long_name"]]
+    for file, names in columns.items():
+        for name in names:
+            units, si, si_units, long_name = VARIABLES[name]
+            rows.append([file, name, units, repr(float(si)), si_units, long_name])
+    return rows
 
 
 def _fmt(x) -> str:
@@ -101,10 +144,12 @@ class RunWriter:
         self.out.mkdir(parents=True, exist_ok=True)
         self._write_json({**self.header, "state": "running", "started": _now()})
         if "csv" in self.formats:
-            self._series = self._csv("timeseries.csv", ["t"] + [k for k in SCALARS if k in self.names])
+            columns = {"timeseries.csv": ["t"] + [k for k in SCALARS if k in self.names]}
+            self._series = self._csv("timeseries.csv", columns["timeseries.csv"])
             if any(k in self.names for k in PROFILES):
-                self._profiles = self._csv("profiles.csv",
-                                           ["t", "z"] + [k for k in PROFILES if k in self.names])
+                columns["profiles.csv"] = ["t", "z"] + [k for k in PROFILES if k in self.names]
+                self._profiles = self._csv("profiles.csv", columns["profiles.csv"])
+            write_csv(self.out / "units.csv", units_rows(columns))
         return self
 
     def _csv(self, name: str, header: list[str]):
@@ -150,6 +195,9 @@ class RunWriter:
         final = {**self.header, **record, "finished": _now(), "outputs_written": len(self.t)}
         g = self.system.grid
         arrays = {k: np.array(v) for k, v in self.rows.items()}
+        if self.t:      # the scalars at the last output time (the steady state if it stopped there)
+            final["final"] = {"t": self.t[-1], **{k: float(arrays[k][-1]) for k in SCALARS
+                                                 if k in arrays}}
         arrays.update({k: np.asarray(v, float) for k, v in self.extra_series.items()
                        if len(v) == len(self.t)})
         if not self.t:                      # ended before its first output: run.json only
@@ -170,34 +218,47 @@ class RunWriter:
 
 
 def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dict) -> None:
-    """``run.nc``: the time series, profiles and fields with their units, and
-    the scene and provenance as global attributes."""
+    """``run.nc`` (CF-1.10; see the module docstring): the time series,
+    profiles and fields with their units, and the scene and provenance as
+    global attributes."""
     import xarray as xr
 
-    def var(dims, data, name):
-        units, si, si_units, long_name = VARIABLES[name]
-        return (dims, data, {"units": units, "long_name": long_name,
-                             "si_scale": si, "si_units": si_units})
+    def var(dims, data, name, **extra):
+        return (dims, data, {**cf_attrs(name), **extra})
 
     data = {}
     for k, a in arrays.items():
         dims = ("time",) if k in SCALARS + END_SERIES else ("time", "z") if k in PROFILES else ("time", "y")
         data[k] = var(dims, a.reshape(len(t), -1) if dims != ("time",) else a, k)
-    coords = {"time": var(("time",), t, "t"), "z": var(("z",), grid.z_centres, "z"),
-              "y": var(("y",), grid.y_centres, "y")}
+    if "lambda" in data:        # the same series under a name that is an identifier
+        data["lambda_"] = (data["lambda"][0], data["lambda"][1],
+                           {**data["lambda"][2], "comment": "the same values as lambda"})
+    coords = {"time": var(("time",), t, "t", **AXES["time"]),
+              "time_s": (("time",), np.asarray(t, float) * TIME_UNIT_S,
+                         {"units": "s", "standard_name": "time",
+                          "long_name": "time since release from rest, in seconds for "
+                                       "d = 0.53 mm (time times si_scale of time)"}),
+              "z": var(("z",), grid.z_centres, "z", **AXES["z"]),
+              "y": var(("y",), grid.y_centres, "y", **AXES["y"])}
     # the cell faces: a graded grid is not known from its centres alone
-    data["z_face"] = var(("z_face",), grid.z_faces, "z")
-    data["y_face"] = var(("y_face",), grid.y_faces, "y")
-    data["z_face"][2]["long_name"] = "cell faces in depth"
-    data["y_face"][2]["long_name"] = "cell faces across the width" 
+    data["z_face"] = var(("z_face",), grid.z_faces, "z", positive="down",
+                         long_name="cell faces in depth")
+    data["y_face"] = var(("y_face",), grid.y_faces, "y", long_name="cell faces across the width")
     if fields:
-        coords["field_time"] = var(("field_time",), field_t, "t")
+        coords["field_time"] = var(("field_time",), field_t, "t",
+                                   long_name="output times at which the field V was kept",
+                                   comment="a subset of time (the same values)")
         data["V"] = var(("field_time", "z", "y"), np.array(fields), "V")
-    attrs = {"title": "granular channel flow: mu(I) rheology, Coulomb side walls",
+    version, commit = package_version(), git_commit()
+    attrs = {"Conventions": CONVENTIONS,
+             "title": "granular channel flow: mu(I) rheology, Coulomb side walls",
+             "source": f"granular-mol {version}" + (f" (git {commit})" if commit else ""),
+             "history": f"{record.get('finished', _now())}: "
+                        f"{' '.join(record.get('command', []))}",
              "scene": record.get("scene_toml", ""),
              "command": " ".join(record.get("command", [])),
              "date": record.get("finished", _now()),
-             "version": _package_version(),
+             "version": version, "git_commit": commit or "",
              "versions": json.dumps(_jsonable(record.get("versions", {}))),
              "state": record.get("state", ""), "verdict": str(record.get("verdict", "")),
              "message": str(record.get("message", "")), "backend": str(record.get("backend", "")),
@@ -214,13 +275,13 @@ def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dic
     replace_atomically(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4"))
 
 
-def _package_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
+def write_csv(path: Path, rows) -> None:
+    """A small CSV file, whole or not at all."""
+    import io
 
-    try:
-        return version("granular-mol")
-    except PackageNotFoundError:
-        return "unknown"
+    text = io.StringIO(newline="")
+    csv.writer(text).writerows(rows)
+    write_text_atomically(path, text.getvalue())
 
 
 def _now() -> str:

@@ -239,7 +239,10 @@ def _versions() -> dict:
 
 def run_header(system, *, backend: str, rtol: float, atol: float, command: list[str]) -> dict:
     """What ``run.json`` records before the first step: how the run is set up."""
+    from .provenance import provenance
+
     return {
+        **provenance(),         # version, git_commit (None outside a checkout)
         "command": command, "backend": backend, "rtol": rtol, "atol": atol,
         "form": "dae" if isinstance(system, GranularChannelDAE) else "ode",
         "build": build_name(system), "system": _jsonable(system.describe()),

@@ -195,7 +195,8 @@ def test_netcdf_carries_series_profiles_fields_units_and_provenance(tmp_path):
         np.testing.assert_allclose(ds["Vs"].values, series["Vs"], rtol=1e-9)
         np.testing.assert_allclose(ds["time"].values, series["t"], rtol=1e-9)
         assert ds["V"].shape == (2, 20, 4) and list(ds["field_time"].values) == [1.0, 2.5]
-        assert ds["Vs"].attrs["units"] == "sqrt(g d)" and ds["Vs"].attrs["si_units"] == "m/s"
+        assert ds["Vs"].attrs["units"] == "1" and ds["Vs"].attrs["model_units"] == "sqrt(g d)"
+        assert ds["Vs"].attrs["si_units"] == "m/s"
         assert ds["Vs"].attrs["si_scale"] == pytest.approx(math.sqrt(9.81 * 0.53e-3))
         assert ds.attrs["command"].startswith("granular-flow run --angle 28")
         assert ds.attrs["version"] and ds.attrs["date"].startswith("20")
