@@ -38,7 +38,8 @@ RUN_FILES = ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "profil
              "run.nc", "units.csv", "Vs.png", "Q.png", "h.png", "wall_profiles.png",
              ".run.json.tmp", ".run.nc.tmp", ".units.csv.tmp")
 #: What a sweep writes beside its runs' folders.
-SWEEP_FILES = ("sweep_Vs.png", "sweep_Q.png", "sweep_h.png")
+SWEEP_FILES = ("sweep.nc", "summary.csv", "units.csv", "sweep_Vs.png", "sweep_Q.png",
+               "sweep_h.png", ".sweep.nc.tmp", ".summary.csv.tmp", ".units.csv.tmp")
 #: Highest suffix tried for a default folder name (``theta_28-9999``).
 MAX_SUFFIX = 9999
 

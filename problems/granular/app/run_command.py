@@ -272,7 +272,9 @@ class _SweepSignals:
 def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
               progress: bool) -> int:
     """Every angle of a sweep, each in a process of its own and a folder of
-    its own (``theta_<angle>``, claimed here), then the sweep's plots.
+    its own (``theta_<angle>``, claimed here), then ``summary.csv`` and
+    ``sweep.nc`` (:mod:`~problems.granular.app.sweep_outputs`) and the sweep's
+    plots.
     Raises :class:`~problems.granular.errors.InputError` before anything
     runs if a folder cannot be claimed."""
     import multiprocessing
@@ -316,6 +318,9 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
                         failures.append(outcome.angle)
                     elif outcome.state == "interrupted":
                         stopped.append(outcome)
+        from .sweep_outputs import write_sweep_outputs
+
+        write_sweep_outputs(out, [(p.angle_deg, path) for p, path in runs], command)
         if checked.config.output.plots and series:
             plot_sweep(series, out)
         print(f"outputs in {out}")

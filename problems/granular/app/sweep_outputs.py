@@ -1,0 +1,195 @@
+"""What a sweep writes beside its runs' folders, read back from the runs'
+own files once they have ended (so it says exactly what they say).
+
+``summary.csv``
+    One row per angle, in increasing angle: ``angle_deg, state, t_reached,
+    t_steady, Vs, Q, h, steps, wall_time_s, folder``.  ``Vs, Q, h`` are the
+    values at the run's last output time (the steady state when the run
+    stopped there; ``run.json`` ``"final"``), ``t_steady`` is empty when no
+    steady state was reached, ``steps`` and ``wall_time_s`` are empty for
+    an angle answered without integrating (below the threshold).  An angle
+    whose run never started (a sweep interrupted first) has state
+    ``not run``.  ``units.csv`` beside it gives each column's units.
+
+``sweep.nc`` (CF-1.10, the units as in ``run.nc``; written when the runs
+write NetCDF)
+    Every angle along an ``angle`` dimension.  The scalar series (``Vs, Q,
+    h, lambda, ...``) are ``(angle, time)`` on one time axis, the union of
+    the runs' output times: a sweep's runs share their output times, so
+    this is each run's own axis, and a run that ended earlier (a steady
+    state, a failure, an interruption) is NaN after its last time.  The
+    profiles keep each angle's own grid (the depth of the pile, and so the
+    grid, differs per angle; nothing is interpolated): ``V_wall`` and
+    ``V_centre`` are ``(angle, time, z_index)`` with the auxiliary
+    coordinate ``z(angle, z_index)``, ``z_front`` is ``(angle, time,
+    y_index)`` with ``y(angle, y_index)``, and the cell faces are
+    ``z_face(angle, z_face_index)`` and ``y_face(angle, y_face_index)``; a
+    shorter grid is NaN-padded.  The fields ``V(y, z)`` stay in the runs'
+    ``run.nc``.  ``state``, ``t_reached`` and ``t_steady`` are per angle.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import replace_atomically
+from ..model.params import TIME_UNIT_S
+from .outputs import CONVENTIONS, VARIABLES, _now, cf_attrs, write_csv
+from .provenance import git_commit, package_version
+
+#: The columns of ``summary.csv``.
+SUMMARY_COLUMNS = ("angle_deg", "state", "t_reached", "t_steady", "Vs", "Q", "h", "steps",
+                   "wall_time_s", "folder")
+#: (model units, SI scale, SI units, long name) of the summary's columns
+#: that are not in :data:`~problems.granular.app.outputs.VARIABLES`.
+_SUMMARY_UNITS = {
+    "angle_deg": ("degree", 1.0, "degree", "inclination of the channel"),
+    "state": ("", "", "", "how the run ended (finished, failed, interrupted, not integrated, "
+                          "not run)"),
+    "t_reached": VARIABLES["t"][:3] + ("last output time reached",),
+    "t_steady": VARIABLES["t"][:3] + ("time at which the steady state was detected "
+                                      "(empty: not reached)",),
+    "steps": ("1", 1.0, "1", "steps taken by the integrator"),
+    "wall_time_s": ("s", 1.0, "s", "wall-clock time of the solve"),
+    "folder": ("", "", "", "the run's folder, beside this file"),
+}
+#: Extra dimension of each grid variable of a run in ``sweep.nc``.
+_GRIDS = {"z": "z_index", "y": "y_index", "z_face": "z_face_index", "y_face": "y_face_index"}
+
+
+def summary_units(name: str) -> tuple:
+    return _SUMMARY_UNITS.get(name) or VARIABLES[name]
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _number(value):
+    """A number of ``run.json`` as a CSV cell (empty: absent)."""
+    if value is None or isinstance(value, str):
+        return ""
+    return f"{float(value):.10g}"
+
+
+def summary_row(angle: float, folder: Path) -> list[str]:
+    record = _read_json(folder / "run.json")
+    if record is None:
+        return [repr(float(angle)), "not run"] + [""] * 7 + [folder.name]
+    final = record.get("final") or {}
+    stats = record.get("stats") or {}
+    return [repr(float(angle)), str(record.get("state", "")), _number(record.get("t_reached")),
+            _number(record.get("t_steady")), _number(final.get("Vs")), _number(final.get("Q")),
+            _number(final.get("h")), _number(stats.get("n_steps")),
+            _number(record.get("wall_time_s")), folder.name]
+
+
+def write_sweep_outputs(out: Path, runs, command: list[str]) -> None:
+    """``summary.csv``, its ``units.csv`` and (when the runs wrote
+    ``run.nc``) ``sweep.nc`` into ``out``, from ``runs``: ``(angle, folder)``
+    of every angle of the sweep."""
+    runs = sorted(((float(a), Path(f)) for a, f in runs), key=lambda r: r[0])
+    write_csv(out / "summary.csv", [list(SUMMARY_COLUMNS)] + [summary_row(a, f) for a, f in runs])
+    units = [["file", "column", "model_units", "si_scale", "si_units", "long_name"]]
+    for name in SUMMARY_COLUMNS:
+        model, si, si_units, long_name = summary_units(name)
+        units.append(["summary.csv", name, model, repr(float(si)) if si != "" else "",
+                      si_units, long_name])
+    write_csv(out / "units.csv", units)
+    write_sweep_netcdf(out / "sweep.nc", runs, command)
+
+
+def write_sweep_netcdf(path: Path, runs, command: list[str]) -> bool:
+    """``sweep.nc`` (see the module docstring); ``False`` (nothing written)
+    when no run wrote a ``run.nc``."""
+    import xarray as xr
+
+    angles = np.array([a for a, _ in runs])
+    loaded = []
+    for _, folder in runs:
+        nc = folder / "run.nc"
+        if nc.is_file():
+            with xr.open_dataset(nc) as ds:
+                loaded.append(ds.load())
+        else:
+            loaded.append(None)
+    present = [ds for ds in loaded if ds is not None]
+    if not present:
+        return False
+    times = np.unique(np.concatenate([ds["time"].values for ds in present]))
+    size = {dim: max(ds.sizes.get(grid, 0) for ds in present) for grid, dim in _GRIDS.items()}
+    nan = np.nan
+
+    def blank(*shape):
+        return np.full(shape, nan)
+
+    series: dict = {}
+    attrs: dict = {}
+    grids = {g: blank(len(runs), size[d]) for g, d in _GRIDS.items()}
+    for i, ds in enumerate(loaded):
+        if ds is None:
+            continue
+        rows = np.searchsorted(times, ds["time"].values)
+        for g in _GRIDS:
+            if g in ds:
+                grids[g][i, : ds.sizes[g]] = ds[g].values
+                attrs.setdefault(g, dict(ds[g].attrs))
+        for name, var in ds.data_vars.items():
+            if "field_time" in var.dims:
+                continue
+            dims = var.dims
+            if dims == ("time",):
+                key = (name, ("angle", "time"))
+                shape = (len(runs), times.size)
+            elif len(dims) == 2 and dims[0] == "time" and dims[1] in _GRIDS:
+                key = (name, ("angle", "time", _GRIDS[dims[1]]))
+                shape = (len(runs), times.size, size[_GRIDS[dims[1]]])
+            else:
+                continue
+            if name not in series:
+                series[name] = (key[1], blank(*shape))
+                attrs[name] = dict(var.attrs)
+            target = series[name][1]
+            if len(shape) == 2:
+                target[i, rows] = var.values
+            else:
+                target[i, rows, : var.shape[1]] = var.values
+    records = [_read_json(folder / "run.json") or {} for _, folder in runs]
+
+    def per_angle(key):
+        return np.array([nan if r.get(key) is None or isinstance(r.get(key), str)
+                         else float(r[key]) for r in records])
+
+    data = {name: (dims, values, attrs[name]) for name, (dims, values) in series.items()}
+    data["state"] = (("angle",), np.array([r.get("state", "not run") for r in records], object),
+                     {"long_name": "how the run ended"})
+    data["t_reached"] = (("angle",), per_angle("t_reached"),
+                         {**cf_attrs("t"), "long_name": "last output time reached"})
+    data["t_steady"] = (("angle",), per_angle("t_steady"),
+                        {**cf_attrs("t"), "long_name": "time at which the steady state was "
+                                                       "detected (NaN: not reached)"})
+    time_attrs = dict(present[0]["time"].attrs)
+    coords = {"angle": (("angle",), angles, {"units": "degree",
+                                             "long_name": "inclination of the channel"}),
+              "time": (("time",), times, time_attrs),
+              "time_s": (("time",), times * TIME_UNIT_S, dict(present[0]["time_s"].attrs)),
+              "folder": (("angle",), np.array([f.name for _, f in runs], object),
+                         {"long_name": "the run's folder, beside this file"})}
+    for g, d in _GRIDS.items():
+        coords[g] = (("angle", d), grids[g], attrs.get(g, cf_attrs(g.split("_")[0])))
+    version, commit = package_version(), git_commit()
+    ds = xr.Dataset(data, coords=coords, attrs={
+        "Conventions": CONVENTIONS,
+        "title": "granular channel flow: a sweep over the inclination",
+        "source": f"granular-mol {version}" + (f" (git {commit})" if commit else ""),
+        "history": f"{_now()}: {' '.join(command)}", "command": " ".join(command),
+        "date": _now(), "version": version, "git_commit": commit or "",
+        "length_unit": "d (grain diameter, 0.53 mm)", "time_unit": "sqrt(d/g)",
+        "velocity_unit": "sqrt(g d)"})
+    replace_atomically(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4"))
+    return True
