@@ -68,10 +68,12 @@ END_SERIES = ("Vs_error", "Q_error")
 #: The CF version ``run.nc`` and ``sweep.nc`` follow.
 CONVENTIONS = "CF-1.10"
 #: ``axis`` (and ``positive``) of the coordinates; z is depth measured down
-#: from the free surface, normal to the inclined bed.  No CF standard name
-#: fits z or y (``depth`` is vertical, z is not on a slope), nor the flow
-#: variables; ``time_s`` is the one ``standard_name``.
-AXES = {"time": {"axis": "T"}, "z": {"axis": "Z", "positive": "down"}, "y": {"axis": "Y"}}
+#: from the free surface, normal to the inclined bed.  ``time`` has no
+#: ``axis``: CF's T axis asks for units "<unit> since <date>", and the model's
+#: time has neither a date nor a physical unit (``time_s`` is the CF time).
+#: No CF standard name fits z or y (``depth`` is vertical, z is not on a
+#: slope), nor the flow variables; ``time_s`` is the one ``standard_name``.
+AXES = {"time": {}, "z": {"axis": "Z", "positive": "down"}, "y": {"axis": "Y"}}
 
 
 def cf_attrs(name: str) -> dict:

@@ -180,8 +180,11 @@ def write_sweep_netcdf(path: Path, runs, command: list[str]) -> bool:
               "time_s": (("time",), times * TIME_UNIT_S, dict(present[0]["time_s"].attrs)),
               "folder": (("angle",), np.array([f.name for _, f in runs], object),
                          {"long_name": "the run's folder, beside this file"})}
-    for g, d in _GRIDS.items():
-        coords[g] = (("angle", d), grids[g], attrs.get(g, cf_attrs(g.split("_")[0])))
+    for g, d in _GRIDS.items():     # the faces: variables (no series lies on them)
+        grid_attrs = dict(attrs.get(g, cf_attrs(g.split("_")[0])))
+        if g.endswith("_face"):
+            grid_attrs.pop("positive", None)        # CF: on a vertical coordinate only
+        (data if g.endswith("_face") else coords)[g] = (("angle", d), grids[g], grid_attrs)
     version, commit = package_version(), git_commit()
     ds = xr.Dataset(data, coords=coords, attrs={
         "Conventions": CONVENTIONS,
@@ -191,5 +194,9 @@ def write_sweep_netcdf(path: Path, runs, command: list[str]) -> bool:
         "date": _now(), "version": version, "git_commit": commit or "",
         "length_unit": "d (grain diameter, 0.53 mm)", "time_unit": "sqrt(d/g)",
         "velocity_unit": "sqrt(g d)"})
-    replace_atomically(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4"))
+    # the labels as character arrays, which every CF reader takes (not all
+    # take NetCDF-4 variable-length strings)
+    chars = {name: {"dtype": "S1"} for name in ("state", "folder")}
+    replace_atomically(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4",
+                                                      encoding=chars))
     return True

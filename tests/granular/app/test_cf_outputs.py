@@ -59,8 +59,10 @@ def check_cf(ds) -> list[str]:
     z = ds["z"].attrs
     if z.get("positive") != "down" or z.get("axis") != "Z":
         problems.append(f"z: positive {z.get('positive')!r}, axis {z.get('axis')!r}")
-    if ds["time"].attrs.get("axis") != "T" or ds["y"].attrs.get("axis") != "Y":
-        problems.append("time or y without its axis")
+    if ds["y"].attrs.get("axis") != "Y":
+        problems.append("y without its axis")
+    if "axis" in ds["time"].attrs:          # a T axis needs units "<unit> since <date>"
+        problems.append("time (model units) has an axis")
     if ds["time_s"].attrs.get("standard_name") != "time" or ds["time_s"].attrs["units"] != "s":
         problems.append(f"time_s: {ds['time_s'].attrs}")
     return problems
@@ -75,7 +77,7 @@ def test_the_checks_catch_what_they_check():
                              "y": ("y", [0.0], {"units": "1", "long_name": "y"})})
     problems = "\n".join(check_cf(bad))
     for words in ("Conventions", "Vs: units 'sqrt(g d)' do not parse", "h: no units", "z:",
-                  "time or y", "time_s"):
+                  "y without", "time_s"):
         assert words in problems, problems
     assert not parses_as_udunits("sqrt(d/g)")
 
