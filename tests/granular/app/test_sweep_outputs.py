@@ -80,8 +80,10 @@ def test_summary_csv_has_each_runs_record(sweep):
         record = json.loads((sweep / row["folder"] / "run.json").read_text())
         assert row["state"] == record["state"]
         assert float(row["t_reached"]) == record["t_reached"]
-        assert row["t_steady"] == ("" if record.get("t_steady") is None
-                                   else pytest.approx(record["t_steady"]))
+        if record.get("t_steady") is None:
+            assert row["t_steady"] == ""
+        else:
+            assert float(row["t_steady"]) == pytest.approx(record["t_steady"], rel=1e-9)
         for k in ("Vs", "Q", "h"):
             assert float(row[k]) == pytest.approx(record["final"][k], rel=1e-9, abs=1e-300)
         if record["state"] == "not integrated":          # below the threshold: at rest
@@ -122,18 +124,33 @@ def test_overwrite_replaces_the_sweep_files_and_nothing_else(tmp_path):
                                                      "units.csv"]
 
 
-def test_grids_of_different_sizes_and_a_run_that_never_started(tmp_path):
-    for name, grid in (("a", "4x20"), ("b", "4x10")):
-        assert main(["run", "--angle", "28", "--out", str(tmp_path / name), "--grid", grid,
-                     "--t-end", "2", "--quiet", "--no-plots"]) == 0
+def test_grids_times_and_ends_that_differ_and_a_run_that_never_started(tmp_path):
+    """Two grids of different sizes, a run stopped at its steady state on
+    output times of its own, and an angle that never ran."""
+    for name, args in (("a", ["--angle", "28", "--grid", "4x20", "--t-end", "2"]),
+                       ("b", ["--angle", "28", "--grid", "4x10", "--t-end", "2"]),
+                       ("c", ["--angle", "26.1", "--grid", "4x20", "--t-end", "1000",
+                              "--stop-steady", "1e-3", "--steady-window", "10"])):
+        assert main(["run", *args, "--out", str(tmp_path / name), "--quiet", "--no-plots"]) == 0
     write_sweep_outputs(tmp_path, [(30.0, tmp_path / "never"), (28.0, tmp_path / "a"),
-                                   (28.5, tmp_path / "b")], ["granular-flow", "sweep"])
+                                   (28.5, tmp_path / "b"), (26.1, tmp_path / "c")],
+                        ["granular-flow", "sweep"])
     rows = _summary(tmp_path / "summary.csv")
-    assert [r["state"] for r in rows] == ["finished", "finished", "not run"]
+    assert [r["state"] for r in rows] == ["finished"] * 3 + ["not run"]
+    steady = json.loads((tmp_path / "c" / "run.json").read_text())
+    assert steady["t_steady"] is not None
+    assert float(rows[0]["t_steady"]) == pytest.approx(steady["t_steady"], rel=1e-9)
+    assert float(rows[0]["Vs"]) == pytest.approx(steady["final"]["Vs"], rel=1e-9)
+    assert rows[1]["t_steady"] == "" and rows[3]["Vs"] == "" and rows[3]["folder"] == "never"
     with xr.open_dataset(tmp_path / "sweep.nc") as swept:
-        assert list(swept["angle"].values) == [28.0, 28.5, 30.0]
+        assert list(swept["angle"].values) == [26.1, 28.0, 28.5, 30.0]
         assert swept.sizes["z_index"] == 20
-        for i, name in ((0, "a"), (1, "b")):
+        for i, name in ((0, "c"), (1, "a"), (2, "b")):
             with xr.open_dataset(tmp_path / name / "run.nc") as run:
                 _same_as_the_run(swept, i, run)
-        assert np.isnan(swept["Vs"].values[2]).all() and swept["state"].values[2] == "not run"
+                later = swept["time"].values > run["time"].values[-1]
+                assert np.isnan(swept["Vs"].values[i][later]).all()
+        assert swept["time"].values[-1] == steady["t_reached"]       # the union of the times
+        assert np.isnan(swept["Vs"].values[3]).all() and swept["state"].values[3] == "not run"
+        assert swept["t_steady"].values[0] == steady["t_steady"]
+        assert np.isnan(swept["t_steady"].values[1])
