@@ -3,9 +3,10 @@
 :class:`RunWriter` is an observer of the solve.  It writes ``run.json`` with
 ``"state": "running"`` before the first step, appends a row to
 ``timeseries.csv`` (and ``profiles.csv``) at every output time and flushes it
-(``units.csv`` beside them gives every column's units), and at the end, however the run ended (finished, failed, interrupted, or a
-crash), writes ``profiles.npz``, ``run.nc`` (NetCDF-4 through xarray) and the
-final ``run.json`` from what it has.  So an interrupted run keeps every output
+(``units.csv`` beside them gives every column's units), and at the end,
+however the run ended (finished, failed, interrupted, or a crash), writes
+``profiles.npz``, ``run.nc`` (NetCDF-4 through xarray) and the final
+``run.json`` from what it has.  So an interrupted run keeps every output
 time it reached, and ``run.json`` says where it stopped; a process killed
 outright keeps the CSV rows and a ``run.json`` that still says ``running``.
 
@@ -16,10 +17,10 @@ times in sqrt(d/g), velocities in sqrt(g d), flow rate in d sqrt(g d).
 model's dimensionless value with ``units = "1"``, and says in attributes what
 it is measured in (``model_units``, e.g. ``"sqrt(g d)"``) and how to get SI
 (``si_scale`` times the value is in ``si_units``).  Why "1" rather than a
-scaled SI unit such as ``"0.00053 m"``: the solution is the same for every
-grain size d (it depends on the angle and the material's dimensionless
-parameters only), so binding the numbers to one d in ``units`` would state
-more than the model knows; and the model's own names (``"d"``, read by UDUNITS
+scaled SI unit such as ``"0.00053 m"``: the numbers hold for every grain
+size d with the same dimensionless parameters (the width and depth in d, the
+friction coefficients, I0, ...), so binding them to one d in ``units`` would
+state more than the model knows; and the model's own names (``"d"``, read by UDUNITS
 as a day, ``"sqrt(d/g)"``) are not units a CF reader can parse.  The one
 exception is ``time_s``, the output times in seconds for d = 0.53 mm, an
 auxiliary coordinate on the ``time`` axis with ``standard_name = "time"``,
