@@ -36,10 +36,12 @@ LOCK_NAME = ".granular-flow.lock"
 #: files replaced atomically.
 FIGURES = ("summary", "Vs", "Q", "h", "wall_profiles")
 RUN_FILES = ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "profiles.npz",
-             "run.nc", *(f"{name}.{fmt}" for name in FIGURES for fmt in ("png", "pdf", "svg")),
-             ".run.json.tmp", ".run.nc.tmp")
+             "run.nc", "units.csv",
+             *(f"{name}.{fmt}" for name in FIGURES for fmt in ("png", "pdf", "svg")),
+             ".run.json.tmp", ".run.nc.tmp", ".units.csv.tmp")
 #: What a sweep writes beside its runs' folders.
-SWEEP_FILES = ("sweep_Vs.png", "sweep_Q.png", "sweep_h.png")
+SWEEP_FILES = ("sweep.nc", "summary.csv", "units.csv", "sweep_Vs.png", "sweep_Q.png",
+               "sweep_h.png", ".sweep.nc.tmp", ".summary.csv.tmp", ".units.csv.tmp")
 #: Highest suffix tried for a default folder name (``theta_28-9999``).
 MAX_SUFFIX = 9999
 
