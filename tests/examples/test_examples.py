@@ -45,7 +45,7 @@ def test_sweep_dataset_has_an_angle_dimension(tmp_path):
     assert ds["Vs"].dims == ("angle", "time") and ds["V_wall"].dims == ("angle", "time", "z")
     final = ds["Vs"].isel(time=-1).values
     assert np.all(final > 0) and np.all(np.diff(final) > 0)
-    assert ds["Vs"].attrs["units"] == "sqrt(g d)" and ds.sizes["time"] > 100
+    assert ds["Vs"].attrs["model_units"] == "sqrt(g d)" and ds.sizes["time"] > 100
     assert "angle = 28.0" in str(ds["scene"].sel(angle=28.0).values)
     assert ds["verdict"].dims == ("angle",)
 

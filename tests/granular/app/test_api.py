@@ -38,9 +38,9 @@ def test_a_run_writes_nothing_and_its_dataset_is_the_run_nc_of_the_cli(tmp_path,
     assert main(["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet",
                  "--out", str(tmp_path / "cli")]) == 0
     cli = xr.load_dataset(tmp_path / "cli" / "run.nc")
-    _same_dataset(ds, cli, skip_attrs=("date", "command", "versions"))
+    _same_dataset(ds, cli, skip_attrs=("date", "command", "history", "versions"))
     np.testing.assert_allclose(ds["Vs"], result.solution["Vs"])
-    assert ds["Vs"].attrs["units"] == "sqrt(g d)"
+    assert ds["Vs"].attrs["units"] == "1" and ds["Vs"].attrs["model_units"] == "sqrt(g d)"
 
 
 def test_out_writes_the_files_of_the_cli_and_to_xarray_is_its_run_nc(tmp_path):
