@@ -102,20 +102,28 @@ def plot_run(sol, z: np.ndarray, out: Path, angle: float, t_steady: float | None
     plt.close(fig)
 
 
-def plot_sweep(series: dict, out: Path) -> None:
-    """``series``: angle -> (t, Vs, Q, h) arrays."""
+def plot_sweep(series: dict, out: Path, log_time: bool = True) -> None:
+    """``series``: angle -> (t, Vs, Q, h) arrays; one figure per observable,
+    the angles in a sequential colour map, SI units on the right."""
+    from .outputs import VARIABLES
+
     plt = _plt()
-    names = {"Vs": (1, r"$V_s$ [$\sqrt{gd}$]"), "Q": (2, r"$Q$ [$d\sqrt{gd}$]"),
-             "h": (3, r"$\langle h\rangle$ [d]")}
-    for key, (col, label) in names.items():
+    names = {"Vs": (1, r"$V_s$ [$\sqrt{gd}$]", 1.0, "m/s"),
+             "Q": (2, r"$Q$ [$d\sqrt{gd}$]", 1e6, "mm$^2$/s"),
+             "h": (3, r"$\langle h\rangle$ [d]", 1e3, "mm")}
+    angles = sorted(series)
+    colours = plt.cm.viridis(np.linspace(0.0, 0.9, max(len(angles), 1)))
+    for key, (col, label, extra, si) in names.items():
         fig, ax = plt.subplots(figsize=(5.5, 4))
-        for angle in sorted(series):
+        for angle, colour in zip(angles, colours):
             data = series[angle]
-            ax.plot(data[0], data[col], label=rf"{angle:g}$^\circ$")
-        ax.set_xlabel(r"$t$ [$\sqrt{d/g}$]")
+            ax.plot(data[0], data[col], color=colour, label=rf"{angle:g}$^\circ$")
         ax.set_ylabel(label)
+        _si_twin(ax, VARIABLES[key][1] * extra, si)
+        t = np.concatenate([np.asarray(series[a][0]) for a in angles]) if angles else np.zeros(1)
+        _time_axis(ax, np.unique(t), log_time)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, title=r"$\theta$", title_fontsize=8)
         fig.tight_layout()
         fig.savefig(out / f"sweep_{key}.png", dpi=120)
         plt.close(fig)

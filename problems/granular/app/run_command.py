@@ -361,7 +361,7 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
 
         write_sweep_outputs(out, [(p.angle_deg, path) for p, path in runs], command)
         if checked.config.output.plots and series:
-            plot_sweep(series, out)
+            plot_sweep(series, out, log_time=checked.config.output.log_time)
         print(f"outputs in {out}")
         if signals.received is not None or stopped:
             signum = signals.received or stopped[0].signum
