@@ -3,13 +3,23 @@ every error turned into a message and an exit status (docs/cli.md "Exit
 status"); ``--debug`` shows the traceback instead."""
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 
 import mol
 
 from .app.cli import main
 from .errors import InputError
 from .model.params import ParameterError
+
+
+class _Terminated(BaseException):
+    """SIGTERM outside a run's own handling: unwinds like Ctrl-C."""
+
+
+def _terminated(signum, frame) -> None:
+    raise _Terminated()
 
 
 def entry(argv=None) -> int:
@@ -20,8 +30,16 @@ def entry(argv=None) -> int:
     1 stays the integration that failed."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
+    if threading.current_thread() is threading.main_thread():
+        # SIGTERM ends every command as Ctrl-C does, so that its folder's lock
+        # and staging are cleaned up on the way out (run and sweep install
+        # their own handlers, which stop at the next output time instead)
+        signal.signal(signal.SIGTERM, _terminated)
     try:
         return main(argv)
+    except _Terminated:
+        print("granular-flow: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("granular-flow: interrupted", file=sys.stderr)
         return 130

@@ -19,7 +19,7 @@ CHOSEN = {"grid": "--grid", "spacing": "--spacing", "surface_spacing": "--surfac
 #: The model inputs the error model was measured at (dest -> flag): must keep their defaults.
 MEASURED_AT = {"width": "--width", "depth": "--depth", "delta": "--delta", "eps": "--eps",
                "mu_s": "--mu-s", "mu_2": "--mu-2", "mu_w": "--mu-w", "I0": "--I0",
-               "phi": "--phi", "walls": "--no-walls", "full_channel": "--full-channel",
+               "phi": "--phi", "walls": "--walls", "full_channel": "--full-channel",
                "angle_step": "--angle-step", "angle_ramp": "--angle-ramp", "form": "--form"}
 #: The error model's times reach this far.
 T_END_MAX = 200.0
@@ -37,7 +37,8 @@ def choose_for_target(config, name) -> error_model.Choice:
     if not (isinstance(target, (int, float)) and math.isfinite(target) and 0 < target < 1):
         raise InputError(f"{flag} = {target!r} is invalid: allowed 0 < E < 1 (a relative error)")
     for dest, other in CHOSEN.items():
-        if dest in config.given:
+        # a scene's grid = "auto" is the default grid: the one the model chooses from
+        if dest in config.given and not (dest == "grid" and config.numerics.grid is None):
             raise InputError(f"{flag} chooses the grid and the tolerances itself: allowed "
                              f"without {name(dest, other)}")
     backend = config.numerics.backend
@@ -124,6 +125,11 @@ def estimate_record(values: dict, extra: dict, times) -> tuple[dict, dict]:
 
 def describe_estimate(record: dict) -> str:
     m = record["max_from_t1"]
-    return ("estimated error from t = 1: " + ", ".join(
+    text = "estimated error from t = 1: " + ", ".join(
         f"{k} {m[k]['total']:.1e} (space {m[k]['space']:.1e}, time {m[k]['time']:.1e})"
-        for k in m))
+        for k in m)
+    failed = [f"{part}: {how}" for part, how in record["method"].items()
+              if "failed" in how or "not run" in how]
+    if failed:
+        text += "; the estimate is incomplete (" + "; ".join(failed) + ")"
+    return text

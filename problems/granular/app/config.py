@@ -11,6 +11,8 @@ Units: lengths in grain diameters d, times in sqrt(d/g), angles in degrees.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import dataclasses
 from dataclasses import dataclass, field
 
@@ -311,7 +313,8 @@ class RunConfig:
         if n.error_estimate:
             numerics["error_estimate"] = True
         if n.initial is not None:
-            numerics["initial"] = str(n.initial)
+            # absolute: the scene reruns from wherever it is read
+            numerics["initial"] = str(Path(n.initial).resolve())
             if n.initial_time is not None:
                 numerics["initial_time"] = n.initial_time
         if n.dt is not None:

@@ -35,13 +35,27 @@ LOCK_NAME = ".granular-flow.lock"
 #: these and only these); the dot files are the temporary names of the
 #: files replaced atomically.
 FIGURES = ("summary", "Vs", "Q", "h", "wall_profiles")
-RUN_FILES = ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "profiles.npz",
-             "run.nc", "units.csv",
-             *(f"{name}.{fmt}" for name in FIGURES for fmt in ("png", "pdf", "svg")),
-             ".run.json.tmp", ".run.nc.tmp", ".units.csv.tmp")
+
+
+def run_files(plot_format: str = "png") -> tuple:
+    """The files a run writes, its figures in ``plot_format`` (``--overwrite``
+    replaces these and only these: a figure in another format is not this
+    run's and stays)."""
+    return ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "profiles.npz",
+            "run.nc", "units.csv", *(f"{name}.{plot_format}" for name in FIGURES),
+            ".run.json.tmp", ".run.nc.tmp", ".units.csv.tmp")
+
+
+RUN_FILES = run_files("png")
 #: What a sweep writes beside its runs' folders.
-SWEEP_FILES = ("sweep.nc", "summary.csv", "units.csv", "sweep_Vs.png", "sweep_Q.png",
-               "sweep_h.png", ".sweep.nc.tmp", ".summary.csv.tmp", ".units.csv.tmp")
+def sweep_files(plot_format: str = "png") -> tuple:
+    """What a sweep writes beside its runs' folders, its figures in ``plot_format``."""
+    return ("sweep.nc", "summary.csv", "units.csv",
+            *(f"sweep_{k}.{plot_format}" for k in ("Vs", "Q", "h")),
+            ".sweep.nc.tmp", ".summary.csv.tmp", ".units.csv.tmp")
+
+
+SWEEP_FILES = sweep_files("png")
 #: Highest suffix tried for a default folder name (``theta_28-9999``).
 MAX_SUFFIX = 9999
 

@@ -102,7 +102,7 @@ def plot_run(sol, z: np.ndarray, out: Path, angle: float, t_steady: float | None
     plt.close(fig)
 
 
-def plot_sweep(series: dict, out: Path, log_time: bool = True) -> None:
+def plot_sweep(series: dict, out: Path, log_time: bool = True, fmt: str = "png") -> None:
     """``series``: angle -> (t, Vs, Q, h) arrays; one figure per observable,
     the angles in a sequential colour map, SI units on the right."""
     from .outputs import VARIABLES
@@ -125,5 +125,5 @@ def plot_sweep(series: dict, out: Path, log_time: bool = True) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, title=r"$\theta$", title_fontsize=8)
         fig.tight_layout()
-        fig.savefig(out / f"sweep_{key}.png", dpi=120)
+        fig.savefig(out / f"sweep_{key}.{fmt}", dpi=120)
         plt.close(fig)

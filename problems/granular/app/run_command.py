@@ -322,18 +322,20 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
 
     from tqdm import tqdm
 
-    from .output_folder import SWEEP_FILES, OutputFolder, claim_out, folder_label
+    from .output_folder import OutputFolder, claim_out, folder_label, run_files, sweep_files
     from .plots import plot_sweep
 
+    fmt = checked.config.output.plot_format
     with ExitStack() as held:
         folder = held.enter_context(claim_out(out_arg, overwrite=overwrite,
-                                              default="sweep", names=SWEEP_FILES))
+                                              default="sweep", names=sweep_files(fmt)))
         out = folder.path
         folder.clear_known()
         runs = []
         for p in checked.params:
             sub = held.enter_context(OutputFolder(out / f"theta_{folder_label(p.angle_deg)}",
-                                                  overwrite=overwrite).claim())
+                                                  overwrite=overwrite,
+                                                  names=run_files(fmt)).claim())
             sub.clear_known()
             runs.append((p, sub.path))
         series, failures, stopped = {}, [], []
@@ -361,7 +363,8 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
 
         write_sweep_outputs(out, [(p.angle_deg, path) for p, path in runs], command)
         if checked.config.output.plots and series:
-            plot_sweep(series, out, log_time=checked.config.output.log_time)
+            plot_sweep(series, out, log_time=checked.config.output.log_time,
+                       fmt=checked.config.output.plot_format)
         print(f"outputs in {out}")
         if signals.received is not None or stopped:
             signum = signals.received or stopped[0].signum

@@ -60,6 +60,8 @@ def check_run(config: RunConfig, angles=None, *, sweep: bool = False) -> Checked
     config = replace(config, numerics=replace(config.numerics,
                                               solver_options=_check_solver(config)))
     _check_output(config)
+    if config.numerics.error_estimate:
+        _check_error_estimate(config, params[0], name)
     if config.numerics.initial is not None:
         if sweep:
             raise InputError(f"{name('initial', '--initial')} is for run: allowed there only")
@@ -72,6 +74,33 @@ def check_run(config: RunConfig, angles=None, *, sweep: bool = False) -> Checked
     for p in params:
         warn_shallow(p, schedule_angles(config, p.angle_deg))
     return Checked(config, tuple(params), accuracy)
+
+
+def _check_error_estimate(config: RunConfig, params, name) -> None:
+    """``--error-estimate`` needs a grid that coarsens, an adaptive backend
+    (its time part is the change at ten times the tolerance), output times
+    from t = 1 (where it is reported) and a start from rest (the coarse grid
+    has no stored state)."""
+    import mol
+
+    from ..model.converged import ERROR_FROM
+
+    flag = name("error_estimate", "--error-estimate")
+    n = config.numerics
+    if n.backend in mol.FIXED_STEP_METHODS:
+        raise InputError(f"{flag}: its time part reruns at ten times the tolerance, which a "
+                         f"fixed step does not have: allowed an adaptive backend (got "
+                         f"{name('backend', '--backend')} {n.backend})")
+    if n.initial is not None:
+        raise InputError(f"{flag}: the coarser grid has no stored state to start from: "
+                         f"allowed without {name('initial', '--initial')}")
+    if not config.output.t_end > ERROR_FROM:
+        raise InputError(f"{flag} is reported from t = {ERROR_FROM:g}: allowed with "
+                         f"{name('t_end', '--t-end')} > {ERROR_FROM:g}")
+    coarse = params.refined(0.5)
+    if (coarse.cells_y, coarse.cells_z) == (params.cells_y, params.cells_z):
+        raise InputError(f"{flag}: the grid ({params.cells_y}x{params.cells_z}) is too small to "
+                         f"coarsen by 2: allowed a grid of at least 4 x 6 cells")
 
 
 def _check_solver(config: RunConfig) -> dict:

@@ -265,8 +265,10 @@ def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, 
         for spec in adaptive:
             _, extra = method_options(spec)
             for rtol in tolerances:
-                settings.append((spec, f"rtol={rtol:.0e}", dict(
-                    rtol=rtol, atol=rtol * 1e-4, max_steps=ADAPTIVE_MAX_STEPS, **extra)))
+                # the method's own options win over the study's step limit
+                settings.append((spec, f"rtol={rtol:.0e}", {
+                    "rtol": rtol, "atol": rtol * 1e-4, "max_steps": ADAPTIVE_MAX_STEPS,
+                    **extra}))
         for method in fixed:
             for dt in steps:
                 settings.append((method, f"dt={dt:g}", dict(

@@ -33,9 +33,14 @@ def run_command(args, command: list[str]) -> int:
     anything is written."""
     from ..run_command import exit_status_of, report_run, run_one
 
+    from ..initial import check_outside
+    from ..output_folder import run_files
+
     checked = check_inputs(args)
     config = checked.config
-    folder = claim_out(args.out, overwrite=args.overwrite,
+    check_outside(config, args.out, config.label)
+    folder = claim_out(args.out, overwrite=args.overwrite, names=run_files(
+        config.output.plot_format),
                        default=config.name or f"theta_{folder_label(config.inclination.angle)}")
     with folder:
         folder.clear_known()
