@@ -12,6 +12,8 @@ Units: lengths in grain diameters d, times in sqrt(d/g), angles in degrees.
 """
 from __future__ import annotations
 
+import os
+
 import dataclasses
 import difflib
 import json
@@ -114,6 +116,10 @@ def configure(scene_or_config=None, **overrides) -> RunConfig:
         given = base.given | frozenset(values)
     else:
         scene = None
+        if scene_or_config is not None and not isinstance(scene_or_config, (str, os.PathLike)):
+            raise InputError(f"scene_or_config = {scene_or_config!r} is invalid: allowed a scene "
+                             f"file's path, a shipped scene's name, a RunConfig or None "
+                             f"(the angle goes by keyword: run(angle=28))")
         if scene_or_config is not None:
             from .scene import SceneError, read_scene
 

@@ -87,3 +87,10 @@ def test_sigterm_ends_a_study_and_leaves_no_lock(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err
     assert not (out / ".granular-flow.lock").exists()
+
+
+def test_the_api_names_a_scene_of_the_wrong_type():
+    import problems.granular as granular
+
+    with pytest.raises(granular.InputError, match="run\\(angle=28\\)"):
+        granular.run(42)
