@@ -12,11 +12,10 @@ Units: lengths in grain diameters d, times in sqrt(d/g), angles in degrees.
 """
 from __future__ import annotations
 
-import os
-
 import dataclasses
 import difflib
 import json
+import os
 from pathlib import Path
 
 import numpy as np
