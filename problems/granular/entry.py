@@ -18,7 +18,13 @@ class _Terminated(BaseException):
     """SIGTERM outside a run's own handling: unwinds like Ctrl-C."""
 
 
+#: Set once SIGTERM came: an exception raised inside compiled code (numba)
+#: reaches Python as a SystemError wrapping it, which still means "terminated".
+_SIGTERM_RECEIVED = []
+
+
 def _terminated(signum, frame) -> None:
+    _SIGTERM_RECEIVED.append(signum)
     raise _Terminated()
 
 
@@ -63,6 +69,9 @@ def entry(argv=None) -> int:
         print(f"granular-flow: error: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:     # noqa: BLE001 - the last word: a message, not a traceback
+        if _SIGTERM_RECEIVED:
+            print("granular-flow: terminated (SIGTERM)", file=sys.stderr)
+            return 143
         if debug:
             raise
         print(f"granular-flow: internal error: {type(exc).__name__}: {exc} (a bug; --debug "
