@@ -17,20 +17,17 @@ from problems.granular.cli import main
 from problems.granular.app import provenance
 from problems.granular.model.params import TIME_UNIT_S
 
-xr = pytest.importorskip("xarray")
+import xarray as xr  # noqa: E402  (a dependency of the package: never skipped)
 
 SMALL = ["--grid", "4x20", "--t-end", "3", "--quiet", "--no-plots"]
 #: What the outputs may say in ``units`` when no UDUNITS parser is installed.
-KNOWN_UNITS = {"1", "s", "m", "m/s", "m^2/s", "degree"}
 
 
 def parses_as_udunits(units: str) -> bool:
-    """``units`` is a unit UDUNITS reads (through cf_units when it is
-    installed, else against :data:`KNOWN_UNITS`, which it reads)."""
-    try:
-        import cf_units
-    except ImportError:
-        return units in KNOWN_UNITS
+    """``units`` is a unit UDUNITS reads (through cf_units, a test
+    dependency: it must be installed, never skipped)."""
+    import cf_units
+
     try:
         cf_units.Unit(units)
     except ValueError:

@@ -41,8 +41,9 @@ def test_one_rank_runs(tmp_path):
     assert (tmp_path / "r" / "run.json").exists()
 
 
-@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="no MPI launcher on this system")
 def test_under_mpiexec_two_ranks_give_one_message_and_exit_2(tmp_path):
+    # mpiexec comes with MPICH, which the test set-up installs for PETSc: fail, never skip
+    assert shutil.which("mpiexec"), "mpiexec is missing: scripts/install-petsc installs mpich"
     out = subprocess.run(["mpiexec", "-n", "2", sys.executable, *RUN, "--out",
                           str(tmp_path / "r")], cwd=ROOT, capture_output=True, text=True,
                          timeout=120, env=_clean_env())

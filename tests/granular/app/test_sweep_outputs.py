@@ -16,7 +16,7 @@ from problems.granular.app.sweep_outputs import SUMMARY_COLUMNS, write_sweep_out
 
 from .test_cf_outputs import check_cf, parses_as_udunits
 
-xr = pytest.importorskip("xarray")
+import xarray as xr  # noqa: E402  (a dependency of the package: never skipped)
 
 SMALL = ["--grid", "4x20", "--t-end", "3", "--quiet", "--no-plots"]
 ANGLES = (20.0, 28.0)
