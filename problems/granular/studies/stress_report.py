@@ -100,8 +100,10 @@ def write(rows, out: Path, header: str, convergence=()) -> None:
         for r in rows:
             wr.writerow([_fmt(r.get(c)) for c in COLUMNS])
     verdict = {True: "yes", False: "**no**", None: "measured"}
-    lines = [f"# Stress suite\n\n{header}\n",
-             "| group | case | backend | outcome | err Vs | steps | failures | restarts | RHS | Jac "
+    lines = [f"# Stress suite\n\n{header}\n\n'time err Vs': the time-integration error alone, "
+             "against a tight run of the same case on the same grid (not the error against the "
+             "PDE).\n",
+             "| group | case | backend | outcome | time err Vs | steps | failures | restarts | RHS | Jac "
              "| solve [s] | peak RSS [MB] | check | what the check found |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
