@@ -105,6 +105,18 @@ class Text:
         return value
 
 
+class Communicator:
+    """An MPI communicator (mpi4py's or petsc4py's), or ``None``."""
+
+    def allowed(self) -> str:
+        return "an MPI communicator (mpi4py or petsc4py) or None"
+
+    def __call__(self, value):
+        if value is None or hasattr(value, "Get_size") or hasattr(value, "tompi4py"):
+            return value
+        raise ValueError(self.allowed())
+
+
 def checked(specs: dict, options: dict, error) -> dict:
     """``options`` with every value converted by its spec; a value out of
     range raises ``error`` naming the option, the value and what is allowed.

@@ -62,11 +62,13 @@ class Recorder:
         finally:
             self.observables_time += _time.perf_counter() - start
 
-    def record(self, t: float, u: np.ndarray) -> bool:
+    def record(self, t: float, u: np.ndarray, observables: dict | None = None) -> bool:
+        """Keep the output at ``t``; ``observables``: already computed (a
+        distributed solve, whose ``u`` is this rank's owned part only)."""
         u = np.array(u, dtype=float)
         if not np.all(np.isfinite(u)):
             raise FloatingPointError(f"non-finite state at t = {t:.6g}")
-        obs = self._observe(t, u)
+        obs = self._observe(t, u) if observables is None else observables
         self.t.append(float(t))
         self.obs.append(obs)
         self.last = u

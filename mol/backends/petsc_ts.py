@@ -42,7 +42,8 @@ import sys
 import numpy as np
 
 from ..grid import Grid2D
-from ..option_specs import Choice, Integer, Real, Text
+from ..distributed import comm_size
+from ..option_specs import Choice, Communicator, Integer, Real, Text
 from ..sparsity import SparsityPattern
 from ..system import SemiDiscreteSystem
 from .base import BackendOutcome, BackendUnavailableError
@@ -55,6 +56,7 @@ OPTIONS = {
     "form": "auto",          # "implicit", "rhs", or "auto" (rhs for explicit TS types)
     "first_step": 0.0,       # 0: estimated from f(t0, u0)
     "max_steps": 500_000,    # accepted steps before giving up
+    "comm": None,            # an MPI communicator: one solve over its ranks (mol.distributed)
 }
 
 #: Options that keep the Jacobian and its LU for 5 Newton iterations across
@@ -70,6 +72,7 @@ OPTION_SPECS = {
     "form": Choice(*FORMS),
     "first_step": Real(0.0, note="0: estimated from f(t0, u0)"),
     "max_steps": Integer(1),
+    "comm": Communicator(),
 }
 
 
@@ -251,6 +254,13 @@ def validate(options: dict) -> None:
     """
     pairs = effective_options(options.get("petsc", ""))
     resolve_form(options.get("form", "auto"), pairs)
+    from .petsc_mpi import PARTITION_OPTIONS
+
+    shaping = [n for n, _ in pairs if n in PARTITION_OPTIONS]
+    if shaping and comm_size(options.get("comm")) == 1:
+        raise PetscOptionError(f"PETSc option -{shaping[0]} shapes the partition of a run "
+                               f"over several MPI ranks; this run has one")
+    pairs = [(n, v) for n, v in pairs if n not in PARTITION_OPTIONS]
     PETSc = _petsc()
     with OptionScope(PETSc, pairs) as scope, _stdout_discarded():
         ts, u, *_ = build_ts(PETSc, _TinySystem(), pairs, options.get("form", "auto"),
@@ -333,6 +343,12 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     else:
         events = None
     t0, t_end = float(times[0]), float(times[-1])
+    if comm_size(options["comm"]) > 1:
+        from . import petsc_mpi
+
+        return petsc_mpi.run(PETSc, system, times, u0, rtol, atol, options, recorder, pairs,
+                             options["comm"], _drive, _first_step,
+                             lambda p: OptionScope(PETSc, p))
     with OptionScope(PETSc, pairs) as scope:
         ts, u, cb, J, form = build_ts(PETSc, system, pairs, options["form"], rtol, atol, t0,
                                       scope, events)

@@ -194,6 +194,13 @@ class GranularChannel(InclinedFlow):
         _, _, dgn, dgt = self._fluxes(np.asarray(u, dtype=float), True)
         return self._jac.values([dgn, dgt])
 
+    def distributed(self, patch):
+        """This channel on one rank's ``patch`` of the grid
+        (:class:`~.channel_local.LocalChannel`, :mod:`mol.distributed`)."""
+        from .channel_local import LocalChannel
+
+        return LocalChannel(self, patch)
+
     def wall_velocity(self, u: np.ndarray) -> np.ndarray:
         """Wall-face velocity ``V_w`` of every wall face (east wall first), shape
         ``(n_wall,)``."""
