@@ -29,6 +29,21 @@ def _terminated(signum, frame) -> None:
 
 
 def entry(argv=None) -> int:
+    """:func:`_entry`; under ``mpiexec -n N`` the ranks then agree on the
+    exit status (:mod:`.app.ranks`), and only rank 0 speaks."""
+    from .app import ranks
+
+    ranks.quiet_other_ranks()
+    try:
+        status = _entry(argv)
+    except SystemExit as exc:           # argparse: usage errors, --help, --version
+        status = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    except ranks.RanksStopped as exc:
+        return exc.status
+    return ranks.agree(status)
+
+
+def _entry(argv=None) -> int:
     """The ``granular-flow`` program: :func:`main` with every error turned
     into a message and an exit status instead of a traceback (``--debug``
     shows it).  Exit 2 for input and environment (no memory, a disk error,
@@ -41,8 +56,12 @@ def entry(argv=None) -> int:
         # and staging are cleaned up on the way out (run and sweep install
         # their own handlers, which stop at the next output time instead)
         signal.signal(signal.SIGTERM, _terminated)
+    from .app.ranks import RanksStopped
+
     try:
         return main(argv)
+    except RanksStopped:
+        raise
     except _Terminated:
         print("granular-flow: terminated (SIGTERM)", file=sys.stderr)
         return 143

@@ -108,8 +108,10 @@ class RunWriter:
 
     Parameters
     ----------
-    out : Path
-        Output folder; created if missing.  Nothing in it is removed: the
+    out : Path or None
+        Output folder; created if missing (``None``: the writer keeps the
+        outputs in memory and writes nothing, as on the ranks other than 0
+        of a run under mpiexec).  Nothing in it is removed: the
         caller claims it (:mod:`problems.granular.app.output_folder`), so that it
         is new or empty, or holds only an earlier run's files that
         ``--overwrite`` replaces.
@@ -123,7 +125,7 @@ class RunWriter:
 
     def __init__(self, out: Path, system, header: dict, fields="none",
                  formats=FORMATS) -> None:
-        self.out = Path(out)
+        self.out = None if out is None else Path(out)     # None: keep, write nothing
         self.system = system
         self.names = tuple(system.observable_names)
         self.header = dict(header)
@@ -144,6 +146,8 @@ class RunWriter:
 
     # ------------------------------------------------------------ streaming
     def open(self) -> "RunWriter":
+        if self.out is None:
+            return self
         self.out.mkdir(parents=True, exist_ok=True)
         self._write_json({**self.header, "state": "running", "started": _now()})
         if "csv" in self.formats:
@@ -195,6 +199,8 @@ class RunWriter:
         for fh in self._files:
             fh.close()
         self._files = []
+        if self.out is None:
+            return
         final = {**self.header, **record, "finished": _now(), "outputs_written": len(self.t)}
         g = self.system.grid
         arrays = {k: np.array(v) for k, v in self.rows.items()}

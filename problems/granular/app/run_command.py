@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import ranks
 from .config import RunConfig
 from ..model.params import ChannelParams
 
@@ -109,8 +110,8 @@ class Outcome:
         return 1 if self.state == "failed" else 0
 
 
-def run_one(config: RunConfig, accuracy, out: Path, command: list[str],
-            progress: bool, on_result=None) -> Outcome:
+def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
+            progress: bool, on_result=None, comm=None) -> Outcome:
     """Run one checked configuration (``accuracy``: the --target-error
     choice, or ``None``), streaming its outputs into ``out`` (a folder
     claimed by the caller).  ``on_result(result, writer)``, if given, is
@@ -139,14 +140,16 @@ def run_one(config: RunConfig, accuracy, out: Path, command: list[str],
                                formats=config.output.formats)
             signals.ending = True               # run.json "running" and scene.toml, whole
             writer.open()
-            (out / "scene.toml").write_text(header["scene_toml"])
+            if out is not None:
+                (out / "scene.toml").write_text(header["scene_toml"])
             signals.ending = static             # the answer below the threshold, whole
             signals.attach(writer)
             opened.update(writer=writer, params=params)
+            ranks.checkpoint()      # every rank set up: the solve's collective calls begin
             return [writer]
 
         try:
-            result = run(config, progress=progress, on_built=open_writer)
+            result = run(config, progress=progress, on_built=open_writer, comm=comm)
         except BaseException as exc:
             writer = opened.get("writer")
             if writer is None:
@@ -182,7 +185,7 @@ def run_one(config: RunConfig, accuracy, out: Path, command: list[str],
         writer.close(record)
         if on_result is not None:
             on_result(result, writer)
-        if config.output.plots and "csv" in config.output.formats:
+        if config.output.plots and "csv" in config.output.formats and out is not None:
             from .plots import plot_run
 
             plot_run(sol, result.system.grid.z_centres, out, result.params.angle_deg,

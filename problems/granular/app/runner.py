@@ -168,7 +168,7 @@ def run_params(config: RunConfig) -> ChannelParams:
 
 
 def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=(),
-        on_built=None, first_system=None, u0=None, **settings) -> RunResult:
+        on_built=None, first_system=None, u0=None, comm=None, **settings) -> RunResult:
     """Integrate the channel from rest and return solution and verdict.
 
     ``config``: the run (:class:`~.config.RunConfig`), or a channel's
@@ -183,7 +183,9 @@ def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=
     returns once the first system is built (the CLI's writer; ``static``:
     the run is answered without integrating).  ``first_system``: the first
     segment's system, already built by the caller from the same
-    configuration; ``u0``: the start state (default rest)."""
+    configuration; ``u0``: the start state (default rest); ``comm``: an MPI
+    communicator of more than one rank, over which the PETSc backend
+    distributes the solve (:mod:`mol.backends.petsc_mpi`)."""
     if not isinstance(config, RunConfig):
         config = RunConfig.of(config, **settings)
     elif settings:
@@ -221,7 +223,8 @@ def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=
         sol = mol.solve_piecewise(segs, times, method=n.backend, rtol=n.rtol, atol=n.atol,
                                   u0=u0, observers=[bar, *([stopper] if stopper else []),
                                                     *observers],
-                                  **(n.solver_options or {}))
+                                  **(n.solver_options or {}),
+                                  **({} if comm is None else {"comm": comm}))
     finally:
         bar.close()
     reached = min(int(np.searchsorted(stops, sol.t[-1])), len(segs) - 1)
@@ -324,7 +327,9 @@ def run_record(result: RunResult) -> dict:
         message = f"stopped at the steady state at t = {sol.t[-1]:.6g}"
     return {
         "state": "finished" if sol.success else "failed",
-        "integrated": True, "backend_options": _jsonable(sol.options),
+        "integrated": True,
+        "backend_options": _jsonable({k: v for k, v in sol.options.items() if k != "comm"}),
+        "mpi_ranks": int(sol.info.get("mpi_ranks", 1)), "partition": sol.info.get("partition"),
         "success": sol.success, "status": sol.status, "message": message,
         "t_reached": float(sol.t[-1]), "t_fail": sol.t_fail, "last_step": sol.last_step,
         "verdict": result.verdict, "t_steady": result.t_steady, "stats": sol.stats.as_dict(),

@@ -11,42 +11,16 @@ import sys
 
 from ...errors import InputError
 from .arguments import PAPER_ANGLES, build_parser
+from ..ranks import mpi_launch, refusal
 from .run import check_inputs
 
-__all__ = ["PAPER_ANGLES", "InputError", "build_parser", "check_inputs", "main"]
+__all__ = ["PAPER_ANGLES", "InputError", "build_parser", "check_inputs", "main", "mpi_launch"]
 
 
-#: Environment variables in which the MPI launchers (MPICH's Hydra, Open MPI)
-#: give a process its rank and the number of ranks.
-MPI_SIZE_VARIABLES = ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "MPI_LOCALNRANKS")
-MPI_RANK_VARIABLES = ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "MPI_LOCALRANKID")
-
-
-def mpi_launch() -> tuple[int, int]:
-    """``(rank, size)`` of this process as the MPI launcher started it
-    (``(0, 1)`` without one), read before anything imports MPI."""
-    import os
-
-    def first(names):
-        for name in names:
-            value = os.environ.get(name, "")
-            if value.isdigit():
-                return int(value)
-        return None
-
-    size, rank = first(MPI_SIZE_VARIABLES), first(MPI_RANK_VARIABLES)
-    return (rank or 0), (size or 1)
-
-
-def _refuse_many_ranks(size: int, rank: int) -> int:
-    """Every command runs in one process: under ``mpiexec -n N`` (N > 1) each
-    rank would repeat the whole command into the same folder.  One message
-    (from rank 0), exit 2 on every rank, nothing written."""
-    if rank == 0:
-        print(f"granular-flow: error: started on {size} MPI ranks (mpiexec -n {size}): every "
-              f"command runs in one process, so each rank would repeat the whole run into "
-              f"the same folder; allowed one process (run it without mpiexec, or with "
-              f"-n 1)", file=sys.stderr)
+def _refuse_many_ranks(why: str) -> int:
+    """A command that runs in one process, started on several ranks: one
+    message (from rank 0), exit 2 on every rank, nothing written."""
+    print(f"granular-flow: error: {why}", file=sys.stderr)
     return 2
 
 
@@ -84,12 +58,12 @@ def _handler(command: str):
 
 
 def main(argv=None) -> int:
-    rank, size = mpi_launch()
-    if size > 1:
-        return _refuse_many_ranks(size, rank)
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(_attach_petsc_value(argv))
+    why = refusal(args.command)
+    if why is not None:
+        return _refuse_many_ranks(why)
     try:
         return _handler(args.command)(args, ["granular-flow"] + argv)
     except InputError as exc:

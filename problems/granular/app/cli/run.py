@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from ...errors import InputError
+from .. import ranks
 from ..output_folder import claim_out, folder_label
 from ..validate import Checked, check_run
 from .arguments import config_of
@@ -39,16 +40,39 @@ def run_command(args, command: list[str]) -> int:
     checked = check_inputs(args)
     config = checked.config
     check_outside(config, args.out, config.label)
-    folder = claim_out(args.out, overwrite=args.overwrite, names=run_files(
-        config.output.plot_format),
-                       default=config.name or f"theta_{folder_label(config.inclination.angle)}")
+    why = ranks.refusal("run", config)
+    if why is not None:
+        raise InputError(why)
+    ranks.checkpoint()          # every rank checked its inputs before rank 0 creates anything
+    if ranks.is_writer():
+        folder = claim_out(args.out, overwrite=args.overwrite, names=run_files(
+            config.output.plot_format),
+            default=config.name or f"theta_{folder_label(config.inclination.angle)}")
+    else:
+        folder = _NoFolder()
     with folder:
         folder.clear_known()
         try:
             outcome = run_one(config, checked.accuracy, folder.path, command,
-                              progress=not args.quiet and sys.stderr.isatty())
+                              progress=not args.quiet and sys.stderr.isatty(),
+                              comm=ranks.world())
         except KeyboardInterrupt as exc:
             print(f"granular-flow: aborted; outputs up to there kept in {folder.path}",
                   file=sys.stderr)
             return exit_status_of(exc)
     return report_run(folder.path, outcome)
+
+
+class _NoFolder:
+    """The output folder of a rank other than 0 under mpiexec: none."""
+
+    path = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        return False
+
+    def clear_known(self) -> list:
+        return []
