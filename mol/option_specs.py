@@ -117,6 +117,26 @@ class Communicator:
         raise ValueError(self.allowed())
 
 
+class Ownership:
+    """``None``, or two sequences of positive integers: the cells each rank
+    owns along y and along z (their products' count is the number of ranks)."""
+
+    def allowed(self) -> str:
+        return "None or (cells per rank along y, cells per rank along z), positive integers"
+
+    def __call__(self, value):
+        if value is None:
+            return None
+        try:
+            ly, lz = value
+            ly, lz = tuple(int(v) for v in ly), tuple(int(v) for v in lz)
+        except (TypeError, ValueError):
+            raise ValueError(self.allowed()) from None
+        if not ly or not lz or min(ly + lz) < 1:
+            raise ValueError(self.allowed())
+        return ly, lz
+
+
 def checked(specs: dict, options: dict, error) -> dict:
     """``options`` with every value converted by its spec; a value out of
     range raises ``error`` naming the option, the value and what is allowed.

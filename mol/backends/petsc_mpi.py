@@ -53,14 +53,27 @@ def with_linear_solver(pairs):
     return DISTRIBUTED_LINEAR_SOLVER + list(pairs)
 
 
-def partition(PETSc, system, comm, prefix: str):
-    """The DMDA of ``system.grid`` over ``comm`` and this rank's :class:`Patch`."""
+def partition(PETSc, system, comm, prefix: str, ownership=None):
+    """The DMDA of ``system.grid`` over ``comm`` and this rank's :class:`Patch`;
+    ``ownership``: the cells per rank along y and z (default: PETSc's
+    choice, or ``-da_processors_x/y``)."""
     grid = system.grid
     if grid is None or grid.ny * grid.nz != system.n:
         raise ValueError("a distributed solve needs a grid system (grid.ny * grid.nz == n)")
     width = max(int(system.stencil_width), stencil_reach(system.pattern, grid.ny))
+    shape = {}
+    if ownership is not None:
+        ly, lz = ownership
+        if sum(ly) != grid.ny or sum(lz) != grid.nz or len(ly) * len(lz) != mpi_comm(comm).Get_size():
+            raise ValueError(f"ownership {ownership!r} does not partition the {grid.ny} x "
+                             f"{grid.nz} grid over {mpi_comm(comm).Get_size()} ranks")
+        if min(ly + lz) < width:
+            raise ValueError(f"ownership {ownership!r}: every rank needs at least the halo "
+                             f"width ({width}) of cells along y and z")
+        shape = {"proc_sizes": (len(ly), len(lz)), "ownership_ranges": (ly, lz)}
     dm = PETSc.DMDA().create(dim=2, sizes=(grid.ny, grid.nz), dof=1, stencil_width=width,
-                             stencil_type=PETSc.DMDA.StencilType.BOX, comm=comm, setup=False)
+                             stencil_type=PETSc.DMDA.StencilType.BOX, comm=comm, setup=False,
+                             **shape)
     dm.setOptionsPrefix(prefix)
     dm.setFromOptions()
     dm.setUp()
@@ -232,7 +245,7 @@ def run(PETSc, counted, times, u0, rtol, atol, options, recorder, pairs, comm,
     form = resolve_form(options["form"], pairs)
     t0, t_end = float(times[0]), float(times[-1])
     with scope_factory(pairs) as scope:
-        dm, patch, width = partition(PETSc, system, comm, scope.prefix)
+        dm, patch, width = partition(PETSc, system, comm, scope.prefix, options["ownership"])
         local = system.distributed(patch)
         J = dm.createMat()
         J.setOptionsPrefix(scope.prefix)

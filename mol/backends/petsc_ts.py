@@ -43,7 +43,7 @@ import numpy as np
 
 from ..grid import Grid2D
 from ..distributed import comm_size
-from ..option_specs import Choice, Communicator, Integer, Real, Text
+from ..option_specs import Choice, Communicator, Integer, Ownership, Real, Text
 from ..sparsity import SparsityPattern
 from ..system import SemiDiscreteSystem
 from .base import BackendOutcome, BackendUnavailableError
@@ -57,6 +57,7 @@ OPTIONS = {
     "first_step": 0.0,       # 0: estimated from f(t0, u0)
     "max_steps": 500_000,    # accepted steps before giving up
     "comm": None,            # an MPI communicator: one solve over its ranks (mol.distributed)
+    "ownership": None,       # over several ranks: (cells per rank along y, along z)
 }
 
 #: Options that keep the Jacobian and its LU for 5 Newton iterations across
@@ -73,6 +74,7 @@ OPTION_SPECS = {
     "first_step": Real(0.0, note="0: estimated from f(t0, u0)"),
     "max_steps": Integer(1),
     "comm": Communicator(),
+    "ownership": Ownership(),
 }
 
 
@@ -262,6 +264,8 @@ def validate(options: dict) -> None:
                                f"over several MPI ranks; this run has one")
     pairs = [(n, v) for n, v in pairs if n not in PARTITION_OPTIONS]
     PETSc = _petsc()
+    if shaping:
+        _check_partition_options(PETSc, options["comm"], effective_options(options["petsc"]))
     with OptionScope(PETSc, pairs) as scope, _stdout_discarded():
         ts, u, *_ = build_ts(PETSc, _TinySystem(), pairs, options.get("form", "auto"),
                              1e-6, 1e-10, 0.0, scope)
@@ -292,6 +296,29 @@ def validate(options: dict) -> None:
         raise PetscOptionError(
             f"PETSc option(s) {', '.join(unused)} were not used by TS type {method!r} "
             f"or its solvers: misspelt, or not valid for this method{hint}")
+
+
+def _check_partition_options(PETSc, comm, pairs) -> None:
+    """``-da_processors_x/y`` tried on a small DMDA over ``comm`` (every rank
+    checks the same options, so this collective call is on every rank)."""
+    from .petsc_mpi import PARTITION_OPTIONS
+
+    shaping = [(n, v) for n, v in pairs if n in PARTITION_OPTIONS]
+    size = comm_size(comm)
+    with OptionScope(PETSc, shaping) as scope:
+        dm = PETSc.DMDA().create(dim=2, sizes=(4 * size, 4 * size), dof=1, stencil_width=1,
+                                 comm=comm, setup=False)
+        try:
+            dm.setOptionsPrefix(scope.prefix)
+            dm.setFromOptions()
+            dm.setUp()
+        except PETSc.Error as exc:
+            given = " ".join(f"-{n} {v}" for n, v in shaping)
+            raise PetscOptionError(f"PETSc rejected {given!r} on {size} ranks: "
+                                   f"{petsc_reason(exc)}; allowed processor counts whose "
+                                   f"product is {size}") from None
+        finally:
+            dm.destroy()
 
 
 @contextlib.contextmanager
@@ -346,9 +373,12 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     if comm_size(options["comm"]) > 1:
         from . import petsc_mpi
 
-        return petsc_mpi.run(PETSc, system, times, u0, rtol, atol, options, recorder, pairs,
-                             options["comm"], _drive, _first_step,
-                             lambda p: OptionScope(PETSc, p))
+        outcome = petsc_mpi.run(PETSc, system, times, u0, rtol, atol, options, recorder,
+                                pairs, options["comm"], _drive, _first_step,
+                                lambda p: OptionScope(PETSc, p))
+        if log:
+            PETSc.Log.view()         # collective; rank 0 prints
+        return outcome
     with OptionScope(PETSc, pairs) as scope:
         ts, u, cb, J, form = build_ts(PETSc, system, pairs, options["form"], rtol, atol, t0,
                                       scope, events)
@@ -434,6 +464,9 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
                             f"{times[state['k'] - 1]:.6g}", state)
         if reason < 0 or ts.getTime() < seg_end - 1e-12 * scale:
             name = _reason_name(PETSc, reason)
+            if name == "CONVERGED_ITS":     # PETSc's name for "the step limit was reached"
+                name = (f"the step limit max_steps = {ts.getMaxSteps()} was reached "
+                        f"(CONVERGED_ITS)")
             steps = ts.getStepNumber()
             last = (f"last accepted step {state['t'] - state['t_prev']:.3g}" if steps
                     else "no step accepted")

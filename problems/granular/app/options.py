@@ -89,8 +89,13 @@ def check_backend_options(backend: str, options: dict, t_end: float, name,
     (``dt_flag``: how ``dt`` was given, default ``--option dt``)."""
     option = name("option", "--option")
     dt_flag = dt_flag or f"{option} dt"
+    from .ranks import world
+
+    comm = world() if backend == "petsc" else None
     try:
-        options = mol.check_options(backend, options)
+        # checked against the ranks the run will have (the partition options)
+        options = mol.check_options(backend, {**options, **({"comm": comm} if comm else {})})
+        options.pop("comm", None)
     except mol.UnknownOptionError as exc:
         flag = name("petsc", "--petsc") if "PETSc" in str(exc) else option
         raise InputError(f"{flag}: {exc}") from None

@@ -56,7 +56,10 @@ def agree(status: int) -> int:
     rank, size = mpi_launch()
     if size == 1 or _settled:
         return status
-    from mpi4py import MPI
+    try:
+        from mpi4py import MPI
+    except ImportError:        # no MPI here: nothing ran on several ranks to agree on
+        return status
 
     worst = int(MPI.COMM_WORLD.allreduce(int(status), op=MPI.MAX))
     if worst:

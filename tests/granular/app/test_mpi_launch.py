@@ -1,6 +1,6 @@
-"""Under ``mpiexec -n N`` (N > 1) every command is refused with one message
-and exit 2 on every rank, nothing written: the runs are serial, and each rank
-would repeat the whole run into the same folder."""
+"""Under ``mpiexec -n N`` (N > 1) only ``run --backend petsc`` runs (one
+solve over the ranks); every other command or setting is refused with one
+message and exit 2 on every rank, nothing written."""
 from __future__ import annotations
 
 import os
@@ -21,16 +21,11 @@ def _clean_env(**extra):
     return {**env, **extra}
 
 
-@pytest.mark.parametrize("rank", ["0", "1"])
-def test_a_rank_of_several_is_refused(tmp_path, rank):
-    out = subprocess.run([sys.executable, *RUN, "--out", str(tmp_path / "r")], cwd=ROOT,
-                         capture_output=True, text=True, timeout=60,
-                         env=_clean_env(PMI_SIZE="2", PMI_RANK=rank))
-    assert out.returncode == 2
-    said = out.stderr.strip()
-    assert (said.startswith("granular-flow: error: started on 2 MPI ranks") if rank == "0"
-            else said == "")
-    assert not (tmp_path / "r").exists()
+def _mpiexec(args, tmp_path):
+    # mpiexec comes with MPICH, which the test set-up installs for PETSc: fail, never skip
+    assert shutil.which("mpiexec"), "mpiexec is missing: scripts/install-petsc installs mpich"
+    return subprocess.run(["mpiexec", "-n", "2", sys.executable, *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120, env=_clean_env())
 
 
 def test_one_rank_runs(tmp_path):
@@ -41,12 +36,22 @@ def test_one_rank_runs(tmp_path):
     assert (tmp_path / "r" / "run.json").exists()
 
 
-def test_under_mpiexec_two_ranks_give_one_message_and_exit_2(tmp_path):
-    # mpiexec comes with MPICH, which the test set-up installs for PETSc: fail, never skip
-    assert shutil.which("mpiexec"), "mpiexec is missing: scripts/install-petsc installs mpich"
-    out = subprocess.run(["mpiexec", "-n", "2", sys.executable, *RUN, "--out",
-                          str(tmp_path / "r")], cwd=ROOT, capture_output=True, text=True,
-                         timeout=120, env=_clean_env())
-    assert out.returncode == 2
-    assert out.stderr.count("started on 2 MPI ranks") == 1
+@pytest.mark.parametrize("extra, said", [
+    ([], "--backend ida runs in one process; allowed on several ranks: --backend petsc"),
+    (["--backend", "petsc", "--form", "dae"], "--form dae runs in one process"),
+    (["--backend", "petsc", "--angle-step", "2:29"], "an angle schedule"),
+    (["--backend", "petsc", "--fields", "all"], "--fields"),
+])
+def test_what_runs_in_one_process_is_refused_on_two_ranks(tmp_path, extra, said):
+    out = _mpiexec([*RUN, *extra, "--out", str(tmp_path / "r")], tmp_path)
+    assert out.returncode == 2, out.stderr
+    assert out.stderr.count("error: started on 2 MPI ranks (mpiexec -n 2)") == 1
+    assert said in out.stderr
+    assert "Traceback" not in out.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_other_commands_are_refused_on_two_ranks(tmp_path):
+    out = _mpiexec(["-m", "problems.granular.cli", "budget", "--angle", "28"], tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.count("granular-flow budget runs in one process") == 1

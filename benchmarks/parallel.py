@@ -1,0 +1,201 @@
+"""The channel on several MPI ranks (PETSc TS over a DMDA): linear solvers
+under MPI, strong and weak scaling, memory per rank and the share of time
+in communication.
+
+    .venv/bin/python benchmarks/parallel.py solvers [--unknowns 32000] [--t-end 5]
+    .venv/bin/python benchmarks/parallel.py strong  [--sizes 128000 512000] [--t-end 2]
+    .venv/bin/python benchmarks/parallel.py weak    [--per-rank 64000] [--t-end 2]
+    .venv/bin/python benchmarks/parallel.py large   [--unknowns 1000000] [--t-end 20]
+    mpiexec -n R .venv/bin/python benchmarks/parallel.py one --unknowns N [--petsc OPTS]
+
+Scene: 28 deg, half channel (W = 19 d, H = 35 d) on a uniform grid of about
+``N`` cells (the same spacing both ways), from rest to ``--t-end``, PETSc
+BDF-4, rtol 1e-6, atol 1e-10.  Every row is its own ``mpiexec -n R``
+process group (``R = 1``: the serial backend, LU), so its memory is its
+own.  ``one`` prints one JSON row from rank 0:
+
+* ``wall_s``: the solve (``mol.solve``'s wall time); ``setup_s``: building
+  the whole channel on every rank (its operators), before the solve;
+* ``newton``, ``krylov``: nonlinear and linear iterations, and their ratio;
+* ``halo_s``: PETSc's VecScatterBegin + VecScatterEnd (the ghost exchange
+  of DMGlobalToLocal), ``reduce_s``: VecNorm + VecMDot + VecReduceComm (the
+  global reductions, with the waiting for the slowest rank), both the
+  largest over the ranks, from ``-log_view``;
+* ``peak_rss_mb``: each rank's peak resident memory (set-up included).
+
+The modes run the rows one after another and write ``--out``/MODE.csv and a
+Markdown table (MODE.md).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The linear solvers measured under MPI (name -> PETSc options).
+SOLVERS = {
+    "bjacobi-lu": "-ksp_type gmres -pc_type bjacobi -sub_pc_type lu -ksp_rtol 1e-10",
+    "bjacobi-lu-rtol1e-6": "-ksp_type gmres -pc_type bjacobi -sub_pc_type lu -ksp_rtol 1e-6",
+    "asm1-lu": "-ksp_type gmres -pc_type asm -pc_asm_overlap 1 -sub_pc_type lu -ksp_rtol 1e-10",
+    "bjacobi-ilu1": ("-ksp_type gmres -pc_type bjacobi -sub_pc_type ilu -sub_pc_factor_levels 1 "
+                     "-ksp_rtol 1e-10"),
+    "gamg": "-ksp_type gmres -pc_type gamg -ksp_rtol 1e-10",
+    "redundant-lu": "-ksp_type preonly -pc_type redundant",
+}
+#: The Jacobian and its factorisation kept for 5 Newton iterations across
+#: steps (mol.backends.petsc_ts.LAGGED_JACOBIAN).
+LAGGED = ("-snes_lag_jacobian 5 -snes_lag_jacobian_persists "
+          "-snes_lag_preconditioner 5 -snes_lag_preconditioner_persists")
+WIDTH, DEPTH = 19.0, 35.0
+COLUMNS = ["mode", "name", "ranks", "unknowns", "ny", "nz", "t_end", "success", "steps",
+           "newton", "krylov", "krylov_per_newton", "wall_s", "setup_s", "halo_s", "reduce_s",
+           "comm_share", "wall_per_step_s", "peak_rss_mb", "Vs", "Q", "petsc", "message"]
+
+
+def grid_for(unknowns: int) -> tuple[int, int]:
+    h = math.sqrt(0.5 * WIDTH * DEPTH / unknowns)
+    return max(3, round(0.5 * WIDTH / h)), max(3, round(DEPTH / h))
+
+
+def _log_time(text: str, names) -> float:
+    """The max-over-ranks time of the events ``names`` in a -log_view table."""
+    total = 0.0
+    for name in names:
+        m = re.search(rf"^{name}\s+\d+\s+[\d.]+\s+([\d.eE+-]+)", text, re.M)
+        if m:
+            total += float(m.group(1))
+    return total
+
+
+def one(args) -> None:
+    import resource
+    from time import perf_counter
+
+    import numpy as np
+    from mpi4py import MPI
+
+    import mol
+    from problems.granular.model.channel import GranularChannel
+    from problems.granular.model.params import ChannelParams
+
+    comm = MPI.COMM_WORLD
+    ny, nz = grid_for(args.unknowns)
+    start = perf_counter()
+    system = GranularChannel(ChannelParams(angle_deg=28.0, width=WIDTH, depth=DEPTH, ny=ny, nz=nz),
+                             observables=("Vs", "Q"))
+    setup = perf_counter() - start
+    times = np.array([0.0, args.t_end])
+    options = {"petsc": args.petsc}
+    if comm.Get_size() > 1:
+        options["comm"] = comm
+    if args.steps:
+        options["max_steps"] = args.steps          # a fixed count of steps: cost per step
+    sol = mol.solve(system, times, method="petsc", rtol=1e-6, atol=1e-10, **options)
+    rss = comm.gather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+    if comm.Get_rank() == 0:
+        st = sol.stats
+        print("ROW " + json.dumps({
+            "ranks": comm.Get_size(), "unknowns": system.n, "ny": ny, "nz": nz,
+            "t_end": args.t_end, "success": sol.success, "steps": st.n_steps,
+            "newton": st.n_nonlin_iters, "krylov": st.n_lin_iters,
+            "wall_s": st.wall_time, "setup_s": setup, "peak_rss_mb": rss,
+            "Vs": float(sol["Vs"][-1]), "Q": float(sol["Q"][-1]), "message": sol.message}),
+            flush=True)
+
+
+def _row(mode: str, name: str, ranks: int, unknowns: int, t_end: float, petsc: str,
+         steps: int = 0) -> dict:
+    cmd = [sys.executable, __file__, "one", "--unknowns", str(unknowns), "--t-end", str(t_end),
+           f"--petsc={(petsc + ' -log_view').strip()}", "--steps", str(steps)]
+    if ranks > 1:
+        cmd = ["mpiexec", "-n", str(ranks)] + cmd
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PMI_", "OMPI_", "MPI_"))}
+    env["PYTHONPATH"] = str(ROOT)
+    env.setdefault("OMP_NUM_THREADS", "1")
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+    line = next((ln for ln in done.stdout.splitlines() if ln.startswith("ROW ")), None)
+    if line is None:
+        raise RuntimeError(f"{name} on {ranks} ranks failed: {done.stderr[-2000:]}")
+    row = json.loads(line[4:])
+    row["halo_s"] = _log_time(done.stdout, ["VecScatterBegin", "VecScatterEnd"])
+    row["reduce_s"] = _log_time(done.stdout, ["VecNorm", "VecMDot", "VecReduceComm"])
+    row["comm_share"] = (row["halo_s"] + row["reduce_s"]) / row["wall_s"] if ranks > 1 else 0.0
+    row["krylov_per_newton"] = row["krylov"] / max(row["newton"], 1)
+    row["wall_per_step_s"] = row["wall_s"] / max(row["steps"], 1)
+    row["peak_rss_mb"] = "/".join(f"{v:.0f}" for v in row["peak_rss_mb"])
+    row.update(mode=mode, name=name, petsc=petsc)
+    print(f"{mode} {name} ranks={ranks} n={row['unknowns']} wall={row['wall_s']:.2f}s "
+          f"newton={row['newton']} krylov/newton={row['krylov_per_newton']:.2f} "
+          f"comm={row['comm_share']:.2f} rss={row['peak_rss_mb']} MB {row['message']}",
+          flush=True)
+    return row
+
+
+def _write(out: Path, mode: str, rows: list[dict], command: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / f"{mode}.csv", "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+        wr.writeheader()
+        wr.writerows(rows)
+    head = ["name", "ranks", "unknowns", "steps", "newton", "krylov_per_newton", "wall_s",
+            "wall_per_step_s", "setup_s", "comm_share", "peak_rss_mb", "Q"]
+    lines = [f"Command: `{command}`", "", "| " + " | ".join(head) + " |",
+             "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in head]
+        lines.append("| " + " | ".join(cells) + " |")
+    (out / f"{mode}.md").write_text("\n".join(lines) + "\n")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("mode", choices=["one", "solvers", "strong", "weak", "large"])
+    ap.add_argument("--unknowns", type=int, default=None)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[128_000, 512_000])
+    ap.add_argument("--per-rank", type=int, default=64_000)
+    ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--t-end", type=float, default=None)
+    ap.add_argument("--petsc", default="")
+    ap.add_argument("--steps", type=int, default=0,
+                    help="stop after this many steps (strong and weak scaling: cost per step)")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "parallel")
+    args = ap.parse_args()
+    if args.mode == "one":
+        return one(args)
+    command = "python benchmarks/parallel.py " + " ".join(sys.argv[1:])
+    rows = []
+    if args.mode == "solvers":
+        n, t_end = args.unknowns or 32_000, args.t_end or 5.0
+        rows.append(_row("solvers", "serial-lu", 1, n, t_end, ""))
+        for name, opts in SOLVERS.items():
+            rows.append(_row("solvers", name, 2, n, t_end, opts))
+        rows.append(_row("solvers", "bjacobi-lu-lagged", 2, n, t_end,
+                         SOLVERS["bjacobi-lu"] + " " + LAGGED))
+        rows.append(_row("solvers", "serial-lu-lagged", 1, n, t_end, LAGGED))
+    elif args.mode == "strong":
+        t_end = args.t_end or 2.0
+        for n in args.sizes:
+            for r in args.ranks:
+                rows.append(_row("strong", f"{r} rank(s)", r, n, t_end, "", args.steps))
+    elif args.mode == "weak":
+        t_end = args.t_end or 2.0
+        for r in args.ranks:
+            rows.append(_row("weak", f"{r} rank(s)", r, args.per_rank * r, t_end, "",
+                             args.steps))
+    else:
+        n, t_end = args.unknowns or 1_000_000, args.t_end or 20.0
+        for r in args.ranks if args.ranks != [1, 2] else [2]:
+            rows.append(_row("large", f"{r} ranks", r, n, t_end, ""))
+    _write(args.out, args.mode, rows, command)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,99 @@
+"""``granular-flow run --backend petsc`` under ``mpiexec -n 2``: one solve
+over both ranks whose outputs rank 0 writes once and which equal the same
+run in one process; bad input and failures end both ranks with the same
+exit status and one message."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[3]
+RUN = ["-m", "problems.granular.cli", "run", "--angle", "28", "--grid", "12x16", "--t-end",
+       "5", "--backend", "petsc", "--quiet", "--no-plots"]
+
+
+def _env():
+    return {k: v for k, v in os.environ.items() if not k.startswith(("PMI_", "OMPI_", "MPI_"))}
+
+
+def _run(args, ranks=2):
+    # mpiexec comes with MPICH, which the test set-up installs for PETSc: fail, never skip
+    assert shutil.which("mpiexec"), "mpiexec is missing: scripts/install-petsc installs mpich"
+    launch = ["mpiexec", "-n", str(ranks)] if ranks > 1 else []
+    return subprocess.run([*launch, sys.executable, *RUN, *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=180, env=_env())
+
+
+def _series(folder: Path) -> dict:
+    with open(folder / "timeseries.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    return {k: np.array([float(r[k]) for r in rows]) for k in ("t", "Vs", "Q")}
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial") / "r"
+    done = _run(["--out", str(out)], ranks=1)
+    assert done.returncode == 0, done.stderr
+    return _series(out)
+
+
+@pytest.mark.parametrize("petsc", [None, "-da_processors_x 2 -da_processors_y 1"])
+def test_two_ranks_write_once_what_one_process_computes(tmp_path, serial, petsc):
+    out = tmp_path / "r"
+    done = _run(["--out", str(out)] + ([] if petsc is None else ["--petsc", petsc]))
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("theta = 28 deg: reached the final time") == 1
+    record = json.loads((out / "run.json").read_text())
+    assert record["mpi_ranks"] == 2 and record["state"] == "finished"
+    part = record["partition"]
+    assert part["processors_y"] * part["processors_z"] == 2
+    assert sum(part["cells_y"]) == 12 and sum(part["cells_z"]) == 16
+    if petsc is not None:
+        assert part["processors_y"] == 2
+    got = _series(out)
+    assert np.array_equal(got["t"], serial["t"])        # each output once, in order
+    for k in ("Vs", "Q"):
+        rel = np.max(np.abs(got[k] - serial[k])[1:] / np.abs(serial[k][1:]))
+        assert rel < 1e-8, (k, rel)
+
+
+@pytest.mark.parametrize("args, said", [
+    (["--rtol", "-1"], "--rtol = -1.0 is invalid"),
+    (["--petsc", "-pc_type nonsense"], "Unable to find requested PC type nonsense"),
+    (["--petsc", "-da_processors_x 3"], "--petsc"),
+])
+def test_bad_input_on_two_ranks_exits_2_with_one_message(tmp_path, args, said):
+    done = _run(["--out", str(tmp_path / "r"), *args])
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("error:") == 1 and said in done.stderr
+    assert "Traceback" not in done.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_folder_rank_0_refuses_ends_both_ranks(tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "keep.txt").write_text("x")
+    done = _run(["--out", str(mine)])
+    assert done.returncode == 2
+    assert done.stderr.count("exists and is not empty") == 1
+    assert [p.name for p in mine.iterdir()] == ["keep.txt"]
+
+
+def test_a_solver_failure_ends_both_ranks_with_exit_1(tmp_path):
+    out = tmp_path / "r"
+    done = _run(["--out", str(out), "--option", "max_steps=5"])
+    assert done.returncode == 1, done.stderr
+    assert done.stderr.count("integration failed") == 1
+    assert "the step limit max_steps = 5 was reached" in done.stderr
+    record = json.loads((out / "run.json").read_text())
+    assert record["state"] == "failed" and record["mpi_ranks"] == 2
