@@ -45,6 +45,10 @@ SOLVERS = {
     "bjacobi-lu": "-ksp_type gmres -pc_type bjacobi -sub_pc_type lu -ksp_rtol 1e-10",
     "bjacobi-lu-rtol1e-6": "-ksp_type gmres -pc_type bjacobi -sub_pc_type lu -ksp_rtol 1e-6",
     "asm1-lu": "-ksp_type gmres -pc_type asm -pc_asm_overlap 1 -sub_pc_type lu -ksp_rtol 1e-10",
+    "asm1-lu-rtol1e-6": ("-ksp_type gmres -pc_type asm -pc_asm_overlap 1 -sub_pc_type lu "
+                         "-ksp_rtol 1e-6"),
+    "asm2-lu": "-ksp_type gmres -pc_type asm -pc_asm_overlap 2 -sub_pc_type lu -ksp_rtol 1e-10",
+    "asm4-lu": "-ksp_type gmres -pc_type asm -pc_asm_overlap 4 -sub_pc_type lu -ksp_rtol 1e-10",
     "bjacobi-ilu1": ("-ksp_type gmres -pc_type bjacobi -sub_pc_type ilu -sub_pc_factor_levels 1 "
                      "-ksp_rtol 1e-10"),
     "gamg": "-ksp_type gmres -pc_type gamg -ksp_rtol 1e-10",
@@ -57,7 +61,9 @@ LAGGED = ("-snes_lag_jacobian 5 -snes_lag_jacobian_persists "
 WIDTH, DEPTH = 19.0, 35.0
 COLUMNS = ["mode", "name", "ranks", "unknowns", "ny", "nz", "t_end", "success", "steps",
            "newton", "krylov", "krylov_per_newton", "wall_s", "setup_s", "halo_s", "reduce_s",
-           "comm_share", "wall_per_step_s", "peak_rss_mb", "Vs", "Q", "petsc", "message"]
+           "comm_share", "wall_per_step_s", "reductions_per_step", "halo_exchanges_per_step",
+           "messages_per_step", "bytes_per_message", "peak_rss_mb", "Vs", "Q", "petsc",
+           "message"]
 
 
 def grid_for(unknowns: int) -> tuple[int, int]:
@@ -73,6 +79,24 @@ def _log_time(text: str, names) -> float:
         if m:
             total += float(m.group(1))
     return total
+
+
+def _log_count(text: str, names) -> int:
+    """The max-over-ranks call counts of the events ``names``."""
+    total = 0
+    for name in names:
+        m = re.search(rf"^{name}\s+(\d+)\s", text, re.M)
+        if m:
+            total += int(m.group(1))
+    return total
+
+
+def _log_messages(text: str) -> tuple[float, float]:
+    """``(messages, bytes)`` sent per rank (the max over the ranks) from the
+    -log_view summary."""
+    count = re.search(r"^MPI Msg Count:\s+([\d.eE+-]+)", text, re.M)
+    length = re.search(r"^MPI Msg Len \(bytes\):\s+([\d.eE+-]+)", text, re.M)
+    return (float(count.group(1)) if count else 0.0, float(length.group(1)) if length else 0.0)
 
 
 def one(args) -> None:
@@ -128,6 +152,13 @@ def _row(mode: str, name: str, ranks: int, unknowns: int, t_end: float, petsc: s
     row["halo_s"] = _log_time(done.stdout, ["VecScatterBegin", "VecScatterEnd"])
     row["reduce_s"] = _log_time(done.stdout, ["VecNorm", "VecMDot", "VecReduceComm"])
     row["comm_share"] = (row["halo_s"] + row["reduce_s"]) / row["wall_s"] if ranks > 1 else 0.0
+    steps = max(row["steps"], 1)
+    row["reductions_per_step"] = _log_count(done.stdout, ["VecMDot", "VecNorm", "VecDot",
+                                                          "VecReduceComm"]) / steps
+    row["halo_exchanges_per_step"] = _log_count(done.stdout, ["VecScatterBegin"]) / steps
+    msgs, nbytes = _log_messages(done.stdout)
+    row["messages_per_step"] = msgs / steps
+    row["bytes_per_message"] = nbytes / msgs if msgs else 0.0
     row["krylov_per_newton"] = row["krylov"] / max(row["newton"], 1)
     row["wall_per_step_s"] = row["wall_s"] / max(row["steps"], 1)
     row["peak_rss_mb"] = "/".join(f"{v:.0f}" for v in row["peak_rss_mb"])
@@ -164,6 +195,8 @@ def main() -> None:
     ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--t-end", type=float, default=None)
     ap.add_argument("--petsc", default="")
+    ap.add_argument("--names", nargs="+", default=None,
+                    help="solvers: only these rows (serial-lu, a SOLVERS name, NAME-lagged)")
     ap.add_argument("--steps", type=int, default=0,
                     help="stop after this many steps (strong and weak scaling: cost per step)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "parallel")
@@ -174,12 +207,14 @@ def main() -> None:
     rows = []
     if args.mode == "solvers":
         n, t_end = args.unknowns or 32_000, args.t_end or 5.0
-        rows.append(_row("solvers", "serial-lu", 1, n, t_end, ""))
-        for name, opts in SOLVERS.items():
-            rows.append(_row("solvers", name, 2, n, t_end, opts))
-        rows.append(_row("solvers", "bjacobi-lu-lagged", 2, n, t_end,
-                         SOLVERS["bjacobi-lu"] + " " + LAGGED))
-        rows.append(_row("solvers", "serial-lu-lagged", 1, n, t_end, LAGGED))
+        wanted = args.names or ["serial-lu", *SOLVERS, "bjacobi-lu-lagged", "asm1-lu-lagged",
+                                "serial-lu-lagged"]
+        for name in wanted:
+            base = name.removesuffix("-lagged")
+            opts = "" if base == "serial-lu" else SOLVERS[base]
+            if name.endswith("-lagged"):
+                opts = (opts + " " + LAGGED).strip()
+            rows.append(_row("solvers", name, 1 if base == "serial-lu" else 2, n, t_end, opts))
     elif args.mode == "strong":
         t_end = args.t_end or 2.0
         for n in args.sizes:

@@ -12,8 +12,9 @@ local numbering, ``MatSetPreallocationCOOLocal``).
 
 Linear solver.  PETSc's own LU is sequential, so under MPI a run that names
 no ``-ksp_type`` or ``-pc_type`` gets :data:`DISTRIBUTED_LINEAR_SOLVER`:
-GMRES preconditioned by block Jacobi with an LU of each rank's diagonal
-block, to a relative residual of 1e-10 (docs/parallel.md has the
+GMRES preconditioned by additive Schwarz (each rank's patch grown by 4
+cells, solved by LU), to a relative residual of 1e-10, so that the Newton
+iterates are those of the serial LU to round-off (docs/parallel.md has the
 measurements behind the choice).
 
 Failures.  Every collective call happens on every rank in the same order.
@@ -34,7 +35,7 @@ from .base import BackendOutcome
 
 #: The linear solver of a distributed run that names none (see the module
 #: docstring).
-DISTRIBUTED_LINEAR_SOLVER = [("ksp_type", "gmres"), ("pc_type", "bjacobi"),
+DISTRIBUTED_LINEAR_SOLVER = [("ksp_type", "gmres"), ("pc_type", "asm"), ("pc_asm_overlap", "4"),
                              ("sub_pc_type", "lu"), ("ksp_rtol", "1e-10")]
 #: Options that shape the partition (read by the DMDA).
 PARTITION_OPTIONS = {"da_processors_x", "da_processors_y"}

@@ -28,7 +28,7 @@ from .config import FIELD_OF, DEFAULT_STEADY_RATE, RunConfig, from_inputs
 ALIASES = {"options": "option", "steps": "angle_step", "ramp": "angle_ramp",
            "name": "scene_name", "description": "scene_description"}
 #: Keywords of :func:`run` that are not settings of the run.
-RUN_KEYWORDS = ("out", "overwrite", "progress")
+RUN_KEYWORDS = ("out", "overwrite", "progress", "comm")
 
 
 def run(scene_or_config=None, **overrides):
@@ -48,8 +48,11 @@ def run(scene_or_config=None, **overrides):
         ``options={"max_order": 3}``, ``steps=[(100, 20)]``,
         ``fields="all"``, ``stop_steady=1e-4``.  ``None`` is a setting's
         default.  Besides these: ``out`` (a folder; default ``None``: write
-        nothing), ``overwrite`` (as ``--overwrite``) and ``progress`` (a
-        progress bar on stderr, default off).
+        nothing), ``overwrite`` (as ``--overwrite``), ``progress`` (a
+        progress bar on stderr, default off) and ``comm`` (an MPI
+        communicator: with ``backend="petsc"`` the solve is distributed over
+        its ranks, each of which gets the whole result; out must then be
+        ``None``).
 
     Returns
     -------
@@ -69,6 +72,7 @@ def run(scene_or_config=None, **overrides):
         allowed, and nothing is written.
     """
     out = overrides.pop("out", None)
+    comm = overrides.pop("comm", None)
     overwrite = bool(overrides.pop("overwrite", False))
     progress = bool(overrides.pop("progress", False))
     config = configure(scene_or_config, **overrides)
@@ -83,8 +87,9 @@ def run(scene_or_config=None, **overrides):
     if config.numerics.error_estimate and out is None:
         raise InputError("error_estimate = True writes its series with the outputs: allowed "
                          "with out = a folder")
+    comm = _checked_comm(comm, config, out)
     if out is None:
-        result = _run_in_memory(config, checked.accuracy, command, progress)
+        result = _run_in_memory(config, checked.accuracy, command, progress, comm)
     else:
         from .output_folder import check_text
 
@@ -225,8 +230,35 @@ def _header(config: RunConfig, accuracy, system, params, command) -> dict:
     return header
 
 
-def _run_in_memory(config: RunConfig, accuracy, command, progress: bool):
-    """The run with its outputs kept in memory (the writer streams nowhere)."""
+def _checked_comm(comm, config: RunConfig, out):
+    """``comm`` if the run can be distributed over it (``None`` for one
+    rank); raises :class:`InputError` naming ``comm`` otherwise."""
+    from mol.distributed import comm_size
+
+    from .ranks import refusal
+
+    try:
+        size = comm_size(comm)
+    except AttributeError:
+        raise InputError(f"comm = {comm!r} is invalid: allowed an MPI communicator "
+                         f"(mpi4py or petsc4py) or None") from None
+    if size == 1:
+        return None
+    if out is not None:
+        raise InputError("comm over several ranks keeps the run in memory on every rank: "
+                         "allowed out = None (granular-flow run under mpiexec writes the "
+                         "folder from rank 0)")
+    why = refusal("run", config, size)
+    if why is not None:
+        raise InputError(why.replace(f"started on {size} MPI ranks (mpiexec -n {size})",
+                                     f"comm has {size} ranks"))
+    return comm
+
+
+def _run_in_memory(config: RunConfig, accuracy, command, progress: bool, comm=None):
+    """The run with its outputs kept in memory (the writer streams nowhere);
+    ``comm``: the ranks it is distributed over (every rank gets the whole
+    result)."""
     from .outputs import RunWriter, _now
     from .run_command import no_flow_record
     from .runner import run, run_record
@@ -239,7 +271,7 @@ def _run_in_memory(config: RunConfig, accuracy, command, progress: bool):
         held["writer"] = writer
         return [writer]
 
-    result = run(config, progress=progress, on_built=keep)
+    result = run(config, progress=progress, on_built=keep, comm=comm)
     writer = held["writer"]
     record = run_record(result) if result.integrated else no_flow_record(result)
     final = {**writer.header, **record, "finished": _now(), "outputs_written": len(writer.t)}

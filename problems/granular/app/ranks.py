@@ -98,10 +98,10 @@ def quiet_other_ranks() -> None:
         sys.stderr = sink
 
 
-def refusal(command: str, config=None) -> str | None:
-    """Why ``command`` (with ``config``) cannot run on several ranks, or
-    ``None`` when it can."""
-    rank, size = mpi_launch()
+def refusal(command: str, config=None, size: int | None = None) -> str | None:
+    """Why ``command`` (with ``config``) cannot run on ``size`` ranks
+    (default: as launched), or ``None`` when it can."""
+    size = mpi_launch()[1] if size is None else size
     if size == 1:
         return None
     where = f"started on {size} MPI ranks (mpiexec -n {size})"

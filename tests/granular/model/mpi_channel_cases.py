@@ -112,6 +112,27 @@ def rank_failure() -> None:
     say({"said": said})
 
 
+def api() -> None:
+    """problems.granular.run(..., comm=COMM): every rank gets the whole
+    result, equal to the run in one process; with out it is refused."""
+    import problems.granular as granular
+    from problems.granular.errors import InputError
+
+    settings = dict(angle=28, grid=(12, 16), t_end=5, backend="petsc")
+    dist = granular.run(**settings, comm=COMM)
+    serial = granular.run(**settings)
+    rel = max(float(np.max(np.abs(dist.solution[k] - serial.solution[k])[1:]
+                          / np.abs(serial.solution[k][1:]))) for k in ("Vs", "Q"))
+    ranks_rel = COMM.allreduce(rel, op=MPI.MAX)
+    try:
+        granular.run(**settings, comm=COMM, out="never_written")
+        refused = None
+    except InputError as exc:
+        refused = str(exc)
+    say({"rel": ranks_rel, "mpi_ranks": dist.solution.info.get("mpi_ranks"),
+         "refused": refused})
+
+
 if __name__ == "__main__":
     case = sys.argv[1]
     if case == "agreement":

@@ -59,3 +59,11 @@ def test_a_failure_on_one_rank_ends_both_without_a_hang():
     said = _mpi("rank_failure", timeout=120)["said"]
     assert said[1] == "ArithmeticError: made to fail on rank 1"
     assert said[0].startswith("RankFailure: rank 1 of 2 failed: ArithmeticError")
+
+
+def test_the_python_api_distributes_over_comm(tmp_path):
+    got = _mpi("api")
+    assert got["mpi_ranks"] == 2
+    assert got["rel"] < 1e-8
+    assert got["refused"].startswith("comm over several ranks keeps the run in memory")
+    assert not (ROOT / "never_written").exists()
