@@ -165,7 +165,16 @@ class GranularChannel(InclinedFlow):
         self.P_face = np.concatenate(pressure)
         structure = (abs(self.D) @ (abs(self.Gn) + abs(self.Gt)) + sp.identity(g.n)).tocoo()
         self.pattern = SparsityPattern.from_coo(g.n, structure.row, structure.col)
-        self._jac = FluxJacobian(self.pattern, self.D, [self.Gn, self.Gt])
+        self._flux_jacobian = None            # built at the first Jacobian (see _jac)
+
+    @property
+    def _jac(self) -> FluxJacobian:
+        """The chain-rule assembly of the Jacobian, built when first needed: a
+        run distributed over MPI ranks never needs the whole grid's (its
+        triplets are the largest arrays of the channel)."""
+        if self._flux_jacobian is None:
+            self._flux_jacobian = FluxJacobian(self.pattern, self.D, [self.Gn, self.Gt])
+        return self._flux_jacobian
 
     # ---------------------------------------------------------------- model
     def _fluxes(self, u: np.ndarray, with_derivatives: bool):
