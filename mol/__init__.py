@@ -4,7 +4,7 @@ interface, integrator backends behind one front door, and solution objects."""
 from __future__ import annotations
 
 #: The version of the distribution (``granular-mol``), the same in ``problems``.
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 from . import accuracy  # noqa: E402
 from .grid import Grid2D

@@ -2,4 +2,4 @@
 verification problems with known answers."""
 
 #: The version of the distribution (``granular-mol``), the same as ``mol.__version__``.
-__version__ = "0.2.0"
+__version__ = "0.3.0"
