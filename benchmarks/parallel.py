@@ -6,6 +6,7 @@ in communication.
     .venv/bin/python benchmarks/parallel.py strong  [--sizes 128000 512000] [--t-end 2]
     .venv/bin/python benchmarks/parallel.py weak    [--per-rank 64000] [--t-end 2]
     .venv/bin/python benchmarks/parallel.py large   [--unknowns 1000000] [--t-end 20]
+    .venv/bin/python benchmarks/parallel.py iterations [--sizes 8000 32000] [--ranks 2 4 8]
     mpiexec -n R .venv/bin/python benchmarks/parallel.py one --unknowns N [--petsc OPTS]
 
 Scene: 28 deg, half channel (W = 19 d, H = 35 d) on a uniform grid of about
@@ -23,7 +24,9 @@ own.  ``one`` prints one JSON row from rank 0:
   largest over the ranks, from ``-log_view``;
 * ``peak_rss_mb``: each rank's peak resident memory (set-up included).
 
-The modes run the rows one after another and write ``--out``/MODE.csv and a
+``iterations`` runs more ranks than cores when asked (the times then mean
+nothing; the Krylov iterations per Newton iteration, which the partition
+decides, are what it measures).  The modes run the rows one after another and write ``--out``/MODE.csv and a
 Markdown table (MODE.md).
 """
 from __future__ import annotations
@@ -188,7 +191,7 @@ def _write(out: Path, mode: str, rows: list[dict], command: str) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("mode", choices=["one", "solvers", "strong", "weak", "large"])
+    ap.add_argument("mode", choices=["one", "solvers", "strong", "weak", "large", "iterations"])
     ap.add_argument("--unknowns", type=int, default=None)
     ap.add_argument("--sizes", type=int, nargs="+", default=[128_000, 512_000])
     ap.add_argument("--per-rank", type=int, default=64_000)
@@ -225,10 +228,15 @@ def main() -> None:
         for r in args.ranks:
             rows.append(_row("weak", f"{r} rank(s)", r, args.per_rank * r, t_end, "",
                              args.steps))
+    elif args.mode == "iterations":
+        t_end = args.t_end or 5.0
+        for n in args.sizes:
+            for r in args.ranks:
+                rows.append(_row("iterations", f"{r} ranks", r, n, t_end, "", args.steps))
     else:
         n, t_end = args.unknowns or 1_000_000, args.t_end or 20.0
         for r in args.ranks if args.ranks != [1, 2] else [2]:
-            rows.append(_row("large", f"{r} ranks", r, n, t_end, ""))
+            rows.append(_row("large", f"{r} ranks", r, n, t_end, "", args.steps))
     _write(args.out, args.mode, rows, command)
 
 
