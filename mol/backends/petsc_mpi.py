@@ -28,10 +28,14 @@ its message.
 """
 from __future__ import annotations
 
+from time import perf_counter
+
 import numpy as np
 
-from ..distributed import Patch, mpi_comm, stencil_reach
+from ..distributed import Patch, comm_size, mpi_comm, stencil_reach
 from .base import BackendOutcome
+from .petsc_options import (STEP_OPTIONS, OptionScope, PetscOptionError, petsc_reason,
+                            resolve_form)
 
 #: The linear solver of a distributed run that names none (see the module
 #: docstring).
@@ -39,6 +43,27 @@ DISTRIBUTED_LINEAR_SOLVER = [("ksp_type", "gmres"), ("pc_type", "asm"), ("pc_asm
                              ("sub_pc_type", "lu"), ("ksp_rtol", "1e-10")]
 #: Options that shape the partition (read by the DMDA).
 PARTITION_OPTIONS = {"da_processors_x", "da_processors_y"}
+
+
+def check_partition_options(PETSc, comm, pairs) -> None:
+    """``-da_processors_x/y`` tried on a small DMDA over ``comm`` (every rank
+    checks the same options, so this collective call is on every rank)."""
+    shaping = [(n, v) for n, v in pairs if n in PARTITION_OPTIONS]
+    size = comm_size(comm)
+    with OptionScope(PETSc, shaping) as scope:
+        dm = PETSc.DMDA().create(dim=2, sizes=(4 * size, 4 * size), dof=1, stencil_width=1,
+                                 comm=comm, setup=False)
+        try:
+            dm.setOptionsPrefix(scope.prefix)
+            dm.setFromOptions()
+            dm.setUp()
+        except PETSc.Error as exc:
+            given = " ".join(f"-{n} {v}" for n, v in shaping)
+            raise PetscOptionError(f"PETSc rejected {given!r} on {size} ranks: "
+                                   f"{petsc_reason(exc)}; allowed processor counts whose "
+                                   f"product is {size}") from None
+        finally:
+            dm.destroy()
 
 
 class RankFailure(RuntimeError):
@@ -119,7 +144,6 @@ class _Callbacks:
             return np.full(self.n_owned, np.nan)
         c = self.counted
         c.n_rhs += 1
-        from time import perf_counter
         start = perf_counter()
         f = self._guard(self.local.rhs, t, u)
         c.rhs_time += perf_counter() - start
@@ -132,7 +156,6 @@ class _Callbacks:
             return np.full(n, np.nan)
         c = self.counted
         c.n_jac += 1
-        from time import perf_counter
         start = perf_counter()
         v = self._guard(self.local.jacobian, t, u)
         c.jac_time += perf_counter() - start
@@ -231,8 +254,6 @@ def run(PETSc, counted, times, u0, rtol, atol, options, recorder, pairs, comm,
         drive, first_step, scope_factory) -> BackendOutcome:
     """One distributed solve (called by :func:`mol.backends.petsc_ts.run`
     when its ``comm`` has more than one rank)."""
-    from .petsc_options import STEP_OPTIONS, resolve_form
-
     system = counted.uncounted
     if getattr(system, "distributed", None) is None:
         raise ValueError(f"{type(system).__name__} has no distributed(patch) method: it can "

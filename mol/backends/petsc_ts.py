@@ -265,7 +265,9 @@ def validate(options: dict) -> None:
     pairs = [(n, v) for n, v in pairs if n not in PARTITION_OPTIONS]
     PETSc = _petsc()
     if shaping:
-        _check_partition_options(PETSc, options["comm"], effective_options(options["petsc"]))
+        from .petsc_mpi import check_partition_options
+
+        check_partition_options(PETSc, options["comm"], effective_options(options["petsc"]))
     with OptionScope(PETSc, pairs) as scope, _stdout_discarded():
         ts, u, *_ = build_ts(PETSc, _TinySystem(), pairs, options.get("form", "auto"),
                              1e-6, 1e-10, 0.0, scope)
@@ -296,29 +298,6 @@ def validate(options: dict) -> None:
         raise PetscOptionError(
             f"PETSc option(s) {', '.join(unused)} were not used by TS type {method!r} "
             f"or its solvers: misspelt, or not valid for this method{hint}")
-
-
-def _check_partition_options(PETSc, comm, pairs) -> None:
-    """``-da_processors_x/y`` tried on a small DMDA over ``comm`` (every rank
-    checks the same options, so this collective call is on every rank)."""
-    from .petsc_mpi import PARTITION_OPTIONS
-
-    shaping = [(n, v) for n, v in pairs if n in PARTITION_OPTIONS]
-    size = comm_size(comm)
-    with OptionScope(PETSc, shaping) as scope:
-        dm = PETSc.DMDA().create(dim=2, sizes=(4 * size, 4 * size), dof=1, stencil_width=1,
-                                 comm=comm, setup=False)
-        try:
-            dm.setOptionsPrefix(scope.prefix)
-            dm.setFromOptions()
-            dm.setUp()
-        except PETSc.Error as exc:
-            given = " ".join(f"-{n} {v}" for n, v in shaping)
-            raise PetscOptionError(f"PETSc rejected {given!r} on {size} ranks: "
-                                   f"{petsc_reason(exc)}; allowed processor counts whose "
-                                   f"product is {size}") from None
-        finally:
-            dm.destroy()
 
 
 @contextlib.contextmanager
