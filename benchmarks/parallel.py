@@ -7,6 +7,7 @@ in communication.
     .venv/bin/python benchmarks/parallel.py weak    [--per-rank 64000] [--t-end 2]
     .venv/bin/python benchmarks/parallel.py large   [--unknowns 1000000] [--t-end 20]
     .venv/bin/python benchmarks/parallel.py iterations [--sizes 8000 32000] [--ranks 2 4 8]
+    .venv/bin/python benchmarks/parallel.py project    # from the CSVs in --out: 64, 1024 ranks
     mpiexec -n R .venv/bin/python benchmarks/parallel.py one --unknowns N [--petsc OPTS]
 
 Scene: 28 deg, half channel (W = 19 d, H = 35 d) on a uniform grid of about
@@ -189,9 +190,88 @@ def _write(out: Path, mode: str, rows: list[dict], command: str) -> None:
     (out / f"{mode}.md").write_text("\n".join(lines) + "\n")
 
 
+#: What the projection assumes of a cluster's network (not measured here):
+#: point-to-point and per-hop latency (s) and bandwidth (bytes/s).
+LATENCY, BANDWIDTH = 2e-6, 10e9
+#: Neighbours of an interior patch of a 2-D partition (box stencil).
+NEIGHBOURS = 8
+#: The ASM overlap of the default solver (cells): the halo of a Krylov iteration.
+OVERLAP = 4
+#: Building the whole channel on every rank, per unknown (measured at 128k, 512k
+#: and 1M unknowns on the machine of the tables: 1.1 KB and 10 us).
+SETUP_BYTES, SETUP_SECONDS = 1.1e3, 1.0e-5
+
+
+def _rows(out: Path, mode: str) -> list[dict]:
+    with open(out / f"{mode}.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+def project(out: Path, unknowns: int) -> None:
+    """The cost of a Newton iteration on P ranks from the measured rows
+    (strong.csv, iterations.csv) and a halo/reduction model; prints a
+    Markdown table for P = 2, 8, 64, 256, 1024 at ``unknowns``."""
+    import numpy as np
+
+    strong = _rows(out, "strong")
+    serial = sorted((r for r in strong if r["ranks"] == "1"), key=lambda r: int(r["unknowns"]))
+    two = max((r for r in strong if r["ranks"] == "2"), key=lambda r: int(r["unknowns"]))
+    n_s = np.array([float(r["unknowns"]) for r in serial])
+    t_s = np.array([float(r["wall_s"]) / float(r["newton"]) for r in serial])
+    b = float(np.log(t_s[-1] / t_s[0]) / np.log(n_s[-1] / n_s[0]))   # LU: t_f = A m^b
+    A = t_s[-1] / n_s[-1] ** b
+    n2 = float(two["unknowns"])
+    newton2 = float(two["newton"])
+    k2 = float(two["krylov_per_newton"])
+    t_k2 = (float(two["wall_s"]) / newton2 - A * (n2 / 2) ** b) / k2   # one Krylov iteration
+    per_iter_msgs = float(two["messages_per_step"]) / (k2 * newton2 / float(two["steps"]))
+    per_iter_reds = float(two["reductions_per_step"]) / (k2 * newton2 / float(two["steps"]))
+    it = _rows(out, "iterations")
+    P = np.array([float(r["ranks"]) for r in it])
+    K = np.array([float(r["krylov_per_newton"]) for r in it])
+    a = float(np.polyfit(np.log(P), np.log(K), 1)[0])               # k ~ P^a
+    small = min((r for r in strong if r["ranks"] == "2"), key=lambda r: int(r["unknowns"]))
+    c = float(np.log(k2 / float(small["krylov_per_newton"]))
+              / np.log(n2 / float(small["unknowns"])))               # k ~ N^c at P = 2
+    print(f"inputs: LU t_f = {A:.3g} m^{b:.2f} s; Krylov iteration {t_k2 * 1e3:.1f} ms at "
+          f"m = {n2 / 2:.0f} (taken as ~ m); k = {k2:.1f} at P = 2, N = {n2:.0f}, "
+          f"~ P^{a:.2f} N^{c:.2f}; per Krylov iteration {per_iter_msgs:.2f} messages per "
+          f"neighbour and {per_iter_reds:.2f} reductions; latency {LATENCY * 1e6:g} us, "
+          f"bandwidth {BANDWIDTH / 1e9:g} GB/s, {NEIGHBOURS} neighbours, overlap {OVERLAP}")
+    def newton(ranks, n):
+        m = n / ranks
+        k = k2 * (ranks / 2) ** a * (n / n2) ** c
+        nb = 1 if ranks == 2 else NEIGHBOURS
+        msg = per_iter_msgs * nb * (LATENCY + OVERLAP * math.sqrt(m) * 8 / BANDWIDTH)
+        red = per_iter_reds * LATENCY * math.ceil(math.log2(ranks))
+        t_k = t_k2 * m / (n2 / 2)
+        t_f = A * m ** b
+        return m, t_f, k, t_k, msg + red, t_f + k * (t_k + msg + red)
+
+    head = ("| ranks | unknowns | cells per rank | LU s | Krylov per Newton | compute per "
+            "Krylov ms | communication per Krylov ms | s per Newton | {} | communication "
+            "share | whole-channel set-up per rank |")
+    for title, sizes, what in (
+            (f"strong scaling at {unknowns} unknowns", lambda r: unknowns, "speed-up over 2 ranks"),
+            ("weak scaling at 64,000 unknowns per rank", lambda r: 64_000 * r, "efficiency")):
+        print(f"\n{title}\n\n" + head.format(what) + "\n|" + "---|" * 11)
+        base = None
+        for ranks in (2, 8, 64, 256, 1024):
+            n = sizes(ranks)
+            m, t_f, k, t_k, comm, t_newton = newton(ranks, n)
+            if base is None:
+                base = t_newton
+            gain = base / t_newton          # speed-up (strong) or efficiency (weak)
+            print(f"| {ranks} | {n:.3g} | {m:.0f} | {t_f:.3g} | {k:.0f} | {t_k * 1e3:.3g} | "
+                  f"{comm * 1e3:.3g} | {t_newton:.3g} | {gain:.3g} | "
+                  f"{k * comm / t_newton:.2f} | {SETUP_BYTES * n / 1e9:.3g} GB, "
+                  f"{SETUP_SECONDS * n:.3g} s |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("mode", choices=["one", "solvers", "strong", "weak", "large", "iterations"])
+    ap.add_argument("mode", choices=["one", "solvers", "strong", "weak", "large", "iterations",
+                                     "project"])
     ap.add_argument("--unknowns", type=int, default=None)
     ap.add_argument("--sizes", type=int, nargs="+", default=[128_000, 512_000])
     ap.add_argument("--per-rank", type=int, default=64_000)
@@ -206,6 +286,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.mode == "one":
         return one(args)
+    if args.mode == "project":
+        return project(args.out, args.unknowns or 1_000_000)
     command = "python benchmarks/parallel.py " + " ".join(sys.argv[1:])
     rows = []
     if args.mode == "solvers":
