@@ -66,6 +66,24 @@ def check_partition_options(PETSc, comm, pairs) -> None:
             dm.destroy()
 
 
+#: Preconditioners whose PETSc implementation works on one process only
+#: (a parallel one needs an external package: -pc_factor_mat_solver_type).
+SEQUENTIAL_PCS = {"lu", "ilu", "cholesky", "icc"}
+
+
+def check_parallel_solver(pairs, size: int) -> None:
+    """Refuse a preconditioner that PETSc runs on one process only, before a
+    run over ``size`` ranks starts."""
+    given = dict(pairs)
+    pc = given.get("pc_type")
+    if pc in SEQUENTIAL_PCS and "pc_factor_mat_solver_type" not in given:
+        raise PetscOptionError(
+            f"PETSc option -pc_type {pc}: PETSc's own {pc.upper()} runs on one process, and "
+            f"this run has {size} ranks; allowed on several ranks: -pc_type asm or bjacobi "
+            f"with -sub_pc_type {pc} (each rank's block), gamg, redundant, or a parallel "
+            f"package by -pc_factor_mat_solver_type")
+
+
 class RankFailure(RuntimeError):
     """Another rank's exception, seen from this one."""
 

@@ -88,7 +88,9 @@ def _petsc():
 
     if "petsc4py.PETSc" not in sys.modules:
         # Initialise without sys.argv: our own command line is not PETSc's.
-        petsc4py.init(["mol"])
+        # PETSc's own signal handlers would turn SIGTERM or SIGINT into an
+        # MPI_Abort; the command's handlers stop the run at an output instead
+        petsc4py.init(["mol", "-no_signal_handler"])
     from petsc4py import PETSc
 
     return PETSc
@@ -262,6 +264,10 @@ def validate(options: dict) -> None:
     if shaping and comm_size(options.get("comm")) == 1:
         raise PetscOptionError(f"PETSc option -{shaping[0]} shapes the partition of a run "
                                f"over several MPI ranks; this run has one")
+    if comm_size(options.get("comm")) > 1:
+        from .petsc_mpi import check_parallel_solver
+
+        check_parallel_solver(pairs, comm_size(options["comm"]))
     pairs = [(n, v) for n, v in pairs if n not in PARTITION_OPTIONS]
     PETSc = _petsc()
     if shaping:
@@ -394,9 +400,10 @@ def _first_step(system, t0, u0, rtol, atol, span) -> float:
 
 
 def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
-    """Run TSSolve once to the final time; a monitor interpolates to each
-    output time that the last step passed (TSInterpolate), or, for methods
-    without interpolation, the run goes output time to output time."""
+    """Run TSSolve once to the final time; after each accepted step
+    (TSPostStep) each output time that the step passed is interpolated
+    (TSInterpolate), or, for methods without interpolation, the run goes
+    output time to output time."""
     work = u.duplicate()
     state = {"k": 1, "stopped": False, "t_prev": float(times[0]), "t": float(times[0])}
     end = float(times[-1])
@@ -420,10 +427,13 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
                 ts_.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
                 return
 
-    def monitor(ts_, step, t, U):
-        cb._guard(record_passed_outputs, ts_, step, t, U)
+    def post_step(ts_):
+        # after each accepted step: a reason set here ends TSSolve before the
+        # next step (one set in a monitor is reset by the step that follows)
+        cb._guard(record_passed_outputs, ts_, ts_.getStepNumber(), ts_.getTime(),
+                  ts_.getSolution())
 
-    ts.setMonitor(monitor)
+    ts.setPostStep(post_step)
     ts.setErrorIfStepFails(False)
     segments = [end] if _interpolates(PETSc, ts, u, work) else [float(t) for t in times[1:]]
     reason = None

@@ -40,19 +40,23 @@ def mpi_launch() -> tuple[int, int]:
 
 
 class RanksStopped(Exception):
-    """Another rank failed; this one ends with ``status``, saying nothing."""
+    """Another rank failed; this one ends with ``status`` (rank 0 has said
+    why, in :func:`agree`)."""
 
-    def __init__(self, status: int) -> None:
-        super().__init__(status)
+    def __init__(self, status: int, why: str = "") -> None:
+        super().__init__(why or f"another rank ended with exit status {status}")
         self.status = status
 
 
 _settled = []         # an agreement on a failure was reached: no more agreements
+_why = []             # what the failing rank said
 
 
 def agree(status: int) -> int:
     """The largest exit status over the ranks (``status`` itself in one
-    process).  Collective: every rank calls it the same number of times."""
+    process).  Collective: every rank calls it the same number of times.
+    When another rank failed and rank 0 did not, rank 0 says what that
+    rank said last."""
     rank, size = mpi_launch()
     if size == 1 or _settled:
         return status
@@ -60,10 +64,16 @@ def agree(status: int) -> int:
         from mpi4py import MPI
     except ImportError:        # no MPI here: nothing ran on several ranks to agree on
         return status
-
-    worst = int(MPI.COMM_WORLD.allreduce(int(status), op=MPI.MAX))
+    said = _TAIL.last_line() if status and rank else None
+    every = MPI.COMM_WORLD.allgather((int(status), said))
+    worst = max(s for s, _ in every)
     if worst:
         _settled.append(worst)
+        first = next(r for r, (s, _) in enumerate(every) if s == worst)
+        words = (every[first][1] or f"exit status {worst}").removeprefix("granular-flow: ")
+        _why.append(f"rank {first} of {size} failed: {words}")
+        if rank == 0 and status == 0:
+            print(f"granular-flow: {_why[0]}", file=sys.stderr)
     return worst
 
 
@@ -72,7 +82,7 @@ def checkpoint() -> None:
     on the others' failure."""
     worst = agree(0)
     if worst:
-        raise RanksStopped(worst)
+        raise RanksStopped(worst, _why[0] if _why else "")
 
 
 def world():
@@ -90,12 +100,39 @@ def is_writer() -> bool:
     return mpi_launch()[0] == 0
 
 
+class _Tail:
+    """What a rank other than 0 writes to stderr: not shown, the end kept
+    so that rank 0 can say why the rank failed (:func:`agree`)."""
+
+    KEEP = 4000
+
+    def __init__(self) -> None:
+        self.text = ""
+
+    def write(self, text: str) -> int:
+        self.text = (self.text + text)[-self.KEEP:]
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return False
+
+    def last_line(self) -> str | None:
+        lines = [ln.strip() for ln in self.text.splitlines() if ln.strip()]
+        return lines[-1] if lines else None
+
+
+_TAIL = _Tail()
+
+
 def quiet_other_ranks() -> None:
-    """Send what ranks other than 0 would print to the null device."""
+    """What ranks other than 0 would print: stdout to the null device,
+    stderr kept for :func:`agree`."""
     if not is_writer():
-        sink = open(os.devnull, "w")
-        sys.stdout = sink
-        sys.stderr = sink
+        sys.stdout = open(os.devnull, "w")
+        sys.stderr = _TAIL
 
 
 def refusal(command: str, config=None, size: int | None = None) -> str | None:

@@ -70,6 +70,7 @@ def test_two_ranks_write_once_what_one_process_computes(tmp_path, serial, petsc)
     (["--rtol", "-1"], "--rtol = -1.0 is invalid"),
     (["--petsc", "-pc_type nonsense"], "Unable to find requested PC type nonsense"),
     (["--petsc", "-da_processors_x 3"], "--petsc"),
+    (["--petsc", "-pc_type lu"], "PETSc's own LU runs on one process"),
 ])
 def test_bad_input_on_two_ranks_exits_2_with_one_message(tmp_path, args, said):
     done = _run(["--out", str(tmp_path / "r"), *args])
@@ -97,3 +98,26 @@ def test_a_solver_failure_ends_both_ranks_with_exit_1(tmp_path):
     assert "the step limit max_steps = 5 was reached" in done.stderr
     record = json.loads((out / "run.json").read_text())
     assert record["state"] == "failed" and record["mpi_ranks"] == 2
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_the_steady_stop_ends_a_petsc_run_where_it_asks(tmp_path, ranks):
+    out = tmp_path / "r"
+    done = _run(["--out", str(out), "--stop-steady", "0.3", "--steady-window", "0.5"],
+                ranks=ranks)
+    assert done.returncode == 0, done.stderr
+    record = json.loads((out / "run.json").read_text())
+    assert record["state"] == "finished"
+    assert record["message"].startswith("stopped at the steady state at t = ")
+    assert record["t_reached"] < 5
+
+
+def test_a_failure_on_rank_1_only_is_said_by_rank_0(tmp_path):
+    script = Path(__file__).with_name("mpi_failing_writer.py")
+    env = {**_env(), "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(["mpiexec", "-n", "2", sys.executable, str(script), *RUN[2:],
+                           "--out", str(tmp_path / "r")], cwd=ROOT, capture_output=True,
+                          text=True, timeout=180, env=env)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("rank 1 of 2 failed: No space left on device") == 1
+    assert "Traceback" not in done.stderr
