@@ -121,3 +121,18 @@ def test_a_failure_on_rank_1_only_is_said_by_rank_0(tmp_path):
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("rank 1 of 2 failed: No space left on device") == 1
     assert "Traceback" not in done.stderr
+
+
+def test_a_restart_from_a_stored_state_runs_on_two_ranks(tmp_path):
+    first = tmp_path / "a"
+    done = _run(["--out", str(first), "--fields", "5"], ranks=1)
+    assert done.returncode == 0, done.stderr
+    later = ["--angle", "29", "--depth", "35", "--t-end", "8", "--initial", str(first)]
+    finals = []
+    for ranks in (1, 2):
+        out = tmp_path / f"b{ranks}"
+        done = _run(["--out", str(out), *later], ranks=ranks)
+        assert done.returncode == 0, done.stderr
+        finals.append(json.loads((out / "run.json").read_text())["final"])
+    for k in ("Vs", "Q"):
+        assert abs(finals[1][k] - finals[0][k]) < 1e-8 * abs(finals[0][k])
