@@ -196,12 +196,13 @@ class _Callbacks:
 
 
 class _Outputs:
-    """What the TS monitor records through: the local system's observables
+    """What the post-step hook records through: the local system's observables
     reduced over the ranks, then the recorder (and its observers) on every
     rank, then one reduction of the stop and error flags."""
 
-    def __init__(self, recorder, local, cb, dm, comm) -> None:
+    def __init__(self, recorder, local, cb, dm, comm, owned, n) -> None:
         self.recorder = recorder
+        self.owned, self.n = owned, n
         self.local = local
         self.cb = cb
         self.comm = comm
@@ -219,6 +220,22 @@ class _Outputs:
                 self.error = exc
             return None
 
+    def _gathered(self, t, value):
+        """The whole state on rank 0 (this rank's part elsewhere) when an
+        observer keeps the state at ``t`` (``wants_state(t)``, the same on
+        every rank), else this rank's owned part."""
+        wanted = any(getattr(ob, "wants_state", lambda t: False)(t)
+                     for ob in self.recorder.observers)
+        if not wanted:
+            return value
+        parts = self.comm.gather((self.owned, np.array(value)), root=0)
+        if self.comm.Get_rank() != 0:
+            return value
+        whole = np.empty(self.n)
+        for cells, values in parts:
+            whole[cells] = values
+        return whole
+
     def record(self, t, value) -> bool:
         from mpi4py import MPI
 
@@ -235,10 +252,11 @@ class _Outputs:
         self.comm.Allreduce(MPI.IN_PLACE, sums, op=MPI.SUM)
         self.comm.Allreduce(MPI.IN_PLACE, maxima, op=MPI.MAX)
         stop = False
+        state = self._gathered(t, value)
         if sums[-1] == 0:
             obs = self._guarded(local.observables_from_parts, t, sums[:-1], maxima)
             if obs is not None:
-                stop = bool(self._guarded(self.recorder.record, t, value, obs))
+                stop = bool(self._guarded(self.recorder.record, t, state, obs))
         flags = np.array([float(stop), float(self.error is not None or self.cb.error is not None)])
         self.comm.Allreduce(MPI.IN_PLACE, flags, op=MPI.MAX)
         return bool(flags.any())
@@ -332,7 +350,7 @@ def run(PETSc, counted, times, u0, rtol, atol, options, recorder, pairs, comm,
             if not {n for n, _ in pairs} & STEP_OPTIONS:
                 ts.setTimeStep(float(options["first_step"]) or
                                first_step(system, t0, u0, rtol, atol, t_end - t0))
-            outputs = _Outputs(recorder, local, cb, dm, c)
+            outputs = _Outputs(recorder, local, cb, dm, c, owned, system.n)
             failed = None
             try:
                 outcome = drive(PETSc, ts, u, cb, times, outputs)

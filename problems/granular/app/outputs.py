@@ -166,6 +166,12 @@ class RunWriter:
         wr.writerow(header)
         return fh, wr
 
+    def wants_state(self, t: float) -> bool:
+        """Whether the whole field at output time ``t`` is kept (a solve over
+        several ranks gathers it to rank 0 only then)."""
+        return bool(self.keep_all_fields or (self.field_times is not None and np.any(
+            np.isclose(self.field_times, t, rtol=0, atol=1e-9))))
+
     def on_output(self, t: float, u: np.ndarray, obs: dict) -> bool:
         """Record and write one output time; ``True`` (stop) once interrupted."""
         if self.t and t <= self.t[-1]:          # a restart repeats its first output
@@ -183,8 +189,7 @@ class RunWriter:
             z = self.system.grid.z_centres
             wr.writerows([_fmt(t), _fmt(z[j])] + [_fmt(c[j]) for c in cols] for j in range(z.size))
             fh.flush()
-        if self.keep_all_fields or (self.field_times is not None and
-                                    np.any(np.isclose(self.field_times, t, rtol=0, atol=1e-9))):
+        if self.wants_state(t) and u.size == self.system.grid.n:
             g = self.system.grid
             self.field_t.append(float(t))
             self.fields.append(np.array(u[: g.n]).reshape(g.nz, g.ny))

@@ -162,6 +162,4 @@ def refusal(command: str, config=None, size: int | None = None) -> str | None:
     elif n.reduce and config.params().mu_w == 0:
         why = ("walls without friction make the 1-D column, which runs in one process "
                "(--no-reduce keeps the 2-D channel)")
-    elif o.fields != "none":
-        why = "--fields (the whole field V(y, z)) is written by runs in one process"
     return None if why is None else f"{where}: {why}"

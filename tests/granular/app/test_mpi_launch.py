@@ -40,7 +40,6 @@ def test_one_rank_runs(tmp_path):
     ([], "--backend ida runs in one process; allowed on several ranks: --backend petsc"),
     (["--backend", "petsc", "--form", "dae"], "--form dae runs in one process"),
     (["--backend", "petsc", "--angle-step", "2:29"], "an angle schedule"),
-    (["--backend", "petsc", "--fields", "all"], "--fields"),
 ])
 def test_what_runs_in_one_process_is_refused_on_two_ranks(tmp_path, extra, said):
     out = _mpiexec([*RUN, *extra, "--out", str(tmp_path / "r")], tmp_path)

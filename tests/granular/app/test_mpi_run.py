@@ -136,3 +136,18 @@ def test_a_restart_from_a_stored_state_runs_on_two_ranks(tmp_path):
         finals.append(json.loads((out / "run.json").read_text())["final"])
     for k in ("Vs", "Q"):
         assert abs(finals[1][k] - finals[0][k]) < 1e-8 * abs(finals[0][k])
+
+
+def test_fields_from_two_ranks_equal_those_of_one_process(tmp_path):
+    import xarray as xr
+    fields = []
+    for ranks in (1, 2):
+        out = tmp_path / f"f{ranks}"
+        done = _run(["--out", str(out), "--fields", "2,5"], ranks=ranks)
+        assert done.returncode == 0, done.stderr
+        with xr.open_dataset(out / "run.nc") as ds:
+            fields.append((ds["field_time"].values.copy(), ds["V"].values.copy()))
+    (t1, v1), (t2, v2) = fields
+    assert t1.tolist() == t2.tolist() == [2.0, 5.0]
+    assert v1.shape == v2.shape == (2, 16, 12)
+    assert np.max(np.abs(v2 - v1)) < 1e-8 * np.max(np.abs(v1))
