@@ -66,6 +66,12 @@ OPTIONS = {
 #: but a measured DAE then fails (the stale shift; step size down to 1e-45).
 LAGGED_JACOBIAN = ("-snes_lag_jacobian 5 -snes_lag_jacobian_persists "
                    "-snes_lag_preconditioner 5 -snes_lag_preconditioner_persists")
+#: TS types refused before a run, with why.
+CRASHING_TYPES = {"glle": "this PETSc's general linear method stops the process with a "
+                          "segmentation fault after its first output times (it cannot interpolate, so "
+                          "the run goes output time to output time); "
+                          "allowed: bdf, arkimex, rosw, theta, beuler, rk, ... "
+                          "(docs/numerics.md)"}
 #: Allowed values of every option (:mod:`mol.option_specs`); the PETSc
 #: options themselves are checked by :func:`validate`.
 OPTION_SPECS = {
@@ -258,6 +264,9 @@ def validate(options: dict) -> None:
     """
     pairs = effective_options(options.get("petsc", ""))
     resolve_form(options.get("form", "auto"), pairs)
+    ts_type = dict(pairs).get("ts_type")
+    if ts_type in CRASHING_TYPES:
+        raise PetscOptionError(f"PETSc option -ts_type {ts_type}: {CRASHING_TYPES[ts_type]}")
     from .petsc_mpi import PARTITION_OPTIONS
 
     shaping = [n for n, _ in pairs if n in PARTITION_OPTIONS]
@@ -444,6 +453,10 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
         except PETSc.Error as exc:
             if cb.error is not None:
                 raise cb.error from None
+            if isinstance(exc.__cause__, KeyboardInterrupt):
+                # a signal's exception raised between callbacks (a second Ctrl-C),
+                # which petsc4py hands back as the cause of its error 101
+                raise exc.__cause__ from None
             return _outcome(PETSc, ts, -90, f"PETSc TS raised an error after t = "
                             f"{state['t']:.6g} (last step {state['t'] - state['t_prev']:.3g}): "
                             f"{petsc_reason(exc)}", state)
