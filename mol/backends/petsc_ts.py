@@ -4,9 +4,10 @@ chosen by PETSc options (``petsc="-ts_type rosw"``) with no code change.
 Layout.  A system that carries a structured ``grid`` (``grid.ny * grid.nz ==
 system.n``) gets a DMDA of that shape with a box stencil of width
 ``system.stencil_width`` (default 1): its vectors and its AIJ matrix, whose
-layout the DMDA fixes.  Other systems get a plain sequential AIJ matrix.  The
-run is sequential: the system evaluates its right-hand side on the whole
-natural-ordered vector, which on one process is the DMDA's global vector.
+layout the DMDA fixes.  Other systems get a plain sequential AIJ matrix.  In one
+process the system evaluates its right-hand side on the whole natural-ordered
+vector, which there is the DMDA's global vector; with a ``comm`` of several
+ranks the solve is distributed (:mod:`.petsc_mpi`).
 
 Jacobian.  The matrix is preallocated once from the system's own pattern with
 COO (``setPreallocationCOO``) and filled per call with ``setValuesCOO`` from
