@@ -27,8 +27,9 @@ own.  ``one`` prints one JSON row from rank 0:
 
 ``iterations`` runs more ranks than cores when asked (the times then mean
 nothing; the Krylov iterations per Newton iteration, which the partition
-decides, are what it measures).  The modes run the rows one after another and write ``--out``/MODE.csv and a
-Markdown table (MODE.md).
+decides, are what it measures).  The modes run the rows one after another
+and write ``--out``/MODE.csv and a Markdown table (MODE.md); existing ones
+are replaced only with ``--overwrite``.
 """
 from __future__ import annotations
 
@@ -75,23 +76,14 @@ def grid_for(unknowns: int) -> tuple[int, int]:
     return max(3, round(0.5 * WIDTH / h)), max(3, round(DEPTH / h))
 
 
-def _log_time(text: str, names) -> float:
-    """The max-over-ranks time of the events ``names`` in a -log_view table."""
+def _log_column(text: str, names, column: int) -> float:
+    """The sum over the events ``names`` of one column of a -log_view table
+    (0: the call count, 2: the time; both the max over the ranks)."""
     total = 0.0
     for name in names:
-        m = re.search(rf"^{name}\s+\d+\s+[\d.]+\s+([\d.eE+-]+)", text, re.M)
+        m = re.search(rf"^{name}\s+(\d+)\s+[\d.]+\s+([\d.eE+-]+)", text, re.M)
         if m:
-            total += float(m.group(1))
-    return total
-
-
-def _log_count(text: str, names) -> int:
-    """The max-over-ranks call counts of the events ``names``."""
-    total = 0
-    for name in names:
-        m = re.search(rf"^{name}\s+(\d+)\s", text, re.M)
-        if m:
-            total += int(m.group(1))
+            total += float(m.group(1 if column == 0 else 2))
     return total
 
 
@@ -153,13 +145,13 @@ def _row(mode: str, name: str, ranks: int, unknowns: int, t_end: float, petsc: s
     if line is None:
         raise RuntimeError(f"{name} on {ranks} ranks failed: {done.stderr[-2000:]}")
     row = json.loads(line[4:])
-    row["halo_s"] = _log_time(done.stdout, ["VecScatterBegin", "VecScatterEnd"])
-    row["reduce_s"] = _log_time(done.stdout, ["VecNorm", "VecMDot", "VecReduceComm"])
+    row["halo_s"] = _log_column(done.stdout, ["VecScatterBegin", "VecScatterEnd"], 2)
+    row["reduce_s"] = _log_column(done.stdout, ["VecNorm", "VecMDot", "VecReduceComm"], 2)
     row["comm_share"] = (row["halo_s"] + row["reduce_s"]) / row["wall_s"] if ranks > 1 else 0.0
     steps = max(row["steps"], 1)
-    row["reductions_per_step"] = _log_count(done.stdout, ["VecMDot", "VecNorm", "VecDot",
-                                                          "VecReduceComm"]) / steps
-    row["halo_exchanges_per_step"] = _log_count(done.stdout, ["VecScatterBegin"]) / steps
+    row["reductions_per_step"] = _log_column(done.stdout, ["VecMDot", "VecNorm", "VecDot",
+                                                           "VecReduceComm"], 0) / steps
+    row["halo_exchanges_per_step"] = _log_column(done.stdout, ["VecScatterBegin"], 0) / steps
     msgs, nbytes = _log_messages(done.stdout)
     row["messages_per_step"] = msgs / steps
     row["bytes_per_message"] = nbytes / msgs if msgs else 0.0
@@ -283,11 +275,19 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=0,
                     help="stop after this many steps (strong and weak scaling: cost per step)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "parallel")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace this mode's CSV and table in --out")
     args = ap.parse_args()
     if args.mode == "one":
         return one(args)
     if args.mode == "project":
         return project(args.out, args.unknowns or 1_000_000)
+    targets = [args.out / f"{args.mode}.{ext}" for ext in ("csv", "md")]
+    there = [str(t) for t in targets if t.exists()]
+    if there and not args.overwrite:
+        print(f"parallel.py: {', '.join(there)} exist: allowed a new --out folder, or "
+              f"--overwrite to replace them", file=sys.stderr)
+        sys.exit(2)
     command = "python benchmarks/parallel.py " + " ".join(sys.argv[1:])
     rows = []
     if args.mode == "solvers":

@@ -129,24 +129,12 @@ def partition(PETSc, system, comm, prefix: str, ownership=None):
     return dm, patch, width
 
 
-class _Callbacks:
-    """The functions TS calls, on this rank's patch.  An exception is kept
-    (``error``) and the rank's output poisoned with NaN instead of raised:
-    see the module docstring."""
+class _KeepsFirstError:
+    """``_guard(fn, *args)``: ``fn(*args)``, or ``None`` with the first
+    exception kept in ``error`` instead of raised (see the module docstring:
+    a rank never raises alone inside the solve)."""
 
-    def __init__(self, counted, local, dm, n_owned) -> None:
-        self.counted = counted
-        self.local = local
-        self.dm = dm
-        self.loc = dm.createLocalVec()
-        self.error: BaseException | None = None
-        self.n_owned = n_owned
-        rows, cols = local.jacobian_rows, local.jacobian_cols
-        self.diag = np.flatnonzero(rows == cols)
-
-    def _seen(self, U):
-        self.dm.globalToLocal(U, self.loc)
-        return self.loc.getArray(readonly=True)
+    error: BaseException | None = None
 
     def _guard(self, fn, *args):
         try:
@@ -155,6 +143,24 @@ class _Callbacks:
             if self.error is None:
                 self.error = exc
             return None
+
+
+class _Callbacks(_KeepsFirstError):
+    """The functions TS calls, on this rank's patch.  An exception is kept
+    (``error``) and the rank's output poisoned with NaN instead of raised."""
+
+    def __init__(self, counted, local, dm, n_owned) -> None:
+        self.counted = counted
+        self.local = local
+        self.dm = dm
+        self.loc = dm.createLocalVec()
+        self.n_owned = n_owned
+        rows, cols = local.jacobian_rows, local.jacobian_cols
+        self.diag = np.flatnonzero(rows == cols)
+
+    def _seen(self, U):
+        self.dm.globalToLocal(U, self.loc)
+        return self.loc.getArray(readonly=True)
 
     def _rhs(self, t, U):
         u = self._seen(U)      # collective: before anything that may fail here
@@ -195,7 +201,7 @@ class _Callbacks:
         P.setValuesCOO(vals)
 
 
-class _Outputs:
+class _Outputs(_KeepsFirstError):
     """What the post-step hook records through: the local system's observables
     reduced over the ranks, then the recorder (and its observers) on every
     rank, then one reduction of the stop and error flags."""
@@ -207,18 +213,9 @@ class _Outputs:
         self.cb = cb
         self.comm = comm
         self.glob = dm.createGlobalVec()
-        self.error: BaseException | None = None
 
     def step(self, t) -> None:
-        self._guarded(self.recorder.step, t)
-
-    def _guarded(self, fn, *args):
-        try:
-            return fn(*args)
-        except BaseException as exc:
-            if self.error is None:
-                self.error = exc
-            return None
+        self._guard(self.recorder.step, t)
 
     def _gathered(self, t, value):
         """The whole state on rank 0 (this rank's part elsewhere) when an
@@ -242,7 +239,7 @@ class _Outputs:
         self.glob.setArray(value)
         u = self.cb._seen(self.glob)
         local = self.local
-        parts = self._guarded(local.observable_parts, t, u)
+        parts = self._guard(local.observable_parts, t, u)
         sums = np.zeros(local.n_sum_parts + 1)
         maxima = np.full(local.n_max_parts, -np.inf)
         if parts is None:
@@ -254,9 +251,9 @@ class _Outputs:
         stop = False
         state = self._gathered(t, value)
         if sums[-1] == 0:
-            obs = self._guarded(local.observables_from_parts, t, sums[:-1], maxima)
+            obs = self._guard(local.observables_from_parts, t, sums[:-1], maxima)
             if obs is not None:
-                stop = bool(self._guarded(self.recorder.record, t, state, obs))
+                stop = bool(self._guard(self.recorder.record, t, state, obs))
         flags = np.array([float(stop), float(self.error is not None or self.cb.error is not None)])
         self.comm.Allreduce(MPI.IN_PLACE, flags, op=MPI.MAX)
         return bool(flags.any())
@@ -287,7 +284,7 @@ def describe(patch: Patch, dm, width: int) -> dict:
 
 
 def run(PETSc, counted, times, u0, rtol, atol, options, recorder, pairs, comm,
-        drive, first_step, scope_factory) -> BackendOutcome:
+        drive, first_step, scope_factory, configure_ts) -> BackendOutcome:
     """One distributed solve (called by :func:`mol.backends.petsc_ts.run`
     when its ``comm`` has more than one rank)."""
     system = counted.uncounted
@@ -316,30 +313,14 @@ def run(PETSc, counted, times, u0, rtol, atol, options, recorder, pairs, comm,
         ts.setOptionsPrefix(scope.prefix)
         ts.setDM(dm)
         u = dm.createGlobalVec()
-        ts.setSolution(u)
-        ts.setType(PETSc.TS.Type.BDF)
-        ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
-        if form == "rhs":
-            ts.setRHSFunction(cb.rhs_function, u.duplicate())
-            ts.setRHSJacobian(cb.rhs_jacobian, J, J)
-        else:
-            ts.setIFunction(cb.ifunction, u.duplicate())
-            ts.setIJacobian(cb.ijacobian, J, J)
-        ts.setEquationType(PETSc.TS.EquationType.ODE_EXPLICIT if form == "rhs"
-                           else PETSc.TS.EquationType.ODE_IMPLICIT)
-        ts.setTime(t0)
-        ts.setMaxSNESFailures(-1)
-        ts.setMaxStepRejections(50)
-        ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
         owned = patch.owned
-        if np.ndim(atol) == 0 and np.ndim(rtol) == 0:
-            ts.setTolerances(rtol=float(rtol), atol=float(atol))
-        else:
-            def vec(x):
-                v = u.duplicate()
-                v.setArray(np.broadcast_to(np.asarray(x, float), (system.n,))[owned])
-                return v
-            ts.setTolerances(rtol=vec(rtol), atol=vec(atol))
+
+        def as_vec(x):
+            v = u.duplicate()
+            v.setArray(np.broadcast_to(np.asarray(x, float), (system.n,))[owned])
+            return v
+
+        configure_ts(PETSc, ts, u, cb, J, form, t0, rtol, atol, dae=False, as_vec=as_vec)
         ksp = ts.getSNES().getKSP()
         ksp.setType(PETSc.KSP.Type.GMRES)
         ts.setFromOptions()

@@ -190,6 +190,37 @@ def _layout(PETSc, system, prefix: str):
     return dm, J
 
 
+def configure_ts(PETSc, ts, u, cb, J, form: str, t0: float, rtol, atol, *, dae: bool,
+                 as_vec) -> None:
+    """What every run of this backend sets on its TS, in one process or over
+    several ranks: the solution vector ``u``, BDF as the default method, the
+    callbacks of ``cb`` in ``form`` with the matrix ``J``, the start time,
+    no limit on nonlinear-solve failures, at most 50 rejections per step, the
+    steps matching the final time, and the tolerances (when either is an
+    array of shape ``(n,)``, ``as_vec`` makes each a vector of ``u``'s
+    layout)."""
+    ts.setSolution(u)
+    ts.setType(PETSc.TS.Type.BDF)
+    ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
+    if form == "rhs":
+        ts.setRHSFunction(cb.rhs_function, u.duplicate())
+        ts.setRHSJacobian(cb.rhs_jacobian, J, J)
+    else:
+        ts.setIFunction(cb.ifunction, u.duplicate())
+        ts.setIJacobian(cb.ijacobian, J, J)
+    ts.setEquationType(PETSc.TS.EquationType.DAE_SEMI_EXPLICIT_INDEX1 if dae else
+                       PETSc.TS.EquationType.ODE_EXPLICIT if form == "rhs" else
+                       PETSc.TS.EquationType.ODE_IMPLICIT)
+    ts.setTime(t0)
+    ts.setMaxSNESFailures(-1)
+    ts.setMaxStepRejections(50)
+    ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
+    if np.ndim(atol) == 0 and np.ndim(rtol) == 0:
+        ts.setTolerances(rtol=float(rtol), atol=float(atol))
+    else:
+        ts.setTolerances(rtol=as_vec(rtol), atol=as_vec(atol))
+
+
 def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: OptionScope,
              events=None):
     """A TS set up for ``system`` with the options of ``scope``; returns
@@ -213,29 +244,12 @@ def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: Opti
         dm.setOptionsPrefix(scope.prefix)
         ts.setDM(dm)
     u = dm.createGlobalVec() if dm is not None else J.createVecRight()
-    ts.setSolution(u)      # without a DMDA, TS has no other way to its vector layout
-    ts.setType(PETSc.TS.Type.BDF)
-    ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
-    if form == "rhs":
-        ts.setRHSFunction(cb.rhs_function, u.duplicate())
-        ts.setRHSJacobian(cb.rhs_jacobian, J, J)
-    else:
-        ts.setIFunction(cb.ifunction, u.duplicate())
-        ts.setIJacobian(cb.ijacobian, J, J)
-    ts.setEquationType((PETSc.TS.EquationType.ODE_EXPLICIT if form == "rhs" else
-                        PETSc.TS.EquationType.ODE_IMPLICIT) if mass.all()
-                       else PETSc.TS.EquationType.DAE_SEMI_EXPLICIT_INDEX1)
-    ts.setTime(t0)
-    ts.setMaxSNESFailures(-1)
-    ts.setMaxStepRejections(50)
-    ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
-    if np.ndim(atol) == 0 and np.ndim(rtol) == 0:
-        ts.setTolerances(rtol=float(rtol), atol=float(atol))
-    else:
-        def vec(x):
-            arr = np.broadcast_to(np.asarray(x, float), (n,)).copy()
-            return PETSc.Vec().createWithArray(arr, comm=PETSc.COMM_SELF)
-        ts.setTolerances(rtol=vec(rtol), atol=vec(atol))
+    # without a DMDA, TS has no other way to its vector layout than the solution
+    def as_vec(x):
+        arr = np.broadcast_to(np.asarray(x, float), (n,)).copy()
+        return PETSc.Vec().createWithArray(arr, comm=PETSc.COMM_SELF)
+
+    configure_ts(PETSc, ts, u, cb, J, form, t0, rtol, atol, dae=not mass.all(), as_vec=as_vec)
     ksp = ts.getSNES().getKSP()
     ksp.setType(PETSc.KSP.Type.PREONLY)
     ksp.getPC().setType(PETSc.PC.Type.LU)
@@ -370,7 +384,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
 
         outcome = petsc_mpi.run(PETSc, system, times, u0, rtol, atol, options, recorder,
                                 pairs, options["comm"], _drive, _first_step,
-                                lambda p: OptionScope(PETSc, p))
+                                lambda p: OptionScope(PETSc, p), configure_ts)
         if log:
             PETSc.Log.view()         # collective; rank 0 prints
         return outcome

@@ -14,13 +14,12 @@ Observables: the wall-face velocity of each owned wall face and the rank's
 share of the centre profile go into the reduction; Vs, Q, h and lambda are
 then computed on every rank from the reduced wall profile, as in one
 process.  ``z_front`` is the largest of the ranks' own estimates per column,
-each clipped to its rows and the row below, which equals the one-process
+each from its rows and the row below, which equals the one-process
 value (the frontier depth grows with the deepest flowing row).
 """
 from __future__ import annotations
 
 import copy
-import math
 
 import numpy as np
 import scipy.sparse as sp
@@ -28,7 +27,7 @@ import scipy.sparse as sp
 from mol import FluxJacobian, SparsityPattern
 from mol.distributed import Patch, restrict_rows
 
-from .inclined import FRONT_SHEAR_RATE
+from .inclined import front_depth
 from .rheology import wall_face_velocity
 
 
@@ -135,45 +134,16 @@ class LocalChannel:
         return sums, maxima
 
     def _front(self, u_seen: np.ndarray) -> np.ndarray:
-        """This rank's frontier depth per owned column, from its rows and the
-        row below (0 where none of its rows flows)."""
-        g = self.grid
+        """This rank's frontier depth per owned column (0 where none of its
+        rows flows), from its rows and the row below: at most the whole
+        channel's value, and equal to it on the rank of the deepest flowing
+        row, so the maximum over the ranks is the one-process answer."""
         k0, k_hi = self._shear_rows
         i0, i1 = self.patch.y_range
         shear = np.hypot(self._Dy @ u_seen, self._Dz @ u_seen).reshape(k_hi - k0, i1 - i0)
-        k_own = self.patch.z_range[1] - k0
-        flowing = shear[:k_own] >= FRONT_SHEAR_RATE
-        any_flow = flowing.any(axis=0)
-        deepest = k_own - 1 - np.argmax(flowing[::-1], axis=0)
-        below = np.minimum(deepest + 1, k_hi - k0 - 1)
-        cols = np.arange(i1 - i0)
-        z = g.z_centres[k0:k_hi]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s0 = np.log(shear[deepest, cols])
-            s1 = np.log(np.maximum(shear[below, cols], 1e-300))
-            frac = np.where(s0 > s1, (s0 - math.log(FRONT_SHEAR_RATE)) / (s0 - s1), 0.0)
-        zf = z[deepest] + np.clip(frac, 0.0, 1.0) * (z[below] - z[deepest])
-        zf = np.where(deepest + k0 == g.nz - 1, g.z_centres[-1], zf)
-        return np.where(any_flow, zf, 0.0)
+        return front_depth(shear, self.grid.z_centres[k0:k_hi])
 
     def observables_from_parts(self, t: float, sums: np.ndarray, maxima: np.ndarray) -> dict:
-        c, g = self.channel, self.grid
-        wall = maxima[:g.nz]
-        obs = c.profile_observables(None, wall, sums.copy()) if "z_front" not in self.names \
-            else self._with_front(c, wall, sums, maxima[g.nz:])
-        return obs
-
-    def _with_front(self, c, wall, sums, front) -> dict:
-        names = c.observable_names
-        c.observable_names = tuple(k for k in names if k != "z_front")
-        try:
-            obs = c.profile_observables(None, wall, sums.copy())
-        finally:
-            c.observable_names = names
-        obs["z_front"] = np.asarray(front, float)
-        return {k: obs[k] for k in names}
-
-
-def distributed_channel(channel, patch: Patch) -> LocalChannel:
-    """:class:`LocalChannel` of ``channel`` on ``patch``."""
-    return LocalChannel(channel, patch)
+        nz = self.grid.nz
+        front = maxima[nz:] if "z_front" in self.names else None
+        return self.channel.profile_observables(None, maxima[:nz], sums.copy(), front)

@@ -68,17 +68,20 @@ class InclinedFlow(SemiDiscreteSystem):
         needs) at each output; ``None`` computes all of them."""
         self.observable_names = selected_observables(names)
 
-    def profile_observables(self, u: np.ndarray, wall: np.ndarray, centre: np.ndarray) -> dict:
+    def profile_observables(self, u: np.ndarray, wall: np.ndarray, centre: np.ndarray,
+                            front: np.ndarray | None = None) -> dict:
         """The observables of the cell field ``u`` with the velocity profile
         at the wall ``wall`` and at the centre ``centre`` (sqrt(g d), one value
-        per row in z)."""
+        per row in z); ``front``: ``z_front`` already known (a distributed
+        run reduces it over the ranks), else computed from ``u``."""
         g, want = self.grid, self.observable_names
         obs = wall_observables(wall, g.z_centres, g.z_widths, self.flow_threshold,
                                with_tail="lambda" in want)
         obs["V_wall"] = wall
         obs["V_centre"] = centre
         if "z_front" in want:
-            obs["z_front"] = front_depth(self.shear_rate_cells(u), g.z_centres)
+            obs["z_front"] = (front_depth(self.shear_rate_cells(u), g.z_centres)
+                              if front is None else np.asarray(front, float))
         return {k: obs[k] for k in want}
 
     @property
