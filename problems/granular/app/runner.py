@@ -157,14 +157,20 @@ def output_times_of(config: RunConfig, t0: float = 0.0) -> np.ndarray:
 
 
 def run_params(config: RunConfig) -> ChannelParams:
-    """The channel the run integrates at its initial angle: with steps or a
-    ramp and no explicit depth, the default depth of the steepest angle, for
-    the whole run (one grid for every segment)."""
+    """The channel the run integrates at its initial angle.  With steps or a
+    ramp, one grid serves the whole history: unless given, the depth is the
+    default depth of the steepest angle and the graded grid's flowing layer
+    the deepest of the history's angles, so every segment is built on the
+    same cells and the state passes from one to the next unchanged."""
     params = config.params()
     angles = config.inclination.angles()
-    if len(angles) == 1 or params.depth is not None:
+    if len(angles) == 1:
         return params
-    return params.with_(depth=max(params.with_(angle_deg=a).H for a in angles))
+    if params.depth is None:
+        params = params.with_(depth=max(params.with_(angle_deg=a).H for a in angles))
+    if params.layer is None and params.graded:
+        params = params.with_(layer=max(params.with_(angle_deg=a).layer_depth for a in angles))
+    return params
 
 
 def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=(),
