@@ -46,8 +46,11 @@ def run(scene_or_config=None, **overrides):
         e.g. ``angle=28`` (degrees), ``t_end=50`` (sqrt(d/g)),
         ``backend="ida"``, ``rtol=1e-6``, ``refine=2``, ``grid=(19, 80)``,
         ``options={"max_order": 3}``, ``steps=[(100, 20)]``,
-        ``fields="all"``, ``stop_steady=1e-4``.  ``None`` is a setting's
-        default.  Besides these: ``out`` (a folder; default ``None``: write
+        ``fields="all"``, ``stop_steady=1e-4``.  ``None`` leaves a setting
+        as the scene has it (the setting's default when the scene does not
+        set it); ``stop_steady=False`` turns a scene's steady stop off (the
+        run goes on to ``t_end``), ``stop_steady=True`` turns it on at
+        1e-4.  Besides these: ``out`` (a folder; default ``None``: write
         nothing), ``overwrite`` (as ``--overwrite``), ``progress`` (a
         progress bar on stderr, default off) and ``comm`` (an MPI
         communicator: with ``backend="petsc"`` the solve is distributed over
@@ -108,7 +111,10 @@ def configure(scene_or_config=None, **overrides) -> RunConfig:
     values, names = {}, {}
     for name, value in overrides.items():
         dest = ALIASES.get(name, name)
-        values[dest] = _converted(name, dest, value)
+        converted = _converted(name, dest, value)      # the name is checked even for None
+        if value is None:
+            continue        # None: the scene's value, or the setting's default without one
+        values[dest] = converted
         names[dest] = name
     if isinstance(scene_or_config, RunConfig):
         base = _with_options_as_inputs(scene_or_config)
@@ -174,7 +180,8 @@ def _converted(name: str, dest: str, value):
             return None
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InputError(f"{name} = {value!r} is invalid: allowed a rate in (0, 1) per "
-                             f"time unit, True (1e-4) or None (run to t_end)")
+                             f"time unit, True (1e-4), False (off: run to t_end) or None (as the "
+                             f"scene has it)")
         return float(value)
     if dest == "max_unknowns":
         if isinstance(value, bool) or not isinstance(value, int):

@@ -62,8 +62,11 @@ def test_out_writes_the_files_of_the_cli_and_to_xarray_is_its_run_nc(tmp_path):
 def test_a_shipped_scene_a_scene_file_and_a_config(tmp_path):
     with pytest.raises(InputError, match=r"\[output\] steady_window \(scene paper-28\)"):
         granular.run("paper-28", **SMALL)          # its steady stop's window is 50
-    by_name = granular.run("paper-28", stop_steady=None, **SMALL)
+    with pytest.raises(InputError, match=r"steady_window"):
+        granular.run("paper-28", stop_steady=None, **SMALL)   # None: the scene's stop stays
+    by_name = granular.run("paper-28", stop_steady=False, **SMALL)
     assert by_name.params.angle_deg == 28 and by_name.config.name == "paper-28"
+    assert by_name.config.output.stop_steady is None and by_name.t_steady is None
     scene = tmp_path / "s.toml"
     scene.write_text('[inclination]\nangle = 27.5\n[numerics]\nbackend = "cvode"\n')
     by_file = granular.run(scene, **SMALL)
@@ -149,3 +152,17 @@ def test_a_result_of_the_run_path_alone_has_a_dataset_of_its_solution():
     np.testing.assert_array_equal(ds["Vs"], result.solution["Vs"])
     assert ds["V_wall"].dims == ("time", "z") and ds.attrs["backend"] == "cvode"
     assert ds.attrs["state"] == "finished" and ds.attrs["scene"] == ""
+
+
+@pytest.mark.parametrize("name", ["rtol", "atol", "backend", "t_end", "depth", "grid",
+                                  "stop_steady", "steady_window", "fields", "refine"])
+def test_none_leaves_every_setting_as_the_scene_has_it(name):
+    from problems.granular.app.api import configure
+
+    for scene in ("paper-28", None):
+        base = configure(scene, angle=28)
+        with_none = configure(scene, angle=28, **{name: None})
+        assert with_none.numerics == base.numerics and with_none.output == base.output
+        assert with_none.params() == base.params()
+    assert configure("paper-28", angle=28).output.stop_steady is not None
+    assert configure("paper-28", angle=28, stop_steady=False).output.stop_steady is None
