@@ -2,7 +2,8 @@
 walls, on mol alone: a finite-volume system with its grid and pattern and no
 Jacobian (the backends build the coloured finite-difference one), solved on
 CVODE, IDA, PETSc and Crank-Nicolson against the analytic decay of a Fourier
-mode, u = cos(pi y) cos(pi z) exp(-2 pi^2 t).  ``--quick``: a coarser grid."""
+mode, u = cos(pi y) cos(pi z) exp(-2 pi^2 t).  Without petsc4py the PETSc
+solve is skipped, with one line saying so.  ``--quick``: a coarser grid."""
 import sys
 
 import numpy as np
@@ -41,7 +42,12 @@ def main(quick: bool) -> float:
     allowed = 2 * np.pi ** 2 * t_end * (np.pi * system.h) ** 2 / 12 * 1.5 + 1e-5
     worst = 0.0
     for method, options in (("cvode", {}), ("ida", {}), ("petsc", {}), ("cn", {"dt": 1e-4})):
-        sol = mol.solve(system, times, method=method, rtol=1e-8, atol=1e-10, throw=True, **options)
+        try:
+            sol = mol.solve(system, times, method=method, rtol=1e-8, atol=1e-10, throw=True,
+                            **options)
+        except mol.BackendUnavailableError as why:      # PETSc is an optional extra
+            print(f"{method:6s} skipped: {why}")
+            continue
         error = float(np.max(np.abs(sol["amplitude"] - exact) / exact))
         print(f"{method:6s} max relative error {error:.2e} (allowed {allowed:.1e}); "
               f"Jacobian: {sol.info['jacobian']}")
