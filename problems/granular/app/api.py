@@ -226,12 +226,14 @@ def _command(scene_or_config, overrides: dict, out) -> list[str]:
 def _header(config: RunConfig, accuracy, system, params, command) -> dict:
     """What ``run.json`` says from the start (as ``granular-flow run``)."""
     from .config import to_toml
+    from .initial import initial_record
     from .runner import run_header
 
     n = config.numerics
     header = run_header(system, backend=n.backend, rtol=n.rtol, atol=n.atol, command=command)
     scene = config.to_scene(params)
     header.update(scene=scene, scene_toml=to_toml(scene))
+    header.update(initial_record(config, params))
     if accuracy is not None:
         header["target_error"] = accuracy.describe()
     return header

@@ -118,6 +118,7 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
     called with the :class:`~.runner.RunResult` and the writer once the end
     files are written."""
     from .config import to_toml
+    from .initial import initial_record
     from .outputs import RunWriter
     from .runner import run, run_header, run_record
 
@@ -131,6 +132,7 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
                                 command=command)
             scene = config.to_scene(params)
             header.update(scene=scene, scene_toml=to_toml(scene))
+            header.update(initial_record(config, params))
             if accuracy is not None:
                 from .accuracy_options import describe_choice
 
