@@ -123,3 +123,21 @@ def petsc_reason(exc) -> str:
     lines = [ln.removeprefix("[0] ").strip() for ln in str(exc).splitlines()]
     reason = [ln for ln in lines[1:] if ln and "() at " not in ln]
     return "; ".join(reason) or lines[0]
+
+
+#: Options after which PETSc prints what the user asked for (a report, a
+#: help text) besides those named ``*_monitor*`` and ``*view*``.
+REPORTING_OPTIONS = {"info", "help", "version", "log_trace", "options_left", "log_summary"}
+
+
+def asks_for_output(text: str | None) -> bool:
+    """Whether a PETSc options string asks PETSc to print something: a
+    monitor (``-ts_monitor``, ``-ksp_monitor_true_residual``, ...), a viewer
+    (``-log_view``, ``-ksp_view``, ``-mat_view ::ascii_info``, ...) or a
+    report of :data:`REPORTING_OPTIONS`.  An unparsable string asks for
+    nothing (it is refused elsewhere)."""
+    try:
+        names = [name for name, _ in parse_options(text or "")]
+    except PetscOptionError:
+        return False
+    return any("monitor" in n or "view" in n or n in REPORTING_OPTIONS for n in names)

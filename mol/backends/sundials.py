@@ -25,6 +25,7 @@ import warnings
 
 import numpy as np
 
+from ..library_output import library_call
 from ..option_specs import Choice, Integer, Real
 from .base import BackendOutcome, UnknownOptionError
 
@@ -142,6 +143,13 @@ def drive(solver, times, start, options, recorder, name: str, restart=None) -> B
     in the run; the restart times are returned in ``extra["restarts"]``.
     A restart that fails again before taking a step is the failure reported.
     The message says how many restarts there were, and when."""
+    # scikit-sundae prints SUNDIALS' error messages from its wrapper while the
+    # solver runs: marked, so that an enclosing LibraryOutput logs them
+    with library_call():
+        return _drive(solver, times, start, options, recorder, name, restart)
+
+
+def _drive(solver, times, start, options, recorder, name, restart) -> BackendOutcome:
     res = start()
     if not res.success:
         return BackendOutcome(res.status, f"{name} could not start: {res.message}",
