@@ -31,6 +31,8 @@ from ..errors import InputError
 #: The lock file of a folder a command is writing into.
 LOCK_NAME = ".granular-flow.lock"
 
+#: The solver libraries' messages (:mod:`.solver_log`), in every output folder.
+LOG_NAME = "solver.log"
 #: Every file a run can write into its folder (``--overwrite`` replaces
 #: these and only these); the dot files are the temporary names of the
 #: files replaced atomically.
@@ -42,7 +44,7 @@ def run_files(plot_format: str = "png") -> tuple:
     replaces these and only these: a figure in another format is not this
     run's and stays)."""
     return ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "profiles.npz",
-            "run.nc", "units.csv", *(f"{name}.{plot_format}" for name in FIGURES),
+            "run.nc", "units.csv", LOG_NAME, *(f"{name}.{plot_format}" for name in FIGURES),
             ".run.json.tmp", ".run.nc.tmp", ".units.csv.tmp")
 
 
@@ -50,7 +52,7 @@ RUN_FILES = run_files("png")
 #: What a sweep writes beside its runs' folders.
 def sweep_files(plot_format: str = "png") -> tuple:
     """What a sweep writes beside its runs' folders, its figures in ``plot_format``."""
-    return ("sweep.nc", "summary.csv", "units.csv",
+    return ("sweep.nc", "summary.csv", "units.csv", LOG_NAME,
             *(f"sweep_{k}.{plot_format}" for k in ("Vs", "Q", "h")),
             ".sweep.nc.tmp", ".summary.csv.tmp", ".units.csv.tmp")
 

@@ -102,6 +102,7 @@ class Outcome:
     signum: int | None = None
     notes: tuple = ()
     summary: str = ""
+    log_lines: int = 0          # the solver libraries' lines in the run's solver.log
 
     @property
     def exit_status(self) -> int:
@@ -276,6 +277,18 @@ def report_run(out: Path, outcome: Outcome) -> int:
     return outcome.exit_status
 
 
+def _run_logged(config: RunConfig, out: Path, command: list[str]) -> Outcome:
+    """One angle of a sweep in its own process: :func:`run_one` with the
+    libraries' messages in the run folder's ``solver.log`` (counted in the
+    outcome; the sweep reports them)."""
+    from .solver_log import SolverLog
+
+    with SolverLog(out, petsc=[config.numerics.petsc], say=False) as log:
+        outcome = run_one(config, None, out, command, False)
+    outcome.log_lines = log.lines
+    return outcome
+
+
 class _SweepSignals:
     """The sweep's own process: a SIGTERM is passed on once to the runs'
     processes (each then stops at its next output time and writes its end
@@ -327,8 +340,10 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
 
     from tqdm import tqdm
 
-    from .output_folder import OutputFolder, claim_out, folder_label, run_files, sweep_files
+    from .output_folder import (LOG_NAME, OutputFolder, claim_out, folder_label, run_files,
+                                sweep_files)
     from .plots import plot_sweep
+    from .solver_log import SolverLog, lines_in
 
     fmt = checked.config.output.plot_format
     with ExitStack() as held:
@@ -343,13 +358,15 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
                                                   names=run_files(fmt)).claim())
             sub.clear_known()
             runs.append((p, sub.path))
-        series, failures, stopped = {}, [], []
+        series, failures, stopped, logged = {}, [], [], []
         # spawn, not fork: forking a process whose BLAS or SuperLU threads hold
-        # locks can deadlock the children.
-        with ProcessPoolExecutor(max_workers=jobs,
-                                 mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = [pool.submit(run_one, checked.config.at_angle(p.angle_deg), None, path,
-                                   command, False)
+        # locks can deadlock the children.  What the runs' processes print
+        # outside a run goes to the sweep's own log.
+        with SolverLog(out, petsc=[checked.config.numerics.petsc], say=False) as log, \
+                ProcessPoolExecutor(max_workers=jobs,
+                                    mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(_run_logged, checked.config.at_angle(p.angle_deg), path,
+                                   command)
                        for p, path in runs]
             with _SweepSignals(pool, futures) as signals:
                 for fut in tqdm(as_completed(futures), total=len(futures), desc="angles",
@@ -359,6 +376,10 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
                     except CancelledError:
                         continue
                     series[outcome.angle] = outcome.series
+                    if outcome.log_lines:
+                        logged.append(lines_in(outcome.log_lines,
+                                               out / f"theta_{folder_label(outcome.angle)}"
+                                               / LOG_NAME))
                     print(f"theta = {outcome.angle:g} deg: {outcome.message}; {outcome.verdict}")
                     if outcome.state == "failed":
                         failures.append(outcome.angle)
@@ -371,6 +392,10 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
             plot_sweep(series, out, log_time=checked.config.output.log_time,
                        fmt=checked.config.output.plot_format)
         print(f"outputs in {out}")
+        if log.lines:
+            logged.append(lines_in(log.lines, log.path))
+        if logged:
+            print(f"granular-flow: {'; '.join(logged)}", file=sys.stderr)
         if signals.received is not None or stopped:
             signum = signals.received or stopped[0].signum
             print(f"granular-flow: interrupted ({SIGNAL_WORDS.get(signum, 'a signal')}); the "

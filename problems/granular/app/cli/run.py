@@ -7,6 +7,7 @@ import sys
 from ...errors import InputError
 from .. import ranks
 from ..output_folder import claim_out, folder_label
+from ..solver_log import SolverLog
 from ..validate import Checked, check_run
 from .arguments import config_of
 
@@ -53,9 +54,10 @@ def run_command(args, command: list[str]) -> int:
     with folder:
         folder.clear_known()
         try:
-            outcome = run_one(config, checked.accuracy, folder.path, command,
-                              progress=not args.quiet and sys.stderr.isatty(),
-                              comm=ranks.world())
+            with SolverLog(folder.path, petsc=[config.numerics.petsc]):
+                outcome = run_one(config, checked.accuracy, folder.path, command,
+                                  progress=not args.quiet and sys.stderr.isatty(),
+                                  comm=ranks.world())
         except KeyboardInterrupt as exc:
             print(f"granular-flow: aborted; outputs up to there kept in {folder.path}",
                   file=sys.stderr)
