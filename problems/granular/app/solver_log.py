@@ -35,9 +35,11 @@ class SolverLog:
     block runs (``folder`` ``None``: a temporary log).  ``petsc``: the PETSc
     options strings the command passes on (when one asks for printed output
     nothing is diverted).  ``say``: report the lines logged on stderr at the
-    end; :attr:`lines` and :attr:`path` tell them otherwise."""
+    end; :attr:`lines` and :attr:`path` tell them otherwise.  ``replace``
+    (``--overwrite``): a ``solver.log`` already in the folder is one of the
+    command's own files and is replaced, not appended to."""
 
-    def __init__(self, folder, *, petsc=(), say: bool = True) -> None:
+    def __init__(self, folder, *, petsc=(), say: bool = True, replace: bool = False) -> None:
         self.asked = any(asks_for_output(p) for p in petsc if p)
         self.say = say and ranks.is_writer()
         self.temporary = False
@@ -50,6 +52,8 @@ class SolverLog:
             self.path, self.temporary = Path(name), True
         else:
             self.path = Path(folder) / LOG_NAME
+            if replace and (self.path.is_symlink() or self.path.is_file()):
+                self.path.unlink()
         self._out = LibraryOutput(self.path, enabled=not self.asked)
         self.lines = 0
 

@@ -3,6 +3,7 @@ references of a scene (times in sqrt(d/g))."""
 from __future__ import annotations
 
 from ...studies import study
+from ..solver_log import SolverLog
 from .common import cache_of, checked_scene
 
 
@@ -10,6 +11,11 @@ def reference_command(args, command) -> int:
     t_end, params = checked_scene(args, scale=1 if args.kind == "time" else 4)
     times = study.study_times(t_end)
     cache = cache_of(args)
+    with SolverLog(None):           # no output folder: a temporary log, named if used
+        return _reference(args, params, times, cache)
+
+
+def _reference(args, params, times, cache) -> int:
     ref, cached = study.get_time_reference(params, times, cache)
     print(f"time reference (CVODE rtol {ref.how['rtol']:g}, checked at {ref.how['check_rtol']:g}"
           f"{', cached' if cached else ''}): estimated error Vs {ref.estimated_error['Vs']:.1e}, "

@@ -11,9 +11,10 @@ from mol.accuracy import plot, write_json
 from ...errors import InputError
 from ...model import converged as pde
 from ...studies import study, study_report
-from ..output_folder import claim_out, folder_label
+from ..output_folder import LOG_NAME, claim_out, folder_label
 from ..runner import _versions
 from ..size_guard import check_size
+from ..solver_log import SolverLog, petsc_of_methods
 from .common import cache_of, check_adaptive, checked_scene
 
 #: The files the command writes into its --out folder (what --overwrite replaces).
@@ -62,8 +63,9 @@ def study_command(args, command) -> int:
     adaptive, fixed, tolerances, dts = _check_study_args(args, t_end)
     specs = _check_grids(args, params)
     cache = cache_of(args)
-    with claim_out(args.out, overwrite=args.overwrite, names=STUDY_FILES,
-                   default=f"study_theta_{folder_label(args.angle)}") as folder:
+    with claim_out(args.out, overwrite=args.overwrite, names=(*STUDY_FILES, LOG_NAME),
+                   default=f"study_theta_{folder_label(args.angle)}") as folder, \
+            SolverLog(folder.path, petsc=petsc_of_methods(adaptive), replace=args.overwrite):
         return _study(args, t_end, command, params, specs, adaptive, fixed, tolerances, dts,
                       cache, folder)
 
