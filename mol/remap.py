@@ -16,9 +16,10 @@ turn, which keeps the integral over the common extent as well.
 
 The ends of each direction say what lies beyond them (a ghost cell, mirrored
 about the end face): ``"even"`` (zero normal gradient: a symmetry plane, a
-stress-free surface; the end cell's slope is then zero), ``"odd"`` (a zero
-value at the face: a no-slip wall) or ``"linear"`` (the slope of the two end
-cells carried through the face).
+stress-free surface; the end cell keeps its central slope unlimited, exact for
+a profile symmetric about the face), ``"odd"`` (a zero value at the face: a
+no-slip wall; the limiter's bound there is 0) or ``"linear"`` (the slope of
+the two end cells carried through the face).
 """
 from __future__ import annotations
 
@@ -57,12 +58,22 @@ def limited_slopes(faces, values, lo: str = "linear", hi: str = "linear") -> np.
     cc = np.concatenate([[cl], c, [ch]])
     vv = np.concatenate([vl[None], v, vh[None]])
     slope = (vv[2:] - vv[:-2]) / (cc[2:] - cc[:-2]).reshape(shape)
-    near = np.stack([vv[:-2], v, vv[2:]])
+    # the bounds beyond an odd end are its face value, 0, not the ghost's
+    bound = vv.copy()
+    for end, k in ((lo, 0), (hi, -1)):
+        if end == "odd":
+            bound[k] = 0.0
+    near = np.stack([bound[:-2], v, bound[2:]])
     reach = np.abs(slope) * (0.5 * np.diff(f)).reshape(shape)    # centre to face
     room = np.minimum(near.max(axis=0) - v, v - near.min(axis=0))
     with np.errstate(divide="ignore", invalid="ignore"):
-        phi = np.where(reach > room, room / reach, 1.0)
-    return slope * np.clip(phi, 0.0, 1.0)
+        phi = np.clip(np.where(reach > room, room / reach, 1.0), 0.0, 1.0)
+    # an even end's extremum is its mirror's: the end cell keeps the central
+    # slope (exact for a parabola symmetric about the end face)
+    for end, k in ((lo, 0), (hi, -1)):
+        if end == "even":
+            phi[k] = 1.0
+    return slope * phi
 
 
 def remap_1d(faces, values, new_faces, lo: str = "linear", hi: str = "linear",

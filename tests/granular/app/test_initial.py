@@ -1,6 +1,7 @@
 """``run --initial``: a run continued from a stored field takes up where
 the stored run was, and a stored state reused at another angle evolves from
-it; bad inputs exit 2 with nothing written."""
+it; bad inputs exit 2 with nothing written (another grid or depth is
+remapped: test_initial_grid.py)."""
 from __future__ import annotations
 
 import os
@@ -49,8 +50,7 @@ def test_a_flowing_state_below_the_threshold_is_integrated_and_slows(stored, tmp
 @pytest.mark.parametrize("args, says, with_initial", [
     (["--initial", "nowhere"], "no such file", False),
     (["--initial-time", "20"], "needs --initial", False),
-    (["--grid", "8x30"], "is not this run's", True),
-    (["--depth", "40"], "is not this run's", True),
+    (["--width", "21"], "19 d wide", True),
     (["--initial-time", "7"], "stored field times 20, 40", True),
     (["--t-end", "30"], "not before", True),
     (["--form", "dae", "--backend", "ida"], "ODE form", True),
