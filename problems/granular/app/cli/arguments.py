@@ -261,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--initial", default=None, metavar="RUN",
                      help="start from the field another run stored (a run folder or its "
                           "run.nc, made with --fields), at its last stored time or "
-                          "--initial-time; the same grid and depth")
+                          "--initial-time; remapped onto this run's grid if it differs")
     run.add_argument("--initial-time", type=float, default=None, metavar="T",
                      help="the stored field time --initial starts from (default the last)")
     run.add_argument("--error-estimate", action="store_true", default=None,
