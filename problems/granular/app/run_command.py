@@ -327,11 +327,12 @@ class _SweepSignals:
 
 
 def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
-              progress: bool) -> int:
+              progress: bool, quiet: bool = False) -> int:
     """Every angle of a sweep, each in a process of its own and a folder of
     its own (``theta_<angle>``, claimed here), then ``summary.csv`` and
     ``sweep.nc`` (:mod:`~problems.granular.app.sweep_outputs`) and the sweep's
-    plots.
+    plots.  ``progress``: a bar on a terminal; otherwise, unless ``quiet``, a
+    line per finished angle.
     Raises :class:`~problems.granular.errors.InputError` before anything
     runs if a folder cannot be claimed."""
     import multiprocessing
@@ -345,7 +346,13 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
     from .plots import plot_sweep
     from .solver_log import SolverLog, lines_in
 
+    from ..studies import durations
+    from .long_run import Progress, announce
+
     fmt = checked.config.output.plot_format
+    estimate, row_seconds = durations.sweep(checked.config, checked.params, jobs)
+    announce("sweep", estimate)
+    lines = Progress(row_seconds, quiet=quiet or progress, what="angle")
     with ExitStack() as held:
         folder = held.enter_context(claim_out(out_arg, overwrite=overwrite,
                                               default="sweep", names=sweep_files(fmt)))
@@ -381,6 +388,7 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
                                                out / f"theta_{folder_label(outcome.angle)}"
                                                / LOG_NAME))
                     print(f"theta = {outcome.angle:g} deg: {outcome.message}; {outcome.verdict}")
+                    lines.step(f"{outcome.angle:g} deg: {outcome.state}")
                     if outcome.state == "failed":
                         failures.append(outcome.angle)
                     elif outcome.state == "interrupted":

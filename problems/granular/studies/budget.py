@@ -142,35 +142,57 @@ def total_part(params, times, converged) -> dict:
                      for t in TARGETS}}
 
 
-def error_budget(params: ChannelParams, times, reference, converged=None) -> dict:
+#: The parts of the budget in the order they are measured.
+PARTS = ("scene", "time", "space", "regularisation", "depth", "total")
+
+
+def error_budget(params: ChannelParams, times, reference, converged=None, out=None,
+                 progress=None) -> dict:
+    """Every part of the budget (:data:`PARTS`; ``total`` with ``converged``),
+    measured in turn into ``out`` (a dict, so that the parts measured so far
+    survive an interruption); ``progress(name)`` after each."""
+    out = {} if out is None else out
+    out["t_end"] = float(times[-1])
     scene = _run(params, times)
-    out = {"t_end": float(times[-1]),
-           "time": time_part(params, times, reference), "space": space_part(params, times),
-           "regularisation": regularisation_part(params, times, scene),
-           "depth": depth_part(params, times, scene)}
-    if converged is not None:
-        out["total"] = total_part(params, times, converged)
+    steps = (("time", lambda: time_part(params, times, reference)),
+             ("space", lambda: space_part(params, times)),
+             ("regularisation", lambda: regularisation_part(params, times, scene)),
+             ("depth", lambda: depth_part(params, times, scene)),
+             ("total", lambda: total_part(params, times, converged)))
+    if progress:
+        progress("scene")
+    for name, measure in steps:
+        if name == "total" and converged is None:
+            continue
+        out[name] = measure()
+        if progress:
+            progress(name)
     return out
 
 
 def markdown(budget: dict, params: ChannelParams) -> str:
     rows = ["| source | how measured | error Vs | error Q | setting for 1e-3 | setting for 1e-4 |",
             "|---|---|---|---|---|---|"]
-    t, s, r, d = (budget[k] for k in ("time", "space", "regularisation", "depth"))
-    desc = {
-        "time": f"{DEFAULT_BACKEND.upper()} rtol {DEFAULT_RTOL:g} (the default) against the "
-                "same-grid reference (rtol 1e-11)",
-        "space": f"grids {', '.join(s['grids'])}; observed orders Vs {s['Vs']['order']:.2g}, "
+    t, s, r, d = (budget.get(k) for k in ("time", "space", "regularisation", "depth"))
+    desc = {}
+    if t is not None:
+        desc["time"] = (f"{DEFAULT_BACKEND.upper()} rtol {DEFAULT_RTOL:g} (the default) against "
+                        "the same-grid reference (rtol 1e-11)")
+    if s is not None:
+        desc["space"] = (f"grids {', '.join(s['grids'])}; observed orders Vs {s['Vs']['order']:.2g}, "
                  f"Q {s['Q']['order']:.2g}: {s['Vs']['estimate']} (Vs), {s['Q']['estimate']} "
                  f"(Q); at t = {budget['t_end']:g}: differences h - h/2 Vs "
                  f"{s['Vs']['at_t_end']['diff_h_h2']:.1e}, Q {s['Q']['at_t_end']['diff_h_h2']:.1e}, "
-                 f"orders {s['Vs']['at_t_end']['order']:.2g}, {s['Q']['at_t_end']['order']:.2g}",
-        "regularisation": f"delta = eps = {params.delta * 10:g}, {params.delta:g}, "
-                          f"{params.delta / 10:g}; ratio of differences Vs "
-                          f"{r['linear_ratio']['Vs']:.3g}, Q {r['linear_ratio']['Q']:.3g} "
-                          f"(10 = linear)",
-        "depth": f"H = {d['H']:g} d against {2 * d['H']:g} d"}
-    parts = [("time", t), ("space", s), ("regularisation", r), ("depth", d)]
+                 f"orders {s['Vs']['at_t_end']['order']:.2g}, {s['Q']['at_t_end']['order']:.2g}")
+    if r is not None:
+        desc["regularisation"] = (f"delta = eps = {params.delta * 10:g}, {params.delta:g}, "
+                                  f"{params.delta / 10:g}; ratio of differences Vs "
+                                  f"{r['linear_ratio']['Vs']:.3g}, Q {r['linear_ratio']['Q']:.3g} "
+                                  f"(10 = linear)")
+    if d is not None:
+        desc["depth"] = f"H = {d['H']:g} d against {2 * d['H']:g} d"
+    parts = [(k, v) for k, v in (("time", t), ("space", s), ("regularisation", r), ("depth", d))
+             if v is not None]
     if "total" in budget:
         u = budget["total"]["uncertainty"]
         desc["total"] = (f"{DEFAULT_BACKEND.upper()} rtol {DEFAULT_RTOL:g} against the converged "

@@ -7,6 +7,9 @@ import csv
 import json
 import math
 import multiprocessing
+import os
+import signal
+import threading
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 
@@ -30,12 +33,46 @@ def _case_task(case, method, reference):
     return stress.run_case(case, method, reference)
 
 
+#: Set when the suite is being stopped (a signal): no new run starts, and
+#: the runs under way are ended (:func:`stop`).
+_STOP = threading.Event()
+#: The process pools of the runs under way (each holds one run's process).
+_POOLS: set = set()
+_POOLS_LOCK = threading.Lock()
+
+
+class Stopped(Exception):
+    """The suite is being stopped: the run was not started, or was ended."""
+
+
 def _isolated(fn, *args):
     """``fn(*args)`` in a spawned process of its own, so that its peak memory
     is its own and a crash of a library takes down only that run."""
+    if _STOP.is_set():
+        raise Stopped()
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
-        return pool.submit(fn, *args).result()
+        with _POOLS_LOCK:
+            _POOLS.add(pool)
+        try:
+            return pool.submit(fn, *args).result()
+        finally:
+            with _POOLS_LOCK:
+                _POOLS.discard(pool)
+
+
+def stop() -> None:
+    """End the suite: no run starts any more, and the processes of the runs
+    under way (started by this suite) get SIGTERM."""
+    _STOP.set()
+    with _POOLS_LOCK:
+        pools = list(_POOLS)
+    for pool in pools:
+        for pid in list(getattr(pool, "_processes", None) or {}):
+            try:
+                os.kill(pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
 
 
 def _crash_row(case, method, exc) -> dict:
@@ -44,9 +81,17 @@ def _crash_row(case, method, exc) -> dict:
             "check": "no result", "check_ok": False}
 
 
-def run_suite(cases, jobs: int, methods=None, progress=None) -> list[dict]:
+def run_suite(cases, jobs: int, methods=None, progress=None, finished=None) -> list[dict]:
     """References first, then every (case, backend), each in a process of its
-    own, ``jobs`` at a time; rows in the order of the cases."""
+    own, ``jobs`` at a time; rows in the order of the cases.  ``finished``: a
+    dict that holds ``"refs"`` once the references are made and ``"rows"``,
+    each row as it finishes (what an interruption keeps); on any exception
+    (a signal's) the runs under way are ended (:func:`stop`) before it
+    propagates."""
+    finished = {} if finished is None else finished
+    finished.setdefault("rows", [])
+    _STOP.clear()
+
     def reference(case):
         try:
             return _isolated(_reference_task, case)
@@ -57,16 +102,36 @@ def run_suite(cases, jobs: int, methods=None, progress=None) -> list[dict]:
         try:
             row = _isolated(_case_task, case, method, ref)
         except Exception as exc:      # noqa: BLE001 - BrokenProcessPool and the like
+            if _STOP.is_set():        # ended by the stop: not a finished row
+                return None
             row = _crash_row(case, method, exc)
+        if _STOP.is_set():
+            return None
+        finished["rows"].append(row)
         if progress:
             progress(row)
         return row
 
-    with ThreadPoolExecutor(max_workers=jobs) as threads:
+    threads = ThreadPoolExecutor(max_workers=jobs)
+    try:
         refs = list(threads.map(reference, cases))
+        finished["refs"] = refs
         tasks = [(case, m, ref) for case, ref in zip(cases, refs) for m in case.methods
                  if not methods or m in methods or m in ("euler", "rk4")]
-        return list(threads.map(lambda task: one(*task), tasks)), refs
+        rows = list(threads.map(lambda task: one(*task), tasks))
+    except BaseException:
+        stop()
+        threads.shutdown(wait=True, cancel_futures=True)
+        raise
+    threads.shutdown()
+    return rows, refs
+
+
+def in_case_order(rows, cases) -> list[dict]:
+    """``rows`` (finished in any order) in the order of the cases and their backends."""
+    order = {(c.group, c.name, m): j for j, c in enumerate(cases) for m in c.methods}
+    return sorted(rows, key=lambda r: order.get((r["group"], r["case"], r["backend"]),
+                                                len(order)))
 
 
 def regularisation_convergence(cases, refs) -> list[str]:
@@ -93,7 +158,10 @@ def _fmt(v):
     return str(v)
 
 
-def write(rows, out: Path, header: str, convergence=()) -> None:
+def write(rows, out: Path, header: str, convergence=(), state=None) -> None:
+    """``stress.csv``, ``stress.md`` and ``stress.json`` of ``rows``;
+    ``state``: how the suite ended (``{"state": "finished"}`` unless told), in
+    ``stress.json`` beside the rows."""
     with open(out / "stress.csv", "w", newline="") as fh:
         wr = csv.writer(fh)
         wr.writerow(COLUMNS)
@@ -118,4 +186,5 @@ def write(rows, out: Path, header: str, convergence=()) -> None:
                   "the relative change of Vs(t)):", "", "| from -> to | change of Vs |",
                   "|---|---|", *convergence]
     (out / "stress.md").write_text("\n".join(lines) + "\n")
-    (out / "stress.json").write_text(json.dumps(rows, indent=2, default=str) + "\n")
+    record = {**(state or {"state": "finished"}), "rows": rows}
+    (out / "stress.json").write_text(json.dumps(record, indent=2, default=str) + "\n")

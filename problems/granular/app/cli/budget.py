@@ -3,6 +3,7 @@ regularisation, depth, each measured; times in sqrt(d/g))."""
 from __future__ import annotations
 
 import json
+import sys
 
 from ...model import converged as pde
 from ...studies import budget, study
@@ -21,26 +22,68 @@ def budget_command(args, command) -> int:
     with claim_out(args.out, overwrite=args.overwrite, names=BUDGET_FILES,
                    default=f"budget_theta_{folder_label(args.angle)}") as folder, \
             SolverLog(folder.path, replace=args.overwrite):
-        return _budget(t_end, command, params, cache, folder)
+        return _budget(args, t_end, command, params, cache, folder)
 
 
-def _budget(t_end, command, params, cache, folder) -> int:
+def _budget(args, t_end, command, params, cache, folder) -> int:
+    from ...studies import durations
+    from ..long_run import Progress, RowSignals, announce, exit_of, interrupted_words
+
     out = folder.path
     times = study.study_times(t_end)
-    ref, _ = study.get_time_reference(params, times, cache)
-    converged = pde.converged(params, times, cache.directory / "converged")
-    result = budget.error_budget(params, times, ref, converged)
-    title = (f"{params.angle_deg:g} deg, grid {params.cells_y}x{params.cells_z}, H = "
-             f"{params.H:g} d, delta = eps = {params.delta:g}, t = 0..{t_end:g}")
-    table = budget.markdown(result, params)
-    with folder.staged() as tmp:
-        (tmp / "error_budget.md").write_text(
-            f"# Error budget: {title}\n\nError: max over the output times "
-            f"{', '.join(f'{t:g}' for t in times[1:])} of the relative error.\n\n{table}\n")
-        (tmp / "error_budget.json").write_text(json.dumps(
-            {"command": command, "scene": params.describe(), "times": list(times),
-             "budget": _jsonable(result), "versions": _versions()},
-            indent=2, default=str) + "\n")
+    estimate, parts, before = durations.budget(params, times, cache)
+    announce("budget", estimate)
+    progress = Progress(parts, quiet=args.quiet, what="part")
+    result: dict = {}
+    with RowSignals() as signals:
+        try:
+            ref, _ = study.get_time_reference(params, times, cache)
+            converged = pde.converged(params, times, cache.directory / "converged")
+            progress.begin()
+            budget.error_budget(params, times, ref, converged, out=result,
+                                progress=progress.step)
+        except BaseException as exc:
+            # a signal's exception may reach here wrapped by compiled code
+            if signals.received is None and not isinstance(exc, KeyboardInterrupt):
+                raise
+            signum = signals.received or getattr(exc, "signum", None)
+            what = interrupted_words(signum)
+            finished = [k for k in budget.PARTS if k in result]
+            if not any(k in result for k in budget.PARTS[1:]):
+                print(f"granular-flow: interrupted ({what}) before the first part of the "
+                      f"budget finished; nothing was kept", file=sys.stderr)
+                return exit_of(signum)
+            with signals.deferred():
+                _write_budget(command, params, times, result, folder,
+                              {"state": "interrupted", "signal": what,
+                               "parts_finished": finished})
+            print(f"granular-flow: interrupted ({what}) after the parts "
+                  f"{', '.join(finished)}; kept them in {out}/error_budget.md and .json",
+                  file=sys.stderr)
+            return exit_of(signum)
+        with signals.deferred():
+            table = _write_budget(command, params, times, result, folder, {"state": "finished"})
     print(table)
     print(f"outputs in {out}")
+    if signals.received is not None:
+        return exit_of(signals.received)
     return 0
+
+
+def _write_budget(command, params, times, result, folder, state) -> str:
+    """``error_budget.md`` and ``.json`` of the parts in ``result``; the table."""
+    title = (f"{params.angle_deg:g} deg, grid {params.cells_y}x{params.cells_z}, H = "
+             f"{params.H:g} d, delta = eps = {params.delta:g}, t = 0..{times[-1]:g}")
+    table = budget.markdown(result, params)
+    stopped = (f"**Interrupted** ({state['signal']}): the parts measured before it only "
+               f"({', '.join(state['parts_finished'])}).\n\n"
+               if state["state"] == "interrupted" else "")
+    with folder.staged() as tmp:
+        (tmp / "error_budget.md").write_text(
+            f"# Error budget: {title}\n\n{stopped}Error: max over the output times "
+            f"{', '.join(f'{t:g}' for t in times[1:])} of the relative error.\n\n{table}\n")
+        (tmp / "error_budget.json").write_text(json.dumps(
+            {"command": command, **state, "scene": params.describe(), "times": list(times),
+             "budget": _jsonable(result), "versions": _versions()},
+            indent=2, default=str) + "\n")
+    return table

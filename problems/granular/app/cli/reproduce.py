@@ -30,28 +30,56 @@ def reproduce_command(args, command) -> int:
 
 
 def _reproduce(args, command, spacing, folder) -> int:
-    from ...studies import reproduce
+    from ...studies import durations, reproduce
+    from ..long_run import Progress, RowSignals, announce, exit_of, interrupted_words
+
+    estimate, rows = durations.reproduce(spacing, args.backend)
+    announce("reproduce", estimate)
+    progress = Progress(rows, quiet=args.quiet, what="angle")
+    runs: dict = {}
 
     def report(angle, run):
-        if not args.quiet:
-            sol = run.solution
-            print(f"  {angle:g} deg: {run.params.cells_y}x{run.params.cells_z} cells, "
-                  f"{sol.message}, {sol.stats.wall_time:.1f} s", file=sys.stderr, flush=True)
+        runs[angle] = run
+        sol = run.solution
+        progress.step(f"{angle:g} deg: {run.params.cells_y}x{run.params.cells_z} cells, "
+                      f"{sol.message}, {sol.stats.wall_time:.1f} s")
 
-    runs = reproduce.run_all(spacing, args.backend, progress=report)
-    failed = [a for a, r in runs.items() if not r.solution.success]
-    if failed:
-        for a in failed:
-            print(f"granular-flow: the run at {a:g} deg failed: {runs[a].solution.message}",
-                  file=sys.stderr)
-        return 1
     out = folder.path
-    with folder.staged() as tmp:
-        items = _write_reproduce(args, command, spacing, runs, tmp)
+    with RowSignals() as signals:
+        try:
+            reproduce.run_all(spacing, args.backend, progress=report)
+        except BaseException as exc:
+            # a signal's exception may reach here wrapped by compiled code
+            if signals.received is None and not isinstance(exc, KeyboardInterrupt):
+                raise
+            signum = signals.received or getattr(exc, "signum", None)
+            what = interrupted_words(signum)
+            if not runs:
+                print(f"granular-flow: interrupted ({what}) before the first angle finished; "
+                      f"nothing was kept", file=sys.stderr)
+                return exit_of(signum)
+            with signals.deferred(), folder.staged() as tmp:
+                _write_record(args, command, spacing, runs, tmp, [], [],
+                              {"state": "interrupted", "signal": what,
+                               "angles_finished": list(runs),
+                               "angles_planned": list(reproduce.ANGLES)})
+            print(f"granular-flow: interrupted ({what}) after {len(runs)} of "
+                  f"{len(reproduce.ANGLES)} angles ({', '.join(f'{a:g}' for a in runs)} deg); "
+                  f"their runs are summarised in {out}/reproduce.json (the figures and claims "
+                  f"need every angle)", file=sys.stderr)
+            return exit_of(signum)
+        failed = [a for a, r in runs.items() if not r.solution.success]
+        if failed:
+            for a in failed:
+                print(f"granular-flow: the run at {a:g} deg failed: {runs[a].solution.message}",
+                      file=sys.stderr)
+            return 1
+        with signals.deferred(), folder.staged() as tmp:
+            items = _write_reproduce(args, command, spacing, runs, tmp)
     for j, item in enumerate(items, 1):
         print(f"claim {j}: {'holds' if item['holds'] else 'does NOT hold'}: {item['claim']}")
     print(f"outputs in {out}")
-    return 0
+    return exit_of(signals.received) if signals.received is not None else 0
 
 
 def _write_reproduce(args, command, spacing, runs, tmp) -> list:
@@ -67,12 +95,18 @@ def _write_reproduce(args, command, spacing, runs, tmp) -> list:
               f"then the steady state by Newton. Units: d, sqrt(d/g) "
               f"({reproduce.TIME_UNIT_S * 1e3:.2f} ms), sqrt(g d).")
     (tmp / "paper_claims.md").write_text(reproduce.claims_markdown(items, header))
+    _write_record(args, command, spacing, runs, tmp, items, figures, {"state": "finished"})
+    return items
+
+
+def _write_record(args, command, spacing, runs, tmp, items, figures, state) -> None:
+    """``reproduce.json``: the runs (those finished, when ``state`` says
+    interrupted), the claims and the figures."""
     (tmp / "reproduce.json").write_text(json.dumps({
-        "command": command, "spacing_d": spacing, "backend": args.backend,
+        "command": command, **state, "spacing_d": spacing, "backend": args.backend,
         "claims": items, "figures": figures,
         "runs": {f"{a:g}": {"scene": r.params.describe(), "success": r.solution.success,
                             "message": r.solution.message, "stats": r.solution.stats.as_dict(),
                             "steady_converged": r.steady_converged}
                  for a, r in runs.items()},
         "versions": _versions()}, indent=2, default=str) + "\n")
-    return items

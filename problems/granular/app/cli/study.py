@@ -13,6 +13,7 @@ from ...model import converged as pde
 from ...studies import study, study_report
 from ..output_folder import LOG_NAME, claim_out, folder_label
 from ..runner import _versions
+from ..run_command import Aborted
 from ..size_guard import check_size
 from ..solver_log import SolverLog, petsc_of_methods
 from .common import cache_of, check_adaptive, checked_scene
@@ -72,41 +73,106 @@ def study_command(args, command) -> int:
 
 def _study(args, t_end, command, params, specs, adaptive, fixed, tolerances, dts, cache,
            folder) -> int:
+    from ...studies import durations
+    from ..long_run import Progress, RowSignals, announce, exit_of, interrupted_words
+
     out = folder.path
     times = study.study_times(t_end)
+    ref_rtol = study.reference_rtol(tolerances)
+    estimate, row_seconds, _ = durations.study(
+        params, specs, times, cache, adaptive=adaptive, fixed=fixed, tolerances=tolerances,
+        dts=dts, repeats=args.repeats, ref_rtol=ref_rtol)
+    announce("study", estimate)
+    progress = Progress(row_seconds, quiet=args.quiet, what="run")
 
     def note(text):
         if not args.quiet:
             print(f"  {text}", file=sys.stderr, flush=True)
 
-    converged = pde.converged(params, times, cache.directory / "converged", progress=note)
-    uncertainty = {k: converged.relative_uncertainty(k) for k in study.KEYS}
-    grids = study.prepare_grids(params, specs, times, cache, converged,
-                                study.reference_rtol(tolerances), progress=note)
+    grids, rows, converged = [], [], None
+    with RowSignals() as signals:
+        def report(row):
+            if signals.received is not None:   # cut short by the signal: not a finished row
+                raise Aborted(signals.received)
+            rows.append(row)
+            p = row.point
+            err = (f"total Vs {row.error('total', 'Vs'):.2e} Q {row.error('total', 'Q'):.2e}, "
+                   f"time Vs {p.error('Vs'):.2e}") if p.ok else p.status
+            progress.step(f"{row.grid.spec:>10} {p.method:>10} {p.setting:<12} "
+                          f"{p.seconds:8.3g} s  {err}")
 
-    def report(row):
-        p = row.point
-        err = (f"total Vs {row.error('total', 'Vs'):.2e} Q {row.error('total', 'Q'):.2e}, "
-               f"time Vs {p.error('Vs'):.2e}") if p.ok else p.status
-        note(f"{row.grid.spec:>10} {p.method:>10} {p.setting:<12} {p.seconds:8.3g} s  {err}")
-
-    rows = study.run_study(grids, times, converged, adaptive=adaptive, fixed=fixed,
-                           tolerances=tolerances, steps=dts, repeats=args.repeats,
-                           progress=report)
-    own = "x1" if "x1" in specs else None
-    summary = study_report.summarise(rows, uncertainty, scene_grid=own)
-    with folder.staged() as tmp:
-        _write_study(args, command, params, grids, rows, summary, converged, uncertainty,
-                     times, tmp)
+        try:
+            converged = pde.converged(params, times, cache.directory / "converged",
+                                      progress=note)
+            uncertainty = {k: converged.relative_uncertainty(k) for k in study.KEYS}
+            grids = study.prepare_grids(params, specs, times, cache, converged, ref_rtol,
+                                        progress=note)
+            progress.begin()
+            study.run_study(grids, times, converged, adaptive=adaptive, fixed=fixed,
+                            tolerances=tolerances, steps=dts, repeats=args.repeats,
+                            progress=report)
+        except BaseException as exc:
+            # a signal's exception may reach here wrapped by compiled code
+            if signals.received is None and not isinstance(exc, KeyboardInterrupt):
+                raise
+            signum = signals.received or getattr(exc, "signum", None)
+            with signals.deferred():
+                return _interrupted(args, command, params, grids, rows, converged, times,
+                                    folder, signum, progress.total)
+        with signals.deferred():
+            summary = _summarise(rows, uncertainty, specs)
+            with folder.staged() as tmp:
+                _write_study(args, command, params, grids, rows, summary, converged,
+                             uncertainty, times, tmp)
     print(summary["headline_line"])
     print("\n".join(summary["lines"]))
     print("\n".join(summary["time_lines"]))
     print(f"outputs in {out}")
+    if signals.received is not None:
+        print(f"granular-flow: {interrupted_words(signals.received)} while the tables were "
+              f"written: every run had finished; outputs in {out}", file=sys.stderr)
+        return exit_of(signals.received)
     return 0
 
 
+def _summarise(rows, uncertainty, specs) -> dict:
+    own = "x1" if "x1" in specs and any(r.grid.spec == "x1" for r in rows) else None
+    return study_report.summarise(rows, uncertainty, scene_grid=own)
+
+
+def _interrupted(args, command, params, grids, rows, converged, times, folder, signum,
+                 planned) -> int:
+    """The tables of the runs that finished before ``signum``, marked as
+    interrupted; nothing is written when none had."""
+    from ..long_run import exit_of, interrupted_words
+
+    what = interrupted_words(signum)
+    if not rows:
+        print(f"granular-flow: interrupted ({what}) before the first run finished; nothing "
+              f"was kept", file=sys.stderr)
+        return exit_of(signum)
+    uncertainty = {k: converged.relative_uncertainty(k) for k in study.KEYS}
+    done = [g for g in grids if any(r.grid is g for r in rows)]
+    summary = _summarise(rows, uncertainty, [g.spec for g in done])
+    state = {"state": "interrupted", "signal": what, "runs_finished": len(rows),
+             "runs_planned": planned}
+    with folder.staged() as tmp:
+        _write_study(args, command, params, done, rows, summary, converged, uncertainty,
+                     times, tmp, state=state)
+    print(f"granular-flow: interrupted ({what}) after {len(rows)} of {planned} runs; kept "
+          f"the finished runs and their tables ({', '.join(STUDY_FILES)}) in {folder.path}",
+          file=sys.stderr)
+    return exit_of(signum)
+
+
 def _write_study(args, command, params, grids, rows, summary, converged, uncertainty, times,
-                 tmp) -> None:
+                 tmp, state=None) -> None:
+    """The study's files into ``tmp``; ``state``: how an interrupted study
+    ended (the tables then hold its finished runs only)."""
+    state = state or {"state": "finished"}
+    stopped = (f"**Interrupted** ({state['signal']}) after {state['runs_finished']} of "
+               f"{state['runs_planned']} runs: the tables hold the finished runs only.\n\n"
+               if state["state"] == "interrupted" else "")
     study_report.write_csv(rows, tmp / "work_precision.csv")
     title = (f"{params.angle_deg:g} deg, delta {params.delta:g}, t = 0..{times[-1]:g}, grids "
              + ", ".join(g.label for g in grids))
@@ -125,7 +191,7 @@ def _write_study(args, command, params, grids, rows, summary, converged, uncerta
                   for g in grids]
     (tmp / "work_precision.md").write_text(
         f"# Work-precision study: {title}\n\n"
-        f"Generated by `{' '.join(command)}`.\n\n"
+        f"Generated by `{' '.join(command)}`.\n\n" + stopped +
         "Three errors per run, each the largest relative error of Vs(t) or Q(t):\n\n"
         f"* **total**: against the converged solution of the PDE ({converged.source}; its own "
         f"relative uncertainty from t = {pde.ERROR_FROM:g}: Vs {uncertainty['Vs']:.1e}, "
@@ -144,7 +210,7 @@ def _write_study(args, command, params, grids, rows, summary, converged, uncerta
         + "\n\n## Time integration alone\n\n" + ("\n".join(summary["time_lines"]) or "-")
         + "\n\n## Every run\n\n" + study_report.markdown_table(rows) + "\n")
     write_json([r.point for r in rows], own.reference, tmp / "work_precision.json",
-               {"command": command, "scene": params.describe(), "times": list(times),
+               {"command": command, **state, "scene": params.describe(), "times": list(times),
                 "converged": {"source": converged.source, "relative_uncertainty": uncertainty,
                               "Vs": list(converged["Vs"]), "Q": list(converged["Q"])},
                 "grids": [{"spec": g.spec, "cells": [g.params.cells_y, g.params.cells_z],

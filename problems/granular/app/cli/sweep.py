@@ -14,4 +14,4 @@ def sweep_command(args, command: list[str]) -> int:
 
     checked = check_inputs(args)
     return run_sweep(checked, args.out, args.overwrite, args.jobs, command,
-                     progress=not args.quiet and sys.stderr.isatty())
+                     progress=not args.quiet and sys.stderr.isatty(), quiet=args.quiet)
