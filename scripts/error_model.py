@@ -14,6 +14,18 @@ solution when the model is loaded, so they follow ``data/converged.json``.
 Writes ``problems/granular/data/error_model.json``; each run is kept in
 ``--cache`` (default ``.cache/error_model``), so an interrupted computation
 resumes where it stopped.
+
+    .venv/bin/python scripts/error_model.py --estimate --overwrite [--angles A ...]
+
+writes ``problems/granular/data/error_estimate.json`` instead: the runs
+``run --error-estimate`` repeats for each grid and rtol of the model (the
+grid coarsened by 2 and by 4, rtol x 10), on which the tests check that the
+estimate's bracket holds the true error.
+
+    .venv/bin/python scripts/error_model.py --reachable
+
+prints the table of the smallest target ``--target-error`` accepts per angle
+(``error_model.smallest_predicted``).
 """
 from __future__ import annotations
 
@@ -66,7 +78,18 @@ def main(argv=None) -> int:
                     help="where the markdown tables go")
     ap.add_argument("--overwrite", action="store_true",
                     help="replace --json and --table if they exist (never done otherwise)")
+    ap.add_argument("--estimate", action="store_true",
+                    help="compute the estimate's runs into --estimate-json instead")
+    ap.add_argument("--estimate-json",
+                    default=str(ROOT / "problems/granular/data/error_estimate.json"))
+    ap.add_argument("--reachable", action="store_true",
+                    help="print the reachable targets and the brackets; compute nothing")
     args = ap.parse_args(argv)
+    if args.reachable:
+        print(reachable(error_model))
+        return 0
+    if args.estimate:
+        return estimate_runs(error_model, args)
     existing = [p for p in (args.json, args.table) if Path(p).exists()]
     if existing and not args.overwrite:
         ap.error(f"{', '.join(existing)} exist: give --overwrite to replace them")
@@ -83,6 +106,43 @@ def main(argv=None) -> int:
     error_model.table.cache_clear()
     Path(args.table).write_text(markdown(error_model, Path(args.json)))
     return 0
+
+
+def estimate_runs(error_model, args) -> int:
+    """The estimate's runs of every grid and rtol of the model into ``--estimate-json``."""
+    from problems.granular.model.converged import TIMES
+
+    if Path(args.estimate_json).exists() and not args.overwrite:
+        raise SystemExit(f"{args.estimate_json} exists: give --overwrite to replace it")
+    model = {(f, r) for f in error_model.FACTORS
+             for r in (error_model.SPACE_RTOL,) + error_model.RTOLS}
+    needed = sorted({run for f in error_model.FACTORS for r in error_model.RTOLS
+                     for run in error_model.estimate_runs_needed(f, r)} - model)
+    jobs = [(a, f, r) for a in args.angles for f, r in needed]
+    with ProcessPoolExecutor(args.jobs) as pool:
+        runs = list(pool.map(run_one, *zip(*jobs), [args.cache] * len(jobs)))
+    out = {"what": "the runs run --error-estimate repeats for the error model's grids and rtols: "
+                   "the default grid refined by R/2 and R/4 at each rtol, and R at 10 rtol; "
+                   "atol = min(1e-4 rtol, 1e-8)", "t": list(TIMES), "runs": runs}
+    Path(args.estimate_json).write_text(json.dumps(out, indent=0) + "\n")
+    return 0
+
+
+def reachable(error_model) -> str:
+    """Markdown: the smallest target per tabulated angle, and the estimate's
+    bracket beside the true error at 28 deg."""
+    from problems import __version__
+
+    lines = ["| angle | smallest target | grid it takes | predicted Vs | predicted Q |",
+             "|---|---|---|---|---|"]
+    for angle in error_model.table():
+        a = float(angle)
+        best = error_model.smallest_predicted(a)
+        c = error_model.choose(a, best * (1 + 1e-9))
+        lines.append(f"| {angle} | {best:.2g} | R = {c.refine:g}, rtol {c.rtol:g} | "
+                     f"{c.predicted['Vs']:.1e} | {c.predicted['Q']:.1e} |")
+    lines += ["", f"(version {__version__}; `.venv/bin/python scripts/error_model.py --reachable`)"]
+    return "\n".join(lines)
 
 
 def markdown(error_model, path: Path) -> str:

@@ -76,11 +76,12 @@ def describe_choice(choice: error_model.Choice, params: ChannelParams) -> str:
 
 
 def estimate_run(params: ChannelParams, config, times) -> dict:
-    """The a-posteriori error estimate of a finished run at its output
+    """The a-posteriori error bracket of a finished run at its output
     ``times`` (:func:`.error_model.estimate`): the run's configuration
-    repeated on its grid coarsened by 2 and at ten times its tolerances.
-    Returns the record for ``run.json`` (with the two runs' outcomes) and
-    the series."""
+    repeated on its grid coarsened by 2 and by 4 and at ten times its
+    tolerances.  Returns the runs' values (None where one did not run), how
+    each went, and the --target-error prediction it is compared with (None
+    without a target)."""
     from dataclasses import replace
 
     from .runner import run
@@ -100,36 +101,87 @@ def estimate_run(params: ChannelParams, config, times) -> dict:
         return {k: np.asarray(sol[k]) for k in ("Vs", "Q")}, f"{sol.stats.wall_time:.3g} s"
 
     n = config.numerics
-    coarse_params = params.refined(1 / error_model.COARSENING)
-    coarse, coarse_how = again(coarse_params, n.rtol, n.atol)
+    grids = {}
+    for name, by in (("coarse", error_model.COARSENING), ("coarser", error_model.COARSER)):
+        p = params.refined(1 / by)
+        grids[name] = (p, *again(p, n.rtol, n.atol))
     loose, loose_how = again(params, n.rtol * error_model.LOOSENING,
-                             n.atol * error_model.LOOSENING)
-    return {"coarse": coarse, "loose": loose,
-            "how": {"space": f"Richardson, grid coarsened by {error_model.COARSENING:g} "
-                             f"({coarse_params.cells_y}x{coarse_params.cells_z} cells), formal "
-                             f"order {error_model.FORMAL_ORDER:g}: {coarse_how}",
+                             error_model.loose_atol(n.atol))
+    (cp, coarse, coarse_how), (qp, coarser, coarser_how) = grids["coarse"], grids["coarser"]
+    predicted = None
+    if n.target_error is not None:
+        try:
+            predicted = error_model.choose(config.inclination.angle, n.target_error).predicted
+        except ValueError:
+            predicted = None
+    return {"coarse": coarse, "coarser": coarser, "loose": loose, "predicted": predicted,
+            "how": {"space": f"grid coarsened by {error_model.COARSENING:g} "
+                             f"({cp.cells_y}x{cp.cells_z} cells): {coarse_how}; by "
+                             f"{error_model.COARSER:g} ({qp.cells_y}x{qp.cells_z} cells): "
+                             f"{coarser_how}",
                     "time": f"difference from rtol x {error_model.LOOSENING:g}: {loose_how}"}}
 
 
+BRACKET = ("the run's relative error against the PDE from t = 1 lies in [low, high]: "
+           "space from the grid coarsened by 2 (|d|/31 .. |d|, or |d| + |d2| where the grids "
+           "coarsened by 2 and 4 do not converge monotonically), time from rtol x 10 "
+           "(|d_t|/21 .. |d_t|); central: the sum of each part's geometric middle "
+           "(docs/accuracy.md; problems/granular/model/error_model.py)")
+
+
 def estimate_record(values: dict, extra: dict, times) -> tuple[dict, dict]:
-    """``(record for run.json, {"Vs_error": series, "Q_error": series})``."""
-    est = error_model.estimate(values, extra["coarse"], extra["loose"], times)
-    record = {"method": extra["how"], "relative": True,
-              "max_from_t1": {k: est[k]["max_from_t1"] for k in est},
+    """``(record for run.json, series)``: the series are ``Vs_error`` and
+    ``Q_error`` (the central value) and ``*_error_low``, ``*_error_high``
+    (the bracket), relative (dimensionless)."""
+    est = error_model.estimate(values, extra["coarse"], extra["loose"], times,
+                               coarser=extra.get("coarser"))
+    m = {k: est[k]["max_from_t1"] for k in est}
+    record = {"method": extra["how"], "relative": True, "bracket": BRACKET,
+              "max_from_t1": m,
+              "monotone": {k: est[k]["monotone"] for k in est},
               "t": [float(t) for t in times],
               **{f"{k}_{part}": [None if not math.isfinite(v) else float(v) for v in est[k][part]]
-                 for k in est for part in ("space", "time", "total")}}
-    series = {f"{k}_error": est[k]["total"] for k in est}
+                 for k in est for part in error_model.PARTS}}
+    if extra.get("predicted") is not None:
+        record["target_prediction"] = {"predicted_error": extra["predicted"],
+                                       "against_bracket": error_model.within(extra["predicted"], m)}
+    series = {}
+    for k in est:
+        series[f"{k}_error"] = est[k]["total"]
+        series[f"{k}_error_low"] = est[k]["low"]
+        series[f"{k}_error_high"] = est[k]["high"]
     return record, series
 
 
 def describe_estimate(record: dict) -> str:
     m = record["max_from_t1"]
     text = "estimated error from t = 1: " + ", ".join(
-        f"{k} {m[k]['total']:.1e} (space {m[k]['space']:.1e}, time {m[k]['time']:.1e})"
-        for k in m)
+        f"{k} {m[k]['low']:.1e} .. {m[k]['high']:.1e}, central {m[k]['total']:.1e} "
+        f"(space {m[k]['space_low']:.1e} .. {m[k]['space_high']:.1e}, "
+        f"time {m[k]['time_low']:.1e} .. {m[k]['time_high']:.1e})" for k in m)
     failed = [f"{part}: {how}" for part, how in record["method"].items()
               if "failed" in how or "not run" in how]
     if failed:
         text += "; the estimate is incomplete (" + "; ".join(failed) + ")"
+    target = record.get("target_prediction")
+    if target is not None:
+        text += "\n" + describe_prediction(target, m)
     return text
+
+
+def describe_prediction(target: dict, m: dict) -> str:
+    """One line: whether the --target-error prediction lies within the bracket, or why not."""
+    p, where = target["predicted_error"], target["against_bracket"]
+    shown = ", ".join(f"{k} {p[k]:.1e}" for k in p)
+    if all(w == "within" for w in where.values()):
+        return f"the target error's prediction ({shown}) lies within the estimated bracket"
+    reasons = []
+    for k, w in where.items():
+        if w == "below":
+            reasons.append(f"{k} {p[k]:.1e} is below the bracket's low end {m[k]['low']:.1e}: "
+                           "the error is larger than the error model measured on this grid")
+        elif w == "above":
+            reasons.append(f"{k} {p[k]:.1e} is above the bracket's high end {m[k]['high']:.1e}: "
+                           "the prediction adds the converged solution's uncertainty and the "
+                           "worse neighbouring angle, a bound beyond this run's error")
+    return "the target error's prediction is not within the bracket: " + "; ".join(reasons)

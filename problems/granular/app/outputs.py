@@ -61,11 +61,17 @@ VARIABLES = {
     "V_centre": ("sqrt(g d)", VELOCITY_UNIT_M_S, "m/s", "velocity profile at the channel centre"),
     "z_front": ("d", D_M, "m", "depth of the flowing/static frontier across the channel"),
     "V": ("sqrt(g d)", VELOCITY_UNIT_M_S, "m/s", "downslope velocity field V(y, z)"),
-    "Vs_error": ("1", 1.0, "1", "estimated relative error of Vs against the PDE (space + time)"),
-    "Q_error": ("1", 1.0, "1", "estimated relative error of Q against the PDE (space + time)"),
+    "Vs_error": ("1", 1.0, "1", "estimated relative error of Vs against the PDE (space + time), "
+                                "the central value of its bracket"),
+    "Q_error": ("1", 1.0, "1", "estimated relative error of Q against the PDE (space + time), "
+                               "the central value of its bracket"),
+    **{f"{k}_error_{end}": ("1", 1.0, "1", f"{end} end of the bracket of the relative error of "
+                                          f"{k} against the PDE (space + time)")
+       for k in ("Vs", "Q") for end in ("low", "high")},
 }
 #: Series a run may add at its end (one value per output time).
-END_SERIES = ("Vs_error", "Q_error")
+END_SERIES = ("Vs_error", "Q_error", "Vs_error_low", "Vs_error_high", "Q_error_low",
+              "Q_error_high")
 #: The CF version ``run.nc`` and ``sweep.nc`` follow.
 CONVENTIONS = "CF-1.10"
 #: ``axis`` (and ``positive``) of the coordinates; z is depth measured down

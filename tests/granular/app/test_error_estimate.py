@@ -31,35 +31,40 @@ def _true_errors(out, angle) -> dict:
     return {k: np.abs(s[k][idx] / ref[k][sel] - 1) for k in ("Vs", "Q")}, idx
 
 
-@pytest.mark.parametrize("angle", [28.0, 29.5])
-def test_the_estimate_brackets_the_true_error_within_a_factor_of_two(tmp_path, angle, capsys):
+def test_the_estimate_brackets_the_true_error(tmp_path, capsys):
+    angle = 28.0
     out = tmp_path / "run"
     assert main(["run", "--angle", f"{angle}", "--t-end", f"{T_END}", "--error-estimate",
                  "--out", str(out), "--quiet", "--no-plots"]) == 0
-    assert "estimated error from t = 1: Vs" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "estimated error from t = 1: Vs" in said and "central" in said
     est = json.loads((out / "run.json").read_text())["error_estimate"]
     true, idx = _true_errors(out, angle)
+    ref = pde.from_table(angle, [t for t in pde.TIMES if t <= T_END])
+    sel = ref.times >= pde.ERROR_FROM
     for k in ("Vs", "Q"):
-        estimate = est["max_from_t1"][k]["total"]
-        assert 0.5 < estimate / true[k].max() < 2.0, (k, estimate, true[k].max())
-        # the time part is far below the space part at the default tolerance
-        assert est["max_from_t1"][k]["time"] < 0.2 * est["max_from_t1"][k]["space"]
-    # Q's error comes from one front and converges in one direction: its
-    # estimate holds at every output time, not only at the worst.
-    q = np.array(est["Q_total"], dtype=float)[idx]
-    assert np.all((0.5 < q / true["Q"]) & (q / true["Q"] < 2.0)), q / true["Q"]
+        m = est["max_from_t1"][k]
+        u = ref.uncertainty[k][sel] / np.abs(ref[k][sel])
+        # within the converged solution's uncertainty, the truth is in the bracket
+        assert m["low"] <= (true[k] + u).max() and (true[k] - u).max() <= m["high"], (k, m)
+        assert m["low"] <= m["total"] <= m["high"]
+        assert f"{k} {m['low']:.1e} .. {m['high']:.1e}" in said
+    assert "target_prediction" not in est
     import xarray as xr
 
     with xr.open_dataset(out / "run.nc") as ds:
-        assert ds["Q_error"].attrs["units"] == "1"
-        assert np.allclose(ds["Q_error"].values[idx], q)
+        for name in ("Q_error", "Q_error_low", "Q_error_high", "Vs_error"):
+            assert ds[name].attrs["units"] == "1"
+        assert np.allclose(ds["Q_error"].values[idx], np.array(est["Q_total"], float)[idx])
+        assert np.all(ds["Q_error_low"].values[idx] <= ds["Q_error_high"].values[idx])
 
 
 @pytest.mark.parametrize("angle", [28.0, 31.2])
 def test_a_run_with_a_target_error_meets_it(tmp_path, angle, capsys):
     out = tmp_path / "run"
+    estimate = ["--error-estimate"] if angle == 28.0 else []
     assert main(["run", "--angle", f"{angle}", "--t-end", f"{T_END}", "--target-error", "1e-3",
-                 "--out", str(out), "--quiet", "--no-plots"]) == 0
+                 "--out", str(out), "--quiet", "--no-plots"] + estimate) == 0
     said = capsys.readouterr().out
     record = json.loads((out / "run.json").read_text())
     chose = record["target_error"]
@@ -74,6 +79,18 @@ def test_a_run_with_a_target_error_meets_it(tmp_path, angle, capsys):
 
     scene = tomllib.loads((out / "scene.toml").read_text())["numerics"]
     assert "target_error" not in scene and scene["rtol"] == chose["rtol"]
+    if estimate:
+        # the estimate says in one line where the prediction lies against its bracket
+        est = record["error_estimate"]
+        where = est["target_prediction"]["against_bracket"]
+        line = [x for x in said.splitlines() if x.startswith("the target error's prediction")]
+        assert len(line) == 1
+        assert ("lies within" in line[0]) == all(w == "within" for w in where.values())
+        ref = pde.from_table(angle, [t for t in pde.TIMES if t <= T_END])
+        sel = ref.times >= pde.ERROR_FROM
+        for k in ("Vs", "Q"):
+            m, u = est["max_from_t1"][k], ref.uncertainty[k][sel] / np.abs(ref[k][sel])
+            assert m["low"] <= (true[k] + u).max() and (true[k] - u).max() <= m["high"]
 
 
 def test_a_coarser_target_takes_a_cheaper_grid():

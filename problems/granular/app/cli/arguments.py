@@ -265,8 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--initial-time", type=float, default=None, metavar="T",
                      help="the stored field time --initial starts from (default the last)")
     run.add_argument("--error-estimate", action="store_true", default=None,
-                     help="estimate the run's error afterwards: again on the grid coarsened "
-                          "by 2 and at 10 x rtol (run.json, Vs_error and Q_error in run.nc)")
+                     help="bracket the run's error afterwards: again on the grid coarsened "
+                          "by 2 and by 4 and at 10 x rtol (run.json; Vs_error, Q_error and "
+                          "their _low, _high in run.nc)")
     _add_model_args(run)
     sweep = _Grouped(sub.add_parser("sweep", help="run several angles and plot them together"))
     sweep.add_argument("--angles", type=float, nargs="+", default=list(PAPER_ANGLES),
