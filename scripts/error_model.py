@@ -139,7 +139,7 @@ def reachable(error_model) -> str:
         a = float(angle)
         best = error_model.smallest_predicted(a)
         c = error_model.choose(a, best * (1 + 1e-9))
-        lines.append(f"| {angle} | {best:.2g} | R = {c.refine:g}, rtol {c.rtol:g} | "
+        lines.append(f"| {angle} | {best:.2e} | R = {c.refine:g}, rtol {c.rtol:g} | "
                      f"{c.predicted['Vs']:.1e} | {c.predicted['Q']:.1e} |")
     lines += ["", f"(version {__version__}; `.venv/bin/python scripts/error_model.py --reachable`)"]
     return "\n".join(lines)
