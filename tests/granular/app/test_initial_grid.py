@@ -14,10 +14,11 @@ import pytest
 import xarray as xr
 
 import problems.granular as granular
+from mol.grid import Grid2D
 from problems.granular.app.config import RunConfig
 from problems.granular.app.initial import load_start, wall_estimate
 from problems.granular.cli import main
-from problems.granular.model.params import ChannelParams
+from problems.granular.model.params import ChannelParams, channel_grid
 
 T, T_END = 5.0, 8.0
 TIMES = [0.0, 1.0, 2.5, T, 5.1, 6.0, T_END]
@@ -71,9 +72,6 @@ def test_the_remap_keeps_the_flux_of_the_stored_field(stored, params, q_bound):
     assert s.record["interpolated"] is True
     with xr.open_dataset(stored / "run.nc") as ds:
         V = ds["V"].sel(field_time=T).values
-    from mol.grid import Grid2D
-    from problems.granular.model.params import channel_grid
-
     source = Grid2D.from_faces(np.array(ds["y_face"]), np.array(ds["z_face"]))
     grid = channel_grid(params)
     a, b = wall_estimate(source, V), wall_estimate(grid, s.V)
