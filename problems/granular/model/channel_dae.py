@@ -7,19 +7,39 @@ order of :class:`~problems.granular.model.channel.GranularChannel`) followed by 
 of a full channel, each top to bottom).  The equations are
 
     dV/dt = sin(theta) + D F(V, w) + body        (cells)
-        0 = tau_n(a1(V) + c w, g_t(V)) + mu_w P sign_eps(w) - source   (wall faces)
+        0 = w - W(V)                              (wall faces)
 
 where the wall faces' flux in ``F`` is the Coulomb friction
-``source - mu_w P sign_eps(w)`` and the algebraic equation is the flux balance
-at the wall face (the bulk shear stress through the face, from the wall-face
-and cell values, equals the friction).  ``d/dw`` of the balance is
-``c dtau/dg_n + mu_w P dsign/dw > 0``, so the DAE has index 1.  The ODE form
-solves the same balance inside its right-hand side; here the integrator does.
+``source - mu_w P sign_eps(w)`` and ``W(V)`` is the root of the flux balance
+at the wall face,
+
+    b(w; V) = tau_n(a1(V) + c w, g_t(V)) + mu_w P sign_eps(w) - source = 0,
+
+(the bulk shear stress through the face, from the wall-face and cell values,
+equals the friction), found per face by the ODE form's safeguarded Newton
+(:func:`~problems.granular.model.rheology.wall_face_velocity`).  ``db/dw =
+c dtau/dg_n + mu_w P dsign/dw > 0``, so the root is unique, the zero set of
+``w - W(V)`` is that of the balances, and the DAE has index 1.
+
+Why the solved form and not ``0 = b``: ``b`` is the sum of two sigmoids in
+``w``, the Coulomb sign (width ``eps``) and, at a face on the yield front
+(``g_n`` and ``g_t`` of the order of ``delta``), the regularised yield
+(width about ``delta / c``); there ``db/dw`` runs from 4e5 to 1.2e7 (in units
+of ``mu_w P`` per velocity) within 3e-7 of the root.  IDA's modified Newton has
+no line search: with the iteration matrix taken on the steep side the
+corrections are small while ``b`` is not, steps are accepted off the
+constraint (``|b| / (mu_w P)`` up to 0.29), and from there the corrector
+cycles about the root until the step size underflows.  ``w - W(V)`` is linear
+in ``w`` and has bounded derivatives in ``V`` (``dW/da1`` lies in
+``[-1/c, 0]``), so the corrector converges as on the ODE form.  The balance
+itself remains available (``constraint="balance"``) and is what
+:meth:`GranularChannelDAE.constraint_residual` reports.
 
 The Jacobian is assembled exactly by :class:`mol.FluxJacobian` on extended
 operators: the wall faces' normal gradient gets a ``c`` on the ``w`` column, a
-selection operator carries ``w`` itself, and the balance rows are extra
-"faces" whose divergence is the identity onto the ``w`` unknowns.
+selection operator carries ``w`` itself, and the algebraic rows are extra
+"faces" whose divergence is the identity onto the ``w`` unknowns.  ``dW/dV``
+follows from the implicit function theorem at the root.
 """
 from __future__ import annotations
 
@@ -30,16 +50,26 @@ from mol import FluxJacobian, SemiDiscreteSystem, SparsityPattern
 
 from .channel import GranularChannel
 from .params import ChannelParams
-from .rheology import coulomb_sign, shear_stress
+from .rheology import coulomb_sign, shear_stress, wall_face_velocity
+
+#: The algebraic equations GranularChannelDAE can be given (module docstring).
+CONSTRAINTS = ("closure", "balance")
 
 
 class GranularChannelDAE(SemiDiscreteSystem):
     """The channel model as ``M y' = f(t, y)`` with ``M = diag(1 on cells, 0 on
     wall faces)``; see the module docstring.  Same parameters as
-    :class:`GranularChannel`, whose operators it reuses."""
+    :class:`GranularChannel`, whose operators it reuses; ``constraint`` is
+    the algebraic equation, ``"closure"`` (``0 = w - W(V)``, the default) or
+    ``"balance"`` (``0 = b(w; V)``, which IDA's corrector does not get through
+    on the yield front: module docstring)."""
 
     def __init__(self, params: ChannelParams, body_source=None, wall_source=None,
-                 observables=None, theta=None) -> None:
+                 observables=None, theta=None, constraint: str = "closure") -> None:
+        if constraint not in CONSTRAINTS:
+            raise ValueError(f"constraint must be one of {', '.join(CONSTRAINTS)}, "
+                             f"got {constraint!r}")
+        self.constraint = constraint
         self.ode = ode = GranularChannel(params, body_source, wall_source, observables, theta)
         self.params = params
         self.grid = ode.grid
@@ -92,12 +122,31 @@ class GranularChannelDAE(SemiDiscreteSystem):
         balance = tau_w + friction * s - ode.wall_src
         return (tau_i, dtn_i, dtt_i), (tau_w, dtn_w, dtt_w), (flux_w, balance, friction * ds)
 
+    def _closure(self, y: np.ndarray):
+        """``W(V)``, the root of the balances for the cells of ``y`` (the
+        Newton iteration started from ``y``'s own ``w``), and its
+        derivatives ``dW/da1`` and ``dW/dg_t``: arrays of shape ``(n_wall,)``
+        (velocity; velocity per shear rate)."""
+        ode, p = self.ode, self.params
+        V, w = self.split(y)
+        a1, gt = ode._Gn_wall @ V, ode._Gt_wall @ V
+        P, c = ode.P_face[ode.sl_wall], ode.wall_c
+        W = wall_face_velocity(a1, gt, P, c, p.mu_w, p.eps, ode.wall_src, ode._stress_args,
+                               guess=w)[0]
+        _, dtn, dtt = shear_stress(a1 + c * W, gt, P, *ode._stress_args)
+        _, ds = coulomb_sign(W, p.eps)
+        db_dw = c * dtn + p.mu_w * P * ds
+        return W, -dtn / db_dw, -dtt / db_dw
+
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        """Cells: ``dV/dt`` (``sqrt(g d) / sqrt(d/g)``); wall faces: the flux
-        balance residual (stress, ``rho_s g d``).  Shape ``(n,)``."""
+        """Cells: ``dV/dt`` (``sqrt(g d) / sqrt(d/g)``); wall faces: ``w -
+        W(V)`` (velocity, ``sqrt(g d)``), or with ``constraint="balance"``
+        the flux balance residual (stress, ``rho_s g d``).  Shape ``(n,)``."""
         self._follow(t)
         (tau_i, _, _), _, (flux_w, balance, _) = self._terms(y)
         cells = self.ode.gravity + self.ode.D @ np.concatenate([tau_i, flux_w]) + self.ode.body
+        if self.constraint == "closure":
+            return np.concatenate([cells, self.split(y)[1] - self._closure(y)[0]])
         return np.concatenate([cells, balance])
 
     def jacobian(self, t: float, y: np.ndarray) -> np.ndarray:
@@ -106,9 +155,15 @@ class GranularChannelDAE(SemiDiscreteSystem):
         (_, dtn_i, dtt_i), (_, dtn_w, dtt_w), (_, _, dfric) = self._terms(y)
         n_int = dtn_i.size
         zeros_i, zeros_w = np.zeros(n_int), np.zeros(self.n_wall)
-        d_gn = np.concatenate([dtn_i, zeros_w, dtn_w])
-        d_gt = np.concatenate([dtt_i, zeros_w, dtt_w])
-        d_sw = np.concatenate([zeros_i, -dfric, dfric])
+        if self.constraint == "closure":
+            # d(w - W(a1, g_t))/dy on the extra faces, whose g_n row is a1 + c w
+            _, dW_da1, dW_dgt = self._closure(y)
+            alg_gn, alg_gt, alg_sw = -dW_da1, -dW_dgt, 1.0 + self.ode.wall_c * dW_da1
+        else:
+            alg_gn, alg_gt, alg_sw = dtn_w, dtt_w, dfric
+        d_gn = np.concatenate([dtn_i, zeros_w, alg_gn])
+        d_gt = np.concatenate([dtt_i, zeros_w, alg_gt])
+        d_sw = np.concatenate([zeros_i, -dfric, alg_sw])
         return self._jac.values([d_gn, d_gt, d_sw])
 
     def _follow(self, t: float) -> None:
@@ -153,5 +208,6 @@ class GranularChannelDAE(SemiDiscreteSystem):
     def describe(self) -> dict:
         out = self.ode.describe()
         out.update(model=out["model"] + "; DAE form (wall-face velocities algebraic)",
-                   n=self.n, nnz=self.pattern.nnz, n_algebraic=self.n_wall)
+                   n=self.n, nnz=self.pattern.nnz, n_algebraic=self.n_wall,
+                   constraint=self.constraint)
         return out

@@ -8,6 +8,7 @@ import pytest
 
 import mol
 from problems.granular import GranularChannel, GranularChannelDAE
+from problems.granular.model.channel_dae import CONSTRAINTS
 
 from tests.conftest import AGREE_TIMES, coarse, flowing_state, max_rel_error
 
@@ -36,12 +37,13 @@ def test_dae_equations_are_the_ode_on_the_constraint_manifold():
         assert obs_dae[key] == pytest.approx(obs_ode[key], rel=1e-12)
 
 
+@pytest.mark.parametrize("constraint", CONSTRAINTS)
 @pytest.mark.parametrize("consistent", [True, False])
-def test_dae_jacobian_matches_coloured_finite_differences(consistent):
+def test_dae_jacobian_matches_coloured_finite_differences(consistent, constraint):
     """Exact Jacobian against central differences, with a larger
     regularisation so that the differences resolve the sign function."""
     p = coarse(28.0, delta=1e-3, eps=1e-3)
-    dae = GranularChannelDAE(p)
+    dae = GranularChannelDAE(p, constraint=constraint)
     y = dae.consistent_state(flowing_state(p))
     if not consistent:
         y[dae.n_cells:] *= 0.7
@@ -82,8 +84,29 @@ def test_dae_solvers_agree_with_cvode_and_hold_the_constraints(references, angle
     for key in ("Vs", "Q"):
         assert max_rel_error(sol, references[angle], key) < 100 * rtol, key
     # the algebraic unknowns sit on the constraint at every output, to the
-    # tolerance (measured: up to 4 for IDA, 20 for PETSc's BDF)
+    # tolerance (measured: up to 1.6 for IDA, 20 for PETSc's BDF)
     assert _closure_error(dae, sol, rtol, atol) < 50
+
+
+#: rtol / 1e-6 of the sweep below: in the balance form IDA fails at 1.0 and
+#: 1.1 at 26.1 deg and at 0.9, 1.0 and 1.2 at 31.2 deg.
+SWEEP = (0.8, 0.9, 1.0, 1.1, 1.2)
+
+
+@pytest.mark.parametrize("angle", [26.1, 31.2])
+def test_ida_goes_through_the_dae_at_every_tolerance_of_a_sweep(references, angle):
+    """Whether a step lands on the yield front of a wall face, where the
+    balance is steep, depends on the step sequence, hence on rtol and the
+    rounding: the solved constraint has to go through at every rtol near
+    the default, not at one."""
+    dae = GranularChannelDAE(coarse(angle))
+    for factor in SWEEP:
+        rtol, atol = 1e-6 * factor, 1e-10
+        sol = mol.solve(dae, TIMES, method="ida", rtol=rtol, atol=atol, keep_fields=True)
+        assert sol.success, (rtol, sol.message)
+        for key in ("Vs", "Q"):
+            assert max_rel_error(sol, references[angle], key) < 100 * rtol, (rtol, key)
+        assert _closure_error(dae, sol, rtol, atol) < 50, rtol
 
 
 def test_ida_on_the_ode_form_matches_cvode(references):
@@ -124,18 +147,25 @@ def test_rest_needs_no_initial_condition_calculation():
     assert sol.info["initial_algebraic_residual"] == 0
 
 
-def test_failed_initial_condition_calculation_is_reported_not_raised():
-    """From w = 0 beside a flowing field the balances are off by 7 mu_w P and
-    sit on the eps-wide switch of the Coulomb sign: IDACalcIC's few Newton
-    iterations do not get there.  The run says so and stops at t0;
-    consistent_state() is the way to such a start."""
+def test_initial_condition_from_zero_wall_velocities():
+    """From w = 0 beside a flowing field the balances are off by 7 mu_w P.  In
+    the solved form ``w - W(V)`` IDACalcIC's Newton gets there at once; in
+    the balance form the residual sits on the eps-wide switch of the Coulomb
+    sign and its few Newton iterations do not: that run says so and stops at
+    t0 (consistent_state() is the way to such a start)."""
     p = coarse(31.2)
     V0 = flowing_state(p, t=5.0)
     dae = GranularChannelDAE(p)
-    sol = mol.solve(dae, [0, 1], method="ida", u0=np.concatenate([V0, np.zeros(dae.n_wall)]))
+    u0 = np.concatenate([V0, np.zeros(dae.n_wall)])
+    sol = mol.solve(dae, [0, 1], method="ida", u0=u0, keep_fields=True)
+    assert sol.success and sol.info["calc_ic"] is True
+    w_exact = dae.ode.wall_velocity(V0)
+    assert np.max(np.abs(dae.split(sol.fields[0])[1] - w_exact)) <= 1e-6 * np.abs(w_exact).max()
+    balance = GranularChannelDAE(p, constraint="balance")
+    sol = mol.solve(balance, [0, 1], method="ida", u0=u0)
     assert not sol.success and "consistent initial values not found" in sol.message
     assert sol.t_fail == 0 and sol.t.size == 1
-    fixed = mol.solve(dae, [0, 1], method="ida", u0=dae.consistent_state(V0))
+    fixed = mol.solve(balance, [0, 1], method="ida", u0=balance.consistent_state(V0))
     assert fixed.success
 
 
