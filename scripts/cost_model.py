@@ -6,7 +6,9 @@ seconds per step per unknown and step counts of every method, measured once.
   angles, five grids, five tolerances, t = 0..200), the steps' slope in rtol
   by least squares, the time per step per unknown their median;
 * the other adaptive methods: the default scene at 28 deg on the default grid
-  coarsened by 2, at rtol 1e-4, 1e-6 and 1e-8 to t = 200;
+  coarsened by 2, at rtol 1e-5, 1e-7 and 1e-9 to t = 200 (toward the time
+  references' tolerances; CVODE takes more steps at rtol 1e-4 than at 1e-6,
+  from failed steps);
 * the fixed-step methods: the same grid, 1000 steps (the implicit ones at dt
   0.2 to t = 200, the explicit ones at dt 2e-4, below their stability limit);
 * the exponent of the steps in t_end: IDA at rtol 1e-6 to t = 20, 200, 2000;
@@ -98,7 +100,7 @@ def measure(methods, fixed) -> dict:
     coarse = ChannelParams(28.0).refined(0.5)
     out = {"ida": ida_from_error_model()}
     for method in methods:
-        group = [_solve(coarse, 200.0, method, rtol=r, atol=r * 1e-4) for r in (1e-4, 1e-6, 1e-8)]
+        group = [_solve(coarse, 200.0, method, rtol=r, atol=r * 1e-4) for r in (1e-5, 1e-7, 1e-9)]
         group = [r for r in group if r["success"]]
         if not group:
             continue
@@ -106,7 +108,7 @@ def measure(methods, fixed) -> dict:
         out[method] = {"per_step": float(np.median([r["seconds"] / (r["n"] * r["steps"])
                                                     for r in group])),
                        "steps_1e6": _at_1e6(group, slope), "rtol_slope": slope,
-                       "source": f"28 deg, x0.5 ({group[0]['n']} unknowns), rtol 1e-4..1e-8"}
+                       "source": f"28 deg, x0.5 ({group[0]['n']} unknowns), rtol 1e-5..1e-9"}
     for method in fixed:
         # 1000 steps: the implicit ones over the study's whole interval, the
         # explicit ones at a step below their stability limit

@@ -130,6 +130,7 @@ def stress(cases, methods, jobs: int):
     then every (case, backend) at rtol 1e-6, each in a fresh process,
     ``jobs`` at a time."""
     from . import stress as sm
+    from . import study as st
 
     proc = cm.process_seconds()
     refs, rows = [], []
@@ -141,7 +142,9 @@ def stress(cases, methods, jobs: int):
             if methods and m not in methods and m not in ("euler", "rk4"):
                 continue
             dt = case.options.get("dt")
-            if dt is not None:
+            if not st.available(m):       # its process starts and reports it unavailable
+                one = 0.0
+            elif dt is not None:
                 one = cm.solve_seconds(m, n, case.t_end, dt=dt)
             else:
                 est = cm.steps(m, case.t_end, rtol=1e-6)
@@ -151,8 +154,9 @@ def stress(cases, methods, jobs: int):
     total = proc + (sum(refs) + sum(rows)) / max(1, min(jobs, 2))
     largest = max(unknowns(c.params) for c in cases)
     t_end = max(c.t_end for c in cases)
-    return (cm.Estimate(total, len(rows) + sum(r > 0 for r in refs), largest, t_end,
-                        f"{sum(r > 0 for r in refs)} references first, up to {jobs} at a time"),
+    return (cm.Estimate(total, len(rows), largest, t_end,
+                        f"{sum(r > 0 for r in refs)} references first; {jobs} process"
+                        f"{'es' if jobs > 1 else ''} at a time"),
             rows, sum(refs))
 
 
