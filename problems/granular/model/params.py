@@ -59,9 +59,10 @@ TIGHT_RTOL, TIGHT_ATOL = 1e-6, 1e-10
 
 def default_tolerances(backend: str, form: str | None = None) -> tuple[float, float]:
     """``(rtol, atol)`` a run on ``backend`` (in ``form``, ``"ode"`` or
-    ``"dae"``) uses unless told otherwise.  IDA's DAE form fails at rtol 1e-4
-    and 1e-5 on the default grid (at t = 8e-5), so it keeps 1e-6."""
-    if backend in LOOSE_TOLERANCE_BACKENDS and not (backend == "ida" and form == "dae"):
+    ``"dae"``) uses unless told otherwise; the same for both forms (IDA on
+    the DAE form finishes at rtol 1e-3 and 1e-4 on the default grid:
+    docs/numerics.md "DAE form")."""
+    if backend in LOOSE_TOLERANCE_BACKENDS:
         return DEFAULT_RTOL, DEFAULT_ATOL
     return TIGHT_RTOL, TIGHT_ATOL
 

@@ -193,13 +193,14 @@ def test_cli_ida_writes_a_dae_run_when_asked_and_the_ode_form_by_default(tmp_pat
 
     from problems.granular.cli import main
 
-    # the DAE form at rtol 1e-6 (at the default 1e-4 IDA's DAE form fails on this
-    # coarse grid at t = 2: docs/numerics.md "DAE form")
+    # at the default tolerances (rtol 1e-4), where IDA fails on the balance
+    # form of this grid at t = 2 (docs/numerics.md "DAE form")
     args = ["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet", "--no-plots",
-            "--backend", "ida", "--rtol", "1e-6", "--atol", "1e-10"]
+            "--backend", "ida"]
     assert main(args + ["--out", str(tmp_path / "d"), "--form", "dae"]) == 0
     record = json.loads((tmp_path / "d" / "run.json").read_text())
     assert record["success"] and record["form"] == "dae"
+    assert record["system"]["constraint"] == "closure"
     assert record["system"]["n_algebraic"] == 20
     assert main(args + ["--out", str(tmp_path / "o")]) == 0
     record = json.loads((tmp_path / "o" / "run.json").read_text())
