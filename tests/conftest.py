@@ -54,3 +54,7 @@ def references():
         assert sol.success, sol.message
         out[angle] = sol
     return out
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: a test that takes minutes (deselect with -m 'not slow')")
