@@ -46,6 +46,15 @@ T_REF = 200.0
 RTOL_REF = 1e-6
 
 
+def unknowns(params, reduce: bool = False) -> int:
+    """The unknowns of ``params``' (a ChannelParams) 2-D system (the 1-D
+    column with ``reduce`` when the walls carry no friction)."""
+    if reduce and params.mu_w == 0:
+        return params.cells_z
+    across = 2 * params.cells_y if params.full_channel else params.cells_y
+    return across * params.cells_z
+
+
 @lru_cache(maxsize=2)
 def model(path: str | None = None) -> dict:
     """The stored coefficients (see the module docstring)."""

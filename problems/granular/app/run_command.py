@@ -346,13 +346,9 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
     from .plots import plot_sweep
     from .solver_log import SolverLog, lines_in
 
-    from ..studies import durations
-    from .long_run import Progress, announce
+    from .progress import Progress, announce, sweep_estimate
 
     fmt = checked.config.output.plot_format
-    estimate, row_seconds = durations.sweep(checked.config, checked.params, jobs)
-    announce("sweep", estimate)
-    lines = Progress(row_seconds, quiet=quiet or progress, what="angle")
     with ExitStack() as held:
         folder = held.enter_context(claim_out(out_arg, overwrite=overwrite,
                                               default="sweep", names=sweep_files(fmt)))
@@ -365,6 +361,10 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
                                                   names=run_files(fmt)).claim())
             sub.clear_known()
             runs.append((p, sub.path))
+        # once every folder is claimed (a refused one is an input error, said alone)
+        estimate, row_seconds = sweep_estimate(checked.config, checked.params, jobs)
+        announce("sweep", estimate)
+        lines = Progress(row_seconds, quiet=quiet or progress, what="angle")
         series, failures, stopped, logged = {}, [], [], []
         # spawn, not fork: forking a process whose BLAS or SuperLU threads hold
         # locks can deadlock the children.  What the runs' processes print

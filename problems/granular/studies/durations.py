@@ -6,9 +6,8 @@ estimated seconds of each row in the order the rows run (for the progress
 lines).  Times in sqrt(d/g), durations in seconds."""
 from __future__ import annotations
 
-import mol
-
 from ..app import cost_model as cm
+from ..app.cost_model import unknowns
 from ..model import converged as pde
 from ..model.params import ChannelParams
 
@@ -17,15 +16,6 @@ from ..model.params import ChannelParams
 CONVERGED_SECONDS = 180.0
 #: ``work_point`` repeats a run while it takes under this many seconds.
 REPEAT_BELOW = 2.0
-
-
-def unknowns(params: ChannelParams, reduce: bool = False) -> int:
-    """The unknowns of ``params``' 2-D system (the 1-D column with ``reduce``
-    when the walls carry no friction)."""
-    if reduce and params.mu_w == 0:
-        return params.cells_z
-    across = 2 * params.cells_y if params.full_channel else params.cells_y
-    return across * params.cells_z
 
 
 def _converged_seconds(params: ChannelParams, times) -> float:
@@ -158,21 +148,3 @@ def stress(cases, methods, jobs: int):
                         f"{sum(r > 0 for r in refs)} references first; {jobs} process"
                         f"{'es' if jobs > 1 else ''} at a time"),
             rows, sum(refs))
-
-
-def sweep(config, params_list, jobs: int):
-    """``granular-flow sweep``: one run per angle, each in a fresh process,
-    ``jobs`` at a time."""
-    n = config.numerics
-    t_end = config.output.t_end
-    rows = []
-    for p in params_list:
-        k = unknowns(p, reduce=n.reduce)
-        if n.dt is not None and n.backend in mol.FIXED_STEP_METHODS:
-            one = cm.solve_seconds(n.backend, k, t_end, dt=n.dt)
-        else:
-            one = cm.solve_seconds(n.backend, k, t_end, rtol=n.rtol or 1e-4)
-        rows.append(cm.process_seconds() + one)
-    total = sum(rows) / max(1, min(jobs, len(rows)))
-    largest = max(unknowns(p) for p in params_list)
-    return cm.Estimate(total, len(rows), largest, t_end, f"up to {jobs} at a time"), rows

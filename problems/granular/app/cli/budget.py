@@ -32,11 +32,12 @@ def _budget(args, t_end, command, params, cache, folder) -> int:
     out = folder.path
     times = study.study_times(t_end)
     estimate, parts, before = durations.budget(params, times, cache)
-    announce("budget", estimate)
     progress = Progress(parts, quiet=args.quiet, what="part")
     result: dict = {}
     with RowSignals() as signals:
         try:
+            # after the handlers are in place: a signal from here on keeps what finished
+            announce("budget", estimate)
             ref, _ = study.get_time_reference(params, times, cache)
             converged = pde.converged(params, times, cache.directory / "converged")
             progress.begin()

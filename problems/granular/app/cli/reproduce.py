@@ -34,7 +34,6 @@ def _reproduce(args, command, spacing, folder) -> int:
     from ..long_run import Progress, RowSignals, announce, exit_of, interrupted_words
 
     estimate, rows = durations.reproduce(spacing, args.backend)
-    announce("reproduce", estimate)
     progress = Progress(rows, quiet=args.quiet, what="angle")
     runs: dict = {}
 
@@ -47,6 +46,8 @@ def _reproduce(args, command, spacing, folder) -> int:
     out = folder.path
     with RowSignals() as signals:
         try:
+            # after the handlers are in place: a signal from here on keeps what finished
+            announce("reproduce", estimate)
             reproduce.run_all(spacing, args.backend, progress=report)
         except BaseException as exc:
             # a signal's exception may reach here wrapped by compiled code

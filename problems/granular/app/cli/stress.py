@@ -40,7 +40,6 @@ def _stress(args, command, cases, methods, folder) -> int:
     from ..long_run import Progress, RowSignals, announce, exit_of, interrupted_words
 
     estimate, row_seconds, _ = durations.stress(cases, methods, args.jobs)
-    announce("stress", estimate)
     progress = Progress(row_seconds, quiet=args.quiet)
 
     def report(row):
@@ -56,6 +55,8 @@ def _stress(args, command, cases, methods, folder) -> int:
               f"1e-9 on the same case (where made). `check`: the case's own physics criterion.")
     with RowSignals() as signals:
         try:
+            # after the handlers are in place: a signal from here on keeps what finished
+            announce("stress", estimate)
             rows, refs = run_suite(cases, args.jobs, methods, progress=report,
                                    finished=finished)
         except BaseException as exc:

@@ -82,7 +82,6 @@ def _study(args, t_end, command, params, specs, adaptive, fixed, tolerances, dts
     estimate, row_seconds, _ = durations.study(
         params, specs, times, cache, adaptive=adaptive, fixed=fixed, tolerances=tolerances,
         dts=dts, repeats=args.repeats, ref_rtol=ref_rtol)
-    announce("study", estimate)
     progress = Progress(row_seconds, quiet=args.quiet, what="run")
 
     def note(text):
@@ -102,6 +101,8 @@ def _study(args, t_end, command, params, specs, adaptive, fixed, tolerances, dts
                           f"{p.seconds:8.3g} s  {err}")
 
         try:
+            # after the handlers are in place: a signal from here on keeps what finished
+            announce("study", estimate)
             converged = pde.converged(params, times, cache.directory / "converged",
                                       progress=note)
             uncertainty = {k: converged.relative_uncertainty(k) for k in study.KEYS}
