@@ -58,8 +58,8 @@ def _budget(args, t_end, command, params, cache, folder) -> int:
                 _write_budget(command, params, times, result, folder,
                               {"state": "interrupted", "signal": what,
                                "parts_finished": finished})
-            print(f"granular-flow: interrupted ({what}) after the parts "
-                  f"{', '.join(finished)}; kept them in {out}/error_budget.md and .json",
+            print(f"granular-flow: interrupted ({what}) after measuring "
+                  f"{', '.join(finished)}; kept in {out}/error_budget.md and .json",
                   file=sys.stderr)
             return exit_of(signum)
         with signals.deferred():
