@@ -192,7 +192,8 @@ def main(argv=None) -> int:
     except ImportError:             # PETSc then costs IDA's times UNMEASURED_FACTOR
         pass
     methods = measure(adaptive, [m for m in mol.FIXED_STEP_METHODS])
-    out = {"what": "seconds = per_solve + per_step * unknowns * steps; adaptive steps = steps_1e6 * "
+    out = {"what": "seconds = per_solve + per_step * unknowns * steps; adaptive steps = "
+                   "steps_1e6 * "
                    "(rtol / 1e-6) ** -rtol_slope * (t_end / 200) ** t_exponent; fixed steps = "
                    "t_end / dt; a fresh process: process_seconds once",
            "measured": args.date, "machine": args.machine,
