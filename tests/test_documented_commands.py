@@ -437,6 +437,22 @@ def rerun_identical(done: Done) -> None:
     assert first["Vs"][-1] > 0
 
 
+def estimated(done: Done) -> None:
+    """A study command first says how long it will take (docs/cli.md)."""
+    found = re.search(r"estimated duration (\S+) (s|min)\b", done.stderr)
+    assert found and float(found.group(1)) > 0, done.stderr[:2000]
+
+
+def small_study(done: Done) -> None:
+    estimated(done)
+    folder = done.folder / "study_theta_28"
+    report = json.loads((folder / "work_precision.json").read_text())
+    assert [g["spec"] for g in report["grids"]] == ["x1", "x2"]
+    assert len(report["rows"]) == 12                  # 2 grids x (2 methods x 2 rtol + 2 dt)
+    ok = [r["error_total"]["Vs"] for r in report["rows"] if r["method"] == "ida"]
+    assert all(0 < e < 1 for e in ok)
+
+
 # ------------------------------------------------------------------ rules
 @dataclass(frozen=True)
 class Rule:
@@ -477,9 +493,17 @@ RULES: dict[str, Rule] = {
         two_ranks, run="mpiexec -n 2 granular-flow run --angle 28 --backend petsc --no-plots",
         slow=True),
     "granular-flow --version": Rule(version),
-    # after the flow stopped (t = 122.8) the static pile only creeps
+    # the shared reference cache replaced by one in the fresh folder
+    "granular-flow study --angle 28 --grid 4x20 --t-end 10 --grids x1 x2 --methods ida cvode "
+    "--tolerances 1e-4 1e-6 --fixed bdf2 --dts 0.2 0.1 --repeats 1": Rule(
+        small_study, run="granular-flow study --angle 28 --grid 4x20 --t-end 10 --grids x1 x2 "
+                         "--methods ida cvode --tolerances 1e-4 1e-6 --fixed bdf2 --dts 0.2 0.1 "
+                         "--repeats 1 --cache cache"),
+    "stress --quick": Rule(estimated, slow=True),
+    "reproduce --quick": Rule(estimated),
+    # as shown, to t = 200: the stop time is read off the output times, which --t-end sets
     "--angle 28 --angle-step 100:20": Rule(angle_step, run="--angle 28 --angle-step 100:20 "
-                                                           "--t-end 130 --no-plots", slow=True),
+                                                           "--no-plots", slow=True),
     # as shown, to t = 200: the stop time is read off the output times, which --t-end sets
     "--angle 28 --angle-ramp 10:20": Rule(angle_ramp, run="--angle 28 --angle-ramp 10:20 "
                                                           "--no-plots", slow=True),
