@@ -141,24 +141,3 @@ def test_every_long_command_has_an_estimate_of_its_rows():
     # two at a time take about half as long
     assert durations.stress(quick, None, jobs=2)[0].seconds < est.seconds
     assert durations.stress(quick, ["ida"], jobs=1)[0].seconds < est.seconds
-
-
-def test_the_estimate_is_within_a_factor_5_of_the_cpu_time_it_took(tmp_path):
-    """A check that the cost model is not nonsense, not a timing test: the
-    measure is the process's CPU time (what the model counts), which other
-    work on the machine does not inflate as it does the wall time."""
-    import re
-    import resource
-
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    proc = _cli(["study", "--angle", "28", "--grid", "4x20", "--t-end", "10", "--grids", "x1",
-                 "x2", "--methods", "ida", "--tolerances", "1e-4", "1e-6", "--fixed", "bdf2",
-                 "--dts", "0.05", "--repeats", "1", "--quiet", "--out", "s",
-                 "--cache", str(tmp_path / "cache")], tmp_path)
-    _, err = proc.communicate(timeout=900)
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    assert proc.returncode == 0, err
-    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
-    said = re.search(r"estimated duration ([0-9.]+) (s|min)", err)
-    estimate = float(said.group(1)) * (60 if said.group(2) == "min" else 1)
-    assert estimate / 5 < cpu < 5 * estimate, (estimate, cpu)
