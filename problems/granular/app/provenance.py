@@ -1,8 +1,13 @@
 """Which code wrote an output: the package version and, when the package is
-run from a git checkout, the commit (``None`` otherwise; never an error)."""
+run from a git checkout, the commit (``None`` otherwise; never an error);
+and the line every generated table and report starts from (when it was
+made, by which version, on what class of machine, by which command)."""
 from __future__ import annotations
 
+import datetime as _dt
 import functools
+import os
+import platform
 import subprocess
 from pathlib import Path
 
@@ -45,3 +50,21 @@ def git_commit() -> str | None:
 def provenance() -> dict:
     """``{"version": ..., "git_commit": ...}`` (the commit may be ``None``)."""
     return {"version": package_version(), "git_commit": git_commit()}
+
+
+def machine_class() -> str:
+    """``"2-core x86_64 Linux"``: cores, architecture and system, the figures
+    that set how a timing compares with another machine's."""
+    return f"{os.cpu_count() or '?'}-core {platform.machine() or '?'} {platform.system() or '?'}"
+
+
+def generated_by(command) -> str:
+    """``Generated 2026-12-17 (UTC) by granular-mol 0.4.0 on a 2-core x86_64
+    Linux machine: `granular-flow ...`.`` for ``command`` (a list of
+    arguments or one string)."""
+    from ... import __version__
+
+    text = command if isinstance(command, str) else " ".join(str(c) for c in command)
+    today = _dt.datetime.now(_dt.timezone.utc).date().isoformat()
+    return (f"Generated {today} (UTC) by granular-mol {__version__} on a {machine_class()} "
+            f"machine: `{text}`.")

@@ -107,6 +107,12 @@ def test_study_writes_every_output_and_keeps_failures(tmp_path, capsys):
     text = (out / "work_precision.md").read_text()
     assert "time integration alone on x1 (4x20), target 0.0001 in Vs: fastest adaptive" in text
     assert "| 0.01 | Vs | none reaches it | none reaches it | — |" in text
+    # the table says when, by which version, on what machine and by which command
+    import re
+    from problems import __version__
+    stamp = re.search(r"Generated (\d{4}-\d\d-\d\d) \(UTC\) by granular-mol (\S+) on a "
+                      r"\d+-core \S+ \S+ machine: `([^`]*study[^`]*)`", text)
+    assert stamp and stamp.group(2) == __version__, text[:400]
 
 
 def test_bad_study_input_exits_2_and_writes_nothing(tmp_path, monkeypatch, capsys):
