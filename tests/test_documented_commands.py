@@ -384,26 +384,27 @@ def version(done: Done) -> None:
 
 
 def angle_step(done: Done) -> None:
-    """``--angle 28 --angle-step 100:20`` stops at t = 122.8, 22.8 after the step."""
+    """``--angle 28 --angle-step 100:20`` stops at t = 120.5, 20.5 after the step
+    (outputs 0.1 apart after the step resolve it)."""
     info = finished(done.folder / "theta_28")
     stop = re.search(r"the flow stopped at t = (\S+) \((\S+) after the step to 20 deg at "
                      r"t = 100\b", info["verdict"])
     assert stop, info["verdict"]
-    assert float(stop.group(1)) == pytest.approx(122.8, abs=0.05)
-    assert float(stop.group(2)) == pytest.approx(22.8, abs=0.05)
+    assert float(stop.group(1)) == pytest.approx(120.5, abs=0.15)
+    assert float(stop.group(2)) == pytest.approx(20.5, abs=0.15)
     assert info["angle_schedule"]
 
 
 def angle_ramp(done: Done) -> None:
     """``--angle 28 --angle-ramp 10:20`` crosses the threshold at t = 8.875
-    (where tan theta(t) = mu_s) and stops at t = 13.2."""
+    (where tan theta(t) = mu_s) and stops at t = 12.88."""
     info = finished(done.folder / "theta_28")
     found = re.search(r"the flow stopped at t = (\S+) \(\S+ after theta\(t\) fell to the "
                       r"threshold at t = (\S+);", info["verdict"])
     assert found, info["verdict"]
     # theta(t) = 28 - 8 t / 10 deg reaches arctan mu_s = 20.9 deg at t = 8.875
     assert float(found.group(2)) == pytest.approx((28 - 20.9) / 0.8, abs=1e-3)
-    assert float(found.group(1)) == pytest.approx(13.2, abs=0.05)
+    assert float(found.group(1)) == pytest.approx(12.88, abs=0.15)
 
 
 def steady_26(done: Done) -> None:

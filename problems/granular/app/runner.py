@@ -23,6 +23,10 @@ from ..model.params import TIME_UNIT_S, VELOCITY_UNIT_M_S, ChannelParams
 KEY_TIMES = (0.5, 1, 2, 3, 5, 7.5, 10, 15, 20, 30, 40, 60, 80, 100, 125, 150, 175, 200)
 #: Extra output times per run for smooth plots.
 DENSE_POINTS = 120
+#: After the inclination falls below the threshold, outputs this far apart
+#: (sqrt(d/g)), at most this many: the time the flow stops is resolved to it.
+STOP_SPACING = 0.1
+STOP_OUTPUTS = 3000
 #: A run counts as steady when Vs and Q changed by less than this (relative)
 #: over the last fifth of the run.
 STEADY_REL_CHANGE = 2e-3
@@ -221,7 +225,8 @@ def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=
         return _answer_no_flow(params, first, times, observers)
     segs, stops = segments(params, build, float(times[-1]), steps=inc.steps, ramp=inc.ramp,
                            first=first)
-    times = np.unique(np.concatenate([times, stops]))
+    times = np.unique(np.concatenate([times, stops,
+                                      stop_outputs(params, inc, theta, float(times[-1]))]))
     bar = Progress(float(times[-1]), f"theta={params.angle_deg:g}", progress)
     stopper = mol.SteadyStop(("Vs", "Q"), o.stop_steady, o.steady_window) \
         if o.stop_steady is not None else None
@@ -270,16 +275,51 @@ def _answer_no_flow(params: ChannelParams, system, times, observers) -> RunResul
     return RunResult(params, system, None, said, integrated=False, times=np.asarray(times))
 
 
+def stop_time(t, vs, k: int, t_step: float) -> tuple[float, float]:
+    """When Vs fell to the creep level: ``(after, before)``, the first output
+    at or below it (``k``) and the last one above it (``before == after``
+    when there is none after the change); the time lies between them.  The
+    run puts outputs :data:`STOP_SPACING` apart after a change below the
+    threshold (:func:`stop_outputs`), so the two are that close."""
+    t1 = float(t[k])
+    if k == 0 or t[k - 1] < t_step:
+        return t1, t1
+    return t1, float(t[k - 1])
+
+
+def stop_outputs(params: ChannelParams, inc, theta, t_end: float) -> np.ndarray:
+    """Output times every :data:`STOP_SPACING` (at most :data:`STOP_OUTPUTS`
+    of them) after each time the inclination falls below the threshold (a
+    step from a flowing angle to one below it, or the ramp's last crossing),
+    so that the time the flow stops is resolved to that spacing."""
+    starts = []
+    if inc.ramp:
+        t_below = theta.last_fall_below(math.degrees(math.atan(params.mu_s)), t_end)
+        starts = [] if t_below is None else [t_below]
+    else:
+        angles = [params.angle_deg, *(a for _, a in inc.steps)]
+        for k, (t, a) in enumerate(inc.steps):
+            before, after = (params.with_(angle_deg=x).below_threshold for x in (angles[k], a))
+            if after and not before and t < t_end:
+                starts.append(float(t))
+    extra = [t0 + STOP_SPACING * np.arange(1, STOP_OUTPUTS + 1) for t0 in starts]
+    extra = np.concatenate(extra) if extra else np.array([])
+    return np.round(extra[extra < t_end], 12)
+
+
 def stopping_verdict(params: ChannelParams, t_step: float, system, sol,
                      cause: str | None = None) -> str:
     """After a step down below the threshold: when the flow stopped (Vs back
     at the creep level), or that it has not yet."""
     after = np.flatnonzero((sol.t > t_step) & (sol["Vs"] <= system.flow_threshold))
     if after.size:
-        t_stop = float(sol.t[after[0]])
+        t_stop, t_before = stop_time(sol.t, sol["Vs"], after[0], t_step)
         cause = cause or f"the step to {params.angle_deg:g} deg"
+        between = ("" if t_stop == t_before else
+                   f"; Vs reached the creep level between the outputs at t = {t_before:.5g} "
+                   f"and {t_stop:.5g}")
         return (f"the flow stopped at t = {t_stop:.4g} ({t_stop - t_step:.4g} after {cause} at "
-                f"t = {t_step:.4g}; below the threshold tan(theta) <= mu_s)")
+                f"t = {t_step:.4g}; below the threshold tan(theta) <= mu_s{between})")
     return (f"the flow has not stopped by t = {sol.t[-1]:.4g} after the step to "
             f"{params.angle_deg:g} deg (below the threshold): Vs = {sol['Vs'][-1]:.3g}")
 

@@ -64,3 +64,20 @@ def test_a_step_below_the_threshold_on_the_default_grid_stops_the_flow():
     q3, _ = _at(result, 3.0)
     assert result.solution.success
     assert result.solution["Q"][-1] < 0.5 * q3
+
+
+def test_the_stop_time_after_a_step_down_does_not_depend_on_the_output_times():
+    """Outputs 0.1 apart after a step below the threshold resolve when the flow
+    stops; without them the first output at the creep level came up to the
+    spacing of the default outputs late (several time units late in a run)."""
+    params = ChannelParams(angle_deg=28.0, ny=4, nz=20)
+    stops = []
+    for t_end, times in ((40.0, None), (60.0, None), (40.0, (0.0, 5.0, 10.0, 40.0))):
+        result = run(params, t_end=t_end, schedule=((10.0, 20.0),), times=times)
+        t = result.solution.t
+        after = t[(t > 10.0) & (result.solution["Vs"] <= result.system.flow_threshold)]
+        assert after.size, result.verdict
+        stops.append(after[0])
+        assert f"the flow stopped at t = {after[0]:.4g}" in result.verdict
+        assert np.all(np.diff(t[(t > 10.0) & (t <= after[0])]) <= 0.1 + 1e-9)
+    assert max(stops) - min(stops) <= 0.1 + 1e-9, stops
