@@ -167,6 +167,8 @@ def _row(mode: str, name: str, ranks: int, unknowns: int, t_end: float, petsc: s
 
 
 def _write(out: Path, mode: str, rows: list[dict], command: str) -> None:
+    from problems.granular.app.provenance import generated_by
+
     out.mkdir(parents=True, exist_ok=True)
     with open(out / f"{mode}.csv", "w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
@@ -174,7 +176,7 @@ def _write(out: Path, mode: str, rows: list[dict], command: str) -> None:
         wr.writerows(rows)
     head = ["name", "ranks", "unknowns", "steps", "newton", "krylov_per_newton", "wall_s",
             "wall_per_step_s", "setup_s", "comm_share", "peak_rss_mb", "Q"]
-    lines = [f"Command: `{command}`", "", "| " + " | ".join(head) + " |",
+    lines = [generated_by(command), "", "| " + " | ".join(head) + " |",
              "|" + "---|" * len(head)]
     for r in rows:
         cells = [f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in head]

@@ -28,6 +28,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from problems.granular import ChannelParams
+from problems.granular.app.provenance import generated_by
 from problems.granular.model import converged as pde
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -118,6 +119,7 @@ def main(argv=None) -> int:
     Path(args.table).parent.mkdir(parents=True, exist_ok=True)
     Path(args.table).write_text(
         "# The converged solution at the paper's angles\n\n"
+        + generated_by(".venv/bin/python scripts/converged_solution.py --overwrite") + "\n\n"
         f"{pde.METHOD}. Reference family: {pde.FAMILY}, r = {', '.join(f'{r:g}' for r in pde.FACTORS)}"
         f" (Richardson, order solved per time); check: the default grid refined by "
         f"{pde.CHECK_FACTOR:g}; integrator {pde.INTEGRATOR['method']} at rtol "

@@ -35,6 +35,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from problems.granular.app.provenance import generated_by
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -153,8 +155,8 @@ def markdown(error_model, path: Path) -> str:
              "Largest relative error over the output times from t = 1 to 200 against the "
              "converged solution (`docs/accuracy/converged.md`). Space: the default grid refined "
              f"by R, IDA at rtol {error_model.SPACE_RTOL:g}. Time: IDA at rtol 1e-4 against that "
-             "run on the same grid. Made by `.venv/bin/python scripts/error_model.py "
-             "--overwrite` (2026-12-15, 2-core x86_64).", "",
+             "run on the same grid.", "",
+             generated_by(".venv/bin/python scripts/error_model.py --overwrite"), "",
              "| angle | R | unknowns | space Vs | space Q | time Vs (1e-4) | time Q (1e-4) | "
              "solve at rtol 1e-4 |", "|---|---|---|---|---|---|---|---|"]
     for angle, entry in tab.items():
