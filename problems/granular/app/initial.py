@@ -136,6 +136,10 @@ def _read(path: Path, wanted, flag, name):
             raise InputError(f"{flag} {str(path)!r} holds no stored field: allowed a run made "
                              f"with --fields (e.g. --fields all, or --fields T)")
         times = np.asarray(ds["field_time"].values, float)
+        if not times.size:
+            raise InputError(f"{flag} {str(path)!r} holds no stored field (its field_time is "
+                             f"empty): allowed a run made with --fields (e.g. --fields all, or "
+                             f"--fields T)")
         if wanted is None:
             j = times.size - 1
         else:
@@ -162,6 +166,10 @@ def _read(path: Path, wanted, flag, name):
     if zf is None or yf is None or field_.shape != (zf.size - 1, yf.size - 1):
         raise InputError(f"{flag} {str(path)!r}: its cell faces are not stored and its cells "
                          f"are not uniform: allowed a run.nc that holds z_face and y_face")
+    for axis, faces in (("z", zf), ("y", yf)):
+        if not (np.all(np.isfinite(faces)) and np.all(np.diff(faces) > 0)):
+            raise InputError(f"{flag} {str(path)!r}: its {axis}_face values are not finite and "
+                             f"increasing: allowed a run.nc that a run wrote")
     return t0, field_, Grid2D.from_faces(yf, zf), obs
 
 
