@@ -78,6 +78,10 @@ def run(scene_or_config=None, **overrides):
     comm = overrides.pop("comm", None)
     overwrite = bool(overrides.pop("overwrite", False))
     progress = bool(overrides.pop("progress", False))
+    if out is not None:     # checked first, and resolved once for every writer
+        from .output_folder import resolve_text
+
+        out = resolve_text(out, "out")
     config = configure(scene_or_config, **overrides)
     from .validate import check_run
 
@@ -94,10 +98,7 @@ def run(scene_or_config=None, **overrides):
     if out is None:
         result = _run_in_memory(config, checked.accuracy, command, progress, comm)
     else:
-        from .output_folder import check_text
-
-        check_text(str(out), "out")
-        result = _run_into(Path(out), overwrite, config, checked.accuracy, command, progress)
+        result = _run_into(out, overwrite, config, checked.accuracy, command, progress)
     result.config = config
     return result
 

@@ -80,17 +80,43 @@ def check_text(text: str, flag: str) -> None:
         raise InputError(f"{flag} {text!r} contains a null byte: allowed a path without one")
 
 
+def resolve_text(text, flag: str) -> Path:
+    """An output path as every writer is given it: checked (:func:`check_text`),
+    a leading ``~`` or ``~user`` expanded here, once, and the whole absolute
+    path in UTF-8.  A ``~`` left to each writer would not do: the NetCDF
+    writer expands it and the others do not, so that one run would write
+    into two folders.  A name that is not UTF-8 is refused because the
+    NetCDF library cannot open it (only after the solve, with the CSV files
+    already written)."""
+    if isinstance(text, bytes) or not isinstance(text, (str, os.PathLike)):
+        raise InputError(f"{flag} = {text!r} is invalid: allowed a folder path (a str or an "
+                         f"os.PathLike)")
+    text = os.fspath(text)
+    if isinstance(text, bytes):
+        raise InputError(f"{flag} = {text!r} is invalid: allowed a folder path as a str")
+    check_text(text, flag)
+    expanded = os.path.expanduser(text) if text.startswith("~") else text
+    if expanded.startswith("~"):
+        raise InputError(f"{flag} {text} names an unknown user's home folder: allowed an "
+                         f"existing user (~ or ~name), or ./{text} for a folder named so")
+    try:
+        os.path.abspath(expanded).encode("utf-8")
+    except UnicodeEncodeError:
+        raise InputError(f"{flag} {ascii(os.path.abspath(expanded))} is not valid UTF-8: "
+                         f"allowed a path whose every name is UTF-8 text") from None
+    return Path(expanded)
+
+
 def path_type(flag: str):
-    """argparse ``type=`` of an output path: refuses ``''`` and a null byte
-    (an argparse error: exit 2, usage and message)."""
+    """argparse ``type=`` of an output path (:func:`resolve_text`; refused:
+    an argparse error, exit 2, usage and message)."""
     import argparse
 
     def convert(text: str) -> Path:
         try:
-            check_text(text, flag)
+            return resolve_text(text, flag)
         except InputError as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
-        return Path(text)
     return convert
 
 

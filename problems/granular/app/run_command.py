@@ -10,6 +10,7 @@ written.  While the end files are being written every signal is deferred, so
 they are always complete."""
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -123,6 +124,9 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
     from .outputs import RunWriter
     from .runner import run, run_header, run_record
 
+    # one absolute path for every writer (csv, numpy, NetCDF, matplotlib),
+    # so that none of them resolves the folder its own way
+    out = None if out is None else Path(os.path.abspath(out))
     opened = {}
 
     with Signals() as signals:
@@ -312,8 +316,6 @@ class _SweepSignals:
         for fut in self.futures:
             fut.cancel()
         if first and signum == signal.SIGTERM:
-            import os
-
             for pid in list(getattr(self.pool, "_processes", None) or {}):
                 try:
                     os.kill(pid, signal.SIGTERM)
@@ -395,9 +397,11 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
                         stopped.append(outcome)
         from .sweep_outputs import write_sweep_outputs
 
-        write_sweep_outputs(out, [(p.angle_deg, path) for p, path in runs], command)
+        where = Path(os.path.abspath(out))     # the path every writer is given
+        write_sweep_outputs(where, [(p.angle_deg, Path(os.path.abspath(path)))
+                                    for p, path in runs], command)
         if checked.config.output.plots and series:
-            plot_sweep(series, out, log_time=checked.config.output.log_time,
+            plot_sweep(series, where, log_time=checked.config.output.log_time,
                        fmt=checked.config.output.plot_format)
         print(f"outputs in {out}")
         if log.lines:

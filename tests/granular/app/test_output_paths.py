@@ -1,0 +1,81 @@
+"""The path a command writes into, as every writer sees it: a ``~`` is
+expanded once, up front, and every writer (CSV, numpy, NetCDF, matplotlib)
+gets that one absolute path; a path that is not UTF-8 or not a path at all is
+refused before anything runs.  Each test runs the real command line (or the
+API) in a subprocess and compares the file tree before and after."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+from .test_safe_outputs import ROOT, cli, snapshot
+
+BASE = ["run", "--angle", "28", "--t-end", "2", "--grid", "4x20", "--no-plots", "--quiet"]
+
+
+def _env(home) -> dict:
+    return {**os.environ, "HOME": str(home),
+            "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+
+
+def _cli_home(args, cwd, home):
+    cmd = [sys.executable, "-m", "problems.granular.cli", *args]
+    return subprocess.run(cmd, cwd=cwd, env=_env(home), capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_a_quoted_tilde_is_the_home_folder_for_every_writer(tmp_path):
+    home, work = tmp_path / "home", tmp_path / "work"
+    home.mkdir()
+    work.mkdir()
+    done = _cli_home(BASE + ["--out", "~/X"], work, home)
+    assert done.returncode == 0, done.stderr
+    assert os.listdir(work) == []                       # no literal ./~ folder
+    written = set(os.listdir(home / "X"))
+    assert {"run.json", "timeseries.csv", "units.csv", "run.nc", "profiles.npz"} <= written
+    assert not any(n.endswith(".tmp") for n in written)
+    assert json.loads((home / "X" / "run.json").read_text())["state"] == "finished"
+    # a sweep's own files as well
+    done = _cli_home(["sweep", "--angles", "28", *BASE[3:], "--out", "~/S"], work, home)
+    assert done.returncode == 0, done.stderr
+    assert os.listdir(work) == []
+    assert {"summary.csv", "sweep.nc", "theta_28"} <= set(os.listdir(home / "S"))
+
+
+def test_the_api_expands_a_tilde_and_refuses_an_out_that_is_not_a_path(tmp_path):
+    home, work = tmp_path / "home", tmp_path / "work"
+    home.mkdir()
+    work.mkdir()
+    code = ("import problems.granular as g\n"
+            "from problems.granular.errors import InputError\n"
+            "r = g.run(angle=28, out='~/X', t_end=2, grid=(4, 20))\n"
+            "print('OUT', r.out)\n"
+            "for bad in (42, b'x', 1.5):\n"
+            "    try:\n"
+            "        g.run(angle=28, out=bad, t_end=2, grid=(4, 20))\n"
+            "    except InputError as exc:\n"
+            "        print('REFUSED', exc)\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=work, env=_env(home),
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f"OUT {home / 'X'}" in done.stdout
+    refused = [line for line in done.stdout.splitlines() if line.startswith("REFUSED")]
+    assert len(refused) == 3 and all("out = " in r and "allowed a folder path" in r
+                                     for r in refused), done.stdout
+    assert os.listdir(work) == []
+    assert (home / "X" / "run.nc").exists()
+
+
+def test_a_folder_name_that_is_not_utf8_is_refused_before_anything_runs(tmp_path):
+    work = tmp_path / "work"
+    (work / "out").mkdir(parents=True)
+    before = snapshot(tmp_path)
+    bad = os.fsdecode(b"out/bad\xff")
+    for args in (BASE + ["--out", bad], ["sweep", "--angles", "28", *BASE[3:], "--out", bad]):
+        done = cli(args, work)
+        assert done.returncode == 2, done.stderr
+        assert "--out" in done.stderr and "not valid UTF-8" in done.stderr, done.stderr
+        assert "Traceback" not in done.stderr
+        assert snapshot(tmp_path) == before
