@@ -168,20 +168,36 @@ def check_target(path: Path, flag: str) -> None:
 
 
 def _holder(lock: Path) -> str:
-    """Who holds a lock file, in words (its process id, and whether that
-    process still runs)."""
+    """Who holds a lock file, in words: its process id if that process still
+    runs; otherwise the lock is stale (empty, unreadable, or naming a
+    process that no longer runs), and the words say so and how to remove it.
+    A stale lock is reported, never taken over: two runs that both found it
+    stale could each remove the other's new lock."""
+    remove = f"remove it (rm {_quoted(lock)}) if no run writes there"
     try:
-        pid = int(lock.read_text().split()[0])
-    except (OSError, ValueError, IndexError):
-        return f"another run (lock file {lock})"
+        text = lock.read_text()
+    except OSError as exc:
+        return f"another run (lock file {lock}, unreadable: {exc.strerror})"
+    try:
+        pid = int(text.split()[0])
+    except (ValueError, IndexError):
+        what = "empty" if not text.strip() else "without a process id"
+        return (f"a stale lock file: {lock} is {what} (left by a run that could not write "
+                f"it); {remove}")
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
-        return (f"process {pid}, which no longer runs (killed?): remove {lock} if no run "
-                f"writes there")
+        return (f"a stale lock file: {lock} names process {pid}, which no longer runs "
+                f"(killed?); {remove}")
     except PermissionError:
         pass
     return f"another run, process {pid} (lock file {lock})"
+
+
+def _quoted(path: Path) -> str:
+    import shlex
+
+    return shlex.quote(os.fspath(path))
 
 
 class OutputFolder:
@@ -245,14 +261,28 @@ class OutputFolder:
             fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         except FileExistsError:
             self.release()
-            raise InputError(f"{self.flag} {self.path} is in use by {_holder(lock)}: allowed "
+            holder = _holder(lock)
+            if holder.startswith("a stale"):
+                raise InputError(f"{self.flag} {self.path} holds {holder}") from None
+            raise InputError(f"{self.flag} {self.path} is in use by {holder}: allowed "
                              f"a folder no other run is writing into") from None
         except OSError as exc:
             self.release()
             raise InputError(f"{self.flag} {self.path} cannot be written: {exc.strerror}") \
                 from None
-        with os.fdopen(fd, "w") as fh:
-            fh.write(f"{os.getpid()}\n")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(f"{os.getpid()}\n")
+        except OSError as exc:
+            # a lock without its process id would refuse every later run:
+            # it is this claim's own file, so it goes
+            try:
+                os.unlink(lock)
+            except OSError:
+                pass
+            self.release()
+            raise InputError(f"{self.flag} {self.path} cannot be written: {exc.strerror} "
+                             f"({lock})") from None
         self._locked = True
 
     def _check_contents(self) -> None:

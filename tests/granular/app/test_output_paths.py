@@ -79,3 +79,67 @@ def test_a_folder_name_that_is_not_utf8_is_refused_before_anything_runs(tmp_path
         assert "--out" in done.stderr and "not valid UTF-8" in done.stderr, done.stderr
         assert "Traceback" not in done.stderr
         assert snapshot(tmp_path) == before
+
+
+def test_a_lock_whose_process_id_cannot_be_written_is_removed(tmp_path, monkeypatch, capsys):
+    """The disk is full when the lock file's process id is written (injected
+    at that write): the run is refused naming the folder and the cause, and
+    no empty lock file is left to refuse every later run."""
+    import errno
+
+    from problems.granular.app.output_folder import LOCK_NAME
+    from problems.granular.entry import entry
+
+    real = os.fdopen
+
+    class Full:
+        def __init__(self, fd):
+            self.fd = fd
+
+        def __enter__(self):
+            return self
+
+        def write(self, text):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+        def __exit__(self, *exc):
+            os.close(self.fd)
+            return False
+
+    def fdopen(fd, *args, **kwargs):
+        if os.readlink(f"/proc/self/fd/{fd}").endswith(LOCK_NAME):
+            return Full(fd)
+        return real(fd, *args, **kwargs)
+
+    out = tmp_path / "full"
+    out.mkdir()
+    before = snapshot(tmp_path)
+    monkeypatch.setattr(os, "fdopen", fdopen)
+    assert entry(BASE + ["--out", str(out)]) == 2
+    monkeypatch.undo()
+    err = capsys.readouterr().err
+    assert f"--out {out} cannot be written: No space left on device" in err, err
+    assert LOCK_NAME in err and "Traceback" not in err
+    assert snapshot(tmp_path) == before
+
+
+def test_a_stale_lock_is_reported_as_stale_with_the_command_that_removes_it(tmp_path):
+    work = tmp_path / "work"
+    (work / "empty_lock").mkdir(parents=True)
+    (work / "empty_lock" / ".granular-flow.lock").write_text("")
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    (work / "dead_lock").mkdir()
+    (work / "dead_lock" / ".granular-flow.lock").write_text(f"{gone.pid}\n")
+    before = snapshot(tmp_path)
+    for name, says in (("empty_lock", "is empty"), ("dead_lock", f"names process {gone.pid}, "
+                                                                 f"which no longer runs")):
+        done = cli(BASE + ["--out", name, "--overwrite"], work)
+        assert done.returncode == 2, done.stderr
+        assert f"--out {name} holds a stale lock file" in done.stderr, done.stderr
+        assert says in done.stderr and f"rm {name}/.granular-flow.lock" in done.stderr
+        assert "in use" not in done.stderr and "Traceback" not in done.stderr
+    assert snapshot(tmp_path) == before
+    # removed as the message says, the folder is used again
+    os.unlink(work / "empty_lock" / ".granular-flow.lock")
+    assert cli(BASE + ["--out", "empty_lock"], work).returncode == 0
