@@ -45,7 +45,7 @@ def run_files(plot_format: str = "png") -> tuple:
     run's and stays)."""
     return ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "profiles.npz",
             "run.nc", "units.csv", LOG_NAME, *(f"{name}.{plot_format}" for name in FIGURES),
-            ".run.json.tmp", ".run.nc.tmp", ".units.csv.tmp")
+            ".run.json.tmp", ".run.nc.tmp", ".units.csv.tmp", ".profiles.npz.tmp")
 
 
 RUN_FILES = run_files("png")

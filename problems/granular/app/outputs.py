@@ -38,7 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from ..model.params import GRAIN_DIAMETER_M as D_M, TIME_UNIT_S, VELOCITY_UNIT_M_S
-from ..atomic import replace_atomically, write_text_atomically
+from ..atomic import (replace_atomically, write_dataset, write_failure,
+                      write_text_atomically)
 from .config import FORMATS
 from .provenance import git_commit, package_version
 
@@ -223,14 +224,42 @@ class RunWriter:
         if not self.t:                      # ended before its first output: run.json only
             self._write_json(final)
             return
-        if "csv" in self.formats and any(k in self.names for k in PROFILES + ("z_front",)):
-            np.savez_compressed(self.out / "profiles.npz", t=np.array(self.t), z=g.z_centres,
-                                y=g.y_centres, z_faces=g.z_faces, y_faces=g.y_faces, **{k: arrays[k] for k in
-                                                  PROFILES + ("z_front",) if k in arrays})
-        if "netcdf" in self.formats:
-            write_netcdf(self.out / "run.nc", np.array(self.t), arrays, g,
-                         np.array(self.field_t), self.fields, final)
+        try:
+            if "csv" in self.formats and any(k in self.names for k in PROFILES + ("z_front",)):
+                kept = {k: arrays[k] for k in PROFILES + ("z_front",) if k in arrays}
+                write_npz(self.out / "profiles.npz", t=np.array(self.t), z=g.z_centres,
+                          y=g.y_centres, z_faces=g.z_faces, y_faces=g.y_faces, **kept)
+            if "netcdf" in self.formats:
+                write_netcdf(self.out / "run.nc", np.array(self.t), arrays, g,
+                             np.array(self.field_t), self.fields, final)
+        except OSError as exc:
+            # run.json tells what happened, if there is room left for it (the
+            # failed file's temporary is gone by now, which frees its space)
+            final.update(state="failed", success=False,
+                         message=f"the end files could not be written: {exc.strerror} "
+                                 f"({exc.filename}); {final.get('message', '')}".rstrip("; "))
+            self._write_last_word(final)
+            raise
         self._write_json(final)
+
+    def _write_last_word(self, final: dict) -> None:
+        """The final ``run.json`` on a disk that may be full: whole if there is
+        room for a second copy, else the essentials written over this run's
+        own ``run.json`` in place (truncating it frees the blocks the short
+        record needs), so that it never goes on saying ``running``."""
+        try:
+            self._write_json(final)
+            return
+        except OSError:
+            pass
+        essentials = {k: final[k] for k in ("command", "state", "success", "message",
+                                            "started", "finished", "t_reached",
+                                            "outputs_written") if k in final}
+        try:
+            with open(self.out / "run.json", "w") as fh:
+                fh.write(json.dumps(_jsonable(essentials), indent=2, default=str) + "\n")
+        except OSError:
+            pass
 
     def _write_json(self, record: dict) -> None:
         write_text_atomically(self.out / "run.json", json.dumps(
@@ -241,8 +270,18 @@ def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dic
     """``run.nc`` (CF-1.10; see the module docstring): the time series,
     profiles and fields with their units, and the scene and provenance as
     global attributes (:func:`dataset`)."""
-    ds = dataset(t, arrays, grid, field_t, fields, record)
-    replace_atomically(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4"))
+    write_dataset(path, dataset(t, arrays, grid, field_t, fields, record))
+
+
+def write_npz(path: Path, **arrays) -> None:
+    """``profiles.npz``, whole or not at all; a failure names the file."""
+    def write(tmp: Path) -> None:
+        try:
+            with open(tmp, "wb") as fh:        # a file object: numpy adds no suffix
+                np.savez_compressed(fh, **arrays)
+        except OSError as exc:
+            raise write_failure(exc, path) from None
+    replace_atomically(path, write)
 
 
 def dataset(t, arrays: dict, grid, field_t, fields, record: dict):

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import replace_atomically
+from ..atomic import write_dataset
 from ..model.params import TIME_UNIT_S
 from .outputs import CONVENTIONS, VARIABLES, _now, cf_attrs, write_csv
 from .provenance import git_commit, package_version
@@ -197,6 +197,5 @@ def write_sweep_netcdf(path: Path, runs, command: list[str]) -> bool:
     # the labels as character arrays, which every CF reader takes (not all
     # take NetCDF-4 variable-length strings)
     chars = {name: {"dtype": "S1"} for name in ("state", "folder")}
-    replace_atomically(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4",
-                                                      encoding=chars))
+    write_dataset(path, ds, encoding=chars)
     return True

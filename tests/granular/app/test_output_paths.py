@@ -143,3 +143,34 @@ def test_a_stale_lock_is_reported_as_stale_with_the_command_that_removes_it(tmp_
     # removed as the message says, the folder is used again
     os.unlink(work / "empty_lock" / ".granular-flow.lock")
     assert cli(BASE + ["--out", "empty_lock"], work).returncode == 0
+
+
+def test_a_full_disk_while_run_nc_is_written_is_said_with_the_path_and_recorded(
+        tmp_path, monkeypatch, capsys):
+    """The NetCDF library fails half way through run.nc as it does on a full
+    disk ("NetCDF: HDF error", injected at that write, with free space below
+    the full-disk mark): exit 2 naming the file and the cause, run.json says
+    failed and why, and no temporary is left."""
+    import xarray as xr
+
+    from problems.granular import atomic
+    from problems.granular.entry import entry
+
+    def full(self, path, *args, **kwargs):
+        with open(path, "wb") as fh:
+            fh.write(b"\x89HDF partial")
+        raise RuntimeError("NetCDF: HDF error")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", full)
+    monkeypatch.setattr(atomic, "NEARLY_FULL_BYTES", 1 << 62)
+    out = tmp_path / "r"
+    assert entry(BASE + ["--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"run.nc could not be written: No space left on device" in err, err
+    assert str(out / "run.nc") in err and "Traceback" not in err and "internal" not in err
+    record = json.loads((out / "run.json").read_text())
+    assert record["state"] == "failed" and "No space left on device" in record["message"]
+    assert str(out / "run.nc") in record["message"]
+    left = set(os.listdir(out))
+    assert "run.nc" not in left and not any(n.endswith(".tmp") for n in left), left
+    assert ".granular-flow.lock" not in left
