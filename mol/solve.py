@@ -119,11 +119,15 @@ def backend_options(method: str) -> dict:
     return {k: v for k, v in module.OPTIONS.items() if k not in fixed}
 
 
-def check_options(method: str, options) -> dict:
+def check_options(method: str, options, span: float | None = None) -> dict:
     """Raise :class:`UnknownOptionError` if ``method`` does not accept every
     name in ``options``, or a value is outside what its spec allows
-    (``OPTION_SPECS`` of the backend, :mod:`mol.option_specs`).  Returns the
-    options with their values converted (``max_steps=1e6`` -> 1000000)."""
+    (``OPTION_SPECS`` of the backend, :mod:`mol.option_specs`), or the
+    values contradict each other (the backend's ``validate``).  With
+    ``span`` (the length of the whole run's time interval; a caller that
+    knows it passes it) a ``min_step`` must lie below it and a
+    ``first_step`` within it.  Returns the options with
+    their values converted (``max_steps=1e6`` -> 1000000)."""
     from .option_specs import checked
 
     allowed = backend_options(method)
@@ -136,7 +140,21 @@ def check_options(method: str, options) -> dict:
     validate = getattr(module, "validate", None)
     if validate is not None:
         validate({**module.OPTIONS, **options, **fixed})
+    if span is not None:
+        _check_span(options, float(span))
     return options
+
+
+def _check_span(options: dict, span: float) -> None:
+    """A minimum step the interval cannot hold, or a first step past its
+    end, would only fail inside the solver."""
+    low, first = options.get("min_step"), options.get("first_step")
+    if low is not None and low > 0 and not low < span:
+        raise UnknownOptionError(f"min_step = {low:g} is invalid: allowed min_step < the "
+                                 f"time span ({span:g})")
+    if first is not None and first > span:
+        raise UnknownOptionError(f"first_step = {first:g} is invalid: allowed first_step <= "
+                                 f"the time span ({span:g})")
 
 
 def _lookup(method: str):

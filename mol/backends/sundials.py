@@ -21,6 +21,7 @@ failures it restarts from the last accepted step (option ``max_restarts``).
 """
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -67,6 +68,23 @@ def validate(options) -> None:
         value = options.get(key, low)
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise UnknownOptionError(f"{key} = {value!r} is invalid: allowed an integer >= {low}")
+    check_step_bounds(options)
+
+
+def check_step_bounds(options) -> None:
+    """The step controls against each other: SUNDIALS refuses a minimum
+    step above the maximum only when the solver is built, after a run has
+    started writing, so they are compared here.  ``max_step = 0`` means no
+    upper bound, ``first_step = 0`` that the solver estimates it."""
+    first, low, high = (float(options.get(k, 0.0)) for k in ("first_step", "min_step", "max_step"))
+    if high > 0 and low > high:
+        raise UnknownOptionError(f"min_step = {low:g} is invalid: allowed min_step <= max_step "
+                                 f"({high:g}; max_step = 0 leaves it unbounded)")
+    if first > 0 and (first < low or (high > 0 and first > high)):
+        upper = f"{high:g}" if high > 0 else "inf"
+        raise UnknownOptionError(f"first_step = {first:g} is invalid: allowed first_step in "
+                                 f"[min_step, max_step] = [{low:g}, {upper}] (0: the solver "
+                                 f"estimates it)")
 
 
 def linear_solver(pattern, options) -> tuple[str, int, int]:
@@ -116,11 +134,16 @@ def settings(options, rtol, atol) -> dict:
     order = int(options["max_order"])
     if not 1 <= order <= 5:
         raise ValueError(f"max_order must be in 1..5 for BDF, got {order}")
+    min_step, max_step = float(options["min_step"]), float(options["max_step"])
+    if max_step == 0 and min_step > 0:
+        # scikit-sundae compares the two before SUNDIALS reads 0 as
+        # unbounded; an infinite bound is the same to SUNDIALS (1/h = 0)
+        max_step = math.inf
     return dict(rtol=rtol, atol=atol, max_order=order,
                 max_nonlin_iters=int(options["max_nonlin_iters"]),
                 max_conv_fails=int(options["max_conv_fails"]),
-                first_step=float(options["first_step"]), max_step=float(options["max_step"]),
-                min_step=float(options["min_step"]), max_num_steps=LIBRARY_MAX_STEPS)
+                first_step=float(options["first_step"]), max_step=max_step,
+                min_step=min_step, max_num_steps=LIBRARY_MAX_STEPS)
 
 
 def built(make):

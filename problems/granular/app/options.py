@@ -94,7 +94,8 @@ def check_backend_options(backend: str, options: dict, t_end: float, name,
     comm = world() if backend == "petsc" else None
     try:
         # checked against the ranks the run will have (the partition options)
-        options = mol.check_options(backend, {**options, **({"comm": comm} if comm else {})})
+        options = mol.check_options(backend, {**options, **({"comm": comm} if comm else {})},
+                                    span=t_end)
         options.pop("comm", None)
     except mol.UnknownOptionError as exc:
         flag = name("petsc", "--petsc") if "PETSc" in str(exc) else option
