@@ -294,13 +294,13 @@ def _run_into(out: Path, overwrite: bool, config: RunConfig, accuracy, command,
     """The run into the folder ``out``, claimed and written as ``granular-flow
     run --out`` does."""
     from .initial import check_outside
-    from .output_folder import claim_out, run_files
+    from .output_folder import RUN_RECORD, claim_out, run_files
     from .run_command import run_one
 
     check_outside(config, out, config.label, out_flag="out")
     held = {}
     with claim_out(out, overwrite=overwrite, default=None, flag="out",
-                   names=run_files(config.output.plot_format)) as folder:
+                   names=run_files(config.output.plot_format), record=RUN_RECORD) as folder:
         folder.clear_known()
         run_one(config, accuracy, folder.path, command, progress,
                 on_result=lambda result, writer: held.update(result=result, writer=writer))

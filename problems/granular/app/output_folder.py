@@ -3,8 +3,11 @@
 The rules every command follows (docs/cli.md "Outputs"):
 
 * Nothing is deleted that the same invocation did not create, except that
-  ``--overwrite`` replaces the files of the command's own output set (the
-  known names it writes) in the folder given; every other file stays.
+  ``--overwrite`` replaces the files an earlier run of the command wrote
+  there: for ``run`` and ``sweep``, those its record (``run.json``,
+  ``sweep.json``) lists under ``"files"``.  A file of one of the command's
+  names that no such record lists is the user's: the command is refused
+  (exit 2, naming it) and nothing is touched.  Every other file stays.
 * ``--out DIR`` must be a new or an empty folder, or, with ``--overwrite``,
   any folder except the current directory and its parents.  A file, a
   symbolic link, a path with a null byte, or a folder that cannot be
@@ -19,6 +22,7 @@ The rules every command follows (docs/cli.md "Outputs"):
 """
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import stat
@@ -33,6 +37,11 @@ LOCK_NAME = ".granular-flow.lock"
 
 #: The solver libraries' messages (:mod:`.solver_log`), in every output folder.
 LOG_NAME = "solver.log"
+#: The record a run (``run.json``) and a sweep (``sweep.json``) write first
+#: into their folder; its ``"files"`` lists the files the command writes
+#: there, which are all that a later ``--overwrite`` may replace.
+RUN_RECORD = "run.json"
+SWEEP_RECORD = "sweep.json"
 #: Every file a run can write into its folder (``--overwrite`` replaces
 #: these and only these); the dot files are the temporary names of the
 #: files replaced atomically.
@@ -49,12 +58,36 @@ def run_files(plot_format: str = "png") -> tuple:
 
 
 RUN_FILES = run_files("png")
+
+
+def run_written(output) -> list:
+    """The files a run with the output settings ``output`` (formats, plots,
+    plot format) writes: what its ``run.json`` lists under ``"files"``."""
+    files = [RUN_RECORD, "scene.toml", LOG_NAME]
+    if "csv" in output.formats:
+        files += ["timeseries.csv", "profiles.csv", "profiles.npz", "units.csv"]
+        if output.plots:
+            files += [f"{name}.{output.plot_format}" for name in FIGURES]
+    if "netcdf" in output.formats:
+        files.append("run.nc")
+    return files
+
+
+def sweep_written(output) -> list:
+    """The files a sweep writes beside its runs' folders: what its
+    ``sweep.json`` lists under ``"files"``."""
+    files = [SWEEP_RECORD, "summary.csv", "units.csv", LOG_NAME]
+    if "netcdf" in output.formats:
+        files.append("sweep.nc")
+    if output.plots:
+        files += [f"sweep_{k}.{output.plot_format}" for k in ("Vs", "Q", "h")]
+    return files
 #: What a sweep writes beside its runs' folders.
 def sweep_files(plot_format: str = "png") -> tuple:
     """What a sweep writes beside its runs' folders, its figures in ``plot_format``."""
-    return ("sweep.nc", "summary.csv", "units.csv", LOG_NAME,
+    return (SWEEP_RECORD, "sweep.nc", "summary.csv", "units.csv", LOG_NAME,
             *(f"sweep_{k}.{plot_format}" for k in ("Vs", "Q", "h")),
-            ".sweep.nc.tmp", ".summary.csv.tmp", ".units.csv.tmp")
+            f".{SWEEP_RECORD}.tmp", ".sweep.nc.tmp", ".summary.csv.tmp", ".units.csv.tmp")
 
 
 SWEEP_FILES = sweep_files("png")
@@ -210,11 +243,14 @@ class OutputFolder:
     command writes there (what ``--overwrite`` may replace)."""
 
     def __init__(self, path, *, flag: str = "--out", overwrite: bool = False,
-                 names=RUN_FILES, made=()) -> None:
+                 names=RUN_FILES, made=(), record: str | None = None) -> None:
         self.path = Path(path)
         self.flag = flag
         self.overwrite = overwrite
         self.names = tuple(names)
+        # the file whose "files" says which of ``names`` an earlier run wrote
+        # (None: a command without one, whose known names are its own)
+        self.record = record
         # the folders this claim created (``made``: already, by the caller),
         # removed again if they are still empty at the end
         self._made: list[Path] = [Path(d) for d in made]
@@ -299,6 +335,37 @@ class OutputFolder:
             if p.is_dir() and not p.is_symlink():
                 raise InputError(f"{self.flag} {self.path}: {p} is a folder where the command "
                                  f"writes a file: allowed a folder without it")
+        if self.overwrite and self.record is not None:
+            owned = self.owned()
+            foreign = [n for n in self.names if os.path.lexists(self.path / n)
+                       and (n not in owned or (self.path / n).is_symlink())]
+            if foreign:
+                why = (f"{self.record} there does not list it" if owned
+                       else f"no {self.record} written by granular-flow lists it")
+                raise InputError(
+                    f"{self.flag} {self.path} with --overwrite: {self.path / foreign[0]} is not "
+                    f"a file that granular-flow wrote ({why}), and --overwrite replaces only "
+                    f"those: allowed a folder without it (move it away first)"
+                    + (f"; also {', '.join(foreign[1:])}" if foreign[1:] else ""))
+
+    def owned(self) -> set:
+        """The files of :attr:`names` that the folder's record (written by an
+        earlier run of the command) lists as written by it, with their
+        temporary names; empty without such a record.  Without a record
+        kind (:attr:`record` ``None``): every known name."""
+        if self.record is None:
+            return set(self.names)
+        try:
+            data = json.loads((self.path / self.record).read_text())
+        except (OSError, ValueError):
+            return set()
+        files = data.get("files") if isinstance(data, dict) else None
+        if not isinstance(files, list) or not isinstance(data.get("command"), list):
+            return set()
+        listed = {f for f in files if isinstance(f, str) and "/" not in f}
+        if self.record not in listed:
+            return set()
+        return (listed | {f".{f}.tmp" for f in listed}) & set(self.names)
 
     # ------------------------------------------------------------ writing
     def clear_known(self) -> list[str]:
@@ -308,7 +375,10 @@ class OutputFolder:
         removed = []
         if not self.overwrite:
             return removed
+        owned = self.owned()        # read before anything goes: the record is one of them
         for name in self.names:
+            if name not in owned:
+                continue
             p = self.path / name
             if p.is_symlink() or p.is_file():
                 p.unlink()
@@ -364,7 +434,8 @@ class OutputFolder:
         return False
 
 
-def claim_new(base, *, flag: str = "--out", names=RUN_FILES) -> OutputFolder:
+def claim_new(base, *, flag: str = "--out", names=RUN_FILES,
+              record: str | None = None) -> OutputFolder:
     """Claim a new default folder: ``base``, else ``base-2``, ``base-3``, ...,
     each tried with ``os.mkdir`` (which fails if the name exists, so two
     runs started together never get the same one)."""
@@ -379,12 +450,12 @@ def claim_new(base, *, flag: str = "--out", names=RUN_FILES) -> OutputFolder:
         except OSError as exc:
             raise InputError(f"the output folder {path} cannot be created: {exc.strerror}; "
                              f"give {flag} DIR") from None
-        return OutputFolder(path, flag=flag, names=names, made=[path]).claim()
+        return OutputFolder(path, flag=flag, names=names, made=[path], record=record).claim()
     raise InputError(f"{base}, {base}-2 ... {base}-{MAX_SUFFIX} all exist: give {flag} DIR")
 
 
 def claim_out(out, *, overwrite: bool, default, names=RUN_FILES,
-              flag: str = "--out") -> OutputFolder:
+              flag: str = "--out", record: str | None = None) -> OutputFolder:
     """The folder a command writes into: ``out`` as given (see
     :meth:`OutputFolder.claim`), or without it a new default folder
     (:func:`claim_new`)."""
@@ -392,5 +463,6 @@ def claim_out(out, *, overwrite: bool, default, names=RUN_FILES,
         if overwrite:
             raise InputError(f"--overwrite goes with {flag} DIR: allowed only with a folder "
                              f"given (a default folder is always new)")
-        return claim_new(default, flag=flag, names=names)
-    return OutputFolder(out, flag=flag, overwrite=overwrite, names=names).claim()
+        return claim_new(default, flag=flag, names=names, record=record)
+    return OutputFolder(out, flag=flag, overwrite=overwrite, names=names,
+                        record=record).claim()

@@ -121,6 +121,7 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
     files are written."""
     from .config import to_toml
     from .initial import initial_record
+    from .output_folder import run_written
     from .outputs import RunWriter
     from .runner import run, run_header, run_record
 
@@ -138,6 +139,8 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
             scene = config.to_scene(params)
             header.update(scene=scene, scene_toml=to_toml(scene))
             header.update(initial_record(config, params))
+            # the files this run writes: what a later --overwrite may replace
+            header["files"] = run_written(config.output)
             if accuracy is not None:
                 from .accuracy_options import describe_choice
 
@@ -328,6 +331,20 @@ class _SweepSignals:
         return False
 
 
+def _write_sweep_record(out: Path, command: list[str], files: list, runs: list) -> None:
+    """``sweep.json``, the sweep's first file: the command, and the files and
+    run folders it writes (what a later ``--overwrite`` may replace)."""
+    import json
+
+    from ..atomic import write_text_atomically
+    from .outputs import _now
+    from .provenance import package_version
+
+    record = {"command": list(command), "version": package_version(), "started": _now(),
+              "files": files, "runs": runs}
+    write_text_atomically(out / "sweep.json", json.dumps(record, indent=2) + "\n")
+
+
 def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
               progress: bool, quiet: bool = False) -> int:
     """Every angle of a sweep, each in a process of its own and a folder of
@@ -343,8 +360,8 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
 
     from tqdm import tqdm
 
-    from .output_folder import (LOG_NAME, OutputFolder, claim_out, folder_label, run_files,
-                                sweep_files)
+    from .output_folder import (LOG_NAME, RUN_RECORD, SWEEP_RECORD, OutputFolder, claim_out,
+                                folder_label, run_files, sweep_files, sweep_written)
     from .plots import plot_sweep
     from .solver_log import SolverLog, lines_in
 
@@ -353,16 +370,21 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
     fmt = checked.config.output.plot_format
     with ExitStack() as held:
         folder = held.enter_context(claim_out(out_arg, overwrite=overwrite,
-                                              default="sweep", names=sweep_files(fmt)))
+                                              default="sweep", names=sweep_files(fmt),
+                                              record=SWEEP_RECORD))
         out = folder.path
-        folder.clear_known()
-        runs = []
+        runs, subs = [], []
         for p in checked.params:
             sub = held.enter_context(OutputFolder(out / f"theta_{folder_label(p.angle_deg)}",
-                                                  overwrite=overwrite,
-                                                  names=run_files(fmt)).claim())
-            sub.clear_known()
+                                                  overwrite=overwrite, names=run_files(fmt),
+                                                  record=RUN_RECORD).claim())
+            subs.append(sub)
             runs.append((p, sub.path))
+        # every folder claimed and checked before an earlier run's file goes
+        for held_folder in (folder, *subs):
+            held_folder.clear_known()
+        _write_sweep_record(out, command, sweep_written(checked.config.output),
+                            [path.name for _, path in runs])
         # once every folder is claimed (a refused one is an input error, said alone)
         estimate, row_seconds = sweep_estimate(checked.config, checked.params, jobs)
         announce("sweep", estimate)

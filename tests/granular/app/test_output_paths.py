@@ -174,3 +174,51 @@ def test_a_full_disk_while_run_nc_is_written_is_said_with_the_path_and_recorded(
     left = set(os.listdir(out))
     assert "run.nc" not in left and not any(n.endswith(".tmp") for n in left), left
     assert ".granular-flow.lock" not in left
+
+
+def test_overwrite_refuses_a_users_file_of_a_product_name_and_touches_nothing(tmp_path):
+    work = tmp_path / "work"
+    (work / "d").mkdir(parents=True)
+    for name in ("Vs.png", "run.json", "timeseries.csv", "units.csv"):
+        (work / "d" / name).write_text("U\n")
+    before = snapshot(tmp_path)
+    done = cli(BASE[:-2] + ["--quiet", "--out", "d", "--overwrite"], work)
+    assert done.returncode == 2, done.stderr
+    assert "--out d with --overwrite: d/" in done.stderr and "is not a file that granular-flow " \
+           "wrote" in done.stderr and "Traceback" not in done.stderr
+    assert snapshot(tmp_path) == before
+    # a run's own files are replaced; a file it did not list (no plots were made) is not
+    assert cli(BASE + ["--out", "r"], work).returncode == 0
+    assert "Vs.png" not in json.loads((work / "r" / "run.json").read_text())["files"]
+    (work / "r" / "Vs.png").write_text("the user's figure\n")
+    before = snapshot(tmp_path)
+    done = cli(BASE[:-2] + ["--quiet", "--out", "r", "--overwrite"], work)
+    assert done.returncode == 2 and "r/Vs.png is not a file" in done.stderr, done.stderr
+    assert snapshot(tmp_path) == before
+    os.unlink(work / "r" / "Vs.png")
+    again = cli(BASE + ["--out", "r", "--overwrite", "--t-end", "1"], work)
+    assert again.returncode == 0, again.stderr
+    assert json.loads((work / "r" / "run.json").read_text())["t_reached"] == 1.0
+
+
+def test_a_sweep_with_overwrite_keeps_a_users_summary_and_run_record(tmp_path):
+    work = tmp_path / "work"
+    sweep = ["sweep", "--angles", "28", *BASE[3:]]
+    (work / "s").mkdir(parents=True)
+    (work / "s" / "summary.csv").write_text("U\n")
+    before = snapshot(tmp_path)
+    done = cli(sweep + ["--out", "s", "--overwrite"], work)
+    assert done.returncode == 2 and "s/summary.csv is not a file" in done.stderr, done.stderr
+    assert snapshot(tmp_path) == before
+    assert cli(sweep + ["--out", "t"], work).returncode == 0
+    (work / "t" / "theta_28" / "run.json").write_text("U\n")
+    before = snapshot(tmp_path)
+    done = cli(sweep + ["--out", "t", "--overwrite"], work)
+    assert done.returncode == 2, done.stderr
+    assert "theta_28/run.json is not a file" in done.stderr, done.stderr
+    assert snapshot(tmp_path) == before
+    for name in os.listdir(work / "t" / "theta_28"):     # the user clears the folder
+        os.unlink(work / "t" / "theta_28" / name)
+    done = cli(sweep + ["--out", "t", "--overwrite"], work)
+    assert done.returncode == 0, done.stderr
+    assert "summary.csv" in json.loads((work / "t" / "sweep.json").read_text())["files"]

@@ -209,8 +209,8 @@ def test_default_folders_are_claimed_and_keep_the_digits_of_the_angle(tmp_path):
     assert (work / "theta_28-2" / "run.json").exists()
     sweep = cli(["sweep", "--angles", "28", "28.0000001", *SMALL], work)
     assert sweep.returncode == 0, sweep.stderr
-    assert sorted(os.listdir(work / "sweep")) == ["summary.csv", "sweep.nc", "theta_28",
-                                                  "theta_28.0000001", "units.csv"]
+    assert sorted(os.listdir(work / "sweep")) == ["summary.csv", "sweep.json", "sweep.nc",
+                                                  "theta_28", "theta_28.0000001", "units.csv"]
     angles = [json.loads((work / "sweep" / d / "run.json").read_text())["system"]["params"]
               ["angle_deg"] for d in ("theta_28", "theta_28.0000001")]
     assert angles == [28.0, 28.0000001]

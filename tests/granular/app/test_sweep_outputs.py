@@ -120,8 +120,8 @@ def test_overwrite_replaces_the_sweep_files_and_nothing_else(tmp_path):
     assert main(args + ["--overwrite", "--formats", "csv"] + SMALL) == 0
     assert not (out / "sweep.nc").exists() and (out / "summary.csv").exists()
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "summary.csv",
-                                                     "summary_old.csv", "theta_28", "theta_29",
-                                                     "units.csv"]
+                                                     "summary_old.csv", "sweep.json",
+                                                     "theta_28", "theta_29", "units.csv"]
 
 
 def test_grids_times_and_ends_that_differ_and_a_run_that_never_started(tmp_path):

@@ -36,7 +36,7 @@ def run_command(args, command: list[str]) -> int:
     from ..run_command import exit_status_of, report_run, run_one
 
     from ..initial import check_outside
-    from ..output_folder import run_files
+    from ..output_folder import RUN_RECORD, run_files
 
     checked = check_inputs(args)
     config = checked.config
@@ -47,7 +47,7 @@ def run_command(args, command: list[str]) -> int:
     ranks.checkpoint()          # every rank checked its inputs before rank 0 creates anything
     if ranks.is_writer():
         folder = claim_out(args.out, overwrite=args.overwrite, names=run_files(
-            config.output.plot_format),
+            config.output.plot_format), record=RUN_RECORD,
             default=config.name or f"theta_{folder_label(config.inclination.angle)}")
     else:
         folder = _NoFolder()
