@@ -1,0 +1,270 @@
+"""Measured figures of README.md and docs/, rerun: each test reads the figure
+from the document's own text, reruns what produced it, and fails when the
+code no longer gives it within the precision the document states (a
+percentage to 0.01 % within 0.005 %, an error to two digits within half a
+unit of its last digit, a count of steps or unknowns exactly).
+
+Only deterministic figures from solver runs of a few seconds are here: no
+wall time, no memory.  Commands shown in README.md and docs/cli.md are run
+by ``tests/test_documented_commands.py``; this file covers the figures of
+tables and prose that no command line shows."""
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mol
+from problems.granular import ChannelParams, GranularChannel
+from problems.granular.app.runner import build_system, output_times
+from problems.granular.model import converged as pde
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The paper's seven angles (docs/model.md).
+PAPER_ANGLES = [26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15]
+
+
+def text(doc: str) -> str:
+    return (ROOT / doc).read_text()
+
+
+def table_rows(doc: str, first_cell: str) -> list[list[str]]:
+    """The cells of every table row of ``doc`` whose first cell matches the
+    regular expression ``first_cell``."""
+    rows = []
+    for line in text(doc).splitlines():
+        line = line.strip()
+        if line.startswith("|") and not line.startswith("|---"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            if re.fullmatch(first_cell, cells[0]):
+                rows.append(cells)
+    return rows
+
+
+def table(doc: str, header: str) -> list[list[str]]:
+    """The cells of the body rows of the table of ``doc`` whose header row
+    starts with ``header``."""
+    rows, inside = [], False
+    for line in text(doc).splitlines():
+        line = line.strip()
+        if not line.startswith("|"):
+            if inside:
+                break
+            continue
+        if line.startswith(header):
+            inside = True
+        elif inside and not line.startswith("|---"):
+            rows.append([c.strip() for c in line.strip("|").split("|")])
+    assert rows, f"{doc} has no table headed {header!r}"
+    return rows
+
+
+def percent(cell: str) -> float:
+    """``"0.24 %"`` -> 0.24."""
+    return float(cell.rstrip("%").strip())
+
+
+def assert_percent(measured: float, shown: str, what: str) -> None:
+    """A relative error (a fraction) against a percentage shown to 0.01 %."""
+    assert abs(100 * measured - percent(shown)) <= 0.005 + 1e-9, (
+        f"{what}: the document says {shown}, the code gives {100 * measured:.4f} %")
+
+
+def assert_digits(measured: float, shown: str, what: str) -> None:
+    """A number against its shown value (``2.2e-06``) within half a unit of
+    the shown value's last digit."""
+    mantissa = shown.lower().split("e")[0]
+    decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+    exponent = int(shown.lower().split("e")[1]) if "e" in shown.lower() else 0
+    tol = 0.5 * 10.0 ** (exponent - decimals) * (1 + 1e-9)
+    assert abs(measured - float(shown)) <= tol, (
+        f"{what}: the document says {shown}, the code gives {measured:.3e}")
+
+
+# ------------------------------------------------- the default against the former
+def _setups(angle):
+    """The default run (graded grid, IDA rtol 1e-4) and the former default
+    (uniform 0.5 d, CVODE rtol 1e-6), as `benchmarks/bench_default_grid.py`
+    solves them."""
+    p = ChannelParams(angle)
+    return {"default": (p, dict(method="ida", rtol=1e-4, atol=1e-8)),
+            "former": (ChannelParams(angle, ny=19, nz=int(np.ceil(p.H / 0.5))),
+                       dict(method="cvode", rtol=1e-6, atol=1e-10))}
+
+
+def _errors(sol, ref, times, since):
+    sel = np.asarray(times) >= since
+    return {k: float(np.max(np.abs(np.asarray(sol[k])[sel] / np.asarray(ref.values[k])[sel] - 1)))
+            for k in ("Vs", "Q")}
+
+
+@pytest.fixture(scope="module")
+def default_runs() -> dict:
+    """``{(angle, "default"|"former"): {"n", "steps", "t>=1", "t>=0.5"}}``
+    at the paper's angles to t = 200, errors against the converged solution
+    at its tabulated times."""
+    times = list(pde.TIMES)
+    out = {}
+    for angle in PAPER_ANGLES:
+        ref = pde.from_table(angle, times)
+        assert ref is not None, angle
+        for name, (params, kw) in _setups(angle).items():
+            system = GranularChannel(params)
+            system.select_observables(["Vs", "Q"])
+            sol = mol.solve(system, times, **kw)
+            assert sol.success, (angle, name, sol.message)
+            out[angle, name] = {"n": system.n, "steps": sol.stats.n_steps,
+                                "t>=1": _errors(sol, ref, times, 1.0),
+                                "t>=0.5": _errors(sol, ref, times, 0.5)}
+    return out
+
+
+def test_default_run_table(default_runs):
+    """docs/accuracy/default_run.md: unknowns, steps and the four errors of
+    every row, default and former."""
+    rows = table_rows("docs/accuracy/default_run.md", r"\d+(\.\d+)?")
+    assert {(float(r[0]), r[1]) for r in rows} == {(a, n) for a in PAPER_ANGLES
+                                                   for n in ("default", "former")}
+    for angle, name, n, steps, _solve, vs1, q1, vs05, q05 in rows:
+        got = default_runs[float(angle), name]
+        where = f"default_run.md, {angle} deg, {name}"
+        assert got["n"] == int(n), where
+        assert got["steps"] == int(steps), f"{where}: steps {got['steps']} against {steps}"
+        assert_percent(got["t>=1"]["Vs"], vs1, f"{where}, Vs t>=1")
+        assert_percent(got["t>=1"]["Q"], q1, f"{where}, Q t>=1")
+        assert_percent(got["t>=0.5"]["Vs"], vs05, f"{where}, Vs t>=0.5")
+        assert_percent(got["t>=0.5"]["Q"], q05, f"{where}, Q t>=0.5")
+
+
+def test_default_run_worst_error(default_runs):
+    """default_run.md's last line: ``worst_error=2.86e-03`` over the angles
+    and both observables (t >= 1) of the default."""
+    shown = re.search(r"worst_error=(\S+?)\s", text("docs/accuracy/default_run.md")).group(1)
+    worst = max(max(default_runs[a, "default"]["t>=1"].values()) for a in PAPER_ANGLES)
+    assert_digits(worst, shown, "default_run.md worst_error")
+
+
+def test_accuracy_table_of_the_default_and_the_former(default_runs):
+    """docs/accuracy.md's table (default: unknowns, error Vs, error Q; former:
+    error Vs, error Q; t >= 1)."""
+    rows = table("docs/accuracy.md", "| angle | default: unknowns |")
+    assert [float(r[0]) for r in rows] == PAPER_ANGLES
+    for angle, n, vs, q, _solve, former_vs, former_q, _former_solve in rows:
+        default, former = default_runs[float(angle), "default"], default_runs[float(angle), "former"]
+        assert default["n"] == int(n), angle
+        assert_percent(default["t>=1"]["Vs"], vs, f"accuracy.md {angle} deg Vs")
+        assert_percent(default["t>=1"]["Q"], q, f"accuracy.md {angle} deg Q")
+        assert_percent(former["t>=1"]["Vs"], former_vs, f"accuracy.md {angle} deg former Vs")
+        assert_percent(former["t>=1"]["Q"], former_q, f"accuracy.md {angle} deg former Q")
+
+
+def test_readme_bound_of_the_default_run(default_runs):
+    """README: the default run is "within 0.03 % in Vs and 0.29 % in Q" of the
+    converged solution at every paper angle (t >= 1)."""
+    m = re.search(r"within ([\d.]+) % in Vs and ([\d.]+) % in Q of it at every paper angle",
+                  " ".join(text("README.md").split()))
+    assert m, "README no longer states the default run's bound"
+    for angle in PAPER_ANGLES:
+        err = default_runs[angle, "default"]["t>=1"]
+        assert round(100 * err["Vs"], 2) <= float(m.group(1)), angle
+        assert round(100 * err["Q"], 2) <= float(m.group(2)), angle
+
+
+def test_accuracy_step_range_of_the_default_run(default_runs):
+    """docs/accuracy.md: IDA at rtol 1e-4 "takes 325-430 steps to t = 200 at
+    the paper's angles" (the fewest and the most)."""
+    m = re.search(r"takes (\d+)-(\d+) steps to t = 200 at the paper's angles",
+                  " ".join(text("docs/accuracy.md").split()))
+    assert m, "docs/accuracy.md no longer states the default run's steps"
+    steps = [default_runs[a, "default"]["steps"] for a in PAPER_ANGLES]
+    assert (min(steps), max(steps)) == (int(m.group(1)), int(m.group(2))), steps
+
+
+# ------------------------------------- the time section of benchmarks/bench.py
+@pytest.fixture(scope="module")
+def uniform_grid_runs() -> dict:
+    """CVODE and IDA at rtol 1e-6 on the uniform 0.5 d grid at 28 deg (the
+    bench's time section), their steps and time errors against CVODE at rtol
+    1e-10 on the same grid."""
+    base = ChannelParams(28.0)
+    params = base.with_(ny=math.ceil(base.width / 2 / 0.5 - 1e-9), nz=math.ceil(base.H / 0.5 - 1e-9))
+    times = output_times(200.0)
+    ref = mol.solve(GranularChannel(params), times, rtol=1e-10, atol=1e-14)
+    assert ref.success, ref.message
+    out = {"cells": f"{params.cells_y}x{params.cells_z}"}
+    for label, method in (("(c) CVODE", "cvode"), ("(d) IDA, ODE form", "ida")):
+        sol = mol.solve(GranularChannel(params), times, method=method, rtol=1e-6, atol=1e-10)
+        assert sol.success, sol.message
+        out[label] = {"steps": sol.stats.n_steps,
+                      "Vs": float(np.max(np.abs(sol["Vs"][1:] - ref["Vs"][1:]) / np.abs(ref["Vs"][1:])))}
+    return out
+
+
+def test_performance_time_section_steps_and_errors(uniform_grid_runs):
+    """docs/performance.md's table of `bench.py --section time`: the steps and
+    the time error in Vs of CVODE and IDA on the 19x70 grid (its first columns)."""
+    doc = text("docs/performance.md")
+    header = next(line for line in doc.splitlines()
+                  if line.startswith("| solver |") and "19x70" in line)
+    assert uniform_grid_runs["cells"] == "19x70"
+    for label in ("(c) CVODE", "(d) IDA, ODE form"):
+        rows = [r for r in table_rows("docs/performance.md", re.escape(label) + r"|\*\*" +
+                                      re.escape(label) + r"\*\*")
+                if len(r) == len(header.strip("|").split("|"))]
+        assert rows, f"docs/performance.md has no row {label}"
+        _time, steps, err_vs = rows[0][1:4]
+        got = uniform_grid_runs[label]
+        assert got["steps"] == int(steps), f"{label}: steps {got['steps']} against {steps}"
+        assert_digits(got["Vs"], err_vs, f"{label} error Vs")
+
+
+def test_performance_last_line_of_the_time_section(uniform_grid_runs):
+    """The section's last line as docs/performance.md quotes it:
+    ``error_Vs=E`` for CVODE at rtol 1e-6 (four digits)."""
+    m = re.search(r"speedup_vs_handwritten=[\d.]+ error_Vs=(\d\.\d+e-\d+)", text("docs/performance.md"))
+    assert m, "docs/performance.md no longer quotes the time section's last line"
+    assert_digits(uniform_grid_runs["(c) CVODE"]["Vs"], m.group(1), "error_Vs")
+
+
+# --------------------------------------------------- docs/cli.md's reductions
+def test_reductions_table_unknowns():
+    """docs/cli.md's table of `benchmarks/bench_scenes.py` on the default
+    grid: the unknowns of each reduced build and of its full build."""
+    base = ChannelParams(angle_deg=28.0)
+    column = ChannelParams(angle_deg=24.0, mu_w=0.0)
+    builds = {"1-D column vs 2-D grid": (build_system(column), build_system(column, reduce=False)),
+              "half vs full channel": (build_system(base),
+                                       build_system(base.with_(full_channel=True))),
+              "auto depth": (build_system(base), build_system(base.with_(depth=100.0)))}
+    rows = [r for r in table("docs/cli.md", "| scene pair | unknowns | peak traced MB |")
+            if r[0].startswith(tuple(builds))]
+    assert len(rows) == 3
+    for row in rows:
+        key = next(k for k in builds if row[0].startswith(k))
+        small, full = builds[key]
+        assert row[1] == f"{small.n} / {full.n}", row[0]
+
+
+# --------------------------------------- docs/numerics.md's explicit limits
+def test_explicit_stability_limits_on_the_default_grid():
+    """docs/numerics.md's table of the explicit methods' limits on the default
+    grid at 28 deg: rho, the Euler and RK4 limits and RK4's steps to t = 200
+    (two digits each), from the first step of a fixed-step run."""
+    rows = table_rows("docs/numerics.md", r"1e-\d+( \(default\))?")
+    assert [float(r[0].split()[0]) for r in rows] == [1e-1, 1e-3, 1e-5, 1e-7]
+    for delta_cell, rho, euler, rk4, steps in rows:
+        delta = float(delta_cell.split()[0])
+        params = ChannelParams(28.0, delta=delta, eps=delta)
+        info = {}
+        for method in ("euler", "rk4"):
+            sol = mol.solve(GranularChannel(params), [0, 1], method=method, dt=1e-2)
+            assert not sol.success and sol.stats.reason == "unstable", method
+            info[method] = sol.info
+        where = f"numerics.md, delta = {delta:g}"
+        assert_digits(info["rk4"]["spectral_radius"], rho, f"{where}, rho")
+        assert_digits(info["euler"]["stability_limit_dt"], euler, f"{where}, Euler limit")
+        assert_digits(info["rk4"]["stability_limit_dt"], rk4, f"{where}, RK4 limit")
+        assert_digits(200.0 / info["rk4"]["stability_limit_dt"], steps, f"{where}, RK4 steps")
