@@ -83,6 +83,7 @@ import handwritten_channel as hc
 import mol
 from mol.backends.cvode import OPTIONS as CVODE_OPTIONS
 from problems.granular import ChannelParams, GranularChannel
+from problems.granular.app.provenance import generated_by
 from problems.granular.app.runner import output_times
 
 RTOL, ATOL = 1e-6, 1e-10
@@ -480,6 +481,8 @@ def main(argv=None) -> None:
     ap.add_argument("--baseline-atol", type=float, default=1e-8)
     args = ap.parse_args(argv)
     args.grids = sorted(args.grids, reverse=True)
+    shown = argv if argv is not None else sys.argv[1:]
+    print(generated_by(["PYTHONPATH=.", ".venv/bin/python", "benchmarks/bench.py", *shown]) + "\n")
     start = time.perf_counter()
     if args.section in ("all", "time"):
         time_section(args)

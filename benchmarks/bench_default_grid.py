@@ -18,12 +18,14 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 from pathlib import Path
 
 import numpy as np
 
 import mol
 from problems.granular import ChannelParams, GranularChannel
+from problems.granular.app.provenance import generated_by
 
 ROOT = Path(__file__).resolve().parents[1]
 CONVERGED = ROOT / "problems/granular/data/converged.json"
@@ -52,6 +54,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     data = json.loads(CONVERGED.read_text())
     times = data["t"]
+    shown = argv if argv is not None else sys.argv[1:]
+    print(generated_by([".venv/bin/python", "benchmarks/bench_default_grid.py", *shown]) + "\n")
     print("| angle | run | unknowns | steps | solve (median) | Vs error t>=1 | Q error t>=1 "
           "| Vs error t>=0.5 | Q error t>=0.5 |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_scenes.py [--t-end 200] [--repeats 2]
 
 Pairs (the reduced build first, the full one second), each on the default
-grid (spacing 0.5 d), CVODE at rtol 1e-6, t = 0..t_end:
+grid (graded: 19x160 cells at 28 deg), CVODE at rtol 1e-6, t = 0..t_end:
 
 * 1-D column against the 2-D grid, without wall friction (mu_w = 0, 24 deg);
 * half channel against the full channel (28 deg);
@@ -20,6 +20,7 @@ times; what the reduction costs in accuracy).
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 import tracemalloc
 
@@ -27,6 +28,7 @@ import numpy as np
 
 import mol
 from problems.granular import ChannelParams
+from problems.granular.app.provenance import generated_by
 from problems.granular.app.runner import build_system, output_times
 
 
@@ -76,6 +78,7 @@ def main() -> None:
         ("Vs, Q only vs every observable (28 deg)", (base, {"observables": ["Vs"]}), (base, {})),
         ("no fields vs fields at every output (28 deg)", (base, {}), (base, {"keep_fields": True})),
     ]
+    print(generated_by([".venv/bin/python", "benchmarks/bench_scenes.py", *sys.argv[1:]]))
     print(f"t = 0..{args.t_end:g}, CVODE rtol 1e-6, {times.size} output times, "
           f"min of {args.repeats} runs")
     print("| scene pair | unknowns | solve s | peak traced MB | stored kB | "
