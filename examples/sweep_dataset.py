@@ -2,12 +2,16 @@
 along an ``angle`` dimension (the runs' ``to_xarray()`` concatenated),
 saved to NetCDF (``sweep.nc``).
 
-Usage: ``python examples/sweep_dataset.py [--quick] [--out DIR]``;
+Usage: ``python examples/sweep_dataset.py [--quick] [--out DIR]``
+(as the product's commands: a new folder ``sweep_dataset`` by default, ``-2``,
+``-3``... if it exists; ``--out DIR`` a new or an empty folder; an existing
+file is never replaced);
 ``--quick``: three angles on one coarse uniform grid to t = 5 (every
 variable along ``angle``); without it the paper's angles on their default
 graded grids to t = 200 (the series over time along ``angle``; each angle's
 grid follows its flowing depth)."""
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +39,8 @@ def main(quick: bool, out: Path) -> xr.Dataset:
                                                         "long_name": "inclination"}),
                       join="outer", combine_attrs="drop_conflicts")
     out.mkdir(parents=True, exist_ok=True)
+    if (out / "sweep.nc").exists():      # never a file this script did not write
+        raise FileExistsError(f"{out / 'sweep.nc'} exists: give a new folder")
     sweep.to_netcdf(out / "sweep.nc")
     final = sweep["Vs"].isel(time=-1)
     for angle, vs, verdict in zip(angles, final.values, sweep["verdict"].values):
@@ -45,8 +51,18 @@ def main(quick: bool, out: Path) -> xr.Dataset:
 
 
 if __name__ == "__main__":
+    from problems.granular.app.output_folder import claim_out
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="coarse grid, t_end = 5")
-    parser.add_argument("--out", type=Path, default=Path("."), help="folder of sweep.nc")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="folder of sweep.nc (default: a new folder sweep_dataset)")
     args = parser.parse_args()
-    main(args.quick, args.out)
+    try:        # claimed before anything runs, by the product's own rules
+        folder = claim_out(args.out, overwrite=False, default="sweep_dataset",
+                           names=("sweep.nc",))
+    except granular.InputError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    with folder:
+        main(args.quick, folder.path)

@@ -170,3 +170,33 @@ def test_every_example_runs_without_petsc(name, without_petsc, tmp_path):
         errors = _heat_errors(out)
         assert list(errors) == ["cvode", "ida", "cn"]
         _check_heat_errors(errors)
+
+
+# ------------------------------------------- the examples' output folders
+def _tree(root: Path) -> dict:
+    return {str(p.relative_to(root)): p.read_bytes() if p.is_file() else None
+            for p in sorted(root.rglob("*"))}
+
+
+@pytest.mark.parametrize("name,written", [("sweep_dataset.py", "sweep.nc"),
+                                          ("run_28deg.py", "vs_28deg.png")])
+def test_an_example_writes_a_new_folder_and_never_a_users_file(name, written, tmp_path):
+    """By default a new folder named after the example (``-2`` beside one
+    that exists); ``--out`` a folder that is not empty, with a file of the
+    example's name in it, is refused before anything runs (exit 2)."""
+    (tmp_path / written).write_text("the user's\n")
+    stem = name[:-3]
+    (tmp_path / stem).mkdir()                        # a user's folder of the default name
+    (tmp_path / stem / "keep.txt").write_text("kept\n")
+    before = _tree(tmp_path)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *filter(None, [
+        os.environ.get("PYTHONPATH")])]), "MPLBACKEND": "Agg"}
+    done = subprocess.run([sys.executable, str(EXAMPLES / name), "--quick", "--out", "."],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 2 and "--out . exists and is not empty" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr and _tree(tmp_path) == before
+    out = _run(name, "--quick", cwd=tmp_path)
+    assert f"{stem}-2/{written}" in out
+    after = _tree(tmp_path)
+    assert {k: v for k, v in after.items() if not k.startswith(f"{stem}-2")} == before
+    assert sorted(os.listdir(tmp_path / f"{stem}-2")) == [written]
