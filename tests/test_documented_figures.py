@@ -183,6 +183,20 @@ def test_accuracy_step_range_of_the_default_run(default_runs):
     assert (min(steps), max(steps)) == (int(m.group(1)), int(m.group(2))), steps
 
 
+def test_accuracy_summary_of_the_default_against_the_former(default_runs):
+    """docs/accuracy.md's summary: "errors of 0.29 % at most instead of
+    0.7-2.8 % (from t = 1)" over the paper's angles and both observables."""
+    m = re.search(r"errors of ([\d.]+) % at most instead of ([\d.]+)-([\d.]+) % \(from t = 1\)",
+                  " ".join(text("docs/accuracy.md").split()))
+    assert m, "docs/accuracy.md no longer states the default's errors against the former's"
+    default = [e for a in PAPER_ANGLES for e in default_runs[a, "default"]["t>=1"].values()]
+    former = [e for a in PAPER_ANGLES for e in default_runs[a, "former"]["t>=1"].values()]
+    assert round(100 * max(default), 2) <= float(m.group(1))
+    for shown, got in ((m.group(2), min(former)), (m.group(3), max(former))):
+        digits = len(shown.split(".")[1])
+        assert round(100 * got, digits) == float(shown), (shown, 100 * got)
+
+
 # ------------------------------------- the time section of benchmarks/bench.py
 @pytest.fixture(scope="module")
 def uniform_grid_runs() -> dict:
