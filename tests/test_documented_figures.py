@@ -282,3 +282,40 @@ def test_explicit_stability_limits_on_the_default_grid():
         assert_digits(info["euler"]["stability_limit_dt"], euler, f"{where}, Euler limit")
         assert_digits(info["rk4"]["stability_limit_dt"], rk4, f"{where}, RK4 limit")
         assert_digits(200.0 / info["rk4"]["stability_limit_dt"], steps, f"{where}, RK4 steps")
+
+
+# ------------------------------------------------ the paper's claims 2 and 4
+@pytest.fixture(scope="module")
+def onsets() -> dict:
+    """``{angle: (Vs(1), <h>(0.05))}`` of the default scene, IDA at rtol 1e-6
+    (the runs of ``granular-flow reproduce``)."""
+    out = {}
+    for angle in PAPER_ANGLES:
+        sol = mol.solve(GranularChannel(ChannelParams(angle)), [0, 0.05, 1], method="ida",
+                        rtol=1e-6, atol=1e-10)
+        assert sol.success, sol.message
+        out[angle] = (float(sol["Vs"][2]), float(sol["h"][1]))
+    return out
+
+
+def test_paper_claims_onset_figures(onsets):
+    """docs/reproduce/paper_claims.md, claims 2 and 4: Vs(1) and <h>(0.05)
+    at every angle, as listed."""
+    doc = text("docs/reproduce/paper_claims.md")
+    vs = dict(re.findall(r"^- ([\d.]+) deg: ([\d.]+) sqrt\(g/d\)$", doc, flags=re.M))
+    h = dict(re.findall(r"^- ([\d.]+) deg: <h>\(0\.05\) = ([\d.]+) d$", doc, flags=re.M))
+    assert [float(a) for a in vs] == PAPER_ANGLES and [float(a) for a in h] == PAPER_ANGLES
+    for angle in PAPER_ANGLES:
+        assert_digits(onsets[angle][0], vs[f"{angle:g}"], f"paper_claims.md Vs(1) at {angle:g}")
+        assert_digits(onsets[angle][1], h[f"{angle:g}"], f"paper_claims.md <h>(0.05) at {angle:g}")
+
+
+def test_studies_onset_figures(onsets):
+    """docs/studies.md's summary of claims 2 and 4 at 26.1 and 32.15 deg."""
+    doc = " ".join(text("docs/studies.md").split())
+    m = re.search(r"Vs\(1\) is ([\d.]+) at 26\.1 deg and ([\d.]+) at 32\.15 deg", doc)
+    n = re.search(r"<h>\(0\.05\) is ([\d.]+) d at 26\.1 deg and ([\d.]+) d at 32\.15 deg", doc)
+    assert m and n, "docs/studies.md no longer states the onset figures"
+    for (low, high), k in ((m.groups(), 0), (n.groups(), 1)):
+        assert_digits(onsets[26.1][k], low, "studies.md at 26.1 deg")
+        assert_digits(onsets[32.15][k], high, "studies.md at 32.15 deg")
