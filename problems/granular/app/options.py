@@ -23,6 +23,11 @@ from ..model.params import ChannelParams
 #: 1e-7 crawls (t = 0.25 after two minutes), 1e-5 gives Vs = 57 instead of
 #: 2.53.
 ATOL_MAX = 1e-8
+#: Smallest absolute tolerance: far below the round-off of the velocities
+#: (1e-16 of the flow's sqrt(g d) scale), so below it the control is purely
+#: relative anyway; at 1e-300 the error weights overflow and the first step
+#: fails.
+ATOL_MIN = 1e-20
 #: Smallest relative tolerance: below it the tolerance is under the
 #: round-off of double precision relative to the solution.
 RTOL_MIN = 1e-14
@@ -31,6 +36,10 @@ RTOL_MIN = 1e-14
 #: fails at its first step (the output times' log-spaced set then spans 31
 #: decades).
 T_END_MAX = 1e9
+#: Smallest final time (sqrt(d/g)): far below the flow's time scale (its
+#: first outputs are at t ~ 1e-2); at 1e-300 the output times and the first
+#: step fall below double precision's resolution of time.
+T_END_MIN = 1e-6
 #: Smallest regularisation of the yield (delta, 1/time) and of the wall
 #: friction (eps, velocity).  The viscosity's derivative divides by
 #: ``|gdot|_r^2 >= delta^2`` and the wall-face Newton iteration by
@@ -59,15 +68,16 @@ def parse_option(text: str) -> tuple[str, object]:
 
 
 def check_tolerances(rtol: float, atol: float, name) -> None:
-    """``RTOL_MIN <= rtol < 1`` and ``0 < atol <= ATOL_MAX``; ``name(dest,
+    """``RTOL_MIN <= rtol < 1`` and ``ATOL_MIN <= atol <= ATOL_MAX``; ``name(dest,
     flag)`` names the input as the user gave it."""
     if not (isinstance(rtol, (int, float)) and math.isfinite(rtol) and RTOL_MIN <= rtol < 1):
         raise InputError(f"{name('rtol', '--rtol')} = {rtol!r} is invalid: allowed "
                          f"{RTOL_MIN:g} <= rtol < 1")
-    if not (isinstance(atol, (int, float)) and math.isfinite(atol) and 0 < atol <= ATOL_MAX):
-        raise InputError(f"{name('atol', '--atol')} = {atol!r} is invalid: allowed 0 < atol <= "
-                         f"{ATOL_MAX:g} (sqrt(g d); well below the creep velocity delta H + eps "
-                         f"of the static region)")
+    if not (isinstance(atol, (int, float)) and math.isfinite(atol)
+            and ATOL_MIN <= atol <= ATOL_MAX):
+        raise InputError(f"{name('atol', '--atol')} = {atol!r} is invalid: allowed {ATOL_MIN:g} "
+                         f"<= atol <= {ATOL_MAX:g} (sqrt(g d); well below the creep velocity "
+                         f"delta H + eps of the static region)")
 
 
 def check_regularisation(delta: float, eps: float, name) -> None:

@@ -14,7 +14,7 @@ import mol
 from .config import RunConfig
 from ..errors import InputError
 from ..model.observables import selected_observables
-from .options import (T_END_MAX, check_backend_options, check_regularisation, check_tolerances,
+from .options import (T_END_MAX, T_END_MIN, check_backend_options, check_regularisation, check_tolerances,
                       warn_shallow)
 from ..model.params import GRID_SIZES, ChannelParams, ParameterError
 from .size_guard import check_size
@@ -183,9 +183,9 @@ def check_params(config: RunConfig, angles, scale: float = 1.0,
     here too, before anything is built (:mod:`.size_guard`; ``scale``: the
     factor on the unknowns of the largest grid the command builds)."""
     name, t_end = config.label, config.output.t_end
-    if not (math.isfinite(t_end) and 0 < t_end <= T_END_MAX):
+    if not (math.isfinite(t_end) and T_END_MIN <= t_end <= T_END_MAX):
         raise InputError(f"{name('t_end', '--t-end')} = {t_end!r} is invalid: "
-                         f"allowed 0 < t-end <= {T_END_MAX:g} (sqrt(d/g))")
+                         f"allowed {T_END_MIN:g} <= t-end <= {T_END_MAX:g} (sqrt(d/g))")
     limit = config.numerics.max_unknowns
     if limit is not None and limit < 1:
         raise InputError(f"--max-unknowns = {limit} is invalid: allowed an integer >= 1")

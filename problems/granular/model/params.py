@@ -41,6 +41,21 @@ GRID_SIZES = ("spacing", "surface_spacing", "wall_spacing", "centre_spacing", "b
               "growth")
 #: Sizes in d a graded grid's cells may have.
 SPACING_RANGE = (1e-3, 100.0)
+#: Smallest width and depth (d): the smallest cell a graded grid may have.
+#: At 1e-300 d the cells' faces and the stress scale leave the range of
+#: double precision and the first step fails.
+LENGTH_MIN = SPACING_RANGE[0]
+#: Largest depth (d).  The graded grid would need at least DEPTH_MAX / 100
+#: cells over the depth (its coarsest bed cells are 100 d), 2e10 unknowns
+#: and some 8 TB, which the size check refuses on any machine; a uniform
+#: grid over such a depth overflows (at 1e308 d the Jacobian's values are
+#: not finite).
+DEPTH_MAX = 1e12
+#: Smallest non-zero wall friction.  Below it the flowing-depth estimate
+#: ``z_c = W (tan theta - mu_s) / mu_w`` exceeds 10^6 d at every angle (no
+#: measurable friction, mu_w = 0 is the frictionless wall); at 1e-300 z_c
+#: and the automatic depth overflow.
+MU_W_MIN = 1e-6
 
 #: The default integrator and its tolerances: IDA (BDF) at rtol 1e-4, the
 #: loosest setting whose time error stays below a tenth of the default grid's
@@ -186,6 +201,11 @@ class ChannelParams:
             positive(name)
         if self.depth is not None:
             positive("depth")
+            if not LENGTH_MIN <= self.depth <= DEPTH_MAX:
+                raise ParameterError("depth", self.depth,
+                                     f"a depth in [{LENGTH_MIN:g}, {DEPTH_MAX:g}] d")
+        if not self.width >= LENGTH_MIN:
+            raise ParameterError("width", self.width, f"a width >= {LENGTH_MIN:g} d")
         lo, hi = SPACING_RANGE
         for name in ("spacing", "surface_spacing", "wall_spacing", "centre_spacing", "bed_spacing"):
             v = getattr(self, name)
@@ -197,8 +217,9 @@ class ChannelParams:
             raise ParameterError("growth", self.growth, "a ratio in [1, 1.5]")
         if not (0 < self.phi <= 1):
             raise ParameterError("phi", self.phi, "a volume fraction in (0, 1]")
-        if not (math.isfinite(self.mu_w) and self.mu_w >= 0):
-            raise ParameterError("mu_w", self.mu_w, "a finite number >= 0")
+        if not (math.isfinite(self.mu_w) and (self.mu_w == 0 or self.mu_w >= MU_W_MIN)):
+            raise ParameterError("mu_w", self.mu_w, f"0 (frictionless walls) or a finite "
+                                 f"number >= {MU_W_MIN:g}")
         if not self.mu_2 > self.mu_s:
             raise ParameterError("mu_2", self.mu_2, f"a value > mu_s = {self.mu_s:.6g}")
         if self.ny is not None and (int(self.ny) != self.ny or self.ny < 2):

@@ -87,7 +87,7 @@ def test_below_the_threshold_the_answer_is_at_rest_and_has_a_dataset():
 @pytest.mark.parametrize("settings,words", [
     (dict(angle=95), "angle = 95 is invalid: allowed degrees in the open interval (0, 90)"),
     (dict(angle=28, rtol=2.0), "rtol = 2.0 is invalid: allowed"),
-    (dict(angle=28, atol=1e-3), "atol = 0.001 is invalid: allowed 0 < atol <= 1e-08"),
+    (dict(angle=28, atol=1e-3), "atol = 0.001 is invalid: allowed 1e-20 <= atol <= 1e-08"),
     (dict(angle=28, t_end=-1), "t_end = -1 is invalid"),
     (dict(angle=28, refine=100), "refine = 100.0 is invalid: allowed a factor in [0.1, 64]"),
     (dict(angle=28, backend="foo"), "backend = 'foo' is invalid: allowed \"cvode\""),

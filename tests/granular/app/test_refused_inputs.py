@@ -59,3 +59,24 @@ def test_a_minimum_step_without_a_maximum_reaches_the_solver(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 1 and "integration failed" in err and "min step" in err, err
     assert "internal error" not in err
+
+
+@pytest.mark.parametrize("flag, value, says", [
+    ("--mu-w", "1e-300", "allowed 0 (frictionless walls) or a finite number >= 1e-06"),
+    ("--depth", "1e308", "allowed a depth in [0.001, 1e+12] d"),
+    ("--depth", "1e-300", "allowed a depth in [0.001, 1e+12] d"),
+    ("--width", "1e-300", "allowed a width >= 0.001 d"),
+    ("--t-end", "1e-300", "allowed 1e-06 <= t-end <= 1e+09"),
+    ("--atol", "1e-300", "allowed 1e-20 <= atol <= 1e-08"),
+])
+def test_magnitudes_outside_the_model_s_range_are_refused_on_a_uniform_grid(
+        tmp_path, monkeypatch, capsys, flag, value, says):
+    err = refused(tmp_path, monkeypatch, capsys, ["run", *BASE, flag, value])
+    assert err.startswith(f"granular-flow run: error: {flag}") and says in err
+
+
+@pytest.mark.parametrize("flag, value", [("--mu-w", "1e-6"), ("--depth", "1e12"),
+                                         ("--width", "1e-3"), ("--t-end", "1e-6")])
+def test_the_range_s_ends_run(tmp_path, flag, value):
+    # the later --t-end replaces the set-up's
+    assert main(["run", *BASE, flag, value, "--out", str(tmp_path / "r")]) == 0
