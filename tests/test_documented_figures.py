@@ -319,3 +319,39 @@ def test_studies_onset_figures(onsets):
     for (low, high), k in ((m.groups(), 0), (n.groups(), 1)):
         assert_digits(onsets[26.1][k], low, "studies.md at 26.1 deg")
         assert_digits(onsets[32.15][k], high, "studies.md at 32.15 deg")
+
+
+# ------------------------------------------- README: the stored data's figures
+def test_readme_smallest_targets():
+    """README: the smallest ``--target-error`` accepted at each paper angle, as
+    the error model gives it (two digits)."""
+    from problems.granular.model import error_model
+
+    doc = " ".join(text("README.md").split())
+    m = re.search(r"the smallest target it accepts is (.*?) \(so", doc)
+    assert m, "README no longer lists the smallest targets"
+    shown = re.findall(r"([\d.]+e-\d+) at ([\d.]+)", m.group(1))
+    assert [float(a) for _, a in shown] == PAPER_ANGLES
+    for value, angle in shown:
+        assert_digits(error_model.smallest_predicted(float(angle)), value,
+                      f"README smallest target at {angle}")
+
+
+def test_readme_uncertainty_of_the_converged_solution():
+    """README and docs/accuracy.md: the converged solution's relative
+    uncertainty from t = 1, "0.004-0.074 % in Q and 0.002-0.019 % in Vs"."""
+    data = pde.stored()
+    sel = np.asarray(data["t"]) >= 1.0
+    ranges = {}
+    for key in ("Q", "Vs"):
+        rel = [100 * np.asarray(e[f"{key}_uncertainty"])[sel] / np.abs(np.asarray(e[key])[sel])
+               for e in data["angles"].values()]
+        ranges[key] = (min(r.min() for r in rel), max(r.max() for r in rel))
+    for doc in ("README.md", "docs/accuracy.md"):
+        m = re.search(r"([\d.]+)-([\d.]+) % in Q and ([\d.]+)-([\d.]+) % in Vs from t = 1",
+                      " ".join(text(doc).split()))
+        assert m, f"{doc} no longer states the converged solution's uncertainty"
+        for (low, high), (got_low, got_high) in (((m.group(1), m.group(2)), ranges["Q"]),
+                                                 ((m.group(3), m.group(4)), ranges["Vs"])):
+            assert_digits(got_low, low, f"{doc} lowest uncertainty")
+            assert_digits(got_high, high, f"{doc} highest uncertainty")
