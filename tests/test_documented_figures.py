@@ -355,3 +355,46 @@ def test_readme_uncertainty_of_the_converged_solution():
                                                  ((m.group(3), m.group(4)), ranges["Vs"])):
             assert_digits(got_low, low, f"{doc} lowest uncertainty")
             assert_digits(got_high, high, f"{doc} highest uncertainty")
+
+
+# ---------------------------- docs/performance/pde_error_bench.md, the errors
+def _pde_error(sol, ref, times) -> dict:
+    sel = np.asarray(times) >= 1.0
+    return {k: float(np.max(np.abs(np.asarray(sol[k])[sel] / np.asarray(ref.values[k])[sel] - 1)))
+            for k in ("Vs", "Q")}
+
+
+def test_pde_bench_errors_of_the_product_and_the_coarse_baselines():
+    """docs/performance/pde_error_bench.md's table: what ``--target-error
+    5e-3`` chooses at 28 deg, its unknowns and errors, and the hand-written
+    baseline's errors on 0.5 and 0.25 d (the finer ones take a minute)."""
+    from benchmarks import handwritten_channel as hc
+    from problems.granular.model import error_model
+
+    rows = table("docs/performance/pde_error_bench.md", "| run | grid | unknowns |")
+    times = list(pde.TIMES)
+    ref = pde.from_table(28.0, times)
+    product = next(r for r in rows if r[0].startswith("product:"))
+    choice = error_model.choose(28.0, 5e-3)
+    shown = re.search(r"default grid x([\d.]+), IDA rtol ([\d.e-]+)\)", product[0])
+    assert (float(shown.group(1)), float(shown.group(2))) == (choice.refine, choice.rtol)
+    system = GranularChannel(ChannelParams(28.0).refined(choice.refine))
+    assert system.n == int(product[2])
+    sol = mol.solve(system, times, method="ida", rtol=choice.rtol, atol=choice.atol)
+    assert sol.success, sol.message
+    err = _pde_error(sol, ref, times)
+    assert_percent3(err["Vs"], product[5], "product Vs")
+    assert_percent3(err["Q"], product[6], "product Q")
+    for h in (0.5, 0.25):
+        row = next(r for r in rows if r[0] == f"baseline {h:g} d")
+        out = hc.solve(28.0, h, times, rtol=1e-3, atol=1e-8)
+        assert f"{out['ny']}x{out['nz']}" == row[1].split()[0]
+        err = _pde_error(out, ref, times)
+        assert_percent3(err["Vs"], row[5], f"baseline {h:g} d Vs")
+        assert_percent3(err["Q"], row[6], f"baseline {h:g} d Q")
+
+
+def assert_percent3(measured: float, shown: str, what: str) -> None:
+    """A relative error against a percentage shown to 0.001 %."""
+    assert abs(100 * measured - percent(shown)) <= 0.0005 + 1e-9, (
+        f"{what}: the document says {shown}, the code gives {100 * measured:.4f} %")
