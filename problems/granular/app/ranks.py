@@ -88,10 +88,18 @@ def checkpoint() -> None:
 def world():
     """The communicator a run under ``mpiexec -n N`` shares (``None`` in
     one process)."""
-    if mpi_launch()[1] == 1:
+    size = mpi_launch()[1]
+    if size == 1:
         return None
-    from mpi4py import MPI
+    try:
+        from mpi4py import MPI
+    except ImportError:
+        from ..errors import InputError
 
+        # before anything is written: every rank says the same and exits 2
+        raise InputError(f"--backend petsc on {size} MPI ranks needs mpi4py, which is not "
+                         f"installed: install the petsc extra with scripts/setup-venv petsc, "
+                         f"or run in one process (without mpiexec)") from None
     return MPI.COMM_WORLD
 
 

@@ -147,7 +147,13 @@ def _check_output(config: RunConfig) -> None:
         raise InputError(f"{name('stop_steady', '--stop-steady')} = {rate!r} is invalid: "
                          f"allowed 0 < RATE < 1")
     window = o.steady_window
-    if rate is not None and not (math.isfinite(window) and 0 < window < o.t_end):
+    # checked without the steady stop too: a value given is never dropped
+    # silently
+    if not (isinstance(window, (int, float)) and math.isfinite(window) and window > 0):
+        raise InputError(f"{name('steady_window', '--steady-window')} = {window!r} is invalid: "
+                         f"allowed a finite window > 0 (sqrt(d/g); < {t_end} with the "
+                         f"steady stop)")
+    if rate is not None and not window < o.t_end:
         raise InputError(f"{name('steady_window', '--steady-window')} = {window!r} is invalid: "
                          f"allowed 0 < window < {t_end}")
     if inc.steps and inc.ramp:

@@ -4,12 +4,16 @@ argparse would take for flags, and backends that are not installed."""
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 import problems.granular as granular
 from problems.granular.cli import main
 
+ROOT = Path(__file__).resolve().parents[3]
 BASE = ["--angle", "28", "--t-end", "2", "--grid", "4x20", "--no-plots", "--quiet"]
 
 
@@ -80,3 +84,73 @@ def test_magnitudes_outside_the_model_s_range_are_refused_on_a_uniform_grid(
 def test_the_range_s_ends_run(tmp_path, flag, value):
     # the later --t-end replaces the set-up's
     assert main(["run", *BASE, flag, value, "--out", str(tmp_path / "r")]) == 0
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "nan", "inf", "1e400"])
+def test_a_steady_window_out_of_range_is_refused_without_the_steady_stop(tmp_path, monkeypatch,
+                                                                         capsys, value):
+    err = refused(tmp_path, monkeypatch, capsys, ["run", *BASE, "--steady-window", value])
+    assert "--steady-window" in err and "allowed a finite window > 0" in err
+
+
+@pytest.mark.parametrize("flag, value, says", [
+    ("--angle", "-inf", "allowed degrees in the open interval (0, 90)"),
+    ("--angle", "-1e-3", "allowed degrees in the open interval (0, 90)"),
+    ("--angle", "-nan", "allowed degrees in the open interval (0, 90)"),
+    ("--stop-steady", "-inf", "allowed 0 < RATE < 1"),
+    ("--stop-steady", "-1E-3", "allowed 0 < RATE < 1"),
+    ("--mu-w", "-Infinity", "--mu-w"),
+])
+def test_a_negative_number_in_any_form_is_a_value_not_a_flag(tmp_path, monkeypatch, capsys,
+                                                             flag, value, says):
+    err = refused(tmp_path, monkeypatch, capsys, ["run", *BASE, flag, value])
+    assert err.startswith(f"granular-flow run: error: {flag}") and says in err
+    assert "expected one argument" not in err and "unrecognized" not in err
+
+
+def _hidden(stubs, *modules) -> dict:
+    """The environment of a command that cannot import ``modules``: stand-in
+    packages that raise ImportError come first on PYTHONPATH; no MPI
+    launcher's variables."""
+    for module in modules:
+        (stubs / module).mkdir(parents=True)
+        (stubs / module / "__init__.py").write_text(
+            f"raise ImportError('{module} is not installed')\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PMI_", "OMPI_", "MPI_"))}
+    path = [str(stubs), str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]
+    return {**env, "PYTHONPATH": os.pathsep.join(path), "MPLBACKEND": "Agg"}
+
+
+def _cli(args, cwd, env):
+    done = subprocess.run([sys.executable, "-m", "problems.granular.cli", *args], cwd=cwd,
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert "Traceback" not in done.stderr and "internal error" not in done.stderr, done.stderr
+    return done
+
+
+@pytest.mark.parametrize("args, flag", [
+    (["reproduce", "--backend", "petsc", "--quick"], "--backend petsc"),
+    (["study", "--angle", "28", "--grid", "4x20", "--t-end", "5", "--methods", "ida", "petsc",
+      "--cache", "cache"], "--methods petsc"),
+])
+def test_a_backend_named_without_its_library_is_refused_at_once(tmp_path, args, flag):
+    work = tmp_path / "work"
+    work.mkdir()
+    done = _cli(args, work, _hidden(tmp_path / "stubs", "petsc4py", "mpi4py"))
+    assert done.returncode == 2, done.stderr
+    assert f"error: {flag}: petsc4py is not installed" in done.stderr
+    assert "scripts/setup-venv petsc" in done.stderr
+    assert os.listdir(work) == []
+
+
+def test_several_ranks_without_mpi4py_are_refused_with_the_install_hint(tmp_path):
+    work = tmp_path / "work"
+    work.mkdir()
+    # what mpiexec -n 2 gives rank 0
+    env = {**_hidden(tmp_path / "stubs", "mpi4py"), "PMI_SIZE": "2", "PMI_RANK": "0"}
+    done = _cli(["run", *BASE, "--backend", "petsc"], work, env)
+    assert done.returncode == 2, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("granular-flow run: error: --backend petsc on 2 MPI ranks needs "
+                           "mpi4py") and "scripts/setup-venv petsc" in last
+    assert os.listdir(work) == []

@@ -225,8 +225,25 @@ def _add_cache_arg(p: argparse.ArgumentParser) -> None:
                    help="reference cache folder (default ~/.cache/granular-mol/references)")
 
 
+#: A negative number in any form float() reads: ``-1``, ``-.5``, ``-1e-3``,
+#: ``-inf``, ``-nan``.  argparse's own pattern knows only the first two and
+#: takes the others for unknown flags, so ``--angle -inf`` would be "expected
+#: one argument" instead of the angle's range error.
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$",
+                             re.IGNORECASE)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser that reads every negative number as a value (its
+    subcommands' parsers are of this class too)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="granular-flow",
         description="Onset of a granular surface flow in a narrow inclined channel "
                     "(mu(I) rheology, Coulomb side walls), integrated by the method of lines.")

@@ -31,12 +31,14 @@ def checked_scene(args, scale: float = 1.0):
     return config.output.t_end, params
 
 
-def check_adaptive(flag: str, spec: str) -> None:
+def check_adaptive(flag: str, spec: str, named: bool = True) -> None:
     """``spec`` must name an adaptive method: ``name``, or with ``--methods``
     ``petsc:OPTIONS`` (PETSc's options string, checked by PETSc itself where it
-    is installed; where it is not, the study reports the method unavailable)
-    or ``name:KEY=VALUE,...`` (backend options, checked against the backend's
-    own ranges)."""
+    is installed) or ``name:KEY=VALUE,...`` (backend options, checked against
+    the backend's own ranges).  A method the user ``named`` whose library is
+    not installed is refused with the install hint before anything is
+    computed; one of a default list (``named=False``) is left to the study,
+    which reports it unavailable."""
     method, colon, rest = spec.partition(":")
     forms = " (NAME:KEY=VALUE,... for backend options, petsc:OPTIONS for PETSc's)"
     if method not in ADAPTIVE_METHODS:
@@ -46,7 +48,14 @@ def check_adaptive(flag: str, spec: str) -> None:
     if colon and flag != "--methods":
         raise InputError(f"{flag} {spec!r}: options are for --methods only; allowed "
                          f"{', '.join(ADAPTIVE_METHODS)}")
-    if not colon or not study.available(spec):
+    if not study.available(spec):
+        if named:
+            try:
+                mol.check_options(method, {})
+            except mol.BackendUnavailableError as exc:
+                raise InputError(f"{flag} {method}: {exc}") from None
+        return
+    if not colon:
         return
     try:
         _, options = study.method_options(spec)

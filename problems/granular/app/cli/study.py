@@ -28,7 +28,7 @@ def _check_study_args(args, t_end: float) -> tuple[list, list, list, list]:
     adaptive = list(args.methods) if args.methods is not None else list(study.ADAPTIVE)
     fixed = list(args.fixed) if args.fixed is not None else list(study.FIXED)
     for spec in adaptive:
-        check_adaptive("--methods", spec)
+        check_adaptive("--methods", spec, named=args.methods is not None)
     for name in fixed:
         if name not in mol.FIXED_STEP_METHODS:
             raise InputError(f"--fixed {name!r} is not a fixed-step method: allowed "
