@@ -15,6 +15,7 @@ import hashlib
 import json
 import math
 import time as _time
+import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -84,13 +85,27 @@ class ReferenceCache:
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
     def load(self, definition: dict) -> Reference | None:
+        """The stored reference, or ``None`` when there is none or its files
+        cannot be read as one (they are then recomputed by :meth:`get`)."""
         stem = self.directory / self.key(definition)
         if not (stem.with_suffix(".npz").exists() and stem.with_suffix(".json").exists()):
             return None
-        meta = json.loads(stem.with_suffix(".json").read_text())
-        data = np.load(stem.with_suffix(".npz"))
-        return Reference(times=data["times"], values={k: data[k] for k in meta["keys"]},
-                         estimated_error=meta["estimated_error"], how=meta["how"])
+        try:
+            meta = json.loads(stem.with_suffix(".json").read_text())
+            # never pickles: a cache file is data, and may come from anywhere
+            with np.load(stem.with_suffix(".npz"), allow_pickle=False) as data:
+                times = np.array(data["times"], dtype=float)
+                values = {k: np.array(data[k], dtype=float) for k in meta["keys"]}
+            ref = Reference(times=times, values=values,
+                            estimated_error=dict(meta["estimated_error"]), how=dict(meta["how"]))
+        except (ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile,
+                UnicodeDecodeError):
+            # a damaged entry (a write cut short, a file edited by hand) is
+            # one not cached: :meth:`get` computes it again and replaces it
+            return None
+        if times.ndim != 1 or any(v.shape[:1] != times.shape for v in values.values()):
+            return None
+        return ref
 
     def store(self, definition: dict, ref: Reference) -> Path:
         self.directory.mkdir(parents=True, exist_ok=True)

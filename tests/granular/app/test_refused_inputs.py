@@ -154,3 +154,29 @@ def test_several_ranks_without_mpi4py_are_refused_with_the_install_hint(tmp_path
     assert last.startswith("granular-flow run: error: --backend petsc on 2 MPI ranks needs "
                            "mpi4py") and "scripts/setup-venv petsc" in last
     assert os.listdir(work) == []
+
+
+@pytest.mark.parametrize("damage", ["junk npz", "junk json", "pickled npz"])
+def test_a_damaged_reference_cache_entry_is_computed_again(tmp_path, capsys, damage):
+    import numpy as np
+
+    args = ["reference", "--angle", "28", "--grid", "4x20", "--t-end", "5", "--kind", "time",
+            "--cache", str(tmp_path / "cache")]
+    assert main(args) == 0
+    (npz,) = (tmp_path / "cache").glob("*.npz")
+    (record,) = (tmp_path / "cache").glob("*.json")
+    if damage == "junk npz":
+        npz.write_bytes(b"junk")
+    elif damage == "junk json":
+        record.write_text("{junk")
+    else:
+        # an object array is stored pickled: loading it could run code
+        with open(npz, "wb") as f:
+            np.savez(f, times=np.array([{"a": 1}], dtype=object))
+    capsys.readouterr()
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "time reference" in out and "cached" not in out
+    with np.load(npz, allow_pickle=False) as data:
+        assert set(data) == {"times", "Vs", "Q"}
+    assert main(args) == 0 and "cached" in capsys.readouterr().out
