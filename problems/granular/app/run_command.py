@@ -290,10 +290,30 @@ def _run_logged(config: RunConfig, out: Path, command: list[str]) -> Outcome:
     outcome; the sweep reports them)."""
     from .solver_log import SolverLog
 
+    if _SWEEP_STOPPED and _SWEEP_STOPPED[0].is_set():
+        return None         # the sweep was interrupted before this angle began: not run
     with SolverLog(out, petsc=[config.numerics.petsc], say=False) as log:
         outcome = run_one(config, None, out, command, False)
     outcome.log_lines = log.lines
     return outcome
+
+
+#: In a sweep's run process: the event its sweep sets when it is interrupted.
+_SWEEP_STOPPED: list = []
+
+
+def _idle_worker_ignores_signals(stopped=None) -> None:
+    """A sweep's run process between runs ignores SIGINT and SIGTERM: one
+    that died of them while waiting for its next angle would die holding the
+    pool's queue lock, and the process running an angle would then wait on
+    that lock for ever.  During a run, :class:`Signals` handles both (the run
+    stops at its next output and writes its end files) and puts this back.
+    ``stopped``: the sweep's event; an angle taken after it is set is not run
+    (the pool hands out angles ahead of time, past the sweep's cancelling)."""
+    for s in Signals.HANDLED:
+        signal.signal(s, signal.SIG_IGN)
+    if stopped is not None:
+        _SWEEP_STOPPED[:] = [stopped]
 
 
 class _SweepSignals:
@@ -302,8 +322,8 @@ class _SweepSignals:
     files); Ctrl-C reaches them from the terminal by itself.  The runs not
     yet started are cancelled."""
 
-    def __init__(self, pool, futures) -> None:
-        self.pool, self.futures = pool, futures
+    def __init__(self, pool, futures, stopped=None) -> None:
+        self.pool, self.futures, self.stopped = pool, futures, stopped
         self.received: int | None = None
         self._previous: dict = {}
 
@@ -316,6 +336,8 @@ class _SweepSignals:
     def _handle(self, signum, frame) -> None:
         first = self.received is None
         self.received = self.received or signum
+        if self.stopped is not None:
+            self.stopped.set()
         for fut in self.futures:
             fut.cancel()
         if first and signum == signal.SIGTERM:
@@ -393,18 +415,23 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
         # spawn, not fork: forking a process whose BLAS or SuperLU threads hold
         # locks can deadlock the children.  What the runs' processes print
         # outside a run goes to the sweep's own log.
+        context = multiprocessing.get_context("spawn")
+        stopped_event = context.Event()
         with SolverLog(out, petsc=[checked.config.numerics.petsc], say=False) as log, \
-                ProcessPoolExecutor(max_workers=jobs,
-                                    mp_context=multiprocessing.get_context("spawn")) as pool:
+                ProcessPoolExecutor(max_workers=jobs, mp_context=context,
+                                    initializer=_idle_worker_ignores_signals,
+                                    initargs=(stopped_event,)) as pool:
             futures = [pool.submit(_run_logged, checked.config.at_angle(p.angle_deg), path,
                                    command)
                        for p, path in runs]
-            with _SweepSignals(pool, futures) as signals:
+            with _SweepSignals(pool, futures, stopped_event) as signals:
                 for fut in tqdm(as_completed(futures), total=len(futures), desc="angles",
                                 disable=not progress, file=sys.stderr):
                     try:
                         outcome = fut.result()
                     except CancelledError:
+                        continue
+                    if outcome is None:             # taken after the interruption: not run
                         continue
                     series[outcome.angle] = outcome.series
                     if outcome.log_lines:
@@ -420,11 +447,15 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
         from .sweep_outputs import write_sweep_outputs
 
         where = Path(os.path.abspath(out))     # the path every writer is given
-        write_sweep_outputs(where, [(p.angle_deg, Path(os.path.abspath(path)))
-                                    for p, path in runs], command)
-        if checked.config.output.plots and series:
-            plot_sweep(series, where, log_time=checked.config.output.log_time,
-                       fmt=checked.config.output.plot_format)
+        # a signal now is noted, not obeyed: the runs are over, and the
+        # sweep's own files are what keeps their results together
+        with _SweepSignals(None, []) as ending:
+            write_sweep_outputs(where, [(p.angle_deg, Path(os.path.abspath(path)))
+                                        for p, path in runs], command)
+            if checked.config.output.plots and series:
+                plot_sweep(series, where, log_time=checked.config.output.log_time,
+                           fmt=checked.config.output.plot_format)
+        signals.received = signals.received or ending.received
         print(f"outputs in {out}")
         if log.lines:
             logged.append(lines_in(log.lines, log.path))
