@@ -15,7 +15,19 @@ from .model.params import ParameterError
 
 
 class _Terminated(BaseException):
-    """SIGTERM outside a run's own handling: unwinds like Ctrl-C."""
+    """SIGTERM (or SIGHUP, or another signal that would kill the process)
+    outside a run's own handling: unwinds like Ctrl-C."""
+
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+#: The signals that end every command as SIGTERM does (a run, a sweep and
+#: the long commands handle their own while they work).
+_TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1",
+                                                        "SIGUSR2", "SIGXCPU")
+                     if hasattr(signal, name))
 
 
 #: Set once SIGTERM came: an exception raised inside compiled code (numba)
@@ -25,7 +37,11 @@ _SIGTERM_RECEIVED = []
 
 def _terminated(signum, frame) -> None:
     _SIGTERM_RECEIVED.append(signum)
-    raise _Terminated()
+    raise _Terminated(signum)
+
+
+def _terminated_words(signum: int) -> str:
+    return f"granular-flow: terminated ({signal.Signals(signum).name})"
 
 
 def entry(argv=None) -> int:
@@ -52,19 +68,20 @@ def _entry(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     if threading.current_thread() is threading.main_thread():
-        # SIGTERM ends every command as Ctrl-C does, so that its folder's lock
+        # SIGTERM (and SIGHUP, ...) ends every command as Ctrl-C does, so that its folder's lock
         # and staging are cleaned up on the way out (run and sweep install
         # their own handlers, which stop at the next output time instead)
-        signal.signal(signal.SIGTERM, _terminated)
+        for s in _TERMINATING:
+            signal.signal(s, _terminated)
     from .app.ranks import RanksStopped
 
     try:
         return main(argv)
     except RanksStopped:
         raise
-    except _Terminated:
-        print("granular-flow: terminated (SIGTERM)", file=sys.stderr)
-        return 143
+    except _Terminated as exc:
+        print(_terminated_words(exc.signum), file=sys.stderr)
+        return 128 + int(exc.signum)
     except KeyboardInterrupt:
         print("granular-flow: interrupted", file=sys.stderr)
         return 130
@@ -89,8 +106,8 @@ def _entry(argv=None) -> int:
         return 2
     except Exception as exc:     # noqa: BLE001 - the last word: a message, not a traceback
         if _SIGTERM_RECEIVED:
-            print("granular-flow: terminated (SIGTERM)", file=sys.stderr)
-            return 143
+            print(_terminated_words(_SIGTERM_RECEIVED[0]), file=sys.stderr)
+            return 128 + int(_SIGTERM_RECEIVED[0])
         if debug:
             raise
         print(f"granular-flow: internal error: {type(exc).__name__}: {exc} (a bug; --debug "

@@ -150,6 +150,8 @@ class RunWriter:
         self.stopped_at: float | None = None
         self._files: list = []
         self._series = self._profiles = None
+        #: The end files written so far (names in the folder), as :meth:`close` goes.
+        self.end_written: list[str] = []
 
     # ------------------------------------------------------------ streaming
     def open(self) -> "RunWriter":
@@ -213,14 +215,8 @@ class RunWriter:
         self._files = []
         if self.out is None:
             return
-        final = {**self.header, **record, "finished": _now(), "outputs_written": len(self.t)}
+        final, arrays = self._final(record)
         g = self.system.grid
-        arrays = {k: np.array(v) for k, v in self.rows.items()}
-        if self.t:      # the scalars at the last output time (the steady state if it stopped there)
-            final["final"] = {"t": self.t[-1], **{k: float(arrays[k][-1]) for k in SCALARS
-                                                 if k in arrays}}
-        arrays.update({k: np.asarray(v, float) for k, v in self.extra_series.items()
-                       if len(v) == len(self.t)})
         if not self.t:                      # ended before its first output: run.json only
             self._write_json(final)
             return
@@ -229,9 +225,11 @@ class RunWriter:
                 kept = {k: arrays[k] for k in PROFILES + ("z_front",) if k in arrays}
                 write_npz(self.out / "profiles.npz", t=np.array(self.t), z=g.z_centres,
                           y=g.y_centres, z_faces=g.z_faces, y_faces=g.y_faces, **kept)
+                self.end_written.append("profiles.npz")
             if "netcdf" in self.formats:
                 write_netcdf(self.out / "run.nc", np.array(self.t), arrays, g,
                              np.array(self.field_t), self.fields, final)
+                self.end_written.append("run.nc")
         except OSError as exc:
             # run.json tells what happened, if there is room left for it (the
             # failed file's temporary is gone by now, which frees its space)
@@ -241,6 +239,28 @@ class RunWriter:
             self._write_last_word(final)
             raise
         self._write_json(final)
+
+    def _final(self, record: dict) -> tuple[dict, dict]:
+        """The final ``run.json`` record (``record`` merged into the header,
+        with what was reached) and the arrays of the output times."""
+        final = {**self.header, **record, "finished": _now(), "outputs_written": len(self.t)}
+        arrays = {k: np.array(v) for k, v in self.rows.items()}
+        if self.t:      # the scalars at the last output time (the steady state if it stopped there)
+            final["final"] = {"t": self.t[-1], **{k: float(arrays[k][-1]) for k in SCALARS
+                                                 if k in arrays}}
+        arrays.update({k: np.asarray(v, float) for k, v in self.extra_series.items()
+                       if len(v) == len(self.t)})
+        return final, arrays
+
+    def write_record(self, record: dict) -> None:
+        """The final ``run.json`` alone (``record`` merged into the header, as
+        :meth:`close` writes it), over what it said before: for a run whose
+        end files were cut short."""
+        for fh in self._files:
+            fh.close()
+        self._files = []
+        if self.out is not None:
+            self._write_last_word(self._final(record)[0])
 
     def _write_last_word(self, final: dict) -> None:
         """The final ``run.json`` on a disk that may be full: whole if there is

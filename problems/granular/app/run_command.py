@@ -2,12 +2,19 @@
 folder the caller has claimed: the writer, the solve, the end files, and the
 signals that end a run early.
 
-Signals: the first Ctrl-C (SIGINT) or SIGTERM (what batch schedulers send)
-asks the solve to stop at the next output time, and everything so far is
-kept (``run.json`` says ``interrupted``; exit 130 for SIGINT, 143 for
-SIGTERM); a second one aborts the solve at once, and the end files are still
-written.  While the end files are being written every signal is deferred, so
-they are always complete."""
+Signals (:data:`HANDLED`): the first Ctrl-C (SIGINT), SIGTERM (what batch
+schedulers send), SIGHUP (a closed terminal) or another signal that would
+otherwise kill the process asks the solve to stop at the next output time,
+and everything so far is kept (``run.json`` says ``interrupted``; exit 128 +
+the signal's number: 130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP); a
+second one aborts the solve at once, and the end files are still written.
+
+Once the solve has ended, a first signal lets the data files (``run.nc``,
+``profiles.npz``) be finished, draws no further figure, and ends the run with
+that signal's status; ``run.json`` says ``interrupted``, that the solution is
+complete, and which end files were written.  A further signal while the end
+files are written abandons them at once: ``run.json`` says the same, and no
+partial or temporary file is left."""
 from __future__ import annotations
 
 import os
@@ -23,10 +30,16 @@ from . import ranks
 from .config import RunConfig
 from ..model.params import ChannelParams
 
+#: The signals a run handles: Ctrl-C, SIGTERM, and those whose default
+#: would kill the process without its end files (SIGHUP: the terminal was
+#: closed; SIGQUIT, SIGUSR1, SIGUSR2, SIGXCPU), each as SIGTERM is.
+HANDLED = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT",
+                                                   "SIGUSR1", "SIGUSR2", "SIGXCPU")
+                if hasattr(signal, name))
 #: Exit status of a run ended by a signal (128 + the signal number).
-EXIT_OF_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
+EXIT_OF_SIGNAL = {s: 128 + int(s) for s in HANDLED}
 #: How a signal is named in messages.
-SIGNAL_WORDS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
+SIGNAL_WORDS = {s: ("Ctrl-C" if s == signal.SIGINT else signal.Signals(s).name) for s in HANDLED}
 
 
 class Aborted(KeyboardInterrupt):
@@ -43,16 +56,21 @@ def exit_status_of(exc: BaseException) -> int:
 
 
 class Signals:
-    """SIGINT and SIGTERM during one run (see the module docstring).
-    ``received`` is the first signal's number (``None``: none came);
-    ``ending`` is set once the end files are being written."""
+    """The signals of :data:`HANDLED` during one run (see the module
+    docstring).  ``received`` is the first signal's number (``None``: none
+    came); ``shield`` defers every signal (a file that must be whole);
+    ``ending`` is set once the solve has ended and the end files are being
+    written, and ``end_signal`` is the signal that came then (``None``: none
+    did), after which the remaining figures are not drawn."""
 
-    HANDLED = (signal.SIGINT, signal.SIGTERM)
+    HANDLED = HANDLED
 
     def __init__(self) -> None:
         self.writer = None
         self.received: int | None = None
+        self.shield = False
         self.ending = False
+        self.end_signal: int | None = None
         self._previous: dict = {}
 
     def __enter__(self) -> "Signals":
@@ -70,9 +88,20 @@ class Signals:
 
     def _handle(self, signum, frame) -> None:
         words = SIGNAL_WORDS.get(signum, f"signal {signum}")
-        if self.ending:
+        if self.shield:
             self.received = self.received or signum
-            print(f"\ngranular-flow: {words}: writing the end files first", file=sys.stderr)
+            if self.writer is not None:
+                self.writer.interrupted = True
+            print(f"\ngranular-flow: {words}: finishing the file being written first",
+                  file=sys.stderr, flush=True)
+            return
+        if self.ending:
+            if self.end_signal is not None or self.received is not None:
+                raise Aborted(signum)
+            self.received = self.end_signal = signum
+            print(f"\ngranular-flow: {words}: the solve has ended; finishing the data files, "
+                  f"drawing no more figures (again to abort at once)", file=sys.stderr,
+                  flush=True)
             return
         if self.received is not None:
             raise Aborted(signum)
@@ -80,7 +109,7 @@ class Signals:
         if self.writer is not None:
             self.writer.interrupted = True
         print(f"\ngranular-flow: {words}: stopping at the next output time (again to abort "
-              f"at once; the end files are still written)", file=sys.stderr)
+              f"at once; the end files are still written)", file=sys.stderr, flush=True)
 
     def __exit__(self, *exc) -> bool:
         for s, previous in self._previous.items():
@@ -148,11 +177,11 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
                 opened["notes"] = [describe_choice(accuracy, params)]
             writer = RunWriter(out, system, header, fields=config.output.fields,
                                formats=config.output.formats)
-            signals.ending = True               # run.json "running" and scene.toml, whole
+            signals.shield = True               # run.json "running" and scene.toml, whole
             writer.open()
             if out is not None:
                 (out / "scene.toml").write_text(header["scene_toml"])
-            signals.ending = static             # the answer below the threshold, whole
+            signals.shield = static             # the answer below the threshold, whole
             signals.attach(writer)
             opened.update(writer=writer, params=params)
             ranks.checkpoint()      # every rank set up: the solve's collective calls begin
@@ -164,18 +193,20 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
             writer = opened.get("writer")
             if writer is None:
                 raise
-            signals.ending = True
+            signals.shield, signals.ending = False, True
             stopped = isinstance(exc, KeyboardInterrupt)
             state = "interrupted" if stopped else "crashed"
             how = f" ({exc})" if isinstance(exc, Aborted) else ""
-            writer.close({"state": state, "success": False, "integrated": True,
-                          "message": f"{state} at t = {writer.t[-1] if writer.t else 0:.6g}"
-                                     f"{how}: {type(exc).__name__}: {exc}",
-                          "t_reached": writer.t[-1] if writer.t else 0.0})
+            record = {"state": state, "success": False, "integrated": True,
+                      "message": f"{state} at t = {writer.t[-1] if writer.t else 0:.6g}"
+                                 f"{how}: {type(exc).__name__}: {exc}",
+                      "t_reached": writer.t[-1] if writer.t else 0.0}
+            _end_files(signals, writer, record, lambda: writer.close(record), [])
             raise
-        signals.ending = True
+        signals.shield, signals.ending = False, True
         writer, params, notes = opened["writer"], opened["params"], opened.get("notes", [])
         if not result.integrated:
+            signals.shield = True           # the known answer, whole
             outcome = _answer_no_flow(params, result, writer)
             if on_result is not None:
                 on_result(result, writer)
@@ -190,23 +221,88 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
                           message=f"interrupted at t = {sol.t[-1]:.6g} ({words}); outputs up "
                                   f"to there are kept")
             record["verdict"] = f"interrupted at t = {sol.t[-1]:.6g}"
-        if config.numerics.error_estimate and sol.success and not stopped:
-            notes.append(_estimate(params, config, sol, writer, record))
-        writer.close(record)
-        if on_result is not None:
-            on_result(result, writer)
-        if config.output.plots and "csv" in config.output.formats and out is not None:
-            from .plots import plot_run
+        figures: list[str] = []
+        draw = (config.output.plots and "csv" in config.output.formats and out is not None)
 
-            plot_run(sol, result.system.grid.z_centres, out, result.params.angle_deg,
-                     t_steady=result.t_steady, log_time=config.output.log_time,
-                     fmt=config.output.plot_format)
+        def end_files():
+            if config.numerics.error_estimate and sol.success and not stopped:
+                notes.append(_estimate(params, config, sol, writer, record))
+            writer.close(record)
+            if on_result is not None:
+                on_result(result, writer)
+            if draw and signals.end_signal is None:
+                from .plots import plot_run
+
+                skipped = plot_run(sol, result.system.grid.z_centres, out,
+                                   result.params.angle_deg, t_steady=result.t_steady,
+                                   log_time=config.output.log_time,
+                                   fmt=config.output.plot_format,
+                                   stop=lambda: signals.end_signal is not None,
+                                   written=figures)
+                if skipped:
+                    print(f"granular-flow: not drawn: {'; '.join(skipped)}", file=sys.stderr)
+
+        planned = []
+        if draw:
+            from .plots import run_figures
+
+            planned = run_figures(sol.observables, config.output.plot_format)
+        _end_files(signals, writer, record, end_files, figures, planned)
+        if signals.end_signal is not None and not stopped:
+            record = _cut_short(signals.end_signal, record, writer, figures, planned,
+                                aborted=False)
+            writer.write_record(record)
+            stopped = True
         nan = np.full(sol.t.size, np.nan)
         series = np.array([sol.t, sol["Vs"], sol["Q"], sol.observables.get("h", nan)])
         return Outcome(params.angle_deg, record["state"], record["message"], record["verdict"],
                        series, signals.received if stopped else None, tuple(notes),
                        _summary(series, result.t_steady, config.numerics.backend,
                                 sol.stats.n_steps, sol.stats.wall_time))
+
+
+def _end_files(signals: Signals, writer, record: dict, write, figures: list,
+               planned=()) -> None:
+    """``write()`` the end files; a signal that abandons them (a second one:
+    :class:`Aborted`) leaves a ``run.json`` that says so, written under a
+    shield, and is raised on."""
+    try:
+        write()
+    except Aborted as exc:
+        signals.shield = True
+        writer.write_record(_cut_short(exc.signum, record, writer, figures, planned,
+                                       aborted=True))
+        raise
+
+
+def _cut_short(signum: int, record: dict, writer, figures: list, planned,
+               aborted: bool) -> dict:
+    """The record of a run whose end files a signal cut short: the state
+    ``interrupted``; the message says how the solve had ended and which end
+    files were written."""
+    words = SIGNAL_WORDS.get(signum, f"signal {signum}")
+    written = list(writer.end_written) + list(figures)
+    data = []
+    if writer.t and "csv" in writer.formats and any(
+            k in writer.names for k in ("V_wall", "V_centre", "z_front")):
+        data.append("profiles.npz")
+    if writer.t and "netcdf" in writer.formats:
+        data.append("run.nc")
+    missing = [n for n in [*data, *planned] if n not in written]
+    how = "abandoned" if aborted else "cut short"
+    solved = record.get("message", "")
+    out = dict(record)
+    out.update(state="interrupted", interrupted_during="end files",
+               end_files_written=written, end_files_not_written=missing,
+               message=f"the end files were {how} by {words} after the solve had ended "
+                       f"({solved}); the CSV files hold every output time reached; written: "
+                       f"{', '.join(written) or 'none'}"
+                       + (f"; not written: {', '.join(missing)}" if missing else ""))
+    if record.get("state") == "finished":
+        out["message"] = out["message"].replace("after the solve had ended",
+                                                "after the solve had finished: the solution "
+                                                "is complete", 1)
+    return out
 
 
 def _last_time(config: RunConfig) -> float:
@@ -316,6 +412,11 @@ def _idle_worker_ignores_signals(stopped=None) -> None:
         _SWEEP_STOPPED[:] = [stopped]
 
 
+#: The signals a terminal sends to its whole foreground process group.
+_FROM_TERMINAL = tuple(getattr(signal, n) for n in ("SIGINT", "SIGHUP", "SIGQUIT")
+                       if hasattr(signal, n))
+
+
 class _SweepSignals:
     """The sweep's own process: a SIGTERM is passed on once to the runs'
     processes (each then stops at its next output time and writes its end
@@ -340,7 +441,9 @@ class _SweepSignals:
             self.stopped.set()
         for fut in self.futures:
             fut.cancel()
-        if first and signum == signal.SIGTERM:
+        # a signal sent to this process alone is passed on as SIGTERM; those a
+        # terminal sends (Ctrl-C, Ctrl-\\, a hang-up) reach the runs by themselves
+        if first and signum not in _FROM_TERMINAL:
             for pid in list(getattr(self.pool, "_processes", None) or {}):
                 try:
                     os.kill(pid, signal.SIGTERM)

@@ -273,12 +273,12 @@ def test_sigterm_stops_at_the_next_output_and_writes_the_end_files(tmp_path):
     assert (work / "term" / "run.nc").exists() and (work / "term" / "profiles.npz").exists()
 
 
-@pytest.mark.parametrize("signum,status", [(signal.SIGINT, 0), (signal.SIGTERM, 0)])
+@pytest.mark.parametrize("signum,status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_after_the_solve_still_lets_the_end_files_be_written(signum, status, tmp_path,
                                                                      monkeypatch):
     """The signal arrives while the end files are written (here: just as
-    the writer starts them): they are still all written, and the run, whose
-    solve had finished, says so."""
+    the writer starts them): the data files are still all written, and the
+    run says it was interrupted after its solve had finished."""
     from problems.granular.cli import main
     from problems.granular.app.outputs import RunWriter
 
@@ -293,7 +293,8 @@ def test_a_signal_after_the_solve_still_lets_the_end_files_be_written(signum, st
     out = tmp_path / "ended"
     assert main(RUN + ["--out", str(out)]) == status
     record = json.loads((out / "run.json").read_text())
-    assert record["state"] == "finished" and record["t_reached"] == 3.0
+    assert record["state"] == "interrupted" and record["t_reached"] == 3.0
+    assert "the solution is complete" in record["message"]
     assert (out / "run.nc").exists() and (out / "profiles.npz").exists()
 
 

@@ -51,6 +51,7 @@ def run_command(args, command: list[str]) -> int:
             default=config.name or f"theta_{folder_label(config.inclination.angle)}")
     else:
         folder = _NoFolder()
+    aborted = None
     with folder:
         folder.clear_known()
         try:
@@ -59,10 +60,26 @@ def run_command(args, command: list[str]) -> int:
                                   progress=not args.quiet and sys.stderr.isatty(),
                                   comm=ranks.world())
         except KeyboardInterrupt as exc:
-            print(f"granular-flow: aborted; outputs up to there kept in {folder.path}",
-                  file=sys.stderr)
-            return exit_status_of(exc)
+            aborted = exc
+    if aborted is not None:
+        # said once the folder is released: a folder this run created and
+        # left empty is gone by then, and is not named as holding anything
+        print(f"granular-flow: aborted; {_kept(folder.path)}", file=sys.stderr)
+        return exit_status_of(aborted)
     return report_run(folder.path, outcome)
+
+
+def _kept(path) -> str:
+    """What an aborted run leaves, in words: only what exists."""
+    import os
+
+    try:
+        names = sorted(n for n in os.listdir(path) if not n.startswith("."))
+    except (OSError, TypeError):
+        names = []
+    if not names:
+        return "nothing was written (aborted before the first output)"
+    return f"outputs up to there kept in {path} ({', '.join(names)})"
 
 
 class _NoFolder:
