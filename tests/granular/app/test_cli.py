@@ -195,12 +195,13 @@ def test_the_command_line_is_consistent_across_subcommands():
         assert section in text
 
 
-def test_an_input_error_prints_the_subcommands_usage(capsys):
+def test_an_input_error_points_to_the_subcommands_help(capsys):
     with pytest.raises(SystemExit) as info:
         main(["run", "--angle", "95", "--quiet"])
     assert info.value.code == 2
-    err = capsys.readouterr().err
-    assert err.startswith("usage: granular-flow run") and "granular-flow run: error: --angle" in err
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("granular-flow run: error: --angle")
+    assert err[1:] == ["see granular-flow run --help"]
 
 
 def test_the_run_figures_in_the_format_asked(tmp_path):

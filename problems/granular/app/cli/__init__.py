@@ -60,12 +60,16 @@ def _handler(command: str):
 def main(argv=None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(_attach_petsc_value(argv))
+    args, unknown = parser.parse_known_args(_attach_petsc_value(argv))
+    if unknown:
+        # named by the subcommand's parser, so that the help it points to is its own
+        parser.subcommands.get(args.command, parser).error(
+            f"unrecognized arguments: {' '.join(unknown)}")
     why = refusal(args.command)
     if why is not None:
         return _refuse_many_ranks(why)
     try:
         return _handler(args.command)(args, ["granular-flow"] + argv)
     except InputError as exc:
-        # the subcommand's usage with the message; exit status 2, nothing written
+        # the message and where the subcommand's help is; exit status 2, nothing written
         parser.subcommands.get(args.command, parser).error(str(exc))

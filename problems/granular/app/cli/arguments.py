@@ -234,12 +234,19 @@ NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infini
 
 
 class _Parser(argparse.ArgumentParser):
-    """An argument parser that reads every negative number as a value (its
-    subcommands' parsers are of this class too)."""
+    """An argument parser that reads every negative number as a value and
+    reports an error in two lines, the message and where the help is,
+    instead of the whole usage (its subcommands' parsers are of this class
+    too)."""
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = NEGATIVE_NUMBER
+
+    def error(self, message: str):
+        """``PROG: error: MESSAGE`` and ``see PROG --help`` on stderr, exit 2."""
+        message = " ".join(str(message).split("\n"))
+        self.exit(2, f"{self.prog}: error: {message}\nsee {self.prog} --help\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
