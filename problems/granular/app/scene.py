@@ -376,10 +376,19 @@ def _angle_of(path: Path) -> float:
 
 def resolve_scene_path(path_or_name: str | Path) -> Path:
     path = Path(path_or_name)
+    shipped = shipped_scenes()
+    text = str(path_or_name)
+    if text in shipped and path.is_file() and text == path.name:
+        # a bare name that is both a file here and a shipped scene
+        raise SceneError(f"scene {text!r} is ambiguous: a file {text!r} in the current folder "
+                         f"and the shipped scene {text}: allowed ./{text} for the file, or "
+                         f"{shipped[text]} for the shipped scene")
     if path.is_file():
         return path
-    shipped = shipped_scenes()
-    if str(path_or_name) in shipped:
-        return shipped[str(path_or_name)]
+    if text in shipped:
+        return shipped[text]
+    if path.is_dir():
+        raise SceneError(f"scene {text!r} is a folder, not a scene file: allowed a scene file "
+                         f"(TOML) or one of {', '.join(shipped)}")
     raise SceneError(f"scene {str(path_or_name)!r}: no such file, and not a shipped scene: "
                      f"allowed a path or one of {', '.join(shipped)}")

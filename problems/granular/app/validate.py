@@ -98,9 +98,18 @@ def _check_error_estimate(config: RunConfig, params, name) -> None:
         raise InputError(f"{flag} is reported from t = {ERROR_FROM:g}: allowed with "
                          f"{name('t_end', '--t-end')} > {ERROR_FROM:g}")
     coarse = params.refined(0.5)
-    if (coarse.cells_y, coarse.cells_z) == (params.cells_y, params.cells_z):
+    # a uniform direction must halve to at least the smallest grid (2 x 3)
+    if ((params.ny is not None and params.ny < ERROR_ESTIMATE_MIN_GRID[0])
+            or (params.nz is not None and params.nz < ERROR_ESTIMATE_MIN_GRID[1])
+            or (coarse.cells_y, coarse.cells_z) == (params.cells_y, params.cells_z)):
         raise InputError(f"{flag}: the grid ({params.cells_y}x{params.cells_z}) is too small to "
-                         f"coarsen by 2: allowed a grid of at least 4 x 6 cells")
+                         f"coarsen by 2: allowed a grid of at least "
+                         f"{ERROR_ESTIMATE_MIN_GRID[0]} x {ERROR_ESTIMATE_MIN_GRID[1]} cells")
+
+
+#: The smallest uniform grid ``--error-estimate`` takes (across x over the
+#: depth): coarsened by 2 it is the smallest grid there is, 2 x 3.
+ERROR_ESTIMATE_MIN_GRID = (4, 6)
 
 
 def _check_solver(config: RunConfig) -> dict:
@@ -117,6 +126,9 @@ def _check_solver(config: RunConfig) -> dict:
                          f"backend ida or petsc (got {backend} {n.backend})")
     t_end_text = f"t-end ({t_end:g}, {name('t_end', '--t-end')})"
     if n.dt is not None:
+        if "dt" in options and options["dt"] != n.dt:
+            raise InputError(f"{name('dt', '--dt')} {n.dt!r} and {name('option', '--option')} "
+                             f"dt={options['dt']!r} conflict: allowed one step size, given once")
         if n.backend not in mol.FIXED_STEP_METHODS:
             raise InputError(f"{name('dt', '--dt')} is allowed only with a fixed-step backend "
                              f"({', '.join(mol.FIXED_STEP_METHODS)}); {backend} {n.backend} "
@@ -129,6 +141,10 @@ def _check_solver(config: RunConfig) -> dict:
         raise InputError(f"{backend} {n.backend} is a fixed-step method: --dt (or [numerics] "
                          f"dt) is required, allowed 0 < dt <= t-end")
     if n.petsc is not None:
+        if "petsc" in options and options["petsc"] != n.petsc:
+            raise InputError(f"{name('petsc', '--petsc')} {n.petsc!r} and "
+                             f"{name('option', '--option')} petsc={options['petsc']!r} conflict: "
+                             f"allowed one PETSc options string, given once")
         if n.backend != "petsc":
             raise InputError(f"{name('petsc', '--petsc')} is only for --backend petsc (got "
                              f"{backend} {n.backend})")
@@ -198,6 +214,7 @@ def check_params(config: RunConfig, angles, scale: float = 1.0,
     try:
         params = [_params(config, a) for a in angles]
     except ParameterError as exc:
+        _refuse_mu_s(config, exc)
         dest = "grid" if exc.name in ("ny", "nz") else exc.name
         flag = _FLAG_OF_PARAMETER.get(exc.name, exc.name.replace("_", "-"))
         if exc.name == "angle" and sweep:
@@ -208,6 +225,18 @@ def check_params(config: RunConfig, angles, scale: float = 1.0,
         check_size(p, schedule_angles(config, p.angle_deg), form=config.numerics.solve_form,
                    reduce=config.numerics.reduce, scale=scale, max_unknowns=limit, labels=name)
     return params
+
+
+def _refuse_mu_s(config: RunConfig, exc: ParameterError) -> None:
+    """``mu_2 <= mu_s`` where only mu_s was given: an error naming mu_s and
+    its own range (below mu_2), not mu_2, which the user did not set."""
+    mu_s, mu_2 = config.material.mu_s, config.material.mu_2
+    if exc.name != "mu_2" or "mu_s" not in config.given or "mu_2" in config.given:
+        return
+    if mu_2 is None:
+        mu_2 = ChannelParams.__dataclass_fields__["mu_2"].default
+    raise InputError(f"{config.label('mu_s', '--mu-s')}: mu_s = {mu_s!r} is invalid: allowed "
+                     f"0 < mu_s < mu_2 = {mu_2:.6g}") from None
 
 
 def _params(config: RunConfig, angle: float) -> ChannelParams:

@@ -371,6 +371,12 @@ def config_of(args: argparse.Namespace) -> RunConfig:
     """The configuration of a parsed command line: its scene file (if any)
     under the flags it gave.  Raises :class:`InputError` on a scene that
     cannot be read."""
+    given: dict = {}
+    for key, value in getattr(args, "option", None) or ():
+        if key in given and given[key] != value:
+            raise InputError(f"--option {key}={given[key]!r} and --option {key}={value!r} "
+                             f"conflict: allowed each key once (or with one value)")
+        given[key] = value
     scene = None
     if getattr(args, "scene", None) is not None:
         try:
