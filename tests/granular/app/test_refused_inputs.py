@@ -27,7 +27,10 @@ def refused(tmp_path, monkeypatch, capsys, args) -> str:
     assert info.value.code == 2, err
     assert "Traceback" not in err and "internal error" not in err, err
     assert os.listdir(tmp_path) == []
-    return err.strip().splitlines()[-1]
+    lines = err.strip().splitlines()
+    # the message, then where the help is
+    assert lines[-1] == f"see granular-flow {args[0]} --help", err
+    return lines[-2]
 
 
 @pytest.mark.parametrize("options, says", [
@@ -150,7 +153,8 @@ def test_several_ranks_without_mpi4py_are_refused_with_the_install_hint(tmp_path
     env = {**_hidden(tmp_path / "stubs", "mpi4py"), "PMI_SIZE": "2", "PMI_RANK": "0"}
     done = _cli(["run", *BASE, "--backend", "petsc"], work, env)
     assert done.returncode == 2, done.stderr
-    last = done.stderr.strip().splitlines()[-1]
+    *_, last, hint = done.stderr.strip().splitlines()
+    assert hint == "see granular-flow run --help"
     assert last.startswith("granular-flow run: error: --backend petsc on 2 MPI ranks needs "
                            "mpi4py") and "scripts/setup-venv petsc" in last
     assert os.listdir(work) == []
