@@ -33,6 +33,21 @@ MEMORY_SHARE = 0.5
 BAND_MAX_UNKNOWNS = 6000
 #: Vectors of length n besides the LU factors.
 VECTORS = 40
+#: Unknowns a run may have by default, per process (times the MPI ranks).
+#: The largest serial grid measured (docs/performance.md "Scaling") has
+#: 128k unknowns: 641 MB and about a second per Newton iteration; the cost
+#: grows faster than n, so at 300k a run to t_end = 200 already takes hours,
+#: and above it a run that fits in memory can still run for days.  The
+#: default grid (3,040), ``--refine 2`` and the study grids up to ``x8``
+#: (195k) stay below.
+DEFAULT_MAX_UNKNOWNS = 300_000
+
+
+def default_max_unknowns() -> int:
+    """The default limit on unknowns: :data:`DEFAULT_MAX_UNKNOWNS` for each
+    MPI rank the run was launched on."""
+    from .ranks import mpi_launch
+    return DEFAULT_MAX_UNKNOWNS * max(1, mpi_launch()[1])
 
 
 @dataclass(frozen=True)
@@ -157,23 +172,30 @@ def check_size(params: ChannelParams, angles=(), *, form: str = "ode", reduce: b
                labels=lambda dest, flag: flag) -> Size:
     """Refuse a run too large to build (an :class:`InputError` giving the
     size, the memory estimate and the cause).  Without ``max_unknowns`` the
-    limit is :data:`MEMORY_SHARE` of the physical memory; with it, that
-    many unknowns.  ``labels(dest, flag)`` names an input as the user gave
-    it (a flag or a scene key)."""
+    limits are :func:`default_max_unknowns` and :data:`MEMORY_SHARE` of the
+    physical memory; with it, that many unknowns.  ``labels(dest, flag)``
+    names an input as the user gave it (a flag or a scene key)."""
     angles = list(angles) or [params.angle_deg]
     size = size_of(params, angles, form=form, reduce=reduce, scale=scale)
     memory = physical_memory()
     if max_unknowns is not None:
         too_large = not size.n <= max_unknowns
         limit = f"the limit --max-unknowns {max_unknowns}"
+        allowed = f"at most {max_unknowns:,} unknowns: a smaller grid or depth"
+    elif not size.n <= (default := default_max_unknowns()):
+        too_large = True
+        limit = (f"the default limit of {default:,} unknowns ({DEFAULT_MAX_UNKNOWNS:,} per "
+                 f"process); --max-unknowns N raises the limit to N unknowns")
+        allowed = f"at most {default:,} unknowns: a smaller grid or depth, or --max-unknowns"
     else:
         too_large = not size.bytes <= MEMORY_SHARE * memory
         limit = (f"{MEMORY_SHARE:.0%} of the physical memory ({_bytes(memory)}); "
                  f"--max-unknowns N raises the limit to N unknowns")
+        allowed = "a smaller grid or depth"
     if too_large:
         what = "" if scale == 1 else f" (the refined reference grid: {scale:g} times the scene's)"
         raise InputError(
             f"the system would have {size.n:.3g} unknowns{what} and its linear solver would "
             f"need about {_bytes(size.bytes)}, above {limit}. Cause: "
-            f"{_cause(params, angles, size, labels)}; allowed: a smaller grid or depth")
+            f"{_cause(params, angles, size, labels)}; allowed: {allowed}")
     return size

@@ -186,7 +186,7 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
                    help="discretise the full width instead of the half channel (default half)")
     p.add_argument("--max-unknowns", type=int, default=None, metavar="N",
                    help="allow systems of up to N unknowns (default: as many as half the "
-                        "physical memory holds, by an upper estimate of the linear solver's)")
+                        "physical memory holds, at most 300,000 unknowns per process)")
 
 
 def _add_solver_args(p: argparse.ArgumentParser) -> None:
