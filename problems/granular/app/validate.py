@@ -247,6 +247,7 @@ def _params(config: RunConfig, angle: float) -> ChannelParams:
         raise InputError(f"{name('mu_w', '--mu-w')} = {config.walls.mu_w!r} with "
                          f"{name('walls', '--no-walls')}: allowed mu_w = 0 or "
                          f"none (no walls, no wall friction)")
+    check_fine_sizes(config)
     if not (isinstance(refine, (int, float)) and math.isfinite(refine) and 0.1 <= refine <= 64):
         raise InputError(f"{name('refine', '--refine')} = {refine!r} is invalid: "
                          f"allowed a factor in [0.1, 64]")
@@ -259,6 +260,30 @@ def _params(config: RunConfig, angle: float) -> ChannelParams:
         raise InputError(f"{name('refine', '--refine')} = {refine!r} is invalid "
                          f"here: the refined grid's {exc}; allowed a factor that keeps every "
                          f"cell size in range") from None
+
+
+#: The graded grid's fine sizes and the size each grows to.
+FINE_SIZES = (("surface_spacing", "spacing", "at the free surface", "flowing layer's"),
+              ("wall_spacing", "centre_spacing", "at the wall", "centre's"))
+
+
+def check_fine_sizes(config: RunConfig) -> None:
+    """A graded grid's cells grow from the fine size at the free surface (at
+    the wall) to the layer's (the centre's) size: a fine size set above it
+    contradicts the other and is an :class:`InputError` naming both.  A fine
+    size left at its default follows a smaller coarse size (``min``)."""
+    numerics = config.numerics
+    if numerics.grid:
+        return
+    for fine, coarse, where, whose in FINE_SIZES:
+        f, c = getattr(numerics, fine), getattr(numerics, coarse)
+        if f in (None, getattr(ChannelParams, fine)) or not isinstance(f, (int, float)) \
+                or not isinstance(c, (int, float)) or not f > c:
+            continue
+        flag_f = config.label(fine, "--" + fine.replace("_", "-"))
+        flag_c = config.label(coarse, "--" + coarse.replace("_", "-"))
+        raise InputError(f"{flag_f} = {f:g} d with {flag_c} = {c:g} d: the cell size {where} "
+                         f"must not exceed the {whose}; allowed {flag_f} <= {flag_c}")
 
 
 def schedule_angles(config: RunConfig, angle: float) -> list[float]:
