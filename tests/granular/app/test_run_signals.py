@@ -97,10 +97,16 @@ def test_a_hang_up_or_another_killing_signal_ends_the_run_with_its_end_files(nam
     assert _leftovers(out) == []
 
 
-@pytest.mark.parametrize("delay", [1.0, 2.0])
+@pytest.mark.parametrize("delay", [0.0, 1.0])
 def test_a_ctrl_c_as_the_run_starts_names_only_what_exists(delay, tmp_path):
     run = cli(SMALL_PLOTTED + ["--out", "r"], tmp_path, wait=False)
-    time.sleep(delay)           # wherever the run is then: the message must be true
+    # From the moment the folder is claimed (the program is past its imports,
+    # whose duration depends on the machine's load), then ``delay`` later:
+    # wherever the run is then, the message must be true.
+    deadline = time.monotonic() + 120
+    while not (tmp_path / "r").exists() and run.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(delay)
     run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=120)
     out = tmp_path / "r"
