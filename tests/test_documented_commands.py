@@ -17,7 +17,8 @@ set up an environment (``pip install``, ``scripts/test``) and names of
 commands in prose are in :data:`NOT_RUN`, with why.
 
 Commands with ``--backend petsc`` need petsc4py, those under ``mpiexec`` also
-mpi4py and an ``mpiexec``: without them they are skipped, saying why.
+mpi4py and an ``mpiexec``: without them they fail, saying why (as the PETSc
+tests do: the suite's set-up installs them).
 ``scripts/granular-flow`` is the set-up of ``.venv`` followed by
 ``.venv/bin/granular-flow`` with the same arguments (checked below); the tests
 run that program directly.  The slow ones are marked ``slow``."""
@@ -616,7 +617,9 @@ def test_shown_command(shown: Shown, tmp_path):
         shown.text if rule is not None else generic(shown.text))
     why = needs(text)
     if why:
-        pytest.skip(f"{text}: {why}")
+        # the suite's set-up installs PETSc, mpi4py and MPICH: one missing is a
+        # failure of the set-up, never a command left untried
+        pytest.fail(f"{text} cannot run: {why}")
     for earlier in (rule.before if rule else ()):
         done = execute(earlier, tmp_path)
         assert done.returncode == 0, str(done)
