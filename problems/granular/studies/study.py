@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 import mol
-from mol.accuracy import Reference, ReferenceCache, WorkPoint, time_reference, work_point
+from mol.accuracy import (Reference, ReferenceCache, WorkPoint, relative_errors,
+                          time_reference)
 
 from ..model import converged as pde
 from ..model.channel import GranularChannel
@@ -229,6 +231,20 @@ class StudyRow:
     def fixed(self) -> bool:
         return self.point.method.split(":")[0] in mol.FIXED_STEP_METHODS
 
+    @property
+    def counters(self) -> dict:
+        """The run's :data:`COUNTERS` (None: not reported by the backend or
+        the run did not happen)."""
+        got = self.point.info.get("counters", {})
+        return {name: got.get(name) for name in COUNTERS}
+
+    @property
+    def seconds_per_step(self) -> float:
+        """Solve time / accepted steps: the implementation's cost of a step
+        (nan without steps)."""
+        steps = self.point.steps
+        return self.point.seconds / steps if steps else math.nan
+
 
 def prepare_grids(params: ChannelParams, specs, times, cache: ReferenceCache,
                   converged_ref: pde.Converged, ref_rtol: float, progress=None) -> list:
@@ -280,8 +296,8 @@ def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, 
                 point = _unavailable(spec, setting,
                                      f"skipped: failed on the coarser grid {failed[spec, setting]}")
             else:
-                point = work_point(make, times, spec.split(":")[0], setting, grid.reference,
-                                   KEYS, repeats=repeats, **options)
+                point = measure(make, times, spec.split(":")[0], setting, grid.reference,
+                                repeats=repeats, **options)
                 if spec != point.method:
                     point.method = spec
                 if not point.ok:
@@ -292,6 +308,52 @@ def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, 
             if progress:
                 progress(rows[-1])
     return rows
+
+
+#: Counters of :class:`mol.SolverStats` the study keeps per run, in table order.
+COUNTERS = ("n_steps", "n_rhs", "n_jac", "n_lin_setups", "n_nonlin_iters")
+#: A run is repeated while it takes less than this (seconds; the solve time is
+#: the minimum of the repeats), as :func:`mol.accuracy.work_point` does.
+REPEAT_BELOW = 2.0
+
+
+def measure(make_system, times, method: str, setting: str, reference: Reference, *,
+            repeats: int = 3, **options) -> WorkPoint:
+    """:func:`mol.accuracy.work_point` of the study's :data:`KEYS`, which also
+    keeps the run's :data:`COUNTERS` (``info["counters"]``, None where the
+    backend reports none): the steps and evaluations a method needs, apart from
+    the time its implementation takes for them."""
+    best, setup, sol, n = math.inf, math.inf, None, 0
+    while n < repeats:
+        start = time.perf_counter()
+        system = make_system()
+        setup = min(setup, time.perf_counter() - start)
+        sol = mol.solve(system, times, method=method, **options)
+        best, n = min(best, sol.stats.wall_time), n + 1
+        if not sol.success or sol.stats.wall_time >= REPEAT_BELOW:
+            break
+    if sol.success:
+        errors, status = {k: relative_errors(sol[k], reference[k]) for k in KEYS}, "ok"
+    else:
+        where = f" at t = {sol.t_fail:.4g}" if sol.t_fail is not None else ""
+        limit = sol.info.get("stability_limit_dt")
+        why = (f" ({sol.stats.reason}" + (f"; stability limit dt {limit:.2g}" if limit else "")
+               + ")") if sol.stats.reason else ""
+        errors, status = {}, f"failed{where}{why}"
+    counters = {name: getattr(sol.stats, name) for name in COUNTERS}
+    info = {**_plain(sol.info), "counters": counters}
+    return WorkPoint(method=method, setting=setting, errors=errors, seconds=best,
+                     setup_seconds=setup, repeats=n, steps=sol.stats.n_steps,
+                     rhs_evals=sol.stats.n_rhs, jac_evals=sol.stats.n_jac, status=status,
+                     message=sol.message, info=info,
+                     values={k: [float(v) for v in sol[k]] for k in KEYS} if sol.success else {})
+
+
+def _plain(obj):
+    """``obj`` with numpy scalars as Python numbers (for the JSON record)."""
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    return obj.item() if isinstance(obj, (np.floating, np.integer)) else obj
 
 
 def _unavailable(method: str, setting: str,

@@ -22,6 +22,9 @@ HEADLINE_TARGET = 1e-3
 TIME_TARGETS = (1e-3, 1e-4)
 NEW_COLUMNS = ("grid", "unknowns", "error_total_Vs", "error_total_Q", "error_space_Vs",
                "error_space_Q")
+#: Columns after :data:`NEW_COLUMNS`: solve time per step and the counters
+#: :func:`mol.accuracy.csv_columns` does not have.
+COUNTER_COLUMNS = ("seconds_per_step", "lin_setups", "nonlin_iters")
 
 
 def _worst(row, kind: str = "total") -> float:
@@ -130,32 +133,52 @@ def _num(x: float) -> str:
     return "" if not math.isfinite(x) else f"{x:.4e}"
 
 
+def _count(value, missing: str = "") -> str:
+    """A counter as text: ``missing`` where the backend reports none (None)."""
+    return missing if value is None else str(value)
+
+
 def write_csv(rows, path) -> None:
     """The columns of :func:`mol.accuracy.write_csv` (time errors), then
-    :data:`NEW_COLUMNS`; errors empty for a failed run."""
+    :data:`NEW_COLUMNS` and :data:`COUNTER_COLUMNS`; errors empty for a failed
+    run, a counter empty where the backend reports none."""
     with open(path, "w", newline="") as fh:
         wr = csv.writer(fh)
-        wr.writerow(csv_columns(KEYS) + NEW_COLUMNS)
+        wr.writerow(csv_columns(KEYS) + NEW_COLUMNS + COUNTER_COLUMNS)
         for r in rows:
-            p = r.point
+            p, c = r.point, r.counters
             wr.writerow([p.method, p.setting, *(_num(p.error(k)) for k in KEYS),
                          f"{p.seconds:.4g}", p.steps if p.steps is not None else "",
                          p.rhs_evals, p.jac_evals, p.status, r.grid.spec, r.grid.unknowns,
                          *(_num(r.error("total", k)) for k in KEYS),
-                         *(_num(r.grid.space[k]) for k in KEYS)])
+                         *(_num(r.grid.space[k]) for k in KEYS),
+                         _num(r.seconds_per_step), _count(c["n_lin_setups"]),
+                         _count(c["n_nonlin_iters"])])
+
+
+#: The counters of the table after the solve time: the method's work (steps,
+#: evaluations, linear set-ups, Newton iterations) and the implementation's
+#: cost of a step; "n/a" where a backend does not report one.
+TABLE_COUNTERS = ("steps", "ms/step", "RHS", "Jac", "lin set-ups", "Newton iters")
 
 
 def markdown_table(rows) -> str:
-    out = ["| grid | unknowns | method | setting | total Vs | total Q | space Vs | space Q | "
-           "time Vs | time Q | solve [s] | steps | status |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    """Every run: its errors, solve time, :data:`TABLE_COUNTERS` and status."""
+    head = ["grid", "unknowns", "method", "setting", "total Vs", "total Q", "space Vs",
+            "space Q", "time Vs", "time Q", "solve [s]", *TABLE_COUNTERS, "status"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         e = [f"{r.error(kind, k):.2e}" if r.point.ok else "—"
              for kind in ("total", "space", "time") for k in KEYS]
-        p = r.point
+        p, c = r.point, r.counters
+        per_step = r.seconds_per_step
+        work = [f"{p.seconds:.3g}" if math.isfinite(p.seconds) else "n/a",
+                _count(p.steps, "n/a"),
+                f"{1e3 * per_step:.3g}" if math.isfinite(per_step) else "n/a",
+                *(_count(c[name], "n/a")
+                  for name in ("n_rhs", "n_jac", "n_lin_setups", "n_nonlin_iters"))]
         out.append(f"| {r.grid.spec} | {r.grid.unknowns} | {p.method} | {p.setting} | "
-                   f"{' | '.join(e)} | {p.seconds:.3g} | "
-                   f"{p.steps if p.steps is not None else '—'} | {p.status} |")
+                   f"{' | '.join(e)} | {' | '.join(work)} | {p.status} |")
     return "\n".join(out)
 
 

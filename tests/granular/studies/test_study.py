@@ -62,7 +62,8 @@ def test_study_writes_every_output_and_keeps_failures(tmp_path, capsys):
     assert list(rows[0]) == ["method", "setting", "error_Vs", "error_Q", "seconds", "steps",
                              "rhs_evals", "jac_evals", "status", "grid", "unknowns",
                              "error_total_Vs", "error_total_Q", "error_space_Vs",
-                             "error_space_Q"]
+                             "error_space_Q", "seconds_per_step", "lin_setups",
+                             "nonlin_iters"]
     by = {(r["grid"], r["method"], r["setting"]): r for r in rows}
     assert len(rows) == 2 * (2 * 2 + 2 * 2)
     assert {r["unknowns"] for r in rows} == {str(4 * 20), str(8 * 40)}
@@ -104,7 +105,28 @@ def test_study_writes_every_output_and_keeps_failures(tmp_path, capsys):
     assert record["summary"]["time_alone"]["0.001"]["adaptive"]["error_time_Vs"] <= 1e-3
     # No run on these grids reaches 1 % in Vs against the PDE: the summary says so.
     assert record["summary"]["targets"]["0.01/Vs"]["adaptive"] is None
+    # The counters beside the errors: CVODE reports no set-ups or Newton
+    # iterations through mol (n/a), BDF2 does; a run not made has none.
+    for r in rows:
+        if r["status"] == "ok":
+            assert float(r["seconds_per_step"]) == pytest.approx(
+                float(r["seconds"]) / int(r["steps"]), rel=1e-3)
+    assert by["x1", "cvode", "rtol=1e-05"]["lin_setups"] == ""
+    bdf2 = by["x1", "bdf2", "dt=0.1"]
+    assert int(bdf2["nonlin_iters"]) >= int(bdf2["steps"]) == 100
     text = (out / "work_precision.md").read_text()
+    cells = [[c.strip() for c in line.split("|")[1:-1]] for line in text.splitlines()
+             if line.startswith("| x")]
+    table = {tuple(c[:4]): c for c in cells}
+    head = [c.strip() for c in text.split("## Every run")[1].splitlines()[2].split("|")[1:-1]]
+    assert head[10:17] == ["solve [s]", "steps", "ms/step", "RHS", "Jac", "lin set-ups",
+                           "Newton iters"]
+    cvode = dict(zip(head, table["x1", "80", "cvode", "rtol=1e-05"]))
+    assert cvode["lin set-ups"] == cvode["Newton iters"] == "n/a" and int(cvode["RHS"]) > 0
+    bdf2 = dict(zip(head, table["x1", "80", "bdf2", "dt=0.1"]))
+    assert bdf2["steps"] == "100" and int(bdf2["Newton iters"]) >= 100
+    skipped = table["x2", "320", "euler", "dt=0.1"]
+    assert skipped[10:17] == ["n/a"] * 7 and "" not in skipped
     assert "time integration alone on x1 (4x20), target 0.0001 in Vs: fastest adaptive" in text
     assert "| 0.01 | Vs | none reaches it | none reaches it | — |" in text
     # the table says when, by which version, on what machine and by which command
