@@ -12,6 +12,7 @@ import math
 
 from mol.accuracy import csv_columns
 
+from . import equal_error as eq
 from .study import KEYS
 
 #: Targets of the summary (largest relative total error, per observable).
@@ -103,30 +104,68 @@ def summarise(rows, uncertainty: dict, scene_grid: str | None = None) -> dict:
                                           "resolvable": not note}
             lines.append(f"| {target:g}{note} | {key} | {describe(a, key)} | {describe(f, key)} | "
                          + (f"{ratio:.1f} |" if ratio else "— |"))
+    lines += ["", *equal_error_lines(rows, uncertainty, table)]
     a = cheapest(rows, HEADLINE_TARGET, None, False)
     f = cheapest(rows, HEADLINE_TARGET, None, True)
     ratio = f.point.seconds / a.point.seconds if a and f else None
+    both = eq.equal_error(rows, HEADLINE_TARGET, None)
     headline = (f"Total error {HEADLINE_TARGET:g} in both Vs and Q: fastest adaptive "
                 f"{describe(a)}; fastest fixed-step {describe(f)}"
-                + (f"; ratio fixed-step / adaptive {ratio:.1f}." if ratio else "."))
+                + (f"; ratio fixed-step / adaptive {ratio:.1f}." if ratio else ".") + " "
+                + eq.verdict(both, f"total error {HEADLINE_TARGET:g} in both Vs and Q"))
     time_lines, time_table = [], {}
     own = [r for r in rows if r.grid.spec == scene_grid] if scene_grid else []
     for target in TIME_TARGETS:
         ta, tf = (cheapest(own, target, "Vs", fx, kind="time") for fx in (False, True))
         tr = tf.point.seconds / ta.point.seconds if ta and tf else None
+        # one grid: the step ratio is the methods' alone, free of the space error
+        same = eq.equal_error(own, target, "Vs", kind="time")
         time_table[f"{target:g}"] = {"adaptive": _entry(ta, "time"),
                                      "fixed-step": _entry(tf, "time"),
-                                     "ratio_fixed_over_adaptive": tr}
+                                     "ratio_fixed_over_adaptive": tr,
+                                     "equal_error": eq.as_record(same)}
         if own:
             time_lines.append(
                 f"- time integration alone on {own[0].grid.label}, target {target:g} in Vs: "
                 f"fastest adaptive {describe(ta, 'Vs', 'time')}; fastest fixed-step "
-                f"{describe(tf, 'Vs', 'time')}" + (f"; ratio {tr:.1f}" if tr else ""))
+                f"{describe(tf, 'Vs', 'time')}" + (f"; ratio {tr:.1f}" if tr else "") + ". "
+                + eq.verdict(same, f"time error {target:g} in Vs"))
     return {"targets": table, "headline": {"target": HEADLINE_TARGET, "adaptive": _entry(a),
                                            "fixed-step": _entry(f),
-                                           "ratio_fixed_over_adaptive": ratio},
+                                           "ratio_fixed_over_adaptive": ratio,
+                                           "equal_error": eq.as_record(both)},
             "time_alone": time_table, "lines": lines, "headline_line": headline,
             "time_lines": time_lines}
+
+
+def equal_error_lines(rows, uncertainty: dict, table: dict) -> list:
+    """The time ratio and the step ratio at equal total error per target and
+    observable (:mod:`.equal_error`), as a markdown table; each target's
+    record goes into ``table[f"{target:g}/{key}"]["equal_error"]``."""
+    lines = ["At equal error, interpolated along each (method, grid) curve (error against "
+             "solve time, and against accepted steps, straight in log-log between "
+             "neighbouring settings), the cheapest curve of each family in time and, apart, "
+             "in steps. The step ratio is the methods' merit; the seconds per step on the "
+             "fastest curves (adaptive / fixed-step, their ratio) the implementations' cost "
+             "(<=: the curve's loosest run is already within the target, so a ratio over it "
+             "is a bound: >= or <=, ~ when both are):",
+             "",
+             "| target | observable | time: adaptive | time: fixed-step | time ratio | "
+             "steps: adaptive | steps: fixed-step | step ratio | cost per step, fastest |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for target in TARGETS:
+        for key in KEYS:
+            res = eq.equal_error(rows, target, key)
+            table.setdefault(f"{target:g}/{key}", {})["equal_error"] = eq.as_record(res)
+            note = " (not resolvable)" if target < 2 * uncertainty[key] else ""
+            cells = []
+            for m in eq.MEASURES:
+                cells += [r.text(m) if r else "none reaches it"
+                          for r in (res[m]["adaptive"], res[m]["fixed-step"])]
+                cells.append(eq.ratio_text(res[m]["ratio"]))
+            lines.append(f"| {target:g}{note} | {key} | {' | '.join(cells)} | "
+                         f"{eq.per_step_text(res)} |")
+    return lines
 
 
 def _num(x: float) -> str:
