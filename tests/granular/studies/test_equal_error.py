@@ -139,3 +139,34 @@ def test_a_real_study_reports_the_step_ratio_of_time_integration_alone(tmp_path)
     text = (out / "work_precision.md").read_text()
     assert "At equal time error 0.001 in Vs, fixed-step takes" in text
     assert f"and >= {steps['ratio_fixed_over_adaptive']['value']:.3g} times the steps" in text
+
+
+def test_the_committed_studies_give_the_documented_split():
+    """docs/studies.md: "the fixed-step methods need 6 to 27 times the steps"
+    and "a fixed-step step costs 2.5 to 10 times an adaptive one on the same
+    grid", from the committed 28 and 31.2 deg studies' CSVs."""
+    import re
+    from pathlib import Path
+
+    from problems.granular.studies.study_report import TARGETS
+
+    root = Path(__file__).resolve().parents[3]
+    steps, per_step = [], []
+    for folder in ("study_28deg", "study_31.2deg"):
+        rows = eq.rows_of_csv(root / "docs" / "accuracy" / folder / "work_precision.csv")
+        for target in TARGETS:
+            for key in ("Vs", "Q"):
+                res = eq.equal_error(rows, target, key)
+                if res["steps"]["ratio"]:
+                    steps.append(res["steps"]["ratio"]["value"])
+                t = res["seconds"]
+                if res["per_step"]["ratio"] and t["adaptive"].grid == t["fixed-step"].grid:
+                    per_step.append(res["per_step"]["ratio"])
+    doc = " ".join((root / "docs" / "studies.md").read_text().split())
+    shown = re.search(r"fixed-step methods need (\d+) to (\d+) times the steps", doc)
+    cost = re.search(r"a fixed-step step costs ([\d.]+) to ([\d.]+) times an adaptive one on "
+                     r"the same grid", doc)
+    assert shown and cost
+    assert (round(min(steps)), round(max(steps))) == tuple(int(v) for v in shown.groups())
+    assert (round(min(per_step), 1), round(max(per_step))) == (float(cost.group(1)),
+                                                               int(cost.group(2)))
