@@ -19,12 +19,15 @@ def replace_atomically(path: Path, write: Callable[[Path], None], tmp: Path | No
     try:
         write(tmp)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         # the temporary is this call's own; a failed write leaves no trace
         try:
             os.unlink(tmp)
         except OSError:
             pass
+        if isinstance(exc, OSError) and exc.filename != os.fspath(path):
+            # named after the file meant, not its temporary (or nothing)
+            raise write_failure(exc, path) from None
         raise
 
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -152,28 +153,44 @@ class RunWriter:
         self._series = self._profiles = None
         #: The end files written so far (names in the folder), as :meth:`close` goes.
         self.end_written: list[str] = []
+        #: Files the caller writes after the final ``run.json`` (the figures):
+        #: listed in it as written, until :meth:`write_record` says otherwise.
+        self.pending: tuple = ()
 
     # ------------------------------------------------------------ streaming
     def open(self) -> "RunWriter":
+        """``run.json`` ("running"), ``scene.toml`` (the header's
+        ``scene_toml``), the CSV files' headers and ``units.csv``.  A file
+        that cannot be written is an :class:`OSError` naming it; ``run.json``
+        then says ``failed`` and why, if it was written."""
         if self.out is None:
             return self
         self.out.mkdir(parents=True, exist_ok=True)
         self._write_json({**self.header, "state": "running", "started": _now()})
-        if "csv" in self.formats:
-            columns = {"timeseries.csv": ["t"] + [k for k in SCALARS if k in self.names]}
-            self._series = self._csv("timeseries.csv", columns["timeseries.csv"])
-            if any(k in self.names for k in PROFILES):
-                columns["profiles.csv"] = ["t", "z"] + [k for k in PROFILES if k in self.names]
-                self._profiles = self._csv("profiles.csv", columns["profiles.csv"])
-            write_csv(self.out / "units.csv", units_rows(columns))
+        try:
+            if "scene_toml" in self.header:
+                write_text_atomically(self.out / "scene.toml", self.header["scene_toml"])
+            if "csv" in self.formats:
+                columns = {"timeseries.csv": ["t"] + [k for k in SCALARS if k in self.names]}
+                self._series = self._csv("timeseries.csv", columns["timeseries.csv"])
+                if any(k in self.names for k in PROFILES):
+                    columns["profiles.csv"] = ["t", "z"] + [k for k in PROFILES
+                                                            if k in self.names]
+                    self._profiles = self._csv("profiles.csv", columns["profiles.csv"])
+                write_csv(self.out / "units.csv", units_rows(columns))
+        except OSError as exc:
+            self.fail(exc, {"state": "failed", "success": False, "t_reached": 0.0,
+                            "message": f"the run could not start: {disk_words(exc)}"})
+            raise
         return self
 
     def _csv(self, name: str, header: list[str]):
-        fh = open(self.out / name, "w", newline="")
+        path = self.out / name
+        fh = open(path, "w", newline="")
         self._files.append(fh)
-        wr = csv.writer(fh)
-        wr.writerow(header)
-        return fh, wr
+        stream = _Stream(fh, path)
+        stream.rows([header])
+        return stream, None
 
     def wants_state(self, t: float) -> bool:
         """Whether the whole field at output time ``t`` is kept (a solve over
@@ -189,15 +206,13 @@ class RunWriter:
         for k in self.names:
             self.rows[k].append(np.array(obs[k], dtype=float))
         if self._series is not None:
-            fh, wr = self._series
-            wr.writerow([_fmt(t)] + [_fmt(obs[k]) for k in SCALARS if k in self.names])
-            fh.flush()
+            self._series[0].rows([[_fmt(t)] + [_fmt(obs[k]) for k in SCALARS
+                                               if k in self.names]])
         if self._profiles is not None:
-            fh, wr = self._profiles
             cols = [obs[k] for k in PROFILES if k in self.names]
             z = self.system.grid.z_centres
-            wr.writerows([_fmt(t), _fmt(z[j])] + [_fmt(c[j]) for c in cols] for j in range(z.size))
-            fh.flush()
+            self._profiles[0].rows([_fmt(t), _fmt(z[j])] + [_fmt(c[j]) for c in cols]
+                                   for j in range(z.size))
         if self.wants_state(t) and u.size == self.system.grid.n:
             g = self.system.grid
             self.field_t.append(float(t))
@@ -209,41 +224,59 @@ class RunWriter:
     # --------------------------------------------------------------- ending
     def close(self, record: dict) -> None:
         """Write the end-of-run files and the final ``run.json`` (``record`` is
-        merged into the header; it must hold ``state``)."""
-        for fh in self._files:
-            fh.close()
-        self._files = []
+        merged into the header; it must hold ``state``).  A run ended before
+        its first output writes ``run.json`` alone.  A file that cannot be
+        written leaves ``run.json`` saying ``failed`` and why, and is raised
+        (an :class:`OSError` naming it)."""
+        self._close_csv()
         if self.out is None:
             return
         final, arrays = self._final(record)
         g = self.system.grid
-        if not self.t:                      # ended before its first output: run.json only
-            self._write_json(final)
-            return
         try:
-            if "csv" in self.formats and any(k in self.names for k in PROFILES + ("z_front",)):
+            if self.t and "csv" in self.formats and any(k in self.names
+                                                        for k in PROFILES + ("z_front",)):
                 kept = {k: arrays[k] for k in PROFILES + ("z_front",) if k in arrays}
                 write_npz(self.out / "profiles.npz", t=np.array(self.t), z=g.z_centres,
                           y=g.y_centres, z_faces=g.z_faces, y_faces=g.y_faces, **kept)
                 self.end_written.append("profiles.npz")
-            if "netcdf" in self.formats:
+            if self.t and "netcdf" in self.formats:
                 write_netcdf(self.out / "run.nc", np.array(self.t), arrays, g,
                              np.array(self.field_t), self.fields, final)
                 self.end_written.append("run.nc")
+            self._write_json(self._final(record)[0])    # listing the end files now there
         except OSError as exc:
             # run.json tells what happened, if there is room left for it (the
             # failed file's temporary is gone by now, which frees its space)
-            final.update(state="failed", success=False,
-                         message=f"the end files could not be written: {exc.strerror} "
-                                 f"({exc.filename}); {final.get('message', '')}".rstrip("; "))
-            self._write_last_word(final)
+            self.fail(exc, {**record, "state": "failed", "success": False,
+                            "message": f"{disk_words(exc)}; {record.get('message', '')}"
+                                       .rstrip("; ")})
             raise
-        self._write_json(final)
+
+    def _close_csv(self) -> None:
+        for fh in self._files:
+            try:
+                fh.close()
+            except OSError:         # a full disk: every whole row was flushed already
+                pass
+        self._files = []
+
+    def fail(self, exc: OSError, record: dict) -> None:
+        """A file could not be written (``exc``): the CSV files are closed and
+        ``run.json`` says so (``record``: its state, ``failed``, and message),
+        listing the files that exist; nothing further is drawn."""
+        self.pending = ()
+        self.write_record(record)
 
     def _final(self, record: dict) -> tuple[dict, dict]:
         """The final ``run.json`` record (``record`` merged into the header,
         with what was reached) and the arrays of the output times."""
         final = {**self.header, **record, "finished": _now(), "outputs_written": len(self.t)}
+        if isinstance(self.header.get("files"), list) and self.out is not None:
+            # what is there (and the figures about to be drawn), so that the
+            # record never lists a file a failure or a signal left unwritten
+            final["files"] = [f for f in self.header["files"] if f == "run.json"
+                              or f in self.pending or os.path.lexists(self.out / f)]
         arrays = {k: np.array(v) for k, v in self.rows.items()}
         if self.t:      # the scalars at the last output time (the steady state if it stopped there)
             final["final"] = {"t": self.t[-1], **{k: float(arrays[k][-1]) for k in SCALARS
@@ -256,9 +289,8 @@ class RunWriter:
         """The final ``run.json`` alone (``record`` merged into the header, as
         :meth:`close` writes it), over what it said before: for a run whose
         end files were cut short."""
-        for fh in self._files:
-            fh.close()
-        self._files = []
+        self._close_csv()
+        self.pending = ()
         if self.out is not None:
             self._write_last_word(self._final(record)[0])
 
@@ -274,7 +306,7 @@ class RunWriter:
             pass
         essentials = {k: final[k] for k in ("command", "state", "success", "message",
                                             "started", "finished", "t_reached",
-                                            "outputs_written") if k in final}
+                                            "outputs_written", "files") if k in final}
         try:
             with open(self.out / "run.json", "w") as fh:
                 fh.write(json.dumps(_jsonable(essentials), indent=2, default=str) + "\n")
@@ -284,6 +316,39 @@ class RunWriter:
     def _write_json(self, record: dict) -> None:
         write_text_atomically(self.out / "run.json", json.dumps(
             _jsonable(record), indent=2, allow_nan=False, default=str) + "\n")
+
+
+def disk_words(exc: OSError) -> str:
+    """A write failure in words: the cause and the file (the message of
+    :func:`~problems.granular.atomic.write_failure` names the file already)."""
+    why = exc.strerror or str(exc)
+    return why if exc.filename is None else f"{why} ({exc.filename})"
+
+
+class _Stream:
+    """A CSV file written row by row, each batch flushed.  When the disk is
+    full part way, the file is cut back to its last whole row, and the
+    error names the file."""
+
+    def __init__(self, fh, path: Path) -> None:
+        self.fh, self.path = fh, Path(path)
+        self.writer = csv.writer(fh)
+        self.size = 0           # bytes of whole rows on the disk
+
+    def rows(self, rows) -> None:
+        try:
+            self.writer.writerows(rows)
+            self.fh.flush()
+        except OSError as exc:
+            try:
+                os.truncate(self.path, self.size)
+            except OSError:
+                pass
+            raise write_failure(exc, self.path) from None
+        self.size = os.fstat(self.fh.fileno()).st_size
+
+    def close(self) -> None:
+        self.fh.close()
 
 
 def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dict) -> None:

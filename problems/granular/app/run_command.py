@@ -179,8 +179,6 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
                                formats=config.output.formats)
             signals.shield = True               # run.json "running" and scene.toml, whole
             writer.open()
-            if out is not None:
-                (out / "scene.toml").write_text(header["scene_toml"])
             signals.shield = static             # the answer below the threshold, whole
             signals.attach(writer)
             opened.update(writer=writer, params=params)
@@ -195,12 +193,17 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
                 raise
             signals.shield, signals.ending = False, True
             stopped = isinstance(exc, KeyboardInterrupt)
-            state = "interrupted" if stopped else "crashed"
-            how = f" ({exc})" if isinstance(exc, Aborted) else ""
+            at = f"at t = {writer.t[-1] if writer.t else 0:.6g}"
+            if isinstance(exc, OSError):        # a file the run writes as it goes (a full disk)
+                from .outputs import disk_words
+
+                state, words = "failed", f"failed {at}: {disk_words(exc)}"
+            else:
+                state = "interrupted" if stopped else "crashed"
+                how = f" ({exc})" if isinstance(exc, Aborted) else ""
+                words = f"{state} {at}{how}: {type(exc).__name__}: {exc}"
             record = {"state": state, "success": False, "integrated": True,
-                      "message": f"{state} at t = {writer.t[-1] if writer.t else 0:.6g}"
-                                 f"{how}: {type(exc).__name__}: {exc}",
-                      "t_reached": writer.t[-1] if writer.t else 0.0}
+                      "message": words, "t_reached": writer.t[-1] if writer.t else 0.0}
             _end_files(signals, writer, record, lambda: writer.close(record), [])
             raise
         signals.shield, signals.ending = False, True
@@ -233,20 +236,32 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
             if draw and signals.end_signal is None:
                 from .plots import plot_run
 
-                skipped = plot_run(sol, result.system.grid.z_centres, out,
-                                   result.params.angle_deg, t_steady=result.t_steady,
-                                   log_time=config.output.log_time,
-                                   fmt=config.output.plot_format,
-                                   stop=lambda: signals.end_signal is not None,
-                                   written=figures)
+                try:
+                    skipped = plot_run(sol, result.system.grid.z_centres, out,
+                                       result.params.angle_deg, t_steady=result.t_steady,
+                                       log_time=config.output.log_time,
+                                       fmt=config.output.plot_format,
+                                       stop=lambda: signals.end_signal is not None,
+                                       written=figures)
+                except OSError as exc:
+                    from .outputs import disk_words
+
+                    signals.shield = True       # the record that says so, whole
+                    writer.fail(exc, {**record, "state": "failed", "success": False,
+                                      "message": f"{disk_words(exc)}; "
+                                                 f"{record.get('message', '')}".rstrip("; ")})
+                    raise
                 if skipped:
                     print(f"granular-flow: not drawn: {'; '.join(skipped)}", file=sys.stderr)
+                if set(figures) != set(planned):
+                    writer.write_record(record)         # it lists only the figures drawn
 
         planned = []
         if draw:
             from .plots import run_figures
 
             planned = run_figures(sol.observables, config.output.plot_format)
+        writer.pending = tuple(planned)     # listed in the final run.json as it is written
         _end_files(signals, writer, record, end_files, figures, planned)
         if signals.end_signal is not None and not stopped:
             record = _cut_short(signals.end_signal, record, writer, figures, planned,

@@ -1,0 +1,93 @@
+"""``granular-flow`` on a disk that fills up while one named file is written
+(run in a subprocess by the fault-injection tests).
+
+``FAULT_FILE`` names the file (its temporary ``.NAME.tmp`` counts as it);
+the ``FAULT_OPEN``-th time it is opened for writing (default 1), its
+``FAULT_WRITE``-th write (default 1) raises ``OSError(ENOSPC)`` after half of
+its bytes went to the disk, as a full disk does.  ``run.nc`` and ``sweep.nc``,
+which the NetCDF library writes itself, fail in ``to_netcdf`` after a partial
+file as that library fails on a full disk ("NetCDF: HDF error")."""
+import builtins
+import errno
+import io
+import os
+import sys
+
+NAME = os.environ.get("FAULT_FILE", "")
+AT_OPEN = int(os.environ.get("FAULT_OPEN", "1"))
+AT_WRITE = int(os.environ.get("FAULT_WRITE", "1"))
+_opened = [0]
+
+
+def _is_target(path) -> bool:
+    try:
+        base = os.path.basename(os.fspath(path))
+    except TypeError:
+        return False
+    return base in (NAME, f".{NAME}.tmp")
+
+
+class _FillingFile:
+    """A file whose ``AT_WRITE``-th write finds the disk full."""
+
+    def __init__(self, fh) -> None:
+        self._fh = fh
+        self._writes = 0
+
+    def write(self, data):
+        self._writes += 1
+        if self._writes >= AT_WRITE:
+            self._fh.write(data[: len(data) // 2])
+            self._fh.flush()
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return self._fh.write(data)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._fh.close()
+        return False
+
+    def __iter__(self):
+        return iter(self._fh)
+
+    def __getattr__(self, name):
+        return getattr(self._fh, name)
+
+
+_real_open = builtins.open
+
+
+def _open(file, mode="r", *args, **kwargs):
+    fh = _real_open(file, mode, *args, **kwargs)
+    if any(c in mode for c in "wax+") and _is_target(file):
+        _opened[0] += 1
+        if _opened[0] == AT_OPEN:
+            return _FillingFile(fh)
+    return fh
+
+
+if NAME:
+    builtins.open = io.open = _open
+    if NAME.endswith(".nc"):
+        import xarray as xr
+
+        from problems.granular import atomic
+
+        real_to_netcdf = xr.Dataset.to_netcdf
+
+        def _to_netcdf(self, path=None, *args, **kwargs):
+            if path is not None and _is_target(path):
+                with _real_open(path, "wb") as fh:
+                    fh.write(b"\x89HDF partial")
+                raise RuntimeError("NetCDF: HDF error")
+            return real_to_netcdf(self, path, *args, **kwargs)
+
+        xr.Dataset.to_netcdf = _to_netcdf
+        atomic.NEARLY_FULL_BYTES = 1 << 62      # the library's error is read as a full disk
+
+if __name__ == "__main__":
+    from problems.granular.entry import entry
+
+    sys.exit(entry(sys.argv[1:]))
