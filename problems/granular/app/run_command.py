@@ -216,10 +216,14 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
             return outcome
         record = run_record(result)
         sol = result.solution
-        stopped = (writer.stopped_at is not None and result.t_steady is None
-                   and sol.t[-1] < _last_time(config))
+        # under mpiexec a signal to one rank stops every rank at the same
+        # output: each rank's record says so, not only the one signalled
+        received = _received_on_any_rank(signals.received, comm)
+        stopped = ((writer.stopped_at is not None or received is not None)
+                   and result.t_steady is None and sol.t[-1] < _last_time(config))
         if stopped:
-            words = SIGNAL_WORDS.get(signals.received, "a signal")
+            words = SIGNAL_WORDS.get(received, "a signal") + (
+                " to another rank" if signals.received is None else "")
             record.update(state="interrupted", success=False,
                           message=f"interrupted at t = {sol.t[-1]:.6g} ({words}); outputs up "
                                   f"to there are kept")
@@ -271,9 +275,21 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
         nan = np.full(sol.t.size, np.nan)
         series = np.array([sol.t, sol["Vs"], sol["Q"], sol.observables.get("h", nan)])
         return Outcome(params.angle_deg, record["state"], record["message"], record["verdict"],
-                       series, signals.received if stopped else None, tuple(notes),
+                       series, received if stopped else None, tuple(notes),
                        _summary(series, result.t_steady, config.numerics.backend,
                                 sol.stats.n_steps, sol.stats.wall_time))
+
+
+def _received_on_any_rank(received: int | None, comm) -> int | None:
+    """The signal that came to any rank of ``comm`` (``None``: none did;
+    without ``comm``, this process's).  Collective: every rank calls it once
+    its solve has returned."""
+    if comm is None or comm.Get_size() == 1:
+        return received
+    from mpi4py import MPI
+
+    got = comm.allreduce(int(received or 0), op=MPI.MAX)
+    return got or None
 
 
 def _end_files(signals: Signals, writer, record: dict, write, figures: list,
@@ -385,13 +401,14 @@ def report_run(out: Path, outcome: Outcome) -> int:
         print(outcome.summary)
     for note in outcome.notes:
         print(note)
-    print(f"outputs in {out}")
+    where = out if out is not None else "rank 0's folder"      # another rank writes nothing
+    print(f"outputs in {where}")
     if outcome.state == "interrupted":
-        print(f"granular-flow: interrupted: {outcome.message} (outputs kept in {out})",
+        print(f"granular-flow: interrupted: {outcome.message} (outputs kept in {where})",
               file=sys.stderr)
     elif outcome.state == "failed":
         print(f"granular-flow: integration failed: {outcome.message} (partial outputs kept in "
-              f"{out})", file=sys.stderr)
+              f"{where})", file=sys.stderr)
     return outcome.exit_status
 
 
