@@ -258,24 +258,3 @@ def rows_of_csv(path) -> list:
                        time={k: num(r[f"error_{k}"]) for k in KEYS})
                 for r in csv.DictReader(fh)]
 
-
-def main(argv=None) -> int:
-    """``python -m problems.granular.studies.equal_error CSV``: the equal-error
-    table and verdict of a study's ``work_precision.csv``."""
-    import argparse
-
-    from .study_report import HEADLINE_TARGET, equal_error_lines
-
-    ap = argparse.ArgumentParser(description=main.__doc__)
-    ap.add_argument("csv", help="a study's work_precision.csv")
-    args = ap.parse_args(argv)
-    rows = rows_of_csv(args.csv)
-    print("\n".join(equal_error_lines(rows, {k: 0.0 for k in KEYS}, {})))
-    print()
-    print(verdict(equal_error(rows, HEADLINE_TARGET, None),
-                  f"total error {HEADLINE_TARGET:g} in both Vs and Q"))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

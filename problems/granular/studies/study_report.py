@@ -264,3 +264,25 @@ def plot_total(rows, path, title: str, uncertainty: dict) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def main(argv=None) -> int:
+    """``python -m problems.granular.studies.study_report CSV``: the equal-error
+    table and verdict of a study's ``work_precision.csv`` (the CSV does not
+    hold the converged solution's uncertainty: no target is marked as not
+    resolvable)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("csv", help="a study's work_precision.csv")
+    args = ap.parse_args(argv)
+    rows = eq.rows_of_csv(args.csv)
+    print("\n".join(equal_error_lines(rows, {k: 0.0 for k in KEYS}, {})))
+    print()
+    print(eq.verdict(eq.equal_error(rows, HEADLINE_TARGET, None),
+                     f"total error {HEADLINE_TARGET:g} in both Vs and Q"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
