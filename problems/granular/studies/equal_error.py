@@ -189,8 +189,9 @@ def verdict(result: dict, what: str) -> str:
     "total error 0.001 in both Vs and Q"), and the cost-per-step part."""
     t, s = result["seconds"], result["steps"]
     if t["ratio"] is None and s["ratio"] is None:
-        missing = "fixed-step" if t["fixed-step"] is None else "adaptive"
-        return f"At equal {what}: no {missing} run reaches it."
+        missing = [name for name in ("adaptive", "fixed-step") if t[name] is None]
+        who = f"{missing[0]} run" if len(missing) == 1 else "run"
+        return f"At equal {what}: no {who} reaches it."
     parts = []
     for label, m, r in (("the time", "seconds", t), ("the steps", "steps", s)):
         if r["ratio"] is not None:

@@ -66,8 +66,12 @@ def test_a_loosest_run_within_the_target_bounds_the_ratio():
     assert res["steps"]["ratio"]["how"] == "at least"
     assert res["steps"]["ratio"]["value"] == pytest.approx(5 * 2 ** 0.5, rel=1e-12)
     assert eq.ratio_text(res["steps"]["ratio"]) == ">= 7.07"
-    # below every error: nobody reaches it
-    assert eq.equal_error(synthetic(), 1e-6, "Vs")["seconds"]["fixed-step"] is None
+    # below BDF2's errors only IDA reaches it; below every error nobody does
+    only_ida = eq.equal_error(synthetic(), 3e-4, "Vs")
+    assert eq.verdict(only_ida, "x") == "At equal x: no fixed-step run reaches it."
+    nobody = eq.equal_error(synthetic(), 1e-6, "Vs")
+    assert nobody["seconds"]["fixed-step"] is None and nobody["steps"]["adaptive"] is None
+    assert eq.verdict(nobody, "x") == "At equal x: no run reaches it."
 
 
 def test_the_summary_says_both_ratios():
