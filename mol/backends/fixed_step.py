@@ -1,6 +1,6 @@
 """Fixed-step integrators: forward Euler and classical RK4 (explicit, one
 tableau stepper), backward Euler, BDF2, the trapezoidal rule (``cn``) and
-TR-BDF2 (implicit, modified Newton on one reused sparse LU).
+TR-BDF2 (implicit, Newton on a reused LU).
 
 They exist to be compared with the adaptive backends at equal work, so they do
 exactly what their names say: every step has the same size ``h``, the largest
@@ -22,19 +22,33 @@ error (``O(h^4)``) is below that of every method here.
   ``h`` is also checked against the limit of ``df/du`` at the current state
   after the first step and every ``stability_check_every`` steps.  Numbers
   from an unstable run are never returned.
-* Implicit methods solve ``u - psi - h gamma f(t1, u) = 0`` per step by Newton
-  with the matrix ``I - h gamma J`` factorised by SuperLU (scipy ``splu``).
-  The factorisation is kept across steps while Newton converges (rate < 0.9
-  within ``max_newton`` iterations); when it does not, the step is solved
-  again from the same guess by full Newton (a new Jacobian and LU at every
-  iteration, which then serve the next steps); if that fails too, the step
-  size is too large for the problem's nonlinearity and the run stops saying so.  The Newton test is on
-  the weighted RMS norm of the correction with weights ``1/(rtol |u| + atol)``:
-  for these methods rtol and atol set the accuracy of each implicit solve,
-  not the step.  BDF2 starts with one backward-Euler step; the trapezoidal
-  schemes start with ``startup_steps`` of them (Rannacher), because the
-  trapezoidal rule does not damp the stiff part of an initial state that is
-  out of equilibrium.
+* Implicit methods solve ``u - psi - h gamma f(t1, u) = 0`` per step (and
+  stage) by Newton on ``I - h gamma J`` (:mod:`.fixed_step_newton`: band LU
+  when the pattern is narrow, the Jacobian and its factorisation kept across
+  steps while Newton converges, a new Jacobian when it does not, then full
+  Newton with a line search).  BDF2 starts with one backward-Euler step; the
+  trapezoidal schemes start with ``startup_steps`` of them (Rannacher),
+  because the trapezoidal rule does not damp the stiff part of an initial
+  state that is out of equilibrium.
+* Newton's stopping rule follows the method's own error: Newton stops when
+  its remaining error is below ``newton_fraction`` (0.1) of the step's local
+  truncation error, estimated from the difference of the corrector and an
+  explicit predictor of the step's order (see :mod:`.fixed_step_newton` for
+  the constants); rtol and atol only weight the components of that norm,
+  and set a floor (``newton_tol``, 0.01 in the weighted norm) that ends
+  Newton where the truncation error vanishes.  ``Solution.info`` reports the
+  largest ratio of Newton's remaining error to the estimate
+  (``newton_error_over_lte_max``).
+* Start procedure: if Newton fails on the first step, the first step is
+  taken instead as ``start_substeps + 1`` backward-Euler sub-steps
+  ``h/2^k, h/2^k, h/2^(k-1), ..., h/2`` (``k = start_substeps``, 6), each
+  solved from the state before it, so the grid and every later step stay as
+  named.  Leaving an initial state at rest is the hardest solve of such a
+  run (a regularised threshold crossed in every cell at once), and it is as
+  hard at small steps as at large ones.  A failure anywhere else says so and
+  why: a later step's guess is extrapolated from the last two steps, so a
+  smaller step brings it closer.
+* There is no error test: ``n_err_test_fails`` is 0 by construction.
 """
 from __future__ import annotations
 
@@ -43,14 +57,17 @@ import math
 import numpy as np
 
 from ..option_specs import Choice, Integer, Real
+from . import fixed_step_newton as newton
 from .base import BackendOutcome, UnknownOptionError
 
 OPTIONS = {
     "scheme": "beuler",
     "dt": None,               # the step size (required); the grid uses (t_end - t0)/N <= dt
-    "max_newton": 8,          # Newton iterations with the stored LU (implicit)
-    "max_newton_full": 40,    # then full-Newton iterations before giving up (implicit)
-    "newton_tol": 0.01,       # weighted RMS norm of the last correction (implicit)
+    "max_newton": 8,          # Newton iterations per modified-Newton stage (implicit)
+    "max_newton_full": 150,   # then full-Newton iterations before giving up (implicit)
+    "newton_fraction": 0.1,   # Newton's error below this fraction of the truncation error
+    "newton_tol": 0.01,       # and a correction below this (weighted RMS norm) ends it too
+    "start_substeps": 6,      # first step by sub-steps down to h/2^k if Newton fails (0: never)
     "max_steps": 5_000_000,   # refuse a grid with more steps than this
     "startup_steps": 2,       # cn, trbdf2: backward-Euler steps first (Rannacher)
     "blowup_factor": 1e6,     # explicit: max|u| above this times the scale is a blow-up
@@ -69,7 +86,7 @@ TABLEAUX = {
 }
 IMPLICIT = ("beuler", "bdf2", "cn", "trbdf2")
 #: TR-BDF2's stage fraction, 2 - sqrt(2): both stages then share ``h gamma / 2``.
-TRBDF2_GAMMA = 2.0 - math.sqrt(2.0)
+TRBDF2_GAMMA = newton.TRBDF2_GAMMA
 SCHEMES = tuple(TABLEAUX) + IMPLICIT
 #: Allowed values of every option (:mod:`mol.option_specs`); ``dt`` in the
 #: system's time unit.
@@ -78,7 +95,9 @@ OPTION_SPECS = {
     "dt": Real(0.0, open_low=True, note="the step size"),
     "max_newton": Integer(1),
     "max_newton_full": Integer(1),
+    "newton_fraction": Real(0.0, open_low=True, high=1.0, note="of the truncation error"),
     "newton_tol": Real(0.0, open_low=True),
+    "start_substeps": Integer(0, 30, "0: no start procedure"),
     "max_steps": Integer(1),
     "startup_steps": Integer(0),
     "blowup_factor": Real(0.0, open_low=True),
@@ -103,6 +122,12 @@ def validate(options) -> None:
     for name in ("max_newton", "max_newton_full", "max_steps", "power_iterations"):
         if int(options[name]) < 1:
             raise UnknownOptionError(f"{name} = {options[name]!r} is invalid: allowed an integer >= 1")
+    if not 0 <= int(options["start_substeps"]) <= 30:
+        raise UnknownOptionError(f"start_substeps = {options['start_substeps']!r} is invalid: "
+                                 f"allowed an integer in [0, 30] (0: no start procedure)")
+    if not 0 < float(options["newton_fraction"]) <= 1:
+        raise UnknownOptionError(f"newton_fraction = {options['newton_fraction']!r} is invalid: "
+                                 f"allowed a number in (0, 1]")
     if int(options["startup_steps"]) < 0:
         raise UnknownOptionError(f"startup_steps = {options['startup_steps']!r} is invalid: "
                                  f"allowed an integer >= 0")
@@ -249,60 +274,77 @@ def _explicit(system, times, u, h, n_steps, options, recorder) -> BackendOutcome
                           last_step=h, extra=info)
 
 
-class _NewtonMatrix:
-    """``I - h gamma J`` factorised once and reused until Newton stalls."""
-
-    def __init__(self, system, n: int) -> None:
-        import scipy.sparse as sp
-
-        self.system, self.eye = system, sp.identity(n, format="csc")
-        self.lu, self.n_factor, self.hg = None, 0, None
-
-    def refresh(self, t, u, hg) -> None:
-        from scipy.sparse.linalg import splu
-
-        jac = self.system.pattern.to_csc(self.system.jacobian(t, u))
-        self.lu = splu((self.eye - hg * jac).tocsc())
-        self.hg = hg
-        self.n_factor += 1
-
-
 def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> BackendOutcome:
     scheme = options["scheme"]
-    max_newton, tol = int(options["max_newton"]), float(options["newton_tol"])
+    max_newton, max_full = int(options["max_newton"]), int(options["max_newton_full"])
+    fraction, floor = float(options["newton_fraction"]), float(options["newton_tol"])
     t_start = float(times[0])
     t = t_start
     f = system.rhs(t, u)
     u_prev = None
-    matrix = _NewtonMatrix(system, u.size)
+    matrix = newton.NewtonMatrix(system)
+    matrix.new_jacobian(t, u)
     outputs = _Outputs(times, recorder)
-    iters = fails = 0
-    info = {"dt": h, "n_grid_steps": n_steps}
+    count = {"iters": 0, "fails": 0, "ratio": 0.0, "substepped": []}
+    info = {"dt": h, "n_grid_steps": n_steps, "linear_solver": matrix.kind,
+            "error_test": "none (fixed step)"}
 
     def stats(status, message, steps, **kw):
-        return BackendOutcome(status, message, n_steps=steps, n_lin_setups=matrix.n_factor,
-                              n_nonlin_fails=fails, n_nonlin_iters=iters,
-                              extra={**info, "lu_factorisations": matrix.n_factor}, **kw)
+        return BackendOutcome(
+            status, message, n_steps=steps, n_lin_setups=matrix.n_factor,
+            n_nonlin_fails=count["fails"], n_nonlin_iters=count["iters"], n_err_test_fails=0,
+            extra={**info, "lu_factorisations": matrix.n_factor,
+                   "substepped_steps": count["substepped"],
+                   "newton_error_over_lte_max": count["ratio"]}, **kw)
 
-    def solve(t_stage, guess, psi):
-        """One implicit equation ``u - psi - hg f(t_stage, u) = 0``: modified
-        Newton on the stored LU, then, if that stalls (a stale LU, or too
-        nonlinear for one Jacobian per step), full Newton."""
-        nonlocal fails
-        out = _modified_newton(system, matrix, t_stage, guess, psi, matrix.hg, weights,
-                               max_newton, tol)
-        if out[2]:
-            return out
-        fails += 1
-        full = _full_newton(system, matrix, t_stage, guess, psi, matrix.hg, weights,
-                            int(options["max_newton_full"]), tol)
-        return full[:4] + (out[4] + full[4],)
+    def implicit(t_stage, guess, psi, hg, pred, factor, fallback=None):
+        weights = 1.0 / (rtol * np.abs(guess) + atol)
+        tol = newton.Tolerance(matrix, pred, factor, weights, fraction, floor)
+        res, failed = newton.solve(system, matrix, t_stage, guess, psi, hg, weights, tol,
+                                   max_newton, max_full, fallback)
+        count["iters"] += res.iterations
+        count["fails"] += failed
+        if res.ok and fraction * res.lte > floor:    # where the floor does not decide
+            count["ratio"] = max(count["ratio"], res.newton_error / res.lte)
+        return res
 
-    def failed(t_stage, step, rate, k):
+    def euler(t0, u0, f0, s, guess):
+        """One backward-Euler step of size ``s`` from ``(t0, u0)``."""
+        return implicit(t0 + s, guess, u0, s, u0 + s * f0, BE_FACTOR, u0)
+
+    def substeps(t1):
+        """The step from ``(t, u)`` as backward-Euler sub-steps ``h/2^k, h/2^k,
+        h/2^(k-1), ..., h/2``: each starts close to the state before it."""
+        k = int(options["start_substeps"])
+        sizes = [h / 2 ** k] + [h / 2 ** j for j in range(k, 0, -1)]
+        ts, us, fs = t, u, f
+        for i, s in enumerate(sizes):
+            res = euler(ts, us, fs, s, us)
+            if not res.ok:
+                return res, ts + s, s
+            ts, us, fs = (t1 if i == len(sizes) - 1 else ts + s), res.u, res.f
+        return res, t1, sizes[-1]
+
+    def failed(res, t_stage, step, size=None):
+        k = int(options["start_substeps"])
+        if size is not None:
+            advice = (f"the step retaken as {k + 1} backward-Euler sub-steps (the smallest "
+                      f"h/2^{k}) failed at one of size {size:.3g}, which starts from the "
+                      f"last state whatever dt is, so a smaller dt does not bring its guess "
+                      f"closer: allow more iterations (max_newton_full) or smaller first "
+                      f"sub-steps (start_substeps)")
+        elif step == 0:
+            advice = ("the first step's guess is the initial state at every dt, so a smaller "
+                      "dt does not bring it closer: allow more iterations (max_newton_full) or "
+                      "the start procedure (start_substeps > 0)")
+        else:
+            advice = ("the guess is extrapolated from the last two steps, off by O(h^2), so "
+                      "a smaller dt brings it closer; or allow more iterations "
+                      "(max_newton_full)")
         return stats(-3, f"{scheme}: Newton did not converge at t = {t_stage:.6g} (step "
                      f"{step + 1} of {n_steps}, h = {h:.3g}) even with a new Jacobian at "
-                     f"every iteration (rate {rate:.2f} after {k} iterations): the fixed "
-                     f"step is too large for the nonlinearity here; take a smaller dt",
+                     f"every iteration and a line search (rate {res.rate:.2f} after "
+                     f"{res.iterations} iterations): {advice}",
                      step, reason="newton-failure", t_fail=t, last_step=h)
 
     # Rannacher's start for the trapezoidal schemes: backward-Euler steps damp
@@ -310,32 +352,44 @@ def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> Ba
     # trapezoidal rule (|R(-inf)| = 1) would carry along; a fixed number of
     # them keeps the order two.
     startup = int(options["startup_steps"]) if scheme in ("cn", "trbdf2") else 0
+    g = TRBDF2_GAMMA
     for step in range(n_steps):
         t1 = t_start + (step + 1) * h
-        if scheme == "beuler" or step < startup or (scheme == "bdf2" and u_prev is None):
-            gamma, psi = 1.0, u
-        elif scheme == "bdf2":
-            gamma, psi = 2.0 / 3.0, (4.0 * u - u_prev) / 3.0
-        elif scheme == "cn":
-            gamma, psi = 0.5, u + 0.5 * h * f
-        else:   # TR-BDF2: a trapezoidal stage to t + g h, then BDF2 through it
-            gamma, psi = TRBDF2_GAMMA / 2.0, None
-        hg = h * gamma
         guess = u if u_prev is None else 2.0 * u - u_prev
-        weights = 1.0 / (rtol * np.abs(u) + atol)
-        if matrix.lu is None or matrix.hg != hg:
-            matrix.refresh(t1, guess, hg)
-        if psi is None:
-            g = TRBDF2_GAMMA
-            stage, _, ok, rate, k = solve(t + g * h, u + g * guess - g * u, u + hg * f)
-            iters += k
-            if not ok:
-                return failed(t + g * h, step, rate, k)
-            psi = (stage - (1 - g) ** 2 * u) / (g * (2 - g))
-        u_new, f_new, ok, rate, k = solve(t1, guess, psi)
-        iters += k
-        if not ok:
-            return failed(t1, step, rate, k)
+        # the order-2 predictor of the error estimate: the explicit midpoint
+        # rule (first step: none, the estimate is first-order)
+        pred2 = None if u_prev is None else u_prev + 2.0 * h * f
+        if scheme == "beuler" or step < startup or (scheme == "bdf2" and u_prev is None):
+            res = euler(t, u, f, h, guess)
+        elif scheme == "bdf2":
+            res = implicit(t1, guess, (4.0 * u - u_prev) / 3.0, 2.0 * h / 3.0, pred2,
+                           newton.predictor_factor(newton.ERROR_CONSTANT["bdf2"], -1 / 3), u)
+        elif scheme == "cn":
+            pred, factor = (u + h * f, BE_FACTOR) if pred2 is None else \
+                (pred2, newton.predictor_factor(newton.ERROR_CONSTANT["cn"], -1 / 3))
+            res = implicit(t1, guess, u + 0.5 * h * f, 0.5 * h, pred, factor, u)
+        else:   # TR-BDF2: a trapezoidal stage to t + g h, then BDF2 through it
+            hg = 0.5 * g * h
+            if u_prev is None:
+                pred, factor = u + g * h * f, BE_FACTOR
+            else:   # the quadratic through u_prev, u and f, at t + g h
+                pred = u + g * h * f + g * g * (u_prev - u + h * f)
+                factor = newton.predictor_factor(g ** 3 / 12, -g * g * (1 + g) / 6)
+            stage = implicit(t + g * h, u + g * (guess - u), u + hg * f, hg, pred, factor, u)
+            if not stage.ok:
+                return failed(stage, t + g * h, step)
+            pred, factor = (u + h * f, BE_FACTOR) if pred2 is None else \
+                (pred2, newton.predictor_factor(newton.ERROR_CONSTANT["trbdf2"], -1 / 3))
+            res = implicit(t1, guess, (stage.u - (1 - g) ** 2 * u) / (g * (2 - g)), hg,
+                           pred, factor, stage.u)
+        if not res.ok and int(options["start_substeps"]) > 0:
+            count["substepped"].append(step)
+            res, t_stage, size = substeps(t1)
+            if not res.ok:
+                return failed(res, t_stage, step, size)
+        if not res.ok:
+            return failed(res, t1, step)
+        u_new, f_new = res.u, res.f
         if outputs.emit(t, h, u, f, u_new, f_new):
             return stats(1, f"stopped by an observer at t = {t1:.6g}", step + 1)
         u_prev, u, f, t = u, u_new, f_new, t1
@@ -343,63 +397,6 @@ def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> Ba
     return stats(0, "reached the final time", n_steps, reason="done", last_step=h)
 
 
-def _wrms(x, weights) -> float:
-    return float(np.sqrt(np.mean((x * weights) ** 2)))
-
-
-def _modified_newton(system, matrix, t1, guess, psi, hg, weights, max_newton, tol):
-    """Solve ``u - psi - hg f(t1, u) = 0`` from ``guess`` with the stored LU;
-    a contraction rate above 0.9 is a failure.  Returns ``(u, f(t1, u),
-    converged, rate, iterations)``, ``f`` from the converged equation,
-    ``(u - psi) / hg``."""
-    u = guess.copy()
-    previous, rate = None, 0.0
-    for k in range(1, max_newton + 1):
-        du = matrix.lu.solve(-(u - psi - hg * system.rhs(t1, u)))
-        u += du
-        norm = _wrms(du, weights)
-        if not math.isfinite(norm):
-            return u, None, False, math.inf, k
-        if previous is not None and previous > 0:
-            rate = norm / previous
-            if rate > 0.9:
-                return u, None, False, rate, k
-        # Converged when the correction, extrapolated over the remaining
-        # iterations of a linearly converging sequence, is below tol.
-        if norm * (rate / (1 - rate) if rate else 1.0) < tol:
-            return u, (u - psi) / hg, True, rate, k
-        previous = norm
-    return u, None, False, rate, max_newton
-
-
-def _full_newton(system, matrix, t1, guess, psi, hg, weights, max_newton, tol):
-    """The same equation by Newton with a new Jacobian and LU at every
-    iteration and a backtracking line search on the weighted residual norm
-    (Armijo, step halved up to 12 times).  A regularised threshold in ``f``
-    makes the residual nearly a kink, and plain Newton cycles there; the
-    line search is what makes it converge."""
-    u = guess.copy()
-    residual = u - psi - hg * system.rhs(t1, u)
-    r_norm, rate, previous = _wrms(residual, weights), 0.0, None
-    for k in range(1, max_newton + 1):
-        matrix.refresh(t1, u, hg)
-        du = matrix.lu.solve(-residual)
-        norm = _wrms(du, weights)
-        if not math.isfinite(norm):
-            return u, None, False, math.inf, k
-        if norm < tol:
-            u = u + du
-            return u, (u - psi) / hg, True, rate, k
-        if previous:
-            rate = norm / previous
-        previous = norm
-        lam = 1.0
-        for _ in range(12):
-            trial = u + lam * du
-            trial_residual = trial - psi - hg * system.rhs(t1, trial)
-            trial_norm = _wrms(trial_residual, weights)
-            if trial_norm <= (1.0 - 1e-4 * lam) * r_norm:
-                break
-            lam *= 0.5
-        u, residual, r_norm = trial, trial_residual, trial_norm
-    return u, None, False, rate, max_newton
+#: The truncation error of a backward-Euler step per unit of its difference
+#: from the explicit Euler predictor: C / (C - c) with C = 1/2, c = -1/2.
+BE_FACTOR = newton.predictor_factor(newton.ERROR_CONSTANT["beuler"], -0.5)

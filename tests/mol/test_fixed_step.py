@@ -159,12 +159,15 @@ def test_implicit_methods_converge_at_their_order_on_the_channel(method, referen
 def test_trapezoidal_rule_needs_its_backward_euler_start_on_the_channel():
     """From rest, f(u0) has a large stiff part (gravity switched on against a
     static pile).  The trapezoidal step carries it along (|R(-inf)| = 1): it
-    then needs f(u1) = -f(u0) there, which the saturating yield stress cannot
-    give at small delta, so Newton fails, and says where.  Two backward-Euler
-    steps first (the default, Rannacher's start) damp it."""
+    then needs f(u1) = -f(u0) there, which the saturating yield stress gives
+    only by a large excursion.  The globalised Newton gets through it, but the
+    bare scheme is then wrong by 15 % at t = 0.5; two backward-Euler steps
+    first (the default, Rannacher's start) damp the stiff part and the error
+    falls to 0.06 %."""
+    ref = mol.solve(GranularChannel(coarse(28)), [0, 0.5, 1], rtol=1e-10, atol=1e-14)
     bare = mol.solve(GranularChannel(coarse(28)), [0, 0.5, 1], method="cn", dt=0.05,
                      startup_steps=0)
-    assert not bare.success and bare.stats.reason == "newton-failure"
-    assert "t = " in bare.message and "h = 0.05" in bare.message and bare.t_fail is not None
     started = mol.solve(GranularChannel(coarse(28)), [0, 0.5, 1], method="cn", dt=0.05)
-    assert started.success, started.message
+    assert bare.success and started.success, (bare.message, started.message)
+    assert max_rel_error(bare, ref, "Vs") > 0.05
+    assert max_rel_error(started, ref, "Vs") < 0.005
