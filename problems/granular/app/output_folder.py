@@ -394,6 +394,10 @@ class OutputFolder:
         tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=self.path))
         try:
             yield tmp
+        except OSError as exc:
+            named = _named(exc, tmp, self.path)
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise named from None
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
@@ -405,9 +409,16 @@ class OutputFolder:
         if taken and not self.overwrite:
             raise InputError(f"{self.flag} {self.path}: {', '.join(taken)} appeared there while "
                              f"the command ran and is kept; the new outputs are in {tmp}")
+        # an earlier run's files (its record lists them) that this one does not
+        # write again go, so that the folder holds one run's outputs
+        earlier = self.owned() if self.overwrite and self.record is not None else set()
         for n in names:
             os.replace(tmp / n, self.path / n)
         tmp.rmdir()
+        for n in sorted(earlier - set(names) - {LOG_NAME}):
+            p = self.path / n
+            if p.is_file() and not p.is_symlink():
+                p.unlink()
 
     # ------------------------------------------------------------- ending
     def release(self) -> None:
@@ -432,6 +443,32 @@ class OutputFolder:
     def __exit__(self, *exc) -> bool:
         self.release()
         return False
+
+
+def _named(exc: OSError, tmp: Path, folder: Path) -> OSError:
+    """A write failure in the staging folder ``tmp`` named after the file of
+    ``folder`` it was for: the file the error names, else the one written
+    last (a full disk fails a write, which names no file)."""
+    from ..atomic import write_failure
+
+    name = None
+    if exc.filename is not None and Path(os.path.abspath(exc.filename)).parent == tmp:
+        name = Path(exc.filename).name
+    elif exc.filename is None:
+        try:
+            entries = [e for e in os.scandir(tmp) if e.is_file()]
+            name = max(entries, key=lambda e: e.stat().st_mtime_ns).name if entries else None
+        except OSError:
+            pass
+    return exc if name is None else write_failure(exc, folder / name)
+
+
+def record_of(command: list, names, **extra) -> dict:
+    """What a command's record file says so that a later ``--overwrite`` may
+    replace its files: the command and the files it writes (``names``; see
+    :meth:`OutputFolder.owned`)."""
+    return {"command": list(command), "files": [n for n in names if not n.endswith(".tmp")],
+            **extra}
 
 
 def claim_new(base, *, flag: str = "--out", names=RUN_FILES,

@@ -7,21 +7,23 @@ import sys
 
 from ...model import converged as pde
 from ...studies import budget, study
-from ..output_folder import LOG_NAME, claim_out, folder_label
+from ..output_folder import LOG_NAME, claim_out, folder_label, record_of
 from ..runner import _jsonable, _versions
 from ..solver_log import SolverLog
-from .common import cache_of, checked_scene
+from .common import cache_of, cache_writes, checked_scene
 
 #: The files the command writes into its --out folder (what --overwrite replaces).
 BUDGET_FILES = ("error_budget.md", "error_budget.json", LOG_NAME)
+#: The budget's record: ``"files"`` lists what a later --overwrite may replace.
+BUDGET_RECORD = "error_budget.json"
 
 
 def budget_command(args, command) -> int:
     t_end, params = checked_scene(args, scale=4)     # the refined grid of its space part
     cache = cache_of(args)
-    with claim_out(args.out, overwrite=args.overwrite, names=BUDGET_FILES,
+    with claim_out(args.out, overwrite=args.overwrite, names=BUDGET_FILES, record=BUDGET_RECORD,
                    default=f"budget_theta_{folder_label(args.angle)}") as folder, \
-            SolverLog(folder.path, replace=args.overwrite):
+            SolverLog(folder.path, replace=args.overwrite), cache_writes(cache):
         return _budget(args, t_end, command, params, cache, folder)
 
 
@@ -84,7 +86,8 @@ def _write_budget(command, params, times, result, folder, state) -> str:
             f"# Error budget: {title}\n\n{stopped}Error: max over the output times "
             f"{', '.join(f'{t:g}' for t in times[1:])} of the relative error.\n\n{table}\n")
         (tmp / "error_budget.json").write_text(json.dumps(
-            {"command": command, **state, "scene": params.describe(), "times": list(times),
+            {**record_of(command, BUDGET_FILES), **state, "scene": params.describe(),
+             "times": list(times),
              "budget": _jsonable(result), "versions": _versions()},
             indent=2, default=str) + "\n")
     return table

@@ -3,6 +3,8 @@ the flags, the adaptive methods a ``--methods`` or ``--backend`` may name.
 Units: lengths in d, times in sqrt(d/g)."""
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import mol
 from mol.accuracy import ReferenceCache
 
@@ -21,6 +23,20 @@ def cache_of(args) -> ReferenceCache:
     path = args.cache or study.default_cache()
     check_target(path, "--cache")
     return ReferenceCache(path)
+
+
+@contextmanager
+def cache_writes(cache: ReferenceCache):
+    """A write failure that names no file (a full disk fails a write, not an
+    open) while references are computed and stored is said as the cache
+    folder's: an :class:`OSError` naming it."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is not None:
+            raise
+        raise OSError(exc.errno, f"the reference cache could not be written: "
+                                 f"{exc.strerror or exc}", str(cache.directory)) from None
 
 
 def checked_scene(args, scale: float = 1.0):

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from ...studies import study
 from ..solver_log import SolverLog
-from .common import cache_of, checked_scene
+from .common import cache_of, cache_writes, checked_scene
 
 
 def reference_command(args, command) -> int:
     t_end, params = checked_scene(args, scale=1 if args.kind == "time" else 4)
     times = study.study_times(t_end)
     cache = cache_of(args)
-    with SolverLog(None):           # no output folder: a temporary log, named if used
+    with SolverLog(None), cache_writes(cache):      # no output folder: a temporary log
         return _reference(args, params, times, cache)
 
 

@@ -8,10 +8,20 @@ import sys
 
 from ..provenance import generated_by
 from ...errors import InputError
-from ..output_folder import LOG_NAME, claim_out
+from ..output_folder import LOG_NAME, claim_out, record_of
 from ..runner import _versions
 from ..solver_log import SolverLog
 from .common import check_adaptive
+
+
+#: The figures (each with its data, ``.csv``) the command writes.
+FIGURES = ("fig2a_wall_profiles", "fig2b_wall_profiles", "fig2c_wall_profiles", "fig3_Vs_Q",
+           "fig4_h_lambda", "fig5_field")
+#: The command's record: ``"files"`` lists what a later --overwrite may replace.
+REPRODUCE_RECORD = "reproduce.json"
+#: Every file the command writes into its --out folder (what --overwrite replaces).
+REPRODUCE_FILES = (REPRODUCE_RECORD, "paper_claims.md", *(f"{f}.png" for f in FIGURES),
+                   *(f"{f}.csv" for f in FIGURES), "fig5_frontier.csv", LOG_NAME)
 
 
 def reproduce_command(args, command) -> int:
@@ -24,8 +34,8 @@ def reproduce_command(args, command) -> int:
         spacing = reproduce.QUICK_SPACING_D if args.quick else reproduce.DEFAULT_SPACING_D
     if spacing is not None and not (math.isfinite(spacing) and 0.01 <= spacing <= 5):
         raise InputError(f"--spacing = {spacing!r} is invalid: allowed 0.01 <= spacing <= 5 (d)")
-    with claim_out(args.out, overwrite=args.overwrite, names=(LOG_NAME,),
-                   default="reproduce") as folder, \
+    with claim_out(args.out, overwrite=args.overwrite, names=REPRODUCE_FILES,
+                   record=REPRODUCE_RECORD, default="reproduce") as folder, \
             SolverLog(folder.path, replace=args.overwrite):
         return _reproduce(args, command, spacing, folder)
 
@@ -104,8 +114,9 @@ def _write_reproduce(args, command, spacing, runs, tmp) -> list:
 def _write_record(args, command, spacing, runs, tmp, items, figures, state) -> None:
     """``reproduce.json``: the runs (those finished, when ``state`` says
     interrupted), the claims and the figures."""
+    files = REPRODUCE_FILES if state["state"] == "finished" else (REPRODUCE_RECORD, LOG_NAME)
     (tmp / "reproduce.json").write_text(json.dumps({
-        "command": command, **state, "spacing_d": spacing, "backend": args.backend,
+        **record_of(command, files), **state, "spacing_d": spacing, "backend": args.backend,
         "claims": items, "figures": figures,
         "runs": {f"{a:g}": {"scene": r.params.describe(), "success": r.solution.success,
                             "message": r.solution.message, "stats": r.solution.stats.as_dict(),

@@ -8,7 +8,7 @@ from ..provenance import generated_by
 from ...errors import InputError
 from ...studies import stress
 from ...studies.stress_report import STRESS_FILES, regularisation_convergence, run_suite, write
-from ..output_folder import LOG_NAME, claim_out
+from ..output_folder import LOG_NAME, claim_out, record_of
 from ..solver_log import SolverLog
 
 
@@ -30,7 +30,7 @@ def stress_command(args, command) -> int:
 
     # the cases' processes inherit the log as their standard output
     with claim_out(args.out, overwrite=args.overwrite, names=(*STRESS_FILES, LOG_NAME),
-                   default="stress") as folder, \
+                   record="stress.json", default="stress") as folder, \
             SolverLog(folder.path, replace=args.overwrite):
         return _stress(args, command, cases, methods, folder)
 
@@ -76,14 +76,16 @@ def _stress(args, command, cases, methods, folder) -> int:
                       f"{progress.total} runs: the tables hold the finished runs only. "
                       + header, regularisation_convergence(cases, finished.get("refs") or
                                                            [None] * len(cases)),
-                      {"state": "interrupted", "signal": what, "runs_finished": len(rows),
+                      {**record_of(command, (*STRESS_FILES, LOG_NAME)),
+                       "state": "interrupted", "signal": what, "runs_finished": len(rows),
                        "runs_planned": progress.total})
             print(f"granular-flow: interrupted ({what}) after {len(rows)} of {progress.total} "
                   f"runs; kept the finished runs in {out} ({', '.join(STRESS_FILES)})",
                   file=sys.stderr)
             return exit_of(signum)
         with signals.deferred(), folder.staged() as tmp:
-            write(rows, tmp, header, regularisation_convergence(cases, refs))
+            write(rows, tmp, header, regularisation_convergence(cases, refs),
+                  {**record_of(command, (*STRESS_FILES, LOG_NAME)), "state": "finished"})
     failed_checks = [r for r in rows if r.get("check_ok") is False]
     print(f"{len(rows)} runs, {sum(r['status'] == 'finished' for r in rows)} finished, "
           f"{len(failed_checks)} checks failed; outputs in {out}")

@@ -12,16 +12,18 @@ from ..provenance import generated_by
 from ...errors import InputError
 from ...model import converged as pde
 from ...studies import study, study_report
-from ..output_folder import LOG_NAME, claim_out, folder_label
+from ..output_folder import LOG_NAME, claim_out, folder_label, record_of
 from ..runner import _versions
 from ..run_command import Aborted
 from ..size_guard import check_size
 from ..solver_log import SolverLog, petsc_of_methods
-from .common import cache_of, check_adaptive, checked_scene
+from .common import cache_of, cache_writes, check_adaptive, checked_scene
 
 #: The files the command writes into its --out folder (what --overwrite replaces).
 STUDY_FILES = ("work_precision.csv", "work_precision.png", "work_precision_time.png",
                "work_precision.md", "work_precision.json")
+#: The study's record: ``"files"`` lists what a later --overwrite may replace.
+STUDY_RECORD = "work_precision.json"
 
 
 def _check_study_args(args, t_end: float) -> tuple[list, list, list, list]:
@@ -66,8 +68,10 @@ def study_command(args, command) -> int:
     specs = _check_grids(args, params)
     cache = cache_of(args)
     with claim_out(args.out, overwrite=args.overwrite, names=(*STUDY_FILES, LOG_NAME),
+                   record=STUDY_RECORD,
                    default=f"study_theta_{folder_label(args.angle)}") as folder, \
-            SolverLog(folder.path, petsc=petsc_of_methods(adaptive), replace=args.overwrite):
+            SolverLog(folder.path, petsc=petsc_of_methods(adaptive), replace=args.overwrite), \
+            cache_writes(cache):
         return _study(args, t_end, command, params, specs, adaptive, fixed, tolerances, dts,
                       cache, folder)
 
@@ -212,7 +216,8 @@ def _write_study(args, command, params, grids, rows, summary, converged, uncerta
         + "\n\n## Time integration alone\n\n" + ("\n".join(summary["time_lines"]) or "-")
         + "\n\n## Every run\n\n" + study_report.markdown_table(rows) + "\n")
     write_json([r.point for r in rows], own.reference, tmp / "work_precision.json",
-               {"command": command, **state, "scene": params.describe(), "times": list(times),
+               {**record_of(command, (*STUDY_FILES, LOG_NAME)), **state,
+                "scene": params.describe(), "times": list(times),
                 "converged": {"source": converged.source, "relative_uncertainty": uncertainty,
                               "Vs": list(converged["Vs"]), "Q": list(converged["Q"])},
                 "grids": [{"spec": g.spec, "cells": [g.params.cells_y, g.params.cells_z],
