@@ -114,3 +114,36 @@ def test_sigterm_to_one_rank_stops_both_and_run_json_says_interrupted(tmp_path, 
     assert not (out / ".granular-flow.lock").exists()
     assert {"run.nc", "profiles.npz"} <= set(os.listdir(out))
     assert "None" not in err, err
+
+
+@pytest.mark.parametrize("rank", [0, 1])
+def test_sigkill_to_one_rank_ends_the_run_with_a_record_that_says_so_and_no_lock(tmp_path,
+                                                                               rank):
+    """MPICH's launcher kills every rank when one is killed outright: the
+    watcher rank 0 started finishes run.json and removes the lock."""
+    out = tmp_path / "r"
+    args = [a if a != "1" else "400" for a in RUN]
+    proc = subprocess.Popen([*_launch(2), sys.executable, *args, "--out", str(out)],
+                            cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        pids = _started(proc, out)
+        os.kill(pids[rank], signal.SIGKILL)
+        proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode != 0
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and (out / ".granular-flow.lock").exists():
+        time.sleep(0.1)
+    assert not (out / ".granular-flow.lock").exists()
+    record = json.loads((out / "run.json").read_text())
+    assert record["state"] == "crashed" and "killed outright" in record["message"], record
+    rows = (out / "timeseries.csv").read_text().splitlines()
+    assert record["t_reached"] == float(rows[-1].split(",")[0])
+    assert set(record["files"]) <= set(os.listdir(out))
+    assert not [n for n in os.listdir(out) if n.endswith(".tmp")]
+    # the folder is free again: a new run there with --overwrite is not refused as in use
+    again = _run(["--out", "r", "--overwrite"], tmp_path)
+    assert again.returncode == 0, again.stderr

@@ -49,6 +49,12 @@ def run_command(args, command: list[str]) -> int:
         folder = claim_out(args.out, overwrite=args.overwrite, names=run_files(
             config.output.plot_format), record=RUN_RECORD,
             default=config.name or f"theta_{folder_label(config.inclination.angle)}")
+        if ranks.mpi_launch()[1] > 1:
+            from ..rank_guard import start
+
+            # a rank killed outright takes rank 0 with it: the watcher then
+            # finishes run.json and removes the lock (rank_guard's docstring)
+            start(folder.path)
     else:
         folder = _NoFolder()
     aborted = None
