@@ -67,6 +67,12 @@ ERROR_CONSTANT = {
 ARMIJO, HALVINGS = 1e-4, 12
 #: A contraction rate above this ends a modified-Newton stage.
 MAX_RATE = 0.9
+#: A solve that converged at a rate above this takes a new Jacobian at the
+#: next one: the rate grows as the Jacobian ages, and so does the number of
+#: iterations (measured on the channel at dt = 0.05: 2 iterations a step
+#: with a fresh Jacobian, 8 four steps later), each an RHS and a
+#: back-substitution, against one Jacobian and factorisation for a refresh.
+REFRESH_RATE = 0.3
 
 
 def wrms(x, weights) -> float:
@@ -90,7 +96,9 @@ class NewtonMatrix:
         self.band = lower + upper + 1 <= max(self.n // 4, 3)
         self.lower, self.upper = lower, upper
         self.jac = self.hg = self.lu = None
-        self.n_factor = 0
+        self.n_factor, self.stale = 0, False
+        #: contraction rate of the last modified-Newton solve (1: unknown)
+        self.rate = 1.0
         if self.band:
             # LAPACK band storage with room for the fill-in of pivoting:
             # entry (i, j) sits in row lower + upper + i - j.
@@ -100,7 +108,7 @@ class NewtonMatrix:
 
     def new_jacobian(self, t, u) -> None:
         self.jac = np.asarray(self.system.jacobian(t, u), dtype=float)
-        self.lu = None
+        self.lu, self.rate, self.stale = None, 1.0, False
 
     def factor(self, hg: float) -> None:
         """Factorise ``I - hg J`` at the stored Jacobian."""
@@ -158,8 +166,13 @@ class Tolerance:
         self.last_lte = self.factor * wrms(self.matrix.solve(u - self.pred), self.weights)
         return self.last_lte
 
-    def threshold(self, u) -> float:
-        return max(self.fraction * self.lte(u), self.floor)
+    def threshold(self, u, fresh: bool = True) -> float:
+        """The threshold at ``u``; ``fresh=False`` keeps the estimate of the
+        last call (one back-substitution saved per iteration: Newton's
+        corrections change ``u - pred`` by far less than its size)."""
+        if fresh or not self.last_lte:
+            self.lte(u)
+        return max(self.fraction * self.last_lte, self.floor)
 
 
 def predictor_factor(constant: float, predictor_constant: float) -> float:
@@ -185,6 +198,8 @@ def solve(system, matrix: NewtonMatrix, t1, guess, psi, hg, weights, tol: Tolera
     converged state) when given: where the solution crosses a regularised
     threshold an extrapolated guess can land on the far side of the kink,
     from which the line search stalls (measured on the channel's onset)."""
+    if matrix.stale:
+        matrix.new_jacobian(t1, guess)
     matrix.ready(hg)
     first = _modified(system, matrix, t1, guess, psi, hg, weights, tol, max_newton, 1)
     if first.ok:
@@ -216,13 +231,21 @@ def _modified(system, matrix, t1, guess, psi, hg, weights, tol, max_newton, stag
         if previous is not None and previous > 0:
             rate = norm / previous
             if rate > MAX_RATE:
+                matrix.rate = 1.0
                 return Result(u, None, False, rate, k, stage)
         # the correction extrapolated over the remaining iterations of a
-        # linearly converging sequence
-        remaining = norm * (rate / (1 - rate) if rate else 1.0)
-        if remaining <= tol.threshold(u):
+        # linearly converging sequence; at the first iteration with the rate
+        # of the last solve on this matrix (CVODE's practice), itself taken
+        # no smaller than 0.3 of it so that one lucky solve does not carry
+        crate = rate if previous is not None else matrix.rate
+        remaining = norm * min(1.0, crate / (1 - crate)) if crate < 1 else norm
+        if remaining <= tol.threshold(u, fresh=k == 1):
+            if previous is not None:
+                matrix.rate = max(0.3 * matrix.rate, rate)
+                matrix.stale = rate > REFRESH_RATE
             return Result(u, (u - psi) / hg, True, rate, k, stage, remaining, tol.last_lte)
         previous = norm
+    matrix.rate = 1.0
     return Result(u, None, False, rate, max_newton, stage)
 
 
