@@ -99,3 +99,27 @@ def test_a_run_json_that_cannot_be_written_at_the_start_leaves_nothing(tmp_path)
     done = faulty(RUN + ["--out", "r"], tmp_path, "run.json", 1, 1)
     says_no_space(done, tmp_path / "r" / "run.json")
     assert os.listdir(tmp_path) == []          # the folder it created is gone again
+
+
+@pytest.mark.parametrize("name", ["summary.csv", "sweep.nc", "sweep_Q.png"])
+def test_a_full_disk_at_a_sweeps_own_files_is_said_and_keeps_its_runs(tmp_path, name):
+    done = faulty(["sweep", "--angles", "28", "--grid", "4x20", "--t-end", "3", "--quiet",
+                   "--out", "s"], tmp_path, name)
+    out = tmp_path / "s"
+    says_no_space(done, out / name)
+    assert name not in os.listdir(out) and leftovers(out) == []
+    record = json.loads((out / "theta_28" / "run.json").read_text())
+    assert record["state"] == "finished"
+    assert (out / "sweep.json").exists()
+
+
+def test_a_full_disk_while_a_study_writes_its_tables_names_the_file_and_stages_nothing(
+        tmp_path):
+    done = faulty(["study", "--angle", "28", "--grid", "4x20", "--t-end", "10", "--quiet",
+                   "--grids", "x1", "--methods", "ida", "--fixed", "bdf2", "--tolerances",
+                   "1e-4", "--dts", "0.5", "--repeats", "1", "--cache", "cache", "--out", "st"],
+                  tmp_path, "work_precision.md")
+    out = tmp_path / "st"
+    says_no_space(done, out / "work_precision.md")
+    # nothing of the study is published (its tables are moved in only when all are whole)
+    assert set(os.listdir(out)) <= {"solver.log"}, os.listdir(out)
