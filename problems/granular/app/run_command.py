@@ -275,7 +275,8 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
         nan = np.full(sol.t.size, np.nan)
         series = np.array([sol.t, sol["Vs"], sol["Q"], sol.observables.get("h", nan)])
         return Outcome(params.angle_deg, record["state"], record["message"], record["verdict"],
-                       series, received if stopped else None, tuple(notes),
+                       series, (received or signals.received) if stopped else None,
+                       tuple(notes),
                        _summary(series, result.t_steady, config.numerics.backend,
                                 sol.stats.n_steps, sol.stats.wall_time))
 
