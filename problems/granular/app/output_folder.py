@@ -4,8 +4,9 @@ The rules every command follows (docs/cli.md "Outputs"):
 
 * Nothing is deleted that the same invocation did not create, except that
   ``--overwrite`` replaces the files an earlier run of the command wrote
-  there: for ``run`` and ``sweep``, those its record (``run.json``,
-  ``sweep.json``) lists under ``"files"``.  A file of one of the command's
+  there: those its record (``run.json``, ``sweep.json``, and the JSON of
+  ``study``, ``budget``, ``reproduce`` and ``stress``) lists under
+  ``"files"``.  A file of one of the command's
   names that no such record lists is the user's: the command is refused
   (exit 2, naming it) and nothing is touched.  Every other file stays.
 * ``--out DIR`` must be a new or an empty folder, or, with ``--overwrite``,

@@ -5,7 +5,7 @@ A rank killed by SIGKILL cannot say anything, and MPICH's launcher then
 kills every other rank the same way (rank 0 included), so no rank is left
 to finish ``run.json`` or to remove the folder's lock: the run would be
 recorded as ``running`` for ever, and the lock would refuse the folder.
-Rank 0 therefore starts this small watcher in a session of its own (the
+Rank 0 therefore starts this small watcher detached from the launcher (the
 launcher's kill does not reach it).  It waits for rank 0's process to end;
 if that process left ``run.json`` saying ``running`` and its own lock file,
 the watcher writes the record of a run killed outright (``"state":
