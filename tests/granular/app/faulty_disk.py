@@ -1,7 +1,8 @@
 """``granular-flow`` on a disk that fills up while one named file is written
 (run in a subprocess by the fault-injection tests).
 
-``FAULT_FILE`` names the file (its temporary ``.NAME.tmp`` counts as it);
+``FAULT_FILE`` names the file (its temporary ``.NAME.tmp`` counts as it;
+``*SUFFIX``: any file whose name ends with SUFFIX);
 the ``FAULT_OPEN``-th time it is opened for writing (default 1), its
 ``FAULT_WRITE``-th write (default 1) raises ``OSError(ENOSPC)`` after half of
 its bytes went to the disk, as a full disk does.  ``run.nc`` and ``sweep.nc``,
@@ -24,6 +25,8 @@ def _is_target(path) -> bool:
         base = os.path.basename(os.fspath(path))
     except TypeError:
         return False
+    if NAME.startswith("*"):            # "*.tmp.json": every name that ends so
+        return base.endswith(NAME[1:])
     return base in (NAME, f".{NAME}.tmp")
 
 

@@ -123,3 +123,13 @@ def test_a_full_disk_while_a_study_writes_its_tables_names_the_file_and_stages_n
     says_no_space(done, out / "work_precision.md")
     # nothing of the study is published (its tables are moved in only when all are whole)
     assert set(os.listdir(out)) <= {"solver.log"}, os.listdir(out)
+
+
+def test_a_full_disk_while_a_reference_is_cached_names_the_cache(tmp_path):
+    done = faulty(["reference", "--angle", "28", "--grid", "4x20", "--t-end", "10",
+                   "--kind", "time", "--cache", "cache"], tmp_path, "*.tmp.json")
+    assert done.returncode == 2, done.stderr
+    assert (f"the reference cache could not be written: No space left on device "
+            f"({tmp_path / 'cache'})") in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
+    assert not list((tmp_path / "cache").glob("*[!p].json"))   # no entry without its data

@@ -3,6 +3,7 @@ the flags, the adaptive methods a ``--methods`` or ``--backend`` may name.
 Units: lengths in d, times in sqrt(d/g)."""
 from __future__ import annotations
 
+import os
 from contextlib import contextmanager
 
 import mol
@@ -36,7 +37,8 @@ def cache_writes(cache: ReferenceCache):
         if exc.filename is not None:
             raise
         raise OSError(exc.errno, f"the reference cache could not be written: "
-                                 f"{exc.strerror or exc}", str(cache.directory)) from None
+                                 f"{exc.strerror or exc}", os.path.abspath(cache.directory)) \
+            from None
 
 
 def checked_scene(args, scale: float = 1.0):
