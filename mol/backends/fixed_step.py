@@ -281,7 +281,7 @@ def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> Ba
     t_start = float(times[0])
     t = t_start
     f = system.rhs(t, u)
-    u_prev = None
+    u_prev = u_prev2 = None
     matrix = newton.NewtonMatrix(system)
     matrix.new_jacobian(t, u)
     outputs = _Outputs(times, recorder)
@@ -355,7 +355,14 @@ def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> Ba
     g = TRBDF2_GAMMA
     for step in range(n_steps):
         t1 = t_start + (step + 1) * h
-        guess = u if u_prev is None else 2.0 * u - u_prev
+        # Newton's guess: the polynomial through the last states, quadratic
+        # (O(h^3) off) for the second-order schemes once there are three
+        if u_prev is None:
+            guess = u
+        elif u_prev2 is None or scheme == "beuler":
+            guess = 2.0 * u - u_prev
+        else:
+            guess = 3.0 * (u - u_prev) + u_prev2
         # the order-2 predictor of the error estimate: the explicit midpoint
         # rule (first step: none, the estimate is first-order)
         pred2 = None if u_prev is None else u_prev + 2.0 * h * f
@@ -375,13 +382,20 @@ def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> Ba
             else:   # the quadratic through u_prev, u and f, at t + g h
                 pred = u + g * h * f + g * g * (u_prev - u + h * f)
                 factor = newton.predictor_factor(g ** 3 / 12, -g * g * (1 + g) / 6)
-            stage = implicit(t + g * h, u + g * (guess - u), u + hg * f, hg, pred, factor, u)
+            if u_prev2 is None:
+                stage_guess = u + g * (guess - u)
+            else:   # the quadratic through the last three states, at t + g h
+                stage_guess = (u + 0.5 * g * (3.0 * u - 4.0 * u_prev + u_prev2)
+                               + 0.5 * g * g * (u - 2.0 * u_prev + u_prev2))
+            stage = implicit(t + g * h, stage_guess, u + hg * f, hg, pred, factor, u)
             if not stage.ok:
                 return failed(stage, t + g * h, step)
             pred, factor = (u + h * f, BE_FACTOR) if pred2 is None else \
                 (pred2, newton.predictor_factor(newton.ERROR_CONSTANT["trbdf2"], -1 / 3))
-            res = implicit(t1, guess, (stage.u - (1 - g) ** 2 * u) / (g * (2 - g)), hg,
-                           pred, factor, stage.u)
+            # the guess extrapolated through u and the stage: closer than the one
+            # from the last two steps
+            psi = (stage.u - (1 - g) ** 2 * u) / (g * (2 - g))
+            res = implicit(t1, u + (stage.u - u) / g, psi, hg, pred, factor, stage.u)
         if not res.ok and int(options["start_substeps"]) > 0:
             count["substepped"].append(step)
             res, t_stage, size = substeps(t1)
@@ -392,7 +406,7 @@ def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> Ba
         u_new, f_new = res.u, res.f
         if outputs.emit(t, h, u, f, u_new, f_new):
             return stats(1, f"stopped by an observer at t = {t1:.6g}", step + 1)
-        u_prev, u, f, t = u, u_new, f_new, t1
+        u_prev2, u_prev, u, f, t = u_prev, u, u_new, f_new, t1
         recorder.step(t)
     return stats(0, "reached the final time", n_steps, reason="done", last_step=h)
 

@@ -6,10 +6,10 @@ Linear algebra (:class:`NewtonMatrix`)
     LAPACK's band LU (``dgbtrf`` once per factorisation, ``dgbtrs`` per
     solve) when the pattern is narrow (bandwidth at most a quarter of the
     unknowns, as for SUNDIALS' band solver in :mod:`.sundials`), else SuperLU
-    (``splu``, ``MMD_AT_PLUS_A`` ordering).  On the 3,040-unknown graded grid
-    of the granular channel (bandwidths 21 and 20) one band factorisation
-    takes 9 ms against 18 ms (``NATURAL``, ``MMD_AT_PLUS_A``) and 23 ms
-    (``COLAMD``) for SuperLU, with the same solve time.  The Jacobian and
+    (``splu``, ``MMD_AT_PLUS_A`` ordering, the fastest of its orderings
+    measured).  On a 3,040-unknown graded grid of bandwidths 21 and 20 one
+    band factorisation takes 3 ms against 10 to 15 ms for SuperLU, with
+    about the same solve time (``benchmarks/fixed_step_cost.py``).  The Jacobian and
     its factorisation are kept across steps; ``hg`` changing (BDF2 after its
     Euler start) refactorises the stored Jacobian without evaluating a new one.
 
