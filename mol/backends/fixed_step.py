@@ -39,15 +39,17 @@ error (``O(h^4)``) is below that of every method here.
   Newton where the truncation error vanishes.  ``Solution.info`` reports the
   largest ratio of Newton's remaining error to the estimate
   (``newton_error_over_lte_max``).
-* Start procedure: if Newton fails on the first step, the first step is
-  taken instead as ``start_substeps + 1`` backward-Euler sub-steps
-  ``h/2^k, h/2^k, h/2^(k-1), ..., h/2`` (``k = start_substeps``, 6), each
-  solved from the state before it, so the grid and every later step stay as
-  named.  Leaving an initial state at rest is the hardest solve of such a
-  run (a regularised threshold crossed in every cell at once), and it is as
-  hard at small steps as at large ones.  A failure anywhere else says so and
-  why: a later step's guess is extrapolated from the last two steps, so a
-  smaller step brings it closer.
+* Start procedure: a step on which Newton fails (in practice one of the
+  first steps from rest) is taken instead as ``start_substeps + 1``
+  backward-Euler sub-steps ``h/2^k, h/2^k, h/2^(k-1), ..., h/2`` (``k =
+  start_substeps``, 6), each solved from the state before it; the grid
+  stays, and ``Solution.info["substepped_steps"]`` lists such steps.
+  Leaving an initial state at rest is the hardest solve of such a run (a
+  regularised threshold crossed in every cell at once), and it is no easier
+  at small steps than at large ones: the first step's guess is the initial
+  state at every dt.  A failure says which way to go: for the first step,
+  more iterations or sub-steps; for a later one, whose guess is
+  extrapolated from the last steps (``O(h^2)`` off or less), a smaller dt.
 * There is no error test: ``n_err_test_fails`` is 0 by construction.
 """
 from __future__ import annotations
@@ -327,24 +329,23 @@ def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> Ba
 
     def failed(res, t_stage, step, size=None):
         k = int(options["start_substeps"])
-        if size is not None:
-            advice = (f"the step retaken as {k + 1} backward-Euler sub-steps (the smallest "
-                      f"h/2^{k}) failed at one of size {size:.3g}, which starts from the "
-                      f"last state whatever dt is, so a smaller dt does not bring its guess "
-                      f"closer: allow more iterations (max_newton_full) or smaller first "
-                      f"sub-steps (start_substeps)")
-        elif step == 0:
-            advice = ("the first step's guess is the initial state at every dt, so a smaller "
-                      "dt does not bring it closer: allow more iterations (max_newton_full) or "
-                      "the start procedure (start_substeps > 0)")
+        retaken = ("" if size is None else
+                   f"; retaken as {k + 1} backward-Euler sub-steps (the smallest h/2^{k}), it "
+                   f"failed at one of size {size:.3g}")
+        if step == 0:
+            advice = ("the first step starts from the initial state at every dt, so a smaller "
+                      "dt does not bring Newton's guess closer: allow more iterations "
+                      "(max_newton_full)" + ("" if size is not None else
+                                             " or the start procedure (start_substeps > 0)"))
         else:
-            advice = ("the guess is extrapolated from the last two steps, off by O(h^2), so "
-                      "a smaller dt brings it closer; or allow more iterations "
-                      "(max_newton_full)")
+            advice = ("the guess is extrapolated from the last steps, off by O(h^2) or "
+                      "less, so a smaller dt brings it closer" +
+                      (", as do more sub-steps (start_substeps)" if size is not None else "") +
+                      "; or allow more iterations (max_newton_full)")
         return stats(-3, f"{scheme}: Newton did not converge at t = {t_stage:.6g} (step "
                      f"{step + 1} of {n_steps}, h = {h:.3g}) even with a new Jacobian at "
                      f"every iteration and a line search (rate {res.rate:.2f} after "
-                     f"{res.iterations} iterations): {advice}",
+                     f"{res.iterations} iterations){retaken}: {advice}",
                      step, reason="newton-failure", t_fail=t, last_step=h)
 
     # Rannacher's start for the trapezoidal schemes: backward-Euler steps damp
@@ -387,22 +388,24 @@ def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> Ba
             else:   # the quadratic through the last three states, at t + g h
                 stage_guess = (u + 0.5 * g * (3.0 * u - 4.0 * u_prev + u_prev2)
                                + 0.5 * g * g * (u - 2.0 * u_prev + u_prev2))
-            stage = implicit(t + g * h, stage_guess, u + hg * f, hg, pred, factor, u)
-            if not stage.ok:
-                return failed(stage, t + g * h, step)
-            pred, factor = (u + h * f, BE_FACTOR) if pred2 is None else \
-                (pred2, newton.predictor_factor(newton.ERROR_CONSTANT["trbdf2"], -1 / 3))
-            # the guess extrapolated through u and the stage: closer than the one
-            # from the last two steps
-            psi = (stage.u - (1 - g) ** 2 * u) / (g * (2 - g))
-            res = implicit(t1, u + (stage.u - u) / g, psi, hg, pred, factor, stage.u)
+            res = implicit(t + g * h, stage_guess, u + hg * f, hg, pred, factor, u)
+            t_stage = t + g * h
+            if res.ok:
+                stage = res.u
+                pred, factor = (u + h * f, BE_FACTOR) if pred2 is None else \
+                    (pred2, newton.predictor_factor(newton.ERROR_CONSTANT["trbdf2"], -1 / 3))
+                # the guess extrapolated through u and the stage: closer than the
+                # one from the last steps
+                psi = (stage - (1 - g) ** 2 * u) / (g * (2 - g))
+                res = implicit(t1, u + (stage - u) / g, psi, hg, pred, factor, stage)
+                t_stage = t1
         if not res.ok and int(options["start_substeps"]) > 0:
             count["substepped"].append(step)
             res, t_stage, size = substeps(t1)
             if not res.ok:
                 return failed(res, t_stage, step, size)
         if not res.ok:
-            return failed(res, t1, step)
+            return failed(res, t_stage if scheme == "trbdf2" and step >= startup else t1, step)
         u_new, f_new = res.u, res.f
         if outputs.emit(t, h, u, f, u_new, f_new):
             return stats(1, f"stopped by an observer at t = {t1:.6g}", step + 1)

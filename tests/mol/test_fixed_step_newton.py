@@ -148,5 +148,36 @@ def test_a_failed_first_step_is_retaken_by_sub_steps_and_a_failure_gives_the_way
     bare = mol.solve(GranularChannel(params), [0.0, 0.01], method="beuler", dt=0.01,
                      max_newton_full=20, start_substeps=0)
     assert not bare.success and bare.stats.reason == "newton-failure"
-    assert "does not bring it closer" in bare.message and "start_substeps" in bare.message
-    assert "smaller dt brings" not in bare.message
+    assert "does not bring Newton's guess closer" in bare.message
+    assert "start_substeps" in bare.message and "smaller dt brings" not in bare.message
+
+
+class _BreaksLater(mol.SemiDiscreteSystem):
+    """``u' = -u`` whose right-hand side is not finite after t = 0.25: Newton
+    fails at the third step of 0.1, sub-steps or not."""
+
+    n = 1
+    pattern = SparsityPattern.from_coo(1, [0], [0])
+
+    def rhs(self, t, u):
+        return -u if t <= 0.25 else np.full(1, np.inf)
+
+    def jacobian(self, t, u):
+        return np.array([-1.0])
+
+    def initial_state(self):
+        return np.ones(1)
+
+    def observables(self, t, u):
+        return {"u": np.array(u)}
+
+
+@pytest.mark.parametrize("substeps", [0, 6])
+def test_a_later_failure_says_a_smaller_dt_brings_the_guess_closer(substeps):
+    with np.errstate(invalid="ignore", over="ignore"):
+        sol = mol.solve(_BreaksLater(), [0.0, 1.0], method="bdf2", dt=0.1,
+                        start_substeps=substeps)
+    assert not sol.success and sol.stats.reason == "newton-failure"
+    assert "step 3 of 10" in sol.message and sol.t_fail == pytest.approx(0.2)
+    assert "smaller dt brings it closer" in sol.message
+    assert ("retaken as 7 backward-Euler sub-steps" in sol.message) == bool(substeps)
