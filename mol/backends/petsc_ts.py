@@ -47,6 +47,7 @@ from ..distributed import comm_size
 from ..option_specs import Choice, Communicator, Integer, Ownership, Real, Text
 from ..sparsity import SparsityPattern
 from ..system import SemiDiscreteSystem
+from . import petsc_newton
 from .base import BackendOutcome, BackendUnavailableError
 from .petsc_options import (DEFAULT_METHOD, FORMS, STEP_OPTIONS, OptionScope, PetscOptionError,
                             effective_options, parse_options, petsc_reason, rejected_message,
@@ -222,7 +223,7 @@ def configure_ts(PETSc, ts, u, cb, J, form: str, t0: float, rtol, atol, *, dae: 
 
 
 def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: OptionScope,
-             events=None):
+             events=None, newton_test: bool = True):
     """A TS set up for ``system`` with the options of ``scope``; returns
     ``(ts, u, callbacks, J)``.  Raises :class:`PetscOptionError` for an option
     PETSc rejects or that nothing read."""
@@ -250,6 +251,8 @@ def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: Opti
         return PETSc.Vec().createWithArray(arr, comm=PETSc.COMM_SELF)
 
     configure_ts(PETSc, ts, u, cb, J, form, t0, rtol, atol, dae=not mass.all(), as_vec=as_vec)
+    if newton_test:
+        petsc_newton.install(PETSc, ts, pairs, rtol, atol)
     ksp = ts.getSNES().getKSP()
     ksp.setType(PETSc.KSP.Type.PREONLY)
     ksp.getPC().setType(PETSc.PC.Type.LU)
