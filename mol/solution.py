@@ -141,7 +141,10 @@ class Solution:
                 "message": self.message,
                 "options": json.dumps(self.options, default=str),
                 "info": json.dumps(self.info, default=str)}
-        meta.update({f"stats_{k}": v for k, v in self.stats.as_dict().items() if v is not None})
+        meta.update({f"stats_{k}": v for k, v in self.stats.as_dict().items()
+                     if v is not None and k != "not_reported"})
+        if self.stats.not_reported:
+            meta["stats_not_reported"] = json.dumps(self.stats.not_reported)
         if self.t_fail is not None:
             meta["t_fail"] = float(self.t_fail)
         if self.last_step is not None:

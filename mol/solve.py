@@ -216,16 +216,37 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
     stats = SolverStats(**outcome.library_counters(), n_rhs=counted.n_rhs, n_jac=counted.n_jac,
                         wall_time=wall, rhs_time=counted.rhs_time, jac_time=counted.jac_time,
                         observables_time=recorder.observables_time)
+    stats.not_reported = unreported_counters(stats, method)
+    info = {**outcome.extra, **counted.jacobian_note()}
+    message = outcome.message
+    if counted.n_failed_evaluations:
+        info["failed_evaluations"] = counted.n_failed_evaluations
+        if outcome.status < 0:
+            message += counted.failure_note()
     sol = Solution(t=np.array(recorder.t), observables=recorder.stacked(),
                    fields=np.array(recorder.fields) if keep_fields else None,
                    success=outcome.status >= 0, status=outcome.status,
-                   message=outcome.message, stats=stats, method=method,
+                   message=message, stats=stats, method=method,
                    options={k: v for k, v in opts.items()},
                    t_fail=outcome.t_fail, last_step=outcome.last_step, u_final=recorder.last,
-                   info={**outcome.extra, **counted.jacobian_note()})
+                   info=info)
     if throw and not sol.success:
         raise SolverFailure(sol)
     return sol
+
+
+def unreported_counters(stats, method: str) -> dict:
+    """``{counter: why}`` for every library counter of ``stats`` that is
+    ``None``: the backend's own reason where it gave one, else a general
+    one naming the method."""
+    reasons = dict(stats.not_reported)
+    for name in ("n_steps", "n_lin_setups", "n_err_test_fails", "n_nonlin_fails",
+                 "n_nonlin_iters", "n_lin_iters"):
+        if getattr(stats, name) is None:
+            reasons.setdefault(name, f"not reported by the {method} backend's library")
+        else:
+            reasons.pop(name, None)
+    return reasons
 
 
 def solve_piecewise(segments, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, *,
@@ -288,7 +309,9 @@ def _joined(parts, keep_fields: bool) -> Solution:
 
     # every counter and time is summed over the segments; the reason is the last one's
     stats = SolverStats(**{f.name: total(f.name) for f in dataclasses.fields(SolverStats)
-                           if f.name != "reason"}, reason=last.stats.reason)
+                           if f.name not in ("reason", "not_reported")},
+                        reason=last.stats.reason,
+                        not_reported={k: v for p in parts for k, v in p.stats.not_reported.items()})
     return Solution(t=t, observables=observables, fields=fields, success=last.success,
                     status=last.status, message=last.message, stats=stats, method=last.method,
                     options=last.options, t_fail=last.t_fail, last_step=last.last_step,

@@ -173,6 +173,8 @@ class CountingSystem:
         self.jac_time = 0.0
         self.fd_colours: int | None = None
         self.fd_rhs = 0
+        self.n_failed_evaluations = 0
+        self.last_failed_evaluation: tuple[float, str] | None = None
         self._analytic = has_analytic_jacobian(system)
 
     def rhs(self, t, u):
@@ -180,8 +182,34 @@ class CountingSystem:
         start = perf_counter()
         try:
             return self.uncounted.rhs(t, u)
+        except FloatingPointError as exc:
+            return self._failed_evaluation("right-hand side", t, exc)
         finally:
             self.rhs_time += perf_counter() - start
+
+    def _failed_evaluation(self, what: str, t, exc) -> np.ndarray:
+        """NaN in place of a value the system could not compute at a trial
+        state (it raised :class:`FloatingPointError`: an inner solve that did
+        not converge, say).  Integrators treat a NaN as a failed nonlinear
+        iteration and retry the step smaller, where an exception raised
+        through scikit-sundae's callbacks would end the run; a state that
+        keeps failing ends it at its own time with the reason
+        (:meth:`failure_note`)."""
+        self.n_failed_evaluations += 1
+        self.last_failed_evaluation = (float(t), f"{what}: {exc}")
+        if what == "Jacobian":
+            return np.full(self.pattern.nnz, np.nan)
+        return np.full(self.n, np.nan)
+
+    def failure_note(self) -> str:
+        """What a failure message adds when evaluations failed: how many, the
+        last time and reason ('' when none did)."""
+        if not self.n_failed_evaluations:
+            return ""
+        t, why = self.last_failed_evaluation
+        many = "s" * (self.n_failed_evaluations > 1)
+        return (f"; {self.n_failed_evaluations} evaluation{many} of the system failed "
+                f"(the last at t = {t:.6g}, {why})")
 
     def jacobian(self, t, u):
         self.n_jac += 1
@@ -193,6 +221,8 @@ class CountingSystem:
                 except NotImplementedError:
                     self._analytic = False
             return self._fd_jacobian(t, u)
+        except FloatingPointError as exc:
+            return self._failed_evaluation("Jacobian", t, exc)
         finally:
             self.jac_time += perf_counter() - start
 

@@ -79,6 +79,9 @@ class LibraryCounters:
     steps rejected by the error test, ``n_nonlin_fails`` failed nonlinear
     solves, ``n_nonlin_iters``/``n_lin_iters`` Newton and Krylov
     iterations; ``reason`` is the library's own name for how the run ended.
+    ``not_reported`` maps each counter left ``None`` to why the library does
+    not give it (:func:`mol.solve` fills in a general reason for any the
+    backend left unexplained), so that no counter is silently empty.
     """
 
     n_steps: int | None = None
@@ -88,6 +91,7 @@ class LibraryCounters:
     n_nonlin_iters: int | None = None
     n_lin_iters: int | None = None
     reason: str | None = None
+    not_reported: dict = field(default_factory=dict)
 
     def library_counters(self) -> dict:
         """The fields of :class:`LibraryCounters` by name."""

@@ -54,4 +54,11 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     outcome = sundials.drive(solver, times, lambda: solver.init_step(float(times[0]), u0), options,
                     recorder, "CVODE", restart=solver.init_step)
     outcome.extra["linear_solver"] = described
+    # CVODE re-forms I - gamma J from its saved Jacobian in most linear
+    # set-ups without calling back, so the set-ups cannot be counted here
+    outcome.not_reported = {
+        **sundials.not_reported("CVode"),
+        "n_lin_setups": "CVODE forms I - gamma J from its saved Jacobian without a callback "
+                        "in most set-ups, and scikit-sundae 1.2 does not pass "
+                        "CVodeGetNumLinSolvSetups on"}
     return outcome

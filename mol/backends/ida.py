@@ -75,7 +75,12 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
 
     solver_args, fill, described = sundials.direct_solver(pattern, options)
 
+    setups = [0]
+
     def jacfn(t, y, yp, res, cj, jj):
+        # IDA's direct linear solver asks for the whole iteration matrix at
+        # every set-up (it keeps no Jacobian of its own): one call, one set-up
+        setups[0] += 1
         vals = -system.jacobian(t, y)
         vals[diag] += cj * mass
         fill(jj, vals)
@@ -112,6 +117,8 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
 
     outcome = sundials.drive(solver, times, start, options, recorder, "IDA", restart=restart)
     outcome.extra.update(info)
+    outcome.n_lin_setups = setups[0]
+    outcome.not_reported = sundials.not_reported("IDA")
     return outcome
 
 

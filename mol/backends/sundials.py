@@ -38,6 +38,10 @@ RESTARTABLE = (-3, -4)
 #: one step per call (or an interpolation), so it never binds; the option
 #: ``max_steps`` is counted by :func:`drive` itself.
 LIBRARY_MAX_STEPS = 1_000_000
+#: One-step calls in a row that may return the time already reached (the
+#: first after an interpolated output does, by SUNDIALS' design) before
+#: :func:`drive` ends the run as making no progress.
+STALLED_CALLS = 3
 
 
 def option_specs(library: str) -> dict:
@@ -146,6 +150,19 @@ def settings(options, rtol, atol) -> dict:
                 min_step=min_step, max_num_steps=LIBRARY_MAX_STEPS)
 
 
+#: Why the counters scikit-sundae 1.2 does not pass on are missing (it
+#: returns only the RHS and Jacobian evaluation counts of SUNDIALS' many).
+NOT_REPORTED = "scikit-sundae 1.2 does not pass SUNDIALS' {} on"
+UNREPORTED = {"n_err_test_fails": "NumErrTestFails", "n_nonlin_fails": "NumNonlinSolvConvFails",
+              "n_nonlin_iters": "NumNonlinSolvIters", "n_lin_iters": "NumLinIters"}
+
+
+def not_reported(library: str, names=tuple(UNREPORTED)) -> dict:
+    """``{counter: why}`` for the counters of ``names`` scikit-sundae does
+    not report for ``library`` ("CVode" or "IDA")."""
+    return {name: NOT_REPORTED.format(f"{library}Get{UNREPORTED[name]}") for name in names}
+
+
 def built(make):
     """``make()``, the solver's constructor, without scikit-sundae's warning
     that its own sparse finite-difference Jacobian goes unused (intended:
@@ -182,6 +199,7 @@ def _drive(solver, times, start, options, recorder, name, restart) -> BackendOut
     steps = 0
     restarts: list[float] = []
     since_restart = 1
+    stalled = 0
     t_end = float(times[-1])
 
     def outcome(status, message, **kw):
@@ -218,8 +236,17 @@ def _drive(solver, times, start, options, recorder, name, restart) -> BackendOut
             if float(res.t) == t_cur:
                 # After a normal-mode (interpolated) return, SUNDIALS' next
                 # one-step call hands back the step it had already taken
-                # instead of taking a new one: not a step.
+                # instead of taking a new one: not a step.  More than once in
+                # a row, the step has fallen below the round-off of t (t + h
+                # == t, which SUNDIALS only warns about): no progress is
+                # possible, and the run ends there instead of looping.
+                stalled += 1
+                if stalled > STALLED_CALLS:
+                    return outcome(-27, f"{name} made no progress at t = {t_cur:.6g}: its "
+                                   f"step fell below the round-off of t after {steps} steps",
+                                   t_fail=t_cur, last_step=t_cur - t_prev)
                 continue
+            stalled = 0
             steps += 1
             since_restart += 1
             t_prev, t_cur = t_cur, float(res.t)
