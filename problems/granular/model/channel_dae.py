@@ -62,7 +62,10 @@ class GranularChannelDAE(SemiDiscreteSystem):
     :class:`GranularChannel`, whose operators it reuses; ``constraint`` is
     the algebraic equation, ``"closure"`` (``0 = w - W(V)``, the default) or
     ``"balance"`` (``0 = b(w; V)``, which IDA's corrector does not get through
-    on the yield front: module docstring)."""
+    on the yield front: module docstring).  In the solved form IDA goes
+    through the onset on the default grid at the seven angles of the paper
+    at every rtol from 1e-4 to 1e-8, in as many steps as on the ODE form
+    (docs/numerics.md "DAE form")."""
 
     def __init__(self, params: ChannelParams, body_source=None, wall_source=None,
                  observables=None, theta=None, constraint: str = "closure") -> None:

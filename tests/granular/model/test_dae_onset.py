@@ -12,8 +12,8 @@ from problems.granular import ChannelParams, GranularChannel, GranularChannelDAE
 
 from tests.conftest import max_rel_error
 
-#: Outputs through the onset (sqrt(d/g)): the flow starts at the surface at
-#: t ~ 1e-5 and Vs grows by a factor of about 30 between t = 0.1 and 5.
+#: Outputs through the onset (sqrt(d/g)): at 28 deg Vs (sqrt(g d)) is 1.5e-5 at
+#: t = 1e-4, 1.3e-3 at 1e-2 and 0.47 at 5.
 TIMES = [0.0, 1e-4, 1e-2, 0.1, 0.5, 1.0, 2.0, 5.0]
 
 
