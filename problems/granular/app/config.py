@@ -113,10 +113,11 @@ class Numerics:
     @property
     def solve_form(self) -> str:
         """The form the solve uses: the ODE form unless the DAE form is asked
-        for, on every backend.  With the compiled wall closure and the band
-        LU, the ODE form under IDA is 1.9 times faster than the DAE form on
-        the 0.5 d grid at the same error, and finishes at every rtol from 1e-3
-        to 1e-8 where the DAE form fails at 1e-3 to 1e-5 (docs/numerics.md "DAE form")."""
+        for, on every backend.  Both forms finish at every rtol from 1e-4 to
+        1e-8 at the seven paper angles on the default grid, in about the same
+        number of steps; the ODE form costs half the CPU time (its pattern
+        takes the band LU, the DAE form's wider one the sparse LU;
+        docs/numerics.md "DAE form")."""
         return self.form or "ode"
 
     def with_default_tolerances(self) -> "Numerics":

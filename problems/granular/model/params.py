@@ -75,8 +75,8 @@ TIGHT_RTOL, TIGHT_ATOL = 1e-6, 1e-10
 def default_tolerances(backend: str, form: str | None = None) -> tuple[float, float]:
     """``(rtol, atol)`` a run on ``backend`` (in ``form``, ``"ode"`` or
     ``"dae"``) uses unless told otherwise; the same for both forms (IDA on
-    the DAE form finishes at rtol 1e-3 and 1e-4 on the default grid:
-    docs/numerics.md "DAE form")."""
+    the DAE form finishes at every rtol from 1e-4 to 1e-8 at the seven paper
+    angles on the default grid: docs/numerics.md "DAE form")."""
     if backend in LOOSE_TOLERANCE_BACKENDS:
         return DEFAULT_RTOL, DEFAULT_ATOL
     return TIGHT_RTOL, TIGHT_ATOL
