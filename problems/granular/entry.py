@@ -33,6 +33,8 @@ _TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP", "SI
 #: Set once SIGTERM came: an exception raised inside compiled code (numba)
 #: reaches Python as a SystemError wrapping it, which still means "terminated".
 _SIGTERM_RECEIVED = []
+#: Set once a signal unwound the command outside a run's own handling.
+_UNWOUND = []
 
 
 def _terminated(signum, frame) -> None:
@@ -56,7 +58,9 @@ def entry(argv=None) -> int:
         status = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     except ranks.RanksStopped as exc:
         return exc.status
-    return ranks.agree(status)
+    # a signal outside the solve may have left the other ranks in another
+    # collective call: a bounded wait for them (ranks.agree)
+    return ranks.agree(status, within=ranks.AGREE_WITHIN_S if _UNWOUND else None)
 
 
 def _entry(argv=None) -> int:
@@ -80,9 +84,11 @@ def _entry(argv=None) -> int:
     except RanksStopped:
         raise
     except _Terminated as exc:
+        _UNWOUND.append(exc.signum)
         print(_terminated_words(exc.signum), file=sys.stderr)
         return 128 + int(exc.signum)
     except KeyboardInterrupt:
+        _UNWOUND.append(signal.SIGINT)
         print("granular-flow: interrupted", file=sys.stderr)
         return 130
     except (MemoryError, OverflowError) as exc:
@@ -106,6 +112,7 @@ def _entry(argv=None) -> int:
         return 2
     except Exception as exc:     # noqa: BLE001 - the last word: a message, not a traceback
         if _SIGTERM_RECEIVED:
+            _UNWOUND.append(_SIGTERM_RECEIVED[0])
             print(_terminated_words(_SIGTERM_RECEIVED[0]), file=sys.stderr)
             return 128 + int(_SIGTERM_RECEIVED[0])
         if debug:

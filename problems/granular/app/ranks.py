@@ -52,11 +52,23 @@ _settled = []         # an agreement on a failure was reached: no more agreement
 _why = []             # what the failing rank said
 
 
-def agree(status: int) -> int:
+#: How long a rank ended by a signal outside the solve waits for the others
+#: to agree (seconds) before it aborts them all (:func:`agree`).
+AGREE_WITHIN_S = 15.0
+
+
+def agree(status: int, within: float | None = None) -> int:
     """The largest exit status over the ranks (``status`` itself in one
     process).  Collective: every rank calls it the same number of times.
     When another rank failed and rank 0 did not, rank 0 says what that
-    rank said last."""
+    rank said last.
+
+    ``within`` (seconds): a rank that a signal ended outside the solve may
+    have left the others inside another collective call (PETSc's start,
+    say), which they never leave; if they have not come within that time,
+    it aborts every rank (``MPI_Abort``), so that the run ends.  The
+    launcher then kills them all, and rank 0's watcher
+    (:mod:`.rank_guard`) finishes ``run.json``."""
     rank, size = mpi_launch()
     if size == 1 or _settled:
         return status
@@ -65,8 +77,10 @@ def agree(status: int) -> int:
     except ImportError:        # no MPI here: nothing ran on several ranks to agree on
         return status
     said = _TAIL.last_line() if status and rank else None
-    every = MPI.COMM_WORLD.allgather((int(status), said))
-    worst = max(s for s, _ in every)
+    statuses = _statuses(MPI.COMM_WORLD, int(status), within)
+    worst = int(statuses.max())
+    # the words only when a rank failed (every rank knows it by now)
+    every = MPI.COMM_WORLD.allgather((int(status), said)) if worst else []
     if worst:
         _settled.append(worst)
         first = next(r for r, (s, _) in enumerate(every) if s == worst)
@@ -75,6 +89,30 @@ def agree(status: int) -> int:
         if rank == 0 and status == 0:
             print(f"granular-flow: {_why[0]}", file=sys.stderr)
     return worst
+
+
+def _statuses(comm, status: int, within: float | None):
+    """Every rank's status (a non-blocking gather, so that a deadline can
+    end the wait: see :func:`agree`)."""
+    import time
+
+    import numpy as np
+
+    got = np.zeros(comm.Get_size(), dtype=np.int64)
+    request = comm.Iallgather(np.array([status], dtype=np.int64), got)
+    if within is None:
+        request.Wait()
+        return got
+    deadline = time.monotonic() + within
+    while not request.Test():
+        if time.monotonic() > deadline:
+            # to the real standard error: rank 0, stuck, cannot say it
+            os.write(2, f"granular-flow: rank {comm.Get_rank()} ended ({status}) and the "
+                        f"other ranks did not end within {within:g} s; aborting every "
+                        f"rank\n".encode())
+            comm.Abort(status or 1)
+        time.sleep(0.01)
+    return got
 
 
 def checkpoint() -> None:
