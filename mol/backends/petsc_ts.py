@@ -28,8 +28,11 @@ With no ``-ts_type`` the method is BDF of order 4 (:data:`DEFAULT_METHOD`).
 Defaults set before ``setFromOptions`` (so options override them): a direct
 LU solve (``-ksp_type preonly -pc_type lu``), no limit on nonlinear-solve
 failures (each one halves the step), at most 50 rejections per step, and a
-first step from a weighted norm of ``f(t0, u0)``.  rtol and atol go to
-``TSSetTolerances``.  :data:`LAGGED_JACOBIAN` is a measured speed option, not a
+first step from a weighted norm of ``f(t0, u0)``.  rtol and atol, both
+multiplied by the factor of :mod:`.petsc_tolerances` so that rtol means what
+it means to IDA (error per unit rtol within a factor 3 of IDA's, measured; atol
+only where the factor is below 1), go to ``TSSetTolerances``; Newton stops by the test of :mod:`.petsc_newton` (the
+correction small in the error test's weighted norm).  :data:`LAGGED_JACOBIAN` is a measured speed option, not a
 default.  Options are checked before a run by :func:`validate`; their
 parsing and scoping is :mod:`.petsc_options`.
 """
@@ -47,7 +50,8 @@ from ..distributed import comm_size
 from ..option_specs import Choice, Communicator, Integer, Ownership, Real, Text
 from ..sparsity import SparsityPattern
 from ..system import SemiDiscreteSystem
-from . import petsc_newton
+from . import petsc_newton, petsc_tolerances
+from .petsc_counters import SetupCounter, outcome as counted_outcome, reason_name as _reason_name
 from .base import BackendOutcome, BackendUnavailableError
 from .petsc_options import (DEFAULT_METHOD, FORMS, STEP_OPTIONS, OptionScope, PetscOptionError,
                             effective_options, parse_options, petsc_reason, rejected_message,
@@ -60,6 +64,7 @@ OPTIONS = {
     "max_steps": 500_000,    # accepted steps before giving up
     "comm": None,            # an MPI communicator: one solve over its ranks (mol.distributed)
     "ownership": None,       # over several ranks: (cells per rank along y, along z)
+    "tolerance_map": "ida",  # "ida": TS tolerances chosen so that rtol means IDA's; "none": as given
 }
 
 #: Options that keep the Jacobian and its LU for 5 Newton iterations across
@@ -83,6 +88,7 @@ OPTION_SPECS = {
     "max_steps": Integer(1),
     "comm": Communicator(),
     "ownership": Ownership(),
+    "tolerance_map": Choice(*petsc_tolerances.MAPS),
 }
 
 
@@ -382,6 +388,13 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     else:
         events = None
     t0, t_end = float(times[0]), float(times[-1])
+    # what TS is given, so that rtol means what it means to IDA (petsc_tolerances)
+    tol_scale = petsc_tolerances.scale(pairs, rtol, options["tolerance_map"])
+    # atol is tightened with rtol, never loosened: above the scale of the
+    # regularisation (1e-7 here) a looser atol loses the onset (ROSW at
+    # atol 4e-8 cycled at t ~ 13 with steps ~1e-7)
+    rtol, atol = np.asarray(rtol) * tol_scale, np.asarray(atol) * min(tol_scale, 1.0)
+    rtol, atol = (float(rtol) if rtol.ndim == 0 else rtol), (float(atol) if atol.ndim == 0 else atol)
     if comm_size(options["comm"]) > 1:
         from . import petsc_mpi
 
@@ -402,7 +415,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
             ts.setTimeStep(float(options["first_step"]) or
                            _first_step(system.uncounted, t0, u0, rtol, atol, t_end - t0))
         outcome = _drive(PETSc, ts, u, cb, times, recorder)
-        outcome.extra.update(form=form, ts_type=ts.getType(),
+        outcome.extra.update(form=form, ts_type=ts.getType(), tolerance_scale=tol_scale,
                              petsc_options=" ".join(
                                  "-" + n + ("" if v is None else " " + v) for n, v in pairs),
                              mallocs=int(J.getInfo()["mallocs"]))
@@ -462,6 +475,11 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
 
     ts.setPostStep(post_step)
     ts.setErrorIfStepFails(False)
+    setups = SetupCounter(PETSc)     # linear set-ups from PETSc's log, from here on
+
+    def finish(status, message):
+        return counted_outcome(PETSc, ts, status, message, state, setups)
+
     segments = [end] if _interpolates(PETSc, ts, u, work) else [float(t) for t in times[1:]]
     reason = None
     for seg_end in segments:
@@ -475,13 +493,11 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
                 # a signal's exception raised between callbacks (a second Ctrl-C),
                 # which petsc4py hands back as the cause of its error 101
                 raise exc.__cause__ from None
-            return _outcome(PETSc, ts, -90, f"PETSc TS raised an error after t = "
-                            f"{state['t']:.6g} (last step {state['t'] - state['t_prev']:.3g}): "
-                            f"{petsc_reason(exc)}", state)
+            return finish(-90, f"PETSc TS raised an error after t = {state['t']:.6g} "
+                          f"(last step {state['t'] - state['t_prev']:.3g}): {petsc_reason(exc)}")
         reason = ts.getConvergedReason()
         if state["stopped"]:
-            return _outcome(PETSc, ts, 1, f"stopped by an observer at t = "
-                            f"{times[state['k'] - 1]:.6g}", state)
+            return finish(1, f"stopped by an observer at t = {times[state['k'] - 1]:.6g}")
         if reason < 0 or ts.getTime() < seg_end - 1e-12 * scale:
             name = _reason_name(PETSc, reason)
             if name == "CONVERGED_ITS":     # PETSc's name for "the step limit was reached"
@@ -490,11 +506,11 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
             steps = ts.getStepNumber()
             last = (f"last accepted step {state['t'] - state['t_prev']:.3g}" if steps
                     else "no step accepted")
-            return _outcome(PETSc, ts, min(int(reason), -1),
-                            f"PETSc TS {ts.getType()} stopped at t = {ts.getTime():.6g} "
-                            f"({last}, step size tried {ts.getTimeStep():.3g}, {steps} steps): "
-                            f"{name}", state)
-    return _outcome(PETSc, ts, 0, "reached the final time", state)
+            return finish(min(int(reason), -1),
+                          f"PETSc TS {ts.getType()} stopped at t = {ts.getTime():.6g} "
+                          f"({last}, step size tried {ts.getTimeStep():.3g}, {steps} steps): "
+                          f"{name}")
+    return finish(0, "reached the final time")
 
 
 def _interpolates(PETSc, ts, u, work) -> bool:
@@ -506,23 +522,3 @@ def _interpolates(PETSc, ts, u, work) -> bool:
     except PETSc.Error:
         return False
     return True
-
-
-def _reason_name(PETSc, reason) -> str:
-    for k, v in vars(PETSc.TS.ConvergedReason).items():
-        if k.isupper() and v == reason:
-            return k
-    return str(reason)
-
-
-def _outcome(PETSc, ts, status, message, state) -> BackendOutcome:
-    failed = status < 0
-    return BackendOutcome(
-        status, message, n_steps=int(ts.getStepNumber()),
-        n_err_test_fails=int(ts.getStepRejections()),
-        n_nonlin_fails=int(ts.getSNESFailures()),
-        n_nonlin_iters=int(ts.getSNESIterations()),
-        n_lin_iters=int(ts.getKSPIterations()),
-        reason=_reason_name(PETSc, ts.getConvergedReason()),
-        t_fail=float(ts.getTime()) if failed else None,
-        last_step=state["t"] - state["t_prev"])

@@ -1,0 +1,63 @@
+"""What rtol means under PETSc TS: the tolerances TS is given, so that a
+run's error per unit rtol is IDA's.
+
+IDA's error is proportional to rtol (it varies its order; on the channel at
+28 deg the largest relative error of Vs and Q over t = 0..20 is 0.014 to
+0.072 rtol for rtol 1e-3..1e-8).  PETSc's methods at the same rtol are not:
+BDF runs at a fixed order (4 here) with the error per step controlled, so
+its error grows as ``rtol^0.8`` (0.10 rtol at 1e-3 up to 0.90 rtol at 1e-8,
+up to 27 times IDA's); Rosenbrock-W ``ra34pw2`` and ARKIMEX 3 control the
+error of their embedded lower-order solution and propagate the higher
+one, Rosenbrock-W then 0.005 to 0.044 rtol.  All three measure the error in
+the same weighted RMS norm as IDA (``-ts_adapt_wnormtype 2``, PETSc's
+default; the infinity norm made BDF 1.5 to 7 times more accurate, not
+proportional).  So TS gets ``rtol s`` and ``atol min(s, 1)`` with
+
+    ``s = c (rtol / 1e-3)^e``
+
+and ``(c, e)`` of :data:`TOLERANCE_MAP` for the method, fitted to those
+measurements (docs/numerics.md, "PETSc TS backend").  A method or variant
+not in the map (another BDF order, another Rosenbrock or ARKIMEX scheme,
+theta, ...) gets its tolerances unchanged (``s = 1``); so does every run
+with the backend option ``tolerance_map="none"``.  atol is never loosened:
+above the scale of the regularisation a looser atol loses the onset (ROSW
+with atol 4e-8 cycled with steps of 1e-7 at t ~ 13).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: ``(c, e)`` per method variant, the key as :func:`variant` names it.
+TOLERANCE_MAP = {
+    "bdf4": (0.5, 0.25),
+    "rosw": (4.0, 0.1),
+    "arkimex": (0.1, 0.0),
+}
+#: The values of the backend option ``tolerance_map``.
+MAPS = ("ida", "none")
+
+
+def variant(pairs) -> str | None:
+    """The key of :data:`TOLERANCE_MAP` for the options ``pairs`` (the
+    method's default scheme only), or None."""
+    opts = dict(pairs)
+    ts_type = opts.get("ts_type", "bdf")
+    if ts_type == "bdf":
+        return "bdf4" if opts.get("ts_bdf_order", "2") == "4" else None
+    if ts_type == "rosw" and "ts_rosw_type" not in opts:
+        return "rosw"
+    if ts_type == "arkimex" and "ts_arkimex_type" not in opts:
+        return "arkimex"
+    return None
+
+
+def scale(pairs, rtol, mapping: str = "ida") -> float:
+    """The factor ``s`` that multiplies rtol and atol for TS (module docstring)."""
+    if mapping not in MAPS:
+        raise ValueError(f"tolerance_map must be one of {', '.join(MAPS)}, got {mapping!r}")
+    key = variant(pairs)
+    if mapping == "none" or key is None:
+        return 1.0
+    c, e = TOLERANCE_MAP[key]
+    r = float(np.max(rtol))
+    return float(c * (r / 1e-3) ** e)
