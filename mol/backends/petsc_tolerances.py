@@ -13,8 +13,10 @@ the same weighted RMS norm as IDA (``-ts_adapt_wnormtype 2``, PETSc's
 default; the infinity norm made BDF 1.5 to 7 times more accurate, not
 proportional).  So TS gets ``rtol s`` and ``atol min(s, 1)`` with
 
-    ``s = c (rtol / 1e-3)^e``
+    ``s = min(c (rtol / 1e-3)^e, max(1, 1e-3 / rtol))``
 
+(a tolerance is loosened, for Rosenbrock-W, only up to rtol 1e-3: at 4e-3
+it stalls at the onset on the default grid)
 and ``(c, e)`` of :data:`TOLERANCE_MAP` for the method, fitted to those
 measurements (docs/numerics.md, "PETSc TS backend").  A method or variant
 not in the map (another BDF order, another Rosenbrock or ARKIMEX scheme,
@@ -33,6 +35,8 @@ TOLERANCE_MAP = {
     "rosw": (4.0, 0.1),
     "arkimex": (0.1, 0.0),
 }
+#: The map loosens rtol at most up to this (it never loosens a larger one).
+MAX_LOOSE_RTOL = 1e-3
 #: The values of the backend option ``tolerance_map``.
 MAPS = ("ida", "none")
 
@@ -60,4 +64,6 @@ def scale(pairs, rtol, mapping: str = "ida") -> float:
         return 1.0
     c, e = TOLERANCE_MAP[key]
     r = float(np.max(rtol))
-    return float(c * (r / 1e-3) ** e)
+    # a looser rtol only up to MAX_LOOSE_RTOL: Rosenbrock-W at rtol 4e-3 stalls
+    # at the onset on the default grid (at 1e-3 it goes through)
+    return float(min(c * (r / 1e-3) ** e, max(1.0, MAX_LOOSE_RTOL / r)))

@@ -71,6 +71,11 @@ def test_tolerance_scale_follows_the_map():
     assert petsc_tolerances.scale(pairs + [("ts_bdf_order", "3")], 1e-5) == 1.0
     assert petsc_tolerances.scale([("ts_type", "rosw"), ("ts_rosw_type", "2p")], 1e-5) == 1.0
     assert petsc_tolerances.scale(pairs, 1e-5, "none") == 1.0
+    # a tolerance is loosened only up to rtol 1e-3 (Rosenbrock-W's)
+    rosw = [("ts_type", "rosw")]
+    assert petsc_tolerances.scale(rosw, 1e-3) == 1.0
+    assert 1e-4 * petsc_tolerances.scale(rosw, 1e-4) <= 1e-3
+    assert petsc_tolerances.scale(rosw, 1e-2) == 1.0
     with pytest.raises(ValueError, match="tolerance_map"):
         petsc_tolerances.scale(pairs, 1e-5, "cvode")
 
