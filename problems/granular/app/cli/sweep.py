@@ -8,9 +8,9 @@ from .run import check_inputs
 
 
 def sweep_command(args, command: list[str]) -> int:
-    """Check every angle, then run them (:func:`~..run_command.run_sweep`);
+    """Check every angle, then run them (:func:`~..sweep_run.run_sweep`);
     raises :class:`InputError` before anything is written."""
-    from ..run_command import run_sweep
+    from ..sweep_run import run_sweep
 
     checked = check_inputs(args)
     return run_sweep(checked, args.out, args.overwrite, args.jobs, command,
