@@ -38,24 +38,19 @@ parsing and scoping is :mod:`.petsc_options`.
 """
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import os
 import sys
 
 import numpy as np
 
-from ..grid import Grid2D
 from ..distributed import comm_size
 from ..option_specs import Choice, Communicator, Integer, Ownership, Real, Text
-from ..sparsity import SparsityPattern
-from ..system import SemiDiscreteSystem
 from . import petsc_newton, petsc_tolerances
-from .petsc_counters import SetupCounter, outcome as counted_outcome, reason_name as _reason_name
 from .base import BackendOutcome, BackendUnavailableError
+from .petsc_counters import SetupCounter, outcome as counted_outcome, reason_name as _reason_name
 from .petsc_options import (DEFAULT_METHOD, FORMS, STEP_OPTIONS, OptionScope, PetscOptionError,
                             effective_options, parse_options, petsc_reason, rejected_message,
                             resolve_form)
+from .petsc_tiny import TinySystem, stdout_discarded
 
 OPTIONS = {
     "petsc": "",             # PETSc options, e.g. "-ts_type arkimex -ts_arkimex_type 4"
@@ -307,8 +302,8 @@ def validate(options: dict) -> None:
         from .petsc_mpi import check_partition_options
 
         check_partition_options(PETSc, options["comm"], effective_options(options["petsc"]))
-    with OptionScope(PETSc, pairs) as scope, _stdout_discarded():
-        ts, u, *_ = build_ts(PETSc, _TinySystem(), pairs, options.get("form", "auto"),
+    with OptionScope(PETSc, pairs) as scope, stdout_discarded():
+        ts, u, *_ = build_ts(PETSc, TinySystem(), pairs, options.get("form", "auto"),
                              1e-6, 1e-10, 0.0, scope)
         try:
             u.set(1.0)
@@ -337,44 +332,6 @@ def validate(options: dict) -> None:
         raise PetscOptionError(
             f"PETSc option(s) {', '.join(unused)} were not used by TS type {method!r} "
             f"or its solvers: misspelt, or not valid for this method{hint}")
-
-
-@contextlib.contextmanager
-def _stdout_discarded():
-    """Point file descriptor 1 at /dev/null (PETSc prints from C)."""
-    libc = ctypes.CDLL(None)
-    sys.stdout.flush()
-    libc.fflush(None)
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        libc.fflush(None)
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
-
-
-class _TinySystem(SemiDiscreteSystem):
-    """u' = -u on a 3 x 3 grid with the box pattern: enough for PETSc to read
-    every option that a real run would read."""
-
-    def __init__(self) -> None:
-
-        self.grid = Grid2D(3, 3, 0.0, 1.0, 0.0, 1.0)
-        self.n = 9
-        self.pattern = SparsityPattern.box_stencil(self.grid, 1)
-        self._diag = self.pattern.slots(np.arange(9), np.arange(9))
-
-    def rhs(self, t, u):
-        return -np.asarray(u)
-
-    def jacobian(self, t, u):
-        vals = np.zeros(self.pattern.nnz)
-        vals[self._diag] = -1.0
-        return vals
 
 
 # ------------------------------------------------------------------------ run
