@@ -37,27 +37,49 @@ OWN_TEST_OPTIONS = {"snes_rtol", "snes_atol", "snes_stol", "snes_convergence_tes
 
 class WeightedNewtonTest:
     """SNES convergence test in the weighted RMS norm of the error test
-    (module docstring).  ``rtol`` and ``atol``: the run's tolerances (floats
-    or arrays of shape ``(n,)``, atol in the units of the unknowns)."""
+    (module docstring).  ``rtol`` and ``atol``: the run's tolerances, each a
+    float or a PETSc vector of the solution's layout (atol in the units of
+    the unknowns).  Built on vector operations, so that over several MPI
+    ranks the norm is the global one."""
 
     def __init__(self, PETSc, rtol, atol, eps: float | None = None) -> None:
         self.reason = PETSc.SNES.ConvergedReason
-        self.rtol = np.asarray(rtol, dtype=float)
-        self.atol = np.asarray(atol, dtype=float)
+        self.norm_2 = PETSc.NormType.NORM_2
+        self.rtol, self.atol = rtol, atol
         self.eps = float(NEWTON_EPS if eps is None else eps)
         self.prev = None      # the iterate before the last correction
+        self.work = None
         self.last = None      # the weighted norm of the previous correction
 
+    def _weighted_norm(self, dx, x) -> float:
+        """``sqrt(mean((dx / (atol + rtol |x|))^2))``; overwrites ``dx``."""
+        w = self.work
+        x.copy(w)
+        w.abs()
+        if isinstance(self.rtol, float):
+            w.scale(self.rtol)
+        else:
+            w.pointwiseMult(w, self.rtol)
+        if isinstance(self.atol, float):
+            w.shift(self.atol)
+        else:
+            w.axpy(1.0, self.atol)
+        dx.pointwiseDivide(dx, w)
+        return float(dx.norm(self.norm_2)) / float(np.sqrt(dx.getSize()))
+
     def __call__(self, snes, it, norms):
-        x = snes.getSolution().getArray(readonly=True)
+        x = snes.getSolution()
+        if self.prev is None:
+            self.prev, self.work = x.duplicate(), x.duplicate()
         if it == 0:
-            self.prev = np.array(x)
+            x.copy(self.prev)
             self.last = None
             fnorm = norms[2]
             return self.reason.CONVERGED_FNORM_ABS if fnorm == 0 else self.reason.ITERATING
         # the correction actually taken (after any line search), from the iterates
-        d = float(np.sqrt(np.mean(((x - self.prev) / (self.atol + self.rtol * np.abs(x))) ** 2)))
-        self.prev[...] = x
+        self.prev.aypx(-1.0, x)                      # prev <- x - prev
+        d = self._weighted_norm(self.prev, x)
+        x.copy(self.prev)
         if not np.isfinite(d):
             return self.reason.DIVERGED_FUNCTION_NANORINF
         last, self.last = self.last, d
@@ -72,10 +94,14 @@ class WeightedNewtonTest:
         return self.reason.ITERATING
 
 
-def install(PETSc, ts, pairs, rtol, atol):
+def install(PETSc, ts, rtol, atol):
     """Give the SNES of ``ts`` a :class:`WeightedNewtonTest`, unless the
-    options ``pairs`` set PETSc's own tolerances; returns the test or None."""
-    if {n for n, _ in pairs} & OWN_TEST_OPTIONS:
+    options under the solver's prefix set PETSc's own tolerances (read
+    without marking them used); returns the test or None.  ``rtol``,
+    ``atol``: floats or vectors of the solution's layout."""
+    prefix = ts.getOptionsPrefix() or ""
+    given = {k[len(prefix):] for k in PETSc.Options().getAll() if k.startswith(prefix)}
+    if given & OWN_TEST_OPTIONS:
         return None
     test = WeightedNewtonTest(PETSc, rtol, atol)
     ts.getSNES().setConvergenceTest(test)

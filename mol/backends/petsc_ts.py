@@ -198,7 +198,8 @@ def configure_ts(PETSc, ts, u, cb, J, form: str, t0: float, rtol, atol, *, dae: 
     several ranks: the solution vector ``u``, BDF as the default method, the
     callbacks of ``cb`` in ``form`` with the matrix ``J``, the start time,
     no limit on nonlinear-solve failures, at most 50 rejections per step, the
-    steps matching the final time, and the tolerances (when either is an
+    steps matching the final time, the Newton test of :mod:`.petsc_newton`,
+    and the tolerances (when either is an
     array of shape ``(n,)``, ``as_vec`` makes each a vector of ``u``'s
     layout)."""
     ts.setSolution(u)
@@ -218,13 +219,16 @@ def configure_ts(PETSc, ts, u, cb, J, form: str, t0: float, rtol, atol, *, dae: 
     ts.setMaxStepRejections(50)
     ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
     if np.ndim(atol) == 0 and np.ndim(rtol) == 0:
-        ts.setTolerances(rtol=float(rtol), atol=float(atol))
+        rtol, atol = float(rtol), float(atol)
     else:
-        ts.setTolerances(rtol=as_vec(rtol), atol=as_vec(atol))
+        rtol, atol = as_vec(rtol), as_vec(atol)
+    ts.setTolerances(rtol=rtol, atol=atol)
+    # Newton stops when its correction is small in the error test's norm
+    petsc_newton.install(PETSc, ts, rtol, atol)
 
 
 def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: OptionScope,
-             events=None, newton_test: bool = True):
+             events=None):
     """A TS set up for ``system`` with the options of ``scope``; returns
     ``(ts, u, callbacks, J)``.  Raises :class:`PetscOptionError` for an option
     PETSc rejects or that nothing read."""
@@ -252,8 +256,6 @@ def build_ts(PETSc, system, pairs, form: str, rtol, atol, t0: float, scope: Opti
         return PETSc.Vec().createWithArray(arr, comm=PETSc.COMM_SELF)
 
     configure_ts(PETSc, ts, u, cb, J, form, t0, rtol, atol, dae=not mass.all(), as_vec=as_vec)
-    if newton_test:
-        petsc_newton.install(PETSc, ts, pairs, rtol, atol)
     ksp = ts.getSNES().getKSP()
     ksp.setType(PETSc.KSP.Type.PREONLY)
     ksp.getPC().setType(PETSc.PC.Type.LU)
