@@ -30,7 +30,10 @@ import numpy as np
 
 #: Newton is converged when its remaining error is below this fraction of
 #: the error test's tolerance (SUNDIALS uses 0.1 in CVODE, 0.33 in IDA).
-NEWTON_EPS = 0.1
+#: 0.1 here let BDF carry Newton errors into its history at the onset: on the
+#: default grid at 28 deg, rtol 1e-4, 648 Jacobians for 120 steps, against
+#: 244 for 95 at 0.01 (and 339 for 95 with PETSc's own test); 0.001 is no better.
+NEWTON_EPS = 0.01
 #: Options after which SNES keeps PETSc's own convergence test.
 OWN_TEST_OPTIONS = {"snes_rtol", "snes_atol", "snes_stol", "snes_convergence_test"}
 
