@@ -118,6 +118,11 @@ def _current_jacobian(sun, system, options):
 
     matrix = NewtonMatrix(system)
     pattern = system.pattern
+    # option linear_solver chooses the preconditioner's LU as it chooses
+    # CVODE's direct solver: band only where the pattern is narrow
+    kind, _, _ = sundials.linear_solver(pattern, options)
+    if kind == "sparse" and matrix.band:
+        matrix.band, matrix.kind = False, "SuperLU (splu)"
     setups = [0]
     current = {"y": None, "J": None}
 

@@ -45,8 +45,10 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
 
     params = ChannelParams(28.0, ny=6, nz=30)
     times = output_times(20.0)
+    # CVODE's own direct solvers are those of its saved Jacobian
+    saved = {"jacobian": "saved"} if method == "cvode" else {}
     runs = {kind: mol.solve(GranularChannel(params), times, method=method, rtol=1e-8,
-                            atol=1e-12, linear_solver=kind)
+                            atol=1e-12, linear_solver=kind, **saved)
             for kind in ("auto", "band", "sparse")}
     # lower bandwidth ny + 2: the wall column's one-sided y-derivative reaches
     # two columns in, one row up or down
@@ -56,7 +58,7 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
     for key in ("Vs", "Q"):
         np.testing.assert_allclose(runs["band"][key], runs["sparse"][key], rtol=2e-6, atol=1e-10)
     small = mol.solve(GranularChannel(params), times[:20], method=method,
-                      linear_solver="auto", band_max_unknowns=100)
+                      linear_solver="auto", band_max_unknowns=100, **saved)
     assert small.info["linear_solver"].startswith("sparse")          # 180 > 100 unknowns
     if method == "ida":                                              # wall unknowns last: wide
         dae = mol.solve(GranularChannelDAE(params), times[:20], method="ida")
@@ -91,3 +93,17 @@ def test_front_depth_is_exact_for_an_exponential_shear_profile():
     zf = front_depth(shear, z)
     assert zf[0] == pytest.approx(math.log(1 / FRONT_SHEAR_RATE), rel=1e-12)
     assert zf[1] == 0.0 and zf[2] == z[-1]
+
+
+def test_cvode_current_jacobian_takes_the_linear_solver_choice():
+    import mol
+    from problems.granular.model.channel import GranularChannel
+
+    params = ChannelParams(28.0, ny=6, nz=30)
+    runs = {kind: mol.solve(GranularChannel(params), [0.0, 1.0, 2.0], method="cvode",
+                            rtol=1e-8, atol=1e-12, linear_solver=kind)
+            for kind in ("band", "sparse")}
+    assert "band LU" in runs["band"].info["linear_solver"]
+    assert "SuperLU" in runs["sparse"].info["linear_solver"]
+    for key in ("Vs", "Q"):
+        np.testing.assert_allclose(runs["band"][key], runs["sparse"][key], rtol=1e-6)
