@@ -267,7 +267,7 @@ def test_explicit_stability_limits_on_the_default_grid():
     """docs/numerics.md's table of the explicit methods' limits on the default
     grid at 28 deg: rho, the Euler and RK4 limits and RK4's steps to t = 200
     (two digits each), from the first step of a fixed-step run."""
-    rows = table_rows("docs/numerics.md", r"1e-\d+( \(default\))?")
+    rows = table("docs/numerics.md", "| delta = eps | rho |")
     assert [float(r[0].split()[0]) for r in rows] == [1e-1, 1e-3, 1e-5, 1e-7]
     for delta_cell, rho, euler, rk4, steps in rows:
         delta = float(delta_cell.split()[0])
