@@ -112,12 +112,19 @@ class ReferenceCache:
         stem = self.directory / self.key(definition)
         # Write to temporary names and rename, so a reader never sees half a file.
         tmp_npz, tmp_json = stem.with_suffix(".tmp.npz"), stem.with_suffix(".tmp.json")
-        np.savez(tmp_npz, times=ref.times, **ref.values)
-        tmp_json.write_text(json.dumps({"definition": definition, "keys": list(ref.values),
-                                        "estimated_error": ref.estimated_error,
-                                        "how": ref.how}, indent=2, default=str) + "\n")
-        tmp_npz.rename(stem.with_suffix(".npz"))
-        tmp_json.rename(stem.with_suffix(".json"))
+        try:
+            np.savez(tmp_npz, times=ref.times, **ref.values)
+            tmp_json.write_text(json.dumps({"definition": definition, "keys": list(ref.values),
+                                            "estimated_error": ref.estimated_error,
+                                            "how": ref.how}, indent=2, default=str) + "\n")
+            tmp_npz.rename(stem.with_suffix(".npz"))
+            tmp_json.rename(stem.with_suffix(".json"))
+        except BaseException:
+            # a full disk (or a signal) part-way: no temporary is left in
+            # the cache, and an entry is either whole or absent
+            for leftover in (tmp_npz, tmp_json):
+                leftover.unlink(missing_ok=True)
+            raise
         return stem.with_suffix(".json")
 
     def get(self, definition: dict, compute) -> tuple[Reference, bool]:

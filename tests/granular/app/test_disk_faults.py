@@ -133,3 +133,4 @@ def test_a_full_disk_while_a_reference_is_cached_names_the_cache(tmp_path):
             f"({tmp_path / 'cache'})") in done.stderr, done.stderr
     assert "Traceback" not in done.stderr
     assert not list((tmp_path / "cache").glob("*[!p].json"))   # no entry without its data
+    assert not list((tmp_path / "cache").glob("*.tmp.*"))       # and no temporary left
