@@ -3,7 +3,7 @@ system's analytic Jacobian in its fixed CSC pattern.
 
 Option ``jacobian`` says which Jacobian CVODE's Newton iteration uses:
 
-``"current"`` (default)
+``"current"``
     The Jacobian at the current Newton iterate.  CVODE's Krylov path is used
     for it: its Jacobian-vector products are exact products with ``J(t, y)``
     evaluated at each Newton iteration (scikit-sundae's ``jactimes``), and
@@ -12,16 +12,18 @@ Option ``jacobian`` says which Jacobian CVODE's Newton iteration uses:
     (band LU from LAPACK where the pattern is narrow, else SuperLU).  With a
     preconditioner that is the inverse of the matrix at the set-up, GMRES
     takes one or two iterations.
-``"saved"``
+``"saved"`` (default)
     CVODE's own direct solver (band LU or SuperLU_MT, option
     ``linear_solver``) with the Jacobian CVODE saves and reuses for up to 50
     steps.
 
-Why ``"current"``: across the moving yield front of a start from rest a
+Why ``"current"`` exists: across the moving yield front of a start from rest a
 saved Jacobian is stale, and CVODE then fails or crawls at tolerances IDA
 passes (measured in docs/numerics.md "CVODE through the onset": at rtol
 1e-4, atol 1e-8 on the default channel grid, "saved" fails at t = 1.78
-after 11,600 steps, "current" takes IDA's number of steps).  scikit-sundae
+after 11,600 steps, "current" finishes in 490 steps, IDA in 259).  The default stays
+``"saved"`` while "current" is slower than IDA at loose rtol near the
+threshold (1,371 steps against 238 at 26.1 deg, rtol 1e-3).  scikit-sundae
 does not expose how often CVODE refreshes its saved Jacobian
 (``CVodeSetJacEvalFrequency``), so the preconditioner is the way to a fresh
 one.
@@ -44,11 +46,12 @@ OPTIONS = {
     # (benchmarks/order_study.py, docs/performance.md "Speed").
     "max_order": 3,
     "max_nonlin_iters": 3,   # Newton iterations per step (CVODE default 3)
-    # nonlinear convergence failures per step: 30, not SUNDIALS' 10, for the
-    # sudden release of creeping cells at the side wall late in an onset
-    # (measured, 28 deg, rtol 1e-4, atol 1e-8: with 10 the run crawls after
-    # a failed step near t = 7; with 30 it reaches t = 20 in 490 steps)
-    "max_conv_fails": 30,
+    # nonlinear convergence failures per step.  With jacobian = "current",
+    # 30 carries a start from rest through the sudden release of creeping
+    # cells at the side wall (measured, 28 deg, rtol 1e-4, atol 1e-8: with
+    # 10 the run crawls after a failed step near t = 7; with 30 it reaches
+    # t = 20 in 490 steps)
+    "max_conv_fails": 10,
     "first_step": 0.0,       # 0: CVODE estimates it
     "max_step": 0.0,         # 0: unbounded
     "min_step": 0.0,
@@ -57,7 +60,7 @@ OPTIONS = {
     "linear_solver": "auto",  # "auto", "band" or "sparse" (see mol.backends.sundials)
     "band_max_unknowns": 6000,
     "max_restarts": 10,      # restarts from the last accepted step after a failed step (sundials.drive)
-    "jacobian": "current",   # "current" (at each Newton iterate) or "saved" (CVODE's own reuse)
+    "jacobian": "saved",     # "saved" (CVODE's own reuse) or "current" (at each Newton iterate)
     "krylov_dim": 5,         # GMRES basis size for "current" (1-2 iterations are the rule)
 }
 JACOBIANS = ("current", "saved")

@@ -1,6 +1,6 @@
 """CVODE through the onset on the default graded grid (19 x 160 cells) at
 IDA's tolerances (rtol 1e-4, atol 1e-8): with Newton on the Jacobian at the
-current iterate (option ``jacobian="current"``, the default) it goes through
+current iterate (option ``jacobian="current"``) it goes through
 in about IDA's number of steps and agrees with IDA; with the Jacobian CVODE
 saves and reuses (``"saved"``) it did not (docs/numerics.md "CVODE through
 the onset")."""
@@ -29,7 +29,7 @@ def reference_28():
 
 def test_cvode_goes_through_the_onset_at_idas_tolerances(reference_28):
     system = GranularChannel(ChannelParams(28.0))
-    cvode = mol.solve(system, TIMES, method="cvode", rtol=1e-4, atol=1e-8)
+    cvode = mol.solve(system, TIMES, method="cvode", rtol=1e-4, atol=1e-8, jacobian="current")
     ida = mol.solve(system, TIMES, method="ida", rtol=1e-4, atol=1e-8)
     assert cvode.success, cvode.message
     assert "restarts" not in cvode.info

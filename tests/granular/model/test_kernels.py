@@ -101,7 +101,7 @@ def test_cvode_current_jacobian_takes_the_linear_solver_choice():
 
     params = ChannelParams(28.0, ny=6, nz=30)
     runs = {kind: mol.solve(GranularChannel(params), [0.0, 1.0, 2.0], method="cvode",
-                            rtol=1e-8, atol=1e-12, linear_solver=kind)
+                            rtol=1e-8, atol=1e-12, linear_solver=kind, jacobian="current")
             for kind in ("band", "sparse")}
     assert "band LU" in runs["band"].info["linear_solver"]
     assert "SuperLU" in runs["sparse"].info["linear_solver"]
