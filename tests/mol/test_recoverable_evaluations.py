@@ -4,8 +4,6 @@ integrator retry the step, on every backend, instead of ending the run; a
 state that keeps failing ends it at its own time with the reason."""
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
 
@@ -43,7 +41,8 @@ def exact(t):
     return 1.0 - np.exp(-RATES * t)
 
 
-ADAPTIVE = ["cvode", "ida"] + (["petsc"] if importlib.util.find_spec("petsc4py") else [])
+#: PETSc is part of the test set-up: a missing petsc4py fails these, it does not skip them
+ADAPTIVE = ["cvode", "ida", "petsc"]
 
 
 @pytest.mark.parametrize("method", ADAPTIVE)
