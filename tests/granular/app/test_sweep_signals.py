@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -38,7 +39,12 @@ def test_sigterm_with_an_idle_run_process_ends_the_sweep_and_keeps_its_files(tmp
     assert proc.returncode == 143, err_path.read_text()
     rows = list(csv.DictReader(open(tmp_path / "s" / "summary.csv")))
     states = [r["state"] for r in rows]
-    assert len(rows) == 6 and states[0] == "finished", states
+    # the angle reported first as done is whichever finished first (not
+    # necessarily the first listed): that one is finished in the summary
+    first = re.search(r"angle 1/6 ([0-9.]+) deg: (\w+)", err_path.read_text())
+    assert first and first.group(2) == "finished", err_path.read_text()
+    by_angle = {float(r["angle_deg"]): r["state"] for r in rows}
+    assert len(rows) == 6 and by_angle[float(first.group(1))] == "finished", states
     # the angles handed out after the signal were not run
     assert "not run" in states, states
     assert set(states) <= {"finished", "interrupted", "not run"}, states
