@@ -186,12 +186,6 @@ class Grid2D:
         """Area of every cell in flat order, shape ``(n,)``."""
         return np.outer(self.z_widths, self.y_widths).ravel()
 
-    def cell_area(self) -> float:
-        """Area of one cell of a uniform grid."""
-        if not self.uniform:
-            raise ValueError("a graded grid has no single cell area: use cell_areas()")
-        return self.dy * self.dz
-
     def describe(self) -> dict:
         out = {"ny": self.ny, "nz": self.nz, "y": [self.y_lo, self.y_hi],
                "z": [self.z_lo, self.z_hi], "uniform": self.uniform}

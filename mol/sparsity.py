@@ -92,9 +92,6 @@ class SparsityPattern:
         return sp.csc_matrix((np.asarray(values, dtype=float), self.indices, self.indptr),
                              shape=(self.n, self.n))
 
-    def to_dense_mask(self) -> np.ndarray:
-        return self.to_csc(np.ones(self.nnz)).toarray() != 0
-
     def bandwidths(self) -> tuple[int, int]:
         """``(lower, upper)`` bandwidths: ``row - col`` ranges over ``[-upper, lower]``."""
         d = self.indices.astype(np.int64) - self.cols

@@ -25,10 +25,10 @@ def test_colouring_is_valid():
     g = Grid2D(6, 9, 0, 1, 0, 1)
     pat = SparsityPattern.box_stencil(g, 1)
     colour = pat.column_colouring()
-    mask = pat.to_dense_mask()
+    ones = pat.to_csc(np.ones(pat.nnz))          # sparse: no n x n array
     for c in np.unique(colour):
         cols = np.flatnonzero(colour == c)
-        assert mask[:, cols].sum(axis=1).max() <= 1   # no row shared by two columns
+        assert ones[:, cols].sum(axis=1).max() <= 1   # no row shared by two columns
     assert colour.max() + 1 <= 9
 
 
