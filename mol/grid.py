@@ -130,17 +130,78 @@ class Grid2D:
     def uniform(self) -> bool:
         return self.y_edges is None and self.z_edges is None
 
+    def _uniform_size(self, axis: str) -> float:
+        """The one cell size along ``axis`` of a direction that is uniform;
+        a graded direction has none, and a single number would be misread
+        (the largest cell is not the one that resolves a boundary layer)."""
+        edges = self.y_edges if axis == "y" else self.z_edges
+        if edges is not None:
+            sizes = np.diff(np.asarray(edges))
+            raise ValueError(
+                f"Grid2D.d{axis} is the cell size of a grid uniform in {axis}; this grid is "
+                f"graded in {axis} ({sizes.min():.3g} to {sizes.max():.3g}): use "
+                f"d{axis}_cells (every size, in order), d{axis}_min, d{axis}_max or "
+                f"{'column_widths' if axis == 'y' else 'row_heights'}(lo, hi)")
+        lo, hi, n = (self.y_lo, self.y_hi, self.ny) if axis == "y" else \
+            (self.z_lo, self.z_hi, self.nz)
+        return (hi - lo) / n
+
     @property
     def dy(self) -> float:
-        """Cell width in ``y`` of a grid uniform in ``y`` (else the largest)."""
-        return float(self.y_widths.max()) if self.y_edges is not None else \
-            (self.y_hi - self.y_lo) / self.ny
+        """Cell width in ``y`` of a grid uniform in ``y``; raises
+        :class:`ValueError` on a grid graded in ``y`` (see :attr:`dy_cells`)."""
+        return self._uniform_size("y")
 
     @property
     def dz(self) -> float:
-        """Cell height in ``z`` of a grid uniform in ``z`` (else the largest)."""
-        return float(self.z_widths.max()) if self.z_edges is not None else \
-            (self.z_hi - self.z_lo) / self.nz
+        """Cell height in ``z`` of a grid uniform in ``z``; raises
+        :class:`ValueError` on a grid graded in ``z`` (see :attr:`dz_cells`)."""
+        return self._uniform_size("z")
+
+    @property
+    def dy_cells(self) -> np.ndarray:
+        """Width of every column of cells, in ``y`` order, shape ``(ny,)``
+        (the same as :attr:`y_widths`)."""
+        return self.y_widths
+
+    @property
+    def dz_cells(self) -> np.ndarray:
+        """Height of every row of cells, in ``z`` order, shape ``(nz,)``
+        (the same as :attr:`z_widths`)."""
+        return self.z_widths
+
+    @property
+    def dy_min(self) -> float:
+        """The narrowest column (length unit of the grid)."""
+        return float(self.y_widths.min())
+
+    @property
+    def dy_max(self) -> float:
+        """The widest column (length unit of the grid)."""
+        return float(self.y_widths.max())
+
+    @property
+    def dz_min(self) -> float:
+        """The lowest row (length unit of the grid)."""
+        return float(self.z_widths.min())
+
+    @property
+    def dz_max(self) -> float:
+        """The highest row (length unit of the grid)."""
+        return float(self.z_widths.max())
+
+    def row_heights(self, z0: float, z1: float) -> np.ndarray:
+        """Heights of the rows that hold some of ``[z0, z1]`` (those whose
+        cells overlap it), in ``z`` order: what resolves a layer lying
+        there.  Empty when the interval misses the grid."""
+        f = self.z_faces
+        return np.diff(f)[(f[1:] > min(z0, z1)) & (f[:-1] < max(z0, z1))]
+
+    def column_widths(self, y0: float, y1: float) -> np.ndarray:
+        """Widths of the columns that hold some of ``[y0, y1]``, in ``y``
+        order (see :meth:`row_heights`)."""
+        f = self.y_faces
+        return np.diff(f)[(f[1:] > min(y0, y1)) & (f[:-1] < max(y0, y1))]
 
     @property
     def y_faces(self) -> np.ndarray:
@@ -179,7 +240,9 @@ class Grid2D:
         return 0.5 * (f[:-1] + f[1:])
 
     def index(self, i, k):
-        """Flat index of cell ``(i, k)``; works on integer arrays."""
+        """Flat index of cell ``(i, k)`` (``i`` along ``y``, ``k`` along ``z``):
+        ``k * ny + i``, so ``y`` varies fastest and ``u.reshape(nz, ny)[k, i]``
+        is the cell's value; works on integer arrays."""
         return np.asarray(k) * self.ny + np.asarray(i)
 
     def cell_areas(self) -> np.ndarray:

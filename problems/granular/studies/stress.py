@@ -99,17 +99,22 @@ def check_no_flow(case, run) -> tuple[bool | None, str]:
 
 
 def check_slow_flow(case, run) -> tuple[bool, str]:
-    """Just above the threshold a layer of depth about z_c flows; where z_c is
-    thinner than a grid row the grid cannot carry it."""
+    """Just above the threshold a layer of depth about z_c flows below the
+    surface (z = 0); the rows that hold it decide whether the grid carries it
+    (a graded grid's bed rows, 20 times higher, have no say).  Where z_c lies
+    within the surface row the grid cannot, and the case is unresolved."""
     system = GranularChannel(case.params)
-    creep, dz = system.flow_threshold, system.grid.dz
+    grid, creep = system.grid, system.flow_threshold
     zc = case.params.flowing_depth_estimate
+    rows = grid.row_heights(grid.z_lo, grid.z_lo + zc)
     vs = run["Vs"]
     half = vs[np.searchsorted(run["t"], run["t"][-1] / 2)]
     text = (f"Vs(t_end = {run['t'][-1]:g}) = {vs[-1]:.3e}, Vs(t_end/2) = {half:.3e} (creep "
-            f"level {creep:.1e}); z_c = {zc:.2g} d, row height {dz:.2g} d")
-    if zc < dz:
-        return None, text + ": the flowing layer is thinner than a row, unresolved here"
+            f"level {creep:.1e}); z_c = {zc:.2g} d over {rows.size} row"
+            f"{'s' * (rows.size != 1)} of {rows.min():.2g}"
+            f"{f' to {rows.max():.2g}' if rows.size > 1 else ''} d")
+    if rows.size < 2:
+        return None, text + ": the flowing layer lies within one row, unresolved here"
     return bool(vs[-1] > creep), text
 
 

@@ -91,3 +91,41 @@ def test_a_crashing_run_is_a_row_not_the_end_of_the_suite():
     assert done.returncode == 0 and done.stdout.strip() == "broken", (done.returncode, done.stderr)
     row = _crash_row(QUICK["20.5 deg"], "cvode", BrokenProcessPool("gone"))
     assert row["status"].startswith("failed: the process crashed") and row["check_ok"] is False
+
+
+def test_the_default_grid_holds_the_slow_layer_in_its_surface_rows():
+    """At 21 deg the largest row (the bed's, about 1 d) is 20 times the one at
+    the surface (0.05 d); the flowing layer z_c = 0.16 d lies in the top rows."""
+    p = stress.ChannelParams(21.0)
+    g = stress.GranularChannel(p).grid
+    with pytest.raises(ValueError, match="graded in z"):
+        g.dz
+    assert g.dz_cells[0] == pytest.approx(p.surface_spacing, rel=0.01)
+    assert g.dz_max > 0.9
+    rows = g.row_heights(0.0, p.flowing_depth_estimate)
+    assert rows.size == 3 and rows.max() < 0.1
+
+
+def test_slow_flow_check_judges_by_the_rows_of_the_flowing_layer():
+    full = {c.name: c for c in stress.cases()}["21 deg"]
+    creep = stress.GranularChannel(full.params).flow_threshold
+    t = np.linspace(0.0, 5000.0, 11)
+    below, above = ({"t": t, "Vs": np.full(t.size, v)} for v in (0.02 * creep, 10 * creep))
+    ok, text = stress.check_slow_flow(full, below)
+    assert ok is False and "over 3 rows of 0.05 to 0.072 d" in text   # resolved: a failure
+    assert stress.check_slow_flow(full, above)[0] is True
+    # the quick case's uniform 1 d rows hold the 0.16 d layer in one row: unresolved
+    ok, text = stress.check_slow_flow(QUICK["21 deg"], below)
+    assert ok is None and "within one row" in text
+
+
+def test_at_21_deg_the_default_grid_flows_below_the_creep_level():
+    """Measured: the 21 deg case settles at Vs = 1.6e-4, under the creep level
+    2.1e-4 the check asks for, so the check fails instead of passing as
+    unresolved (docs/stress/stress.md)."""
+    case = {c.name: c for c in stress.cases()}["21 deg"]
+    run = stress.integrate(case, "ida", rtol=1e-6, atol=1e-10)
+    ok, text = stress.check_slow_flow(case, run)
+    creep = stress.GranularChannel(case.params).flow_threshold
+    assert run["success"] and ok is False, text
+    assert 0.5 * creep < run["Vs"][-1] < creep
