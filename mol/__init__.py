@@ -10,11 +10,12 @@ from . import accuracy  # noqa: E402
 from .grid import Grid2D
 from .jacobian import FluxJacobian, fd_jacobian
 from .solution import Solution, SolverFailure, SolverStats
-from .solve import FIXED_STEP_METHODS, METHODS, BackendUnavailableError, UnknownOptionError, backend_options, check_options, solve, solve_piecewise, LastState
+from .solving import (FIXED_STEP_METHODS, METHODS, BackendUnavailableError, LastState, Recorder,
+                      UnknownOptionError, backend_options, check_options, solve, solve_piecewise)
 from .sparsity import SparsityPattern
 from .steady import SteadyResult, SteadyStop, steady_state
 from .system import SemiDiscreteSystem
 
 __all__ = ["accuracy", "Grid2D", "FluxJacobian", "fd_jacobian", "Solution", "SolverFailure",
-           "SolverStats", "FIXED_STEP_METHODS", "METHODS", "BackendUnavailableError", "UnknownOptionError", "backend_options", "check_options", "solve", "solve_piecewise", "LastState",
+           "SolverStats", "FIXED_STEP_METHODS", "METHODS", "BackendUnavailableError", "UnknownOptionError", "backend_options", "check_options", "solve", "solve_piecewise", "LastState", "Recorder",
            "SparsityPattern", "SemiDiscreteSystem", "SteadyResult", "SteadyStop", "steady_state"]

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .solve import FIXED_STEP_METHODS, solve
+from .solving import FIXED_STEP_METHODS, solve
 
 NORMS = ("max_rel", "rms_rel")
 

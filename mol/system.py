@@ -8,10 +8,18 @@ given.
 
 Contract a system must meet
 ---------------------------
+Required (:func:`mol.solve` refuses a system without one, naming it):
+
 1. ``n`` (int) unknowns; ``pattern`` is a :class:`~mol.sparsity.SparsityPattern`
    of shape ``(n, n)`` derived from the stencil.
 2. ``rhs(t, u)`` returns ``du/dt`` as a new float array of shape ``(n,)``; it
-   never modifies ``u``.
+   never modifies ``u``.  ``t`` is a float in the system's time unit, ``u``
+   a float array of shape ``(n,)``; on a :class:`~mol.grid.Grid2D` with one
+   unknown per cell, ``u[grid.index(i, k)] = u[k * ny + i]`` (``y``
+   fastest), so ``u.reshape(nz, ny)`` is the field as ``[z, y]``.
+
+Optional:
+
 3. ``jacobian(t, u)`` returns ``d rhs / du`` as CSC values aligned with
    ``pattern.indices`` (shape ``(pattern.nnz,)``); entries outside the pattern
    are structurally zero.  A system may leave it out (or not override the
@@ -21,13 +29,20 @@ Contract a system must meet
    evaluations of ``rhs`` per colour), and the solution says so in
    ``info["jacobian"]``.
 4. ``initial_state()`` returns the state at the initial time, shape ``(n,)``.
+   Required unless :func:`mol.solve` is given ``u0``, which then wins (the
+   method is not called).
 5. ``observables(t, u)`` returns a dict of named float scalars or arrays, the
    same keys and shapes for every state; ``observable_names`` lists them.
+   Without it the solution's ``observables`` is ``{}`` (keep the states
+   with ``keep_fields=True``).  An array observable may name its axes in
+   ``observable_dims`` (``{name: (dim, ...)}``) for
+   :meth:`mol.Solution.to_xarray`.
 6. ``describe()`` returns a JSON-serialisable dict of everything that defines
-   the system (parameters, grid, regularisation) for provenance records.
+   the system (parameters, grid, regularisation) for provenance records; an
+   application reads it, :func:`mol.solve` does not.
 
-Optional attributes (:data:`OPTIONAL_ATTRIBUTES` holds the value a system
-that does not set one is taken to have):
+Optional attributes a backend reads (:data:`OPTIONAL_ATTRIBUTES` holds the
+value a system that does not set one is taken to have):
 
 7. ``algebraic_mask`` is ``None`` for an ODE system, or a boolean array of shape
    ``(n,)`` marking algebraic components of a DAE (read by IDA, PETSc TS and
@@ -44,7 +59,8 @@ What a backend reads
 A backend receives the system wrapped in :class:`CountingSystem` and reads
 exactly ``n``, ``pattern``, the optional attributes above, ``rhs`` and
 ``jacobian`` from it, nothing else.  :func:`mol.solve` itself calls
-``initial_state`` and ``observables`` (the latter through its recorder).
+``initial_state`` (without ``u0``) and ``observables`` (through its
+:class:`~mol.solving.Recorder`, where a system has them).
 """
 from __future__ import annotations
 

@@ -165,8 +165,8 @@ GRAPH = import_graph()
 
 
 def test_the_graph_sees_the_packages_and_their_lazy_imports():
-    assert {"mol", "mol.solve", "mol.backends.base", "problems.granular.cli"} <= set(GRAPH)
-    assert "mol.backends.cvode" in GRAPH["mol.solve"]           # by name, through METHODS
+    assert {"mol", "mol.solving", "mol.backends.base", "problems.granular.cli"} <= set(GRAPH)
+    assert "mol.backends.cvode" in GRAPH["mol.solving"]           # by name, through METHODS
     assert "problems.granular.app.cli.study" in GRAPH["problems.granular.app.cli"]   # inside main()
     assert "mol.backends.base" in GRAPH["mol.backends.cvode"]   # relative
 

@@ -40,7 +40,7 @@ What ``run`` receives
     Complete: the defaults of ``OPTIONS`` with the caller's values and the
     method's fixed ones (e.g. ``scheme`` of a fixed-step method) on top.
 ``recorder``
-    :class:`mol.solve.Recorder`.  ``run`` calls ``recorder.record(t, u)``
+    :class:`mol.Recorder`.  ``run`` calls ``recorder.record(t, u)``
     at every output time after the first, in order, with the state at
     exactly that time, and stops early with status 1 when it returns
     ``True`` (an observer asked to stop); ``recorder.amend_first(t0, u)``

@@ -111,7 +111,7 @@ def test_cvode_finishes_the_channel_at_delta_1e9_and_agrees_with_ida():
 def test_a_piecewise_solve_reports_the_restarts_of_every_segment():
     from types import SimpleNamespace
 
-    from mol.solve import _restarts
+    from mol.solving import _restarts
 
     parts = [SimpleNamespace(info={"restarts": [1.5]}), SimpleNamespace(info={}),
              SimpleNamespace(info={"restarts": [7.0, 8.25]})]

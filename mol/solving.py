@@ -1,8 +1,11 @@
-"""The front door: ``mol.solve(system, times, method=..., rtol=..., atol=..., **options)``.
+"""The front door: ``mol.solve(system, times, method=..., rtol=..., atol=..., **options)``,
+and :class:`Recorder`, through which a solve reports its outputs to observers.
 
+(The module is ``mol.solving``: the name ``mol.solve`` is the function.)
 :data:`METHODS` names the backend module of each method; what a backend
 module defines, receives and returns is :mod:`mol.backends.base`.  Its types
-(:class:`BackendOutcome` and the errors) are importable from here too.
+(:class:`BackendOutcome` and the errors) are importable from here too.  The
+whole contract, with a comparison to scipy's ``solve_ivp``: docs/toolkit.md.
 """
 from __future__ import annotations
 
@@ -41,8 +44,19 @@ class Recorder:
     """Collects observables (and optionally states) at output times and
     forwards them to observers (progress bars, steady-state stops, writers).
 
-    An observer may define ``on_output(t, u, observables) -> bool`` (``True``
-    asks the integration to stop) and ``on_step(t)``.
+    The observer interface: an observer is any object with either or both of
+
+    * ``on_output(t, u, observables) -> bool``, called at every output time
+      in order, the initial one included: ``t`` (float, the system's time
+      unit), ``u`` the state there (a copy, shape ``(n,)``), ``observables``
+      the system's dict at ``(t, u)`` (``{}`` for a system without
+      ``observables``).  A true return asks the integration to stop there:
+      the solution then has ``status`` 1 and ``success`` true.
+    * ``on_step(t)``, called by the backends that report their internal
+      steps, after each one (``t`` the time reached).
+
+    A backend receives the recorder and calls :meth:`record` (and
+    :meth:`step`); :func:`solve` makes one per call from its ``observers``.
     """
 
     def __init__(self, system, keep_fields: bool, observers: Sequence = ()) -> None:
@@ -56,9 +70,12 @@ class Recorder:
         self.observables_time = 0.0      # seconds inside system.observables
 
     def _observe(self, t: float, u: np.ndarray) -> dict:
+        observables = getattr(self.system, "observables", None)
+        if observables is None:          # optional in the contract: nothing to record
+            return {}
         start = _time.perf_counter()
         try:
-            return self.system.observables(t, u)
+            return observables(t, u)
         finally:
             self.observables_time += _time.perf_counter() - start
 
@@ -111,6 +128,22 @@ def _check_tolerance(name: str, value, n: int):
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
         raise ValueError(f"{name} must be positive and finite, got {value!r}")
     return float(arr) if arr.ndim == 0 else arr
+
+
+#: What a system must have, and what each is (docs/toolkit.md).
+REQUIRED_MEMBERS = {"n": "the number of unknowns (int)",
+                    "pattern": "a mol.SparsityPattern of shape (n, n)",
+                    "rhs": "a method rhs(t, u) returning du/dt, shape (n,)"}
+
+
+def _check_system(system) -> None:
+    """A system without a required member would fail deep inside a backend
+    with a bare AttributeError; name the member and what it must be."""
+    missing = [f"{name} ({what})" for name, what in REQUIRED_MEMBERS.items()
+               if not hasattr(system, name)]
+    if missing:
+        raise TypeError(f"{type(system).__name__} is not a mol system: it lacks "
+                        f"{'; '.join(missing)} (the contract: mol.system, docs/toolkit.md)")
 
 
 def backend_options(method: str) -> dict:
@@ -171,17 +204,25 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
 
     Parameters
     ----------
-    system : SemiDiscreteSystem
+    system : SemiDiscreteSystem or any object meeting the contract
+        Needs ``n``, ``pattern`` and ``rhs``; ``jacobian``,
+        ``initial_state``, ``observables``, ``algebraic_mask``, ``grid`` and
+        ``stencil_width`` are optional (:mod:`mol.system`, docs/toolkit.md).
     times : array_like, shape ``(m,)``, ``m >= 2``
-        Strictly increasing output times; ``times[0]`` is the initial time.
+        Strictly increasing output times in the system's time unit;
+        ``times[0]`` is the initial time.
     method : str
         A key of :data:`METHODS`.
     rtol, atol : float (atol may be an array of shape ``(n,)``)
         Local error tolerances.
-    u0 : array_like, optional
-        Initial state; default ``system.initial_state()``.
+    u0 : array_like, shape ``(n,)``, optional
+        Initial state.  Without it the system's ``initial_state()`` gives
+        it, and a system that has none is refused (:class:`ValueError`
+        naming both); with it ``initial_state`` is not called.
     keep_fields : bool
-        Also return the full state at each output time.
+        Also return the full state at each output time, as
+        ``Solution.fields`` of shape ``(m, n)``: time first, the transpose
+        of ``solve_ivp``'s ``y``.
     observers : sequence
         See :class:`Recorder`.
     throw : bool
@@ -190,6 +231,7 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
         Backend options; see :func:`backend_options`.  Unknown names raise
         :class:`UnknownOptionError`.
     """
+    _check_system(system)
     module, fixed = _lookup(method)
     options = check_options(method, options)
     opts = {**module.OPTIONS, **options, **fixed}
@@ -198,7 +240,15 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
         raise ValueError("times must be a strictly increasing 1-D array of length >= 2")
     rtol = _check_tolerance("rtol", rtol, system.n)
     atol = _check_tolerance("atol", atol, system.n)
-    u0 = system.initial_state() if u0 is None else np.array(u0, dtype=float)
+    if u0 is None:
+        initial_state = getattr(system, "initial_state", None)
+        if initial_state is None:
+            raise ValueError("the system has no initial_state(): pass u0 (the initial state, "
+                             f"shape ({system.n},)) to mol.solve, or give the system an "
+                             "initial_state() method")
+        u0 = np.array(initial_state(), dtype=float)
+    else:
+        u0 = np.array(u0, dtype=float)
     if u0.shape != (system.n,):
         raise ValueError(f"u0 must have shape ({system.n},), got {u0.shape}")
 
