@@ -70,6 +70,12 @@ class Solution:
         ``info["jacobian"]`` when the Jacobian was approximated).
     u_final : ndarray, shape ``(n,)``, or None
         The state at the last output time ``t[-1]``.
+    grid : mol.Grid2D or None
+        The system's grid (its ``grid`` attribute), which :meth:`to_xarray`
+        lays states and matching observables on.
+    observable_dims : dict of name -> tuple of str
+        The dimension names the system declares for its array observables
+        (its ``observable_dims``; ``{}`` if it declares none).
     """
 
     t: np.ndarray
@@ -85,6 +91,8 @@ class Solution:
     last_step: float | None = None
     info: dict = field(default_factory=dict)
     u_final: np.ndarray | None = None
+    grid: object = None
+    observable_dims: dict = field(default_factory=dict)
 
     def to_xarray(self, *, final_state: bool = False, grid=None, attrs: dict | None = None):
         """The solution as an :class:`xarray.Dataset`.
@@ -93,11 +101,12 @@ class Solution:
         ----------
         final_state : bool
             Also hold the state at ``t[-1]`` as the variable ``u_final``.
-        grid : mol.Grid2D, optional
-            The system's grid: ``u_final`` and the kept fields ``u`` are then
-            laid out on it, dims ``(z, y)`` with the cell centres as
-            coordinates, instead of one flat ``unknown`` dim (the state must
-            have ``grid.n`` unknowns).
+        grid : mol.Grid2D or False, optional
+            The grid to lay states and observables on; default the
+            system's (:attr:`grid`), ``False`` none.  A state of ``grid.n``
+            unknowns then has dims ``(z, y)`` with the cell centres as
+            coordinates (a ``grid`` passed here must match it); otherwise,
+            or without a grid, one flat ``unknown`` dim.
         attrs : dict, optional
             Extra global attributes (e.g. units), merged over the defaults.
 
@@ -105,9 +114,13 @@ class Solution:
         -------
         xarray.Dataset
             Coordinate ``time`` (the output times, in the system's time
-            unit); each observable a variable over ``time`` (an array
-            observable gets dims ``time, <name>_0, <name>_1, ...``); the
-            kept fields as ``u`` (``time`` then the state's dims);
+            unit); each observable a variable over ``time``.  An array
+            observable's other axes are named, and every one has a
+            coordinate: the names the system declares
+            (``observable_dims``), else ``z`` or ``y`` where the length is
+            that of one grid axis only (the cell centres as coordinate),
+            else ``<name>_0, <name>_1, ...`` (the index as coordinate).
+            The kept fields as ``u`` (``time`` then the state's dims);
             attributes: method, success, status, message, the counters
             (``stats_*``), options and info as JSON text.
         """
@@ -115,20 +128,52 @@ class Solution:
 
         import xarray as xr
 
+        explicit = grid is not None and grid is not False
+        grid = grid if explicit else (None if grid is False else self.grid)
+        axes = {} if grid is None else {"z": grid.z_centres, "y": grid.y_centres}
+        coords = {"time": ("time", np.asarray(self.t, float))}
+
+        def axis(dim: str, length: int, what: str) -> str:
+            """Give ``dim`` its coordinate: a grid axis of that length, else the index."""
+            if dim in axes:
+                if axes[dim].size != length:
+                    raise ValueError(f"{what} has {length} values along {dim!r}; the grid's "
+                                     f"{dim} axis has {axes[dim].size} cells")
+                coords[dim] = (dim, axes[dim])
+            elif dim in coords and coords[dim][1].size != length:
+                raise ValueError(f"{what} has {length} values along {dim!r}, another variable "
+                                 f"{coords[dim][1].size}")
+            else:
+                coords.setdefault(dim, (dim, np.arange(length)))
+            return dim
+
         data = {}
         for name, values in self.observables.items():
             a = np.asarray(values)
-            data[name] = (("time", *(f"{name}_{i}" for i in range(a.ndim - 1))), a)
-        coords = {"time": ("time", np.asarray(self.t, float))}
+            shape = a.shape[1:]
+            declared = self.observable_dims.get(name)
+            if declared is not None and len(declared) != len(shape):
+                raise ValueError(f"observable {name!r} has {len(shape)} axes besides time; "
+                                 f"observable_dims names {len(declared)}: {tuple(declared)}")
+            dims = []
+            for i, length in enumerate(shape):
+                if declared is not None:
+                    dim = declared[i]
+                else:
+                    match = [d for d, c in axes.items() if c.size == length]
+                    dim = match[0] if len(match) == 1 else f"{name}_{i}"
+                dims.append(axis(dim, length, f"observable {name!r}"))
+            data[name] = (("time", *dims), a)
 
         def state(values, lead=()):
             values = np.asarray(values, float)
-            if grid is None:
+            if grid is None or (not explicit and values.shape[-1] != grid.n):
                 return (*lead, "unknown"), values
             if values.shape[-1] != grid.n:
                 raise ValueError(f"the state has {values.shape[-1]} unknowns, the grid "
                                  f"{grid.ny}x{grid.nz} has {grid.n} cells")
-            coords.update(z=("z", grid.z_centres), y=("y", grid.y_centres))
+            axis("z", grid.nz, "the state")
+            axis("y", grid.ny, "the state")
             return (*lead, "z", "y"), values.reshape(*values.shape[:-1], grid.nz, grid.ny)
 
         if self.fields is not None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from .backends.base import BackendOutcome, BackendUnavailableError, UnknownOptionError
 from .solution import Solution, SolverFailure, SolverStats
-from .system import CountingSystem
+from .system import CountingSystem, system_attribute
 
 #: method name -> (backend module, fixed options that select the method)
 METHODS: dict[str, tuple[str, dict]] = {
@@ -279,7 +279,8 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
                    message=message, stats=stats, method=method,
                    options={k: v for k, v in opts.items()},
                    t_fail=outcome.t_fail, last_step=outcome.last_step, u_final=recorder.last,
-                   info=info)
+                   info=info, grid=system_attribute(system, "grid"),
+                   observable_dims=dict(getattr(system, "observable_dims", {}) or {}))
     if throw and not sol.success:
         raise SolverFailure(sol)
     return sol
@@ -365,7 +366,8 @@ def _joined(parts, keep_fields: bool) -> Solution:
     return Solution(t=t, observables=observables, fields=fields, success=last.success,
                     status=last.status, message=last.message, stats=stats, method=last.method,
                     options=last.options, t_fail=last.t_fail, last_step=last.last_step,
-                    u_final=last.u_final, info={**last.info, "segments": len(parts), **_restarts(parts)})
+                    u_final=last.u_final, info={**last.info, "segments": len(parts), **_restarts(parts)},
+                    grid=last.grid, observable_dims=last.observable_dims)
 
 
 def _restarts(parts) -> dict:

@@ -105,7 +105,7 @@ def test_a_solution_as_a_dataset():
     system = _NoJacobian()
     times = np.linspace(0.0, 0.5, 6)
     sol = mol.solve(system, times, method="cvode", keep_fields=True)
-    ds = sol.to_xarray(final_state=True)
+    ds = sol.to_xarray(final_state=True, grid=False)
     np.testing.assert_array_equal(ds["time"], sol.t)
     np.testing.assert_array_equal(ds["mean"], sol["mean"])
     assert ds["mean"].dims == ("time",)
@@ -116,6 +116,7 @@ def test_a_solution_as_a_dataset():
     assert "coloured finite differences" in ds.attrs["info"]
     on_grid = sol.to_xarray(final_state=True, grid=system.grid)
     assert on_grid["u_final"].dims == ("z", "y")
+    assert sol.to_xarray()["u"].dims == ("time", "z", "y")      # the system's grid by default
     np.testing.assert_array_equal(on_grid["u_final"].values.ravel(), sol.u_final)
     np.testing.assert_array_equal(on_grid["y"], system.grid.y_centres)
     bare = mol.solve(system, times, method="ida").to_xarray()
