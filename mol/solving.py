@@ -131,9 +131,9 @@ def _check_tolerance(name: str, value, n: int):
 
 
 #: What a system must have, and what each is (docs/toolkit.md).
-REQUIRED_MEMBERS = {"n": "the number of unknowns (int)",
+REQUIRED_MEMBERS = {"n": "the number of unknowns, an int",
                     "pattern": "a mol.SparsityPattern of shape (n, n)",
-                    "rhs": "a method rhs(t, u) returning du/dt, shape (n,)"}
+                    "rhs": "rhs(t, u) returning du/dt of shape (n,)"}
 
 
 def _check_system(system) -> None:

@@ -260,5 +260,6 @@ class CountingSystem:
         while the system's own served, else how it was approximated."""
         if self.fd_colours is None:
             return {}
-        return {"jacobian": f"coloured finite differences ({self.fd_colours} colours)",
+        many = "s" * (self.fd_colours != 1)
+        return {"jacobian": f"coloured finite differences ({self.fd_colours} colour{many})",
                 "jacobian_fd_rhs_calls": self.fd_rhs}
