@@ -66,6 +66,9 @@ class SteadyStop:
     def on_output(self, t, u, observables) -> bool:
         if self.keys is None:
             self.keys = tuple(k for k, v in observables.items() if np.ndim(v) == 0)
+            if not self.keys:       # nothing to watch would pass as steady at once
+                raise ValueError("SteadyStop watches scalar observables and the system reports "
+                                 "none: give it keys, or the system observables(t, u)")
         self.t.append(float(t))
         self.x.append(np.array([float(observables[k]) for k in self.keys]))
         start = float(t) - self.window

@@ -85,3 +85,10 @@ def test_recorder_is_reachable_and_observers_see_every_output():
     assert sol.status == 1 and sol.success and sol.t[-1] == pytest.approx(0.7)
     assert [t for t, _, _ in ob.seen] == pytest.approx(list(sol.t))   # the initial one too
     assert ob.seen[0][2] == {} and ob.steps >= 1
+
+
+def test_a_steady_stop_without_scalar_observables_is_refused_not_passed():
+    # with nothing to watch it would call the first full window steady
+    with pytest.raises(ValueError, match="SteadyStop watches scalar observables"):
+        mol.solve(Bare(), np.linspace(0.0, 50.0, 11), method="cvode", u0=[1.0, 1.0],
+                  observers=[mol.SteadyStop(window=5.0)])
