@@ -13,7 +13,7 @@ TICKET, SITTING, HOST = "issue", "session", "machine"
 FORBIDDEN = re.compile(rf"\b({TICKET}\s*#?\s*\d+|(in|until|since|of) {SITTING}\s*\d*|"
                        rf"{SITTING}\s+\d+|this {SITTING}|this {HOST}|the {TICKET}'s)\b",
                        re.IGNORECASE)
-TEXT = (".py", ".md", ".toml", ".json", ".csv", ".txt", ".cfg", ".sh")
+TEXT = (".py", ".md", ".rst", ".toml", ".json", ".csv", ".txt", ".cfg", ".sh")
 
 
 def tracked_text_files():

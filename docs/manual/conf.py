@@ -1,0 +1,64 @@
+"""Sphinx configuration of the reference manual (docs/manual).
+
+Built by ``python -m sphinx -W -b html docs/manual build/manual`` from the
+repository root: the packages are imported from the tree this file is in,
+and any warning fails the build (``-W``)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+import mol  # noqa: E402
+
+project = "granular-mol"
+author = "The granular-mol authors"
+copyright = "the granular-mol authors, BSD-3-Clause"
+version = release = mol.__version__
+
+# The docstrings are numpydoc-style sections (Parameters, Returns, Attributes)
+# inside free prose with sections of its own ("Contract a system must meet"):
+# napoleon reads the first and leaves the second as reStructuredText.
+extensions = ["sphinx.ext.autodoc", "sphinx.ext.napoleon"]
+napoleon_numpy_docstring = True
+napoleon_google_docstring = False
+napoleon_use_ivar = True            # "Attributes" as fields: no second entry beside autodoc's
+napoleon_use_rtype = False
+autodoc_member_order = "bysource"
+autodoc_typehints = "signature"
+
+exclude_patterns = ["_build"]
+html_theme = "alabaster"
+html_static_path: list[str] = []
+html_show_sourcelink = False
+
+
+# ``.. granular-rest::`` in granular.rst stands for every name of
+# ``problems.granular.__all__`` that the page does not document by hand, so
+# that a name added to the API is in the manual without an edit here.
+def _public_rest(app, docname, source):
+    if docname != "granular" or ".. granular-rest::" not in source[0]:
+        return
+    import inspect
+
+    import problems.granular as granular
+
+    lines = []
+    for name in granular.__all__:
+        target = f"problems.granular.{name}"
+        if f":: {target}\n" in source[0]:
+            continue
+        obj = getattr(granular, name)
+        kind = ("autoexception" if inspect.isclass(obj) and issubclass(obj, BaseException)
+                else "autoclass" if inspect.isclass(obj) else
+                "autofunction" if callable(obj) else "autodata")
+        if not lines:
+            lines += ["Other names", "-----------", ""]
+        lines += [f".. {kind}:: {target}", ""]
+    source[0] = source[0].replace(".. granular-rest::", "\n".join(lines))
+
+
+def setup(app):
+    app.connect("source-read", _public_rest)
