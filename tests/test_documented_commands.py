@@ -455,18 +455,28 @@ def small_study(done: Done) -> None:
     assert all(0 < e < 1 for e in ok)
 
 
+def manual_built(done: Done) -> None:
+    """The reference manual's pages, written where the command says."""
+    out = done.folder / "build" / "manual"
+    for page in ("index", "contract", "tutorial", "solve_ivp", "granular"):
+        assert (out / f"{page}.html").stat().st_size > 2000, page
+
+
 # ------------------------------------------------------------------ rules
 @dataclass(frozen=True)
 class Rule:
     """How one shown command is run and checked.  ``run``: the command as
     run, when it is not run as shown (the scaling); ``before``: commands run
-    first in the same folder; ``status``: the documented exit status."""
+    first in the same folder; ``status``: the documented exit status;
+    ``tree``: paths of the repository that the command reads from the
+    repository root, linked into the fresh folder first."""
 
     check: Callable[[Done], None]
     run: str | None = None
     before: tuple[str, ...] = ()
     status: int = 0
     slow: bool = False
+    tree: tuple[str, ...] = ()
 
 
 DEFAULT_28 = "granular-flow run --angle 28"
@@ -518,6 +528,8 @@ RULES: dict[str, Rule] = {
     "granular-flow run DIR/scene.toml": Rule(
         rerun_identical, run="granular-flow run DIR/scene.toml --out again --no-plots",
         before=("granular-flow run --angle 28 --t-end 20 --no-plots --out DIR",)),
+    # run from the repository root, as the README says: its docs/ linked into the folder
+    "python -m sphinx -W -b html docs/manual build/manual": Rule(manual_built, tree=("docs",)),
 }
 #: Shown lines that are not commands of the product to run here, with why.
 NOT_RUN = {
@@ -620,6 +632,9 @@ def test_shown_command(shown: Shown, tmp_path):
         # the suite's set-up installs PETSc, mpi4py and MPICH: one missing is a
         # failure of the set-up, never a command left untried
         pytest.fail(f"{text} cannot run: {why}")
+    for path in (rule.tree if rule else ()):
+        (tmp_path / path).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / path).symlink_to(ROOT / path)
     for earlier in (rule.before if rule else ()):
         done = execute(earlier, tmp_path)
         assert done.returncode == 0, str(done)
