@@ -206,15 +206,31 @@ def test_the_front_moves_at_nearly_the_kpp_speed_and_flattens(tutorial):
     assert front.position[-1].min() > front.stop_at > front.position[-2].min()
 
 
-def test_a_public_name_the_page_leaves_out_is_still_documented():
-    """``.. granular-rest::`` becomes a directive for every name of
-    ``problems.granular.__all__`` the page does not document by hand."""
+def _conf():
+    """The manual's conf.py as a module (its warning filter lasts for the
+    test that loads it: pytest restores the filters after each test)."""
     import importlib.util
-
-    import problems.granular as granular
     spec = importlib.util.spec_from_file_location("manual_conf", MANUAL / "conf.py")
     conf = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(conf)
+    return conf
+
+
+def test_a_section_numpydoc_would_drop_fails_the_build():
+    """numpydoc drops an unknown section with a Python warning, which -W does
+    not see: the configuration makes it an error."""
+    from numpydoc.docscrape import NumpyDocString
+    _conf()
+    NumpyDocString("Summary.\n\nParameters\n----------\nx : int\n    A number.\n")
+    with pytest.raises(UserWarning, match="Unknown section"):
+        NumpyDocString("Summary.\n\nHow it works\n------------\nText.\n")
+
+
+def test_a_public_name_the_page_leaves_out_is_still_documented():
+    """``.. granular-rest::`` becomes a directive for every name of
+    ``problems.granular.__all__`` the page does not document by hand."""
+    import problems.granular as granular
+    conf = _conf()
     source = [".. autofunction:: problems.granular.run\n\n.. granular-rest::\n"]
     conf._public_rest(None, "granular", source)
     assert source[0].count(":: problems.granular.run\n") == 1

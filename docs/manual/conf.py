@@ -6,6 +6,7 @@ and any warning fails the build (``-W``)."""
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -18,14 +19,14 @@ author = "The granular-mol authors"
 copyright = "the granular-mol authors, BSD-3-Clause"
 version = release = mol.__version__
 
-# The docstrings are numpydoc-style sections (Parameters, Returns, Attributes)
-# inside free prose with sections of its own ("Contract a system must meet"):
-# napoleon reads the first and leaves the second as reStructuredText.
-extensions = ["sphinx.ext.autodoc", "sphinx.ext.napoleon"]
-napoleon_numpy_docstring = True
-napoleon_google_docstring = False
-napoleon_use_ivar = True            # "Attributes" as fields: no second entry beside autodoc's
-napoleon_use_rtype = False
+# The docstrings are numpydoc's (Parameters, Returns, Raises, Attributes).
+# numpydoc drops a section it does not know with a Python warning, which
+# -W does not see: such a warning stops the build here instead.
+extensions = ["sphinx.ext.autodoc", "numpydoc"]
+numpydoc_show_class_members = False     # the pages list the members they document
+numpydoc_class_members_toctree = False
+warnings.filterwarnings("error", category=UserWarning,
+                        message=r"(Unknown section|The section .* appears twice)")
 autodoc_member_order = "bysource"
 autodoc_typehints = "signature"
 
