@@ -231,11 +231,15 @@ def test_a_public_name_the_page_leaves_out_is_still_documented():
     ``problems.granular.__all__`` the page does not document by hand."""
     import problems.granular as granular
     conf = _conf()
-    source = [".. autofunction:: problems.granular.run\n\n.. granular-rest::\n"]
+    source = [".. autofunction:: problems.granular.run\n\n"
+              ".. autoclass:: problems.granular.RunResult(params, system)\n\n"
+              ".. autoclass:: problems.granular.RunConfig.of\n\n.. granular-rest::\n"]
     conf._public_rest(None, "granular", source)
-    assert source[0].count(":: problems.granular.run\n") == 1
+    assert source[0].count(":: problems.granular.run") == 1
+    assert source[0].count(":: problems.granular.RunResult") == 1     # given a signature
+    assert ".. autoclass:: problems.granular.RunConfig\n" in source[0]   # a member is not it
     for name in granular.__all__:
-        assert f":: problems.granular.{name}\n" in source[0], name
+        assert re.search(rf":: problems\.granular\.{name}[\n(]", source[0]), name
     assert ".. autoexception:: problems.granular.InputError" in source[0]
     assert ".. autoclass:: problems.granular.RunConfig" in source[0]
     untouched = [".. granular-rest::\n"]

@@ -5,6 +5,7 @@ repository root: the packages are imported from the tree this file is in,
 and any warning fails the build (``-W``)."""
 from __future__ import annotations
 
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -49,8 +50,8 @@ def _public_rest(app, docname, source):
     lines = []
     for name in granular.__all__:
         target = f"problems.granular.{name}"
-        if f":: {target}\n" in source[0]:
-            continue
+        if re.search(rf"^\.\. auto\w+:: {re.escape(target)}\b(?!\.)", source[0], re.M):
+            continue                        # on the page already (with or without a signature)
         obj = getattr(granular, name)
         kind = ("autoexception" if inspect.isclass(obj) and issubclass(obj, BaseException)
                 else "autoclass" if inspect.isclass(obj) else
