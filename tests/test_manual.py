@@ -61,6 +61,13 @@ def _text(html: str) -> str:
     return " ".join(entities.unescape(re.sub(r"<[^>]+>", "", html)).split())
 
 
+def _summary(obj) -> str:
+    """The first line of ``obj``'s docstring as a page shows it."""
+    line = obj.__doc__.strip().splitlines()[0].replace("``", "")
+    line = re.sub(r":(?:func|meth):`~?([^`]+)`", r"\1()", line)
+    return re.sub(r":\w+:`~?([^`]+)`", r"\1", line)
+
+
 def _ids(html: str) -> set[str]:
     return set(re.findall(r'<dt class="sig sig-object py" id="([^"]+)"', html))
 
@@ -71,11 +78,11 @@ def test_the_contract_page_documents_the_toolkit_from_its_docstrings(built):
     for name in ("mol.solve", "mol.SemiDiscreteSystem", "mol.Grid2D", "mol.Grid2D.index",
                  "mol.Solution", "mol.SolverStats", "mol.SparsityPattern", "mol.SolverFailure"):
         assert name in ids, name
-    # rendered from the docstrings: the Parameters section of mol.solve
     import mol
-    assert "Strictly increasing output times" in mol.solve.__doc__
     text = _text(html)
-    assert "Strictly increasing output times" in text
+    for obj in (mol.solve, mol.Grid2D, mol.Solution, mol.SparsityPattern):
+        assert _summary(obj) in text, obj                 # rendered from the docstrings
+    assert "Parameters" in text and "Attributes" in text   # their numpydoc sections
     for words in ("on_output(t, u, observables) -> bool", "on_step(t)", "algebraic_mask",
                   "stencil_width", "u[k * ny + i]", "shape (pattern.nnz,)"):
         assert words in text, words
@@ -89,6 +96,9 @@ def test_the_granular_page_documents_every_public_name(built):
     assert missing == []
     for member in ("problems.granular.ChannelParams", "problems.granular.RunResult.to_xarray"):
         assert member in ids, member
+    text = _text((built / "granular.html").read_text(encoding="utf-8"))
+    for obj in (granular.run, granular.RunConfig, granular.ChannelParams):
+        assert _summary(obj) in text, obj
 
 
 def test_the_solve_ivp_page_compares_in_a_table(built):
