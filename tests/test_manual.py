@@ -1,11 +1,12 @@
 """The reference manual (docs/manual): it builds with Sphinx with every warning
-an error, holds its pages and the API it documents, and its tutorial's code
-prints what the tutorial shows.
+an error, holds its pages and the API it documents, and the code of its
+pages prints what the pages show.
 
-The tutorial (``docs/manual/tutorial.rst``) is a sequence of
+A page with code (the tutorial, ``docs/manual/tutorial.rst``; the
+``solve_ivp`` comparison; the ``problems.granular`` page) is a sequence of
 ``.. code-block:: python`` blocks, each followed by the
 ``.. code-block:: text`` block of what it prints (or by none: then it prints
-nothing).  :func:`run_tutorial` runs the blocks in order in one namespace
+nothing).  :func:`run_page` runs the blocks in order in one namespace
 and captures what each prints; the words must be the page's, every number
 within :data:`REL` or :data:`ABS` of the page's (the tolerance the page
 states)."""
@@ -189,6 +190,11 @@ def run_page(page: Path) -> dict:
 def tutorial() -> dict:
     """The namespace after every block of the tutorial ran."""
     return run_page(TUTORIAL)
+
+
+def test_the_granular_example_prints_what_the_page_shows():
+    done = run_page(MANUAL / "granular.rst")
+    assert done["sol"].success and done["sol"].t[-1] == 20.0
 
 
 def test_the_solve_ivp_example_prints_what_the_page_shows():
