@@ -261,3 +261,9 @@ def test_a_public_name_the_page_leaves_out_is_still_documented():
     untouched = [".. granular-rest::\n"]
     conf._public_rest(None, "tutorial", untouched)
     assert untouched == [".. granular-rest::\n"]
+
+
+def test_every_page_with_code_is_run_by_these_tests():
+    with_code = {p.stem for p in MANUAL.glob("*.rst")
+                 if any(lang == "python" for lang, _ in blocks(p.read_text(encoding="utf-8")))}
+    assert with_code == {"tutorial", "solve_ivp", "granular"}
