@@ -49,12 +49,98 @@ def test_analytic_jacobian_matches_coloured_fd(full, reg, grid):
     assert row_scale[: system.grid.ny].min() > 0
 
 
-def test_jacobian_pattern_comes_from_the_stencil():
-    """Every structural entry of the flux operator lies in the box stencil; a
-    random state fills entries across all of it."""
-    p = ChannelParams(28.0, ny=4, nz=8, depth=8)
+def _stencil_from_the_grid(ny: int, nz: int, full: bool) -> np.ndarray:
+    """The couplings the finite volumes imply, from the cell indices alone
+    (cell ``(i, k)`` is unknown ``k * ny + i``): every face flux depends on the
+    two cells beside it through the normal gradient and on their centred
+    derivatives along the face, so each cell couples to the 3 x 3 box around
+    it; the column beside a side wall takes its y-derivative one-sided over
+    three columns, so its z-face fluxes, and hence its rows, also reach the
+    third column from the wall at ``k - 1 .. k + 1``.  The wall unknowns are
+    eliminated (their Coulomb balance involves the two wall-side columns and
+    their z-derivatives, inside the box).  Dense boolean mask ``(n, n)``."""
+    n = ny * nz
+    mask = np.zeros((n, n), dtype=bool)
+    walls = [(ny - 1, -2)] + ([(0, 2)] if full else [])
+    for k in range(nz):
+        for i in range(ny):
+            reach = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+            reach += [(off, b) for iw, off in walls if i == iw for b in (-1, 0, 1)]
+            for a, b in reach:
+                if 0 <= i + a < ny and 0 <= k + b < nz:
+                    mask[k * ny + i, (k + b) * ny + i + a] = True
+    return mask
+
+
+#: Relative step of the central differences, per column ``h_j = STEP * |u_j|``
+#: (the unknowns are 0.1 .. 1 here).
+STEP = 1e-5
+#: Largest error of the analytic rows, relative to the row's largest entry:
+#: the central difference's truncation (STEP^2 ~ 1e-10) and the wall-face
+#: Newton's convergence (5e-14 relative, divided by STEP: ~5e-9) allow about
+#: 1e-8, measured 1.2e-8; the bound is 1e-6 (100 x the measured value).
+FD_TOLERANCE = 1e-6
+
+
+def _central_differences(system, u: np.ndarray) -> np.ndarray:
+    """Dense Jacobian of ``system.rhs`` by central differences, one column at a
+    time, with the step scaled to that unknown (no pattern, no colouring)."""
+    J = np.empty((u.size, u.size))
+    for j in range(u.size):
+        h = STEP * max(abs(u[j]), 1e-3)
+        up, um = u.copy(), u.copy()
+        up[j] += h
+        um[j] -= h
+        J[:, j] = (system.rhs(0.0, up) - system.rhs(0.0, um)) / (2 * h)
+    return J
+
+
+def _smooth_state(system) -> np.ndarray:
+    # every gradient is far above delta, so every entry of the stencil is O(1)
+    return np.random.default_rng(3).uniform(0.1, 1.0, system.n)
+
+
+def _relative_row_error(system, u) -> float:
+    analytic = system.pattern.to_csc(system.jacobian(0.0, u)).toarray()
+    fd = _central_differences(system, u)
+    return float((np.abs(analytic - fd).max(axis=1) / np.abs(fd).max(axis=1)).max())
+
+
+@pytest.mark.parametrize("full", [False, True], ids=["half", "full"])
+def test_jacobian_pattern_is_the_stencil_and_its_values_are_the_derivatives(full):
+    """The pattern equals the stencil derived from the grid indices, the
+    differences vanish outside it and are non-zero on all of it, and the
+    analytic values equal the central differences."""
+    p = ChannelParams(28.0, ny=4, nz=8, depth=8, full_channel=full)
     system = GranularChannel(p)
-    u = np.random.default_rng(3).uniform(0.1, 1.0, system.n)
-    values = system.jacobian(0.0, u)
-    assert values.shape == (system.pattern.nnz,)
-    assert np.count_nonzero(values) > 0.9 * values.size
+    g = system.grid
+    expected = _stencil_from_the_grid(g.ny, g.nz, full)
+    np.testing.assert_array_equal(system.pattern.to_dense_mask(), expected)
+
+    u = _smooth_state(system)
+    fd = _central_differences(system, u)
+    scale = np.abs(fd).max()
+    # the stencil is complete (nothing couples outside it: round-off of the
+    # wall Newton, measured 1.6e-10 of the largest entry) and tight (every entry
+    # of it is used: the smallest measured 5e-5 of the largest)
+    assert np.abs(fd[~expected]).max() <= 1e-8 * scale
+    assert np.abs(fd[expected]).min() >= 1e-6 * scale
+    assert _relative_row_error(system, u) <= FD_TOLERANCE
+
+
+def test_the_difference_check_rejects_a_jacobian_without_the_tangential_derivative(monkeypatch):
+    """The same check on a Jacobian that drops d tau / d g_t (the coupling
+    through the face-tangential gradient) fails: the check can fail."""
+    from problems.granular.model import channel as channel_module
+
+    system = GranularChannel(ChannelParams(28.0, ny=4, nz=8, depth=8))
+    u = _smooth_state(system)
+    assert _relative_row_error(system, u) <= FD_TOLERANCE
+    true_stress = channel_module.shear_stress
+
+    def without_tangential(*args):
+        tau, dtn, dtt = true_stress(*args)
+        return tau, dtn, 0.0 * dtt
+
+    monkeypatch.setattr(channel_module, "shear_stress", without_tangential)
+    assert _relative_row_error(system, u) > 100 * FD_TOLERANCE
