@@ -1,5 +1,6 @@
-"""CVODE restarts from the last accepted step after a step that failed by
-repeated error-test or corrector failures (mol.backends.sundials.drive)."""
+"""CVODE and IDA restart from the last accepted step after a step that failed
+by repeated error-test or corrector failures (mol.backends.sundials.drive):
+the driver's logic on a scripted solver, then real restarts of both libraries."""
 from __future__ import annotations
 
 import numpy as np
@@ -108,15 +109,77 @@ def test_cvode_finishes_the_channel_at_delta_1e9_and_agrees_with_ida():
         assert err < 2e-5, (key, err)
 
 
+#: A corrector allowed 2 Newton iterations and a single convergence failure
+#: per step (max_conv_fails = 1) at delta = eps = 1e-9 on a 6 x 20 grid, 28 deg:
+#: without restarts CVODE fails at t = 1.5e-7 and IDA at t = 3.66 (status -4,
+#: measured), so the run finishes only through real restarts of the library.
+FRAGILE = dict(max_conv_fails=1, max_nonlin_iters=2)
+RESTART_TIMES = [0, 0.5, 1, 2, 3, 4, 5]
+RTOL = 1e-6
+#: Agreement of the restarted run with the default run (no restart) in Vs and
+#: Q: each is within 1.6e-6 of a tight IDA run (rtol 1e-10, measured), so they
+#: differ by at most about 3 rtol; the bound is 10 rtol.
+RESTART_AGREEMENT = 10 * RTOL
+
+
+def _fragile_params():
+    return ChannelParams(28.0, delta=1e-9, eps=1e-9).with_(ny=6, nz=20)
+
+
+def _solve_fragile(method, **options):
+    return mol.solve(GranularChannel(_fragile_params()), RESTART_TIMES, method=method, rtol=RTOL,
+                     atol=1e-10, **{**FRAGILE, **options})
+
+
+@pytest.mark.parametrize("method", ["cvode", "ida"])
+def test_a_real_restart_is_counted_reported_and_changes_no_answer(method):
+    """The library's own corrector failure (status -4) is the reported failure
+    without restarts; with them the run restarts there, says so in info and in
+    its message, and agrees with a run that needed no restart."""
+    without = _solve_fragile(method, max_restarts=0)
+    assert not without.success and without.status == -4, without.message
+    assert "restarts" not in without.info
+
+    sol = _solve_fragile(method)
+    assert sol.success, sol.message
+    restarts = sol.info["restarts"]
+    assert len(restarts) >= 1
+    # the first restart is at the last step accepted before the failure above
+    assert restarts[0] == pytest.approx(without.t_fail, rel=1e-12)
+    assert all(0 < t < RESTART_TIMES[-1] for t in restarts) and restarts == sorted(restarts)
+    many = "s" * (len(restarts) > 1)
+    assert f"({len(restarts)} restart{many} after failed steps, at t = " in sol.message
+    assert f"{restarts[-1]:.4g})" in sol.message
+
+    plain = mol.solve(GranularChannel(_fragile_params()), RESTART_TIMES, method=method,
+                      rtol=RTOL, atol=1e-10)
+    assert plain.success and "restarts" not in plain.info, plain.message
+    after = sol.t > restarts[0]
+    assert after.any()
+    for key in ("Vs", "Q"):
+        err = np.max(np.abs(sol[key][after] / plain[key][after] - 1))
+        assert err <= RESTART_AGREEMENT, (key, err)
+
+
 def test_a_piecewise_solve_reports_the_restarts_of_every_segment():
-    from types import SimpleNamespace
-
-    from mol.solve import _restarts
-
-    parts = [SimpleNamespace(info={"restarts": [1.5]}), SimpleNamespace(info={}),
-             SimpleNamespace(info={"restarts": [7.0, 8.25]})]
-    assert _restarts(parts) == {"restarts": [1.5, 7.0, 8.25]}
-    assert _restarts(parts[1:2]) == {}
+    """CVODE through two segments, each restarting: the joined solution lists
+    the restarts of both, in order, and agrees with the run in one piece."""
+    params = _fragile_params()
+    options = dict(method="cvode", rtol=RTOL, atol=1e-10, **FRAGILE)
+    first = mol.solve(GranularChannel(params), [0, 0.5, 1, 2], keep_fields=True, **options)
+    second = mol.solve(GranularChannel(params), [2, 3, 4, 5], u0=first.fields[-1], **options)
+    assert first.success and second.success
+    assert first.info["restarts"] and second.info["restarts"]       # both segments restart
+    joined = mol.solve_piecewise([(GranularChannel(params), 2.0), (GranularChannel(params), 5.0)],
+                                 RESTART_TIMES, **options)
+    assert joined.success, joined.message
+    assert joined.info["segments"] == 2
+    assert joined.info["restarts"] == first.info["restarts"] + second.info["restarts"]
+    plain = mol.solve(GranularChannel(params), RESTART_TIMES, method="cvode", rtol=RTOL,
+                      atol=1e-10)
+    for key in ("Vs", "Q"):
+        err = np.max(np.abs(joined[key][1:] / plain[key][1:] - 1))
+        assert err <= RESTART_AGREEMENT, (key, err)
 
 
 def test_ida_at_the_default_tolerance_restarts_and_finishes_at_delta_1e8():
