@@ -97,8 +97,54 @@ def test_summary_csv_has_each_runs_record(sweep):
     assert units[("summary.csv", "wall_time_s")]["si_units"] == "s"
 
 
-def test_the_sweep_files_are_the_sweeps_own():
-    assert {"sweep.nc", "summary.csv", "units.csv", ".sweep.nc.tmp"} <= set(SWEEP_FILES)
+def test_the_sweep_folder_holds_the_sweeps_files_and_its_runs_and_nothing_else(sweep):
+    """Every entry beside the runs' folders is one of the sweep's own files
+    (what --overwrite may replace), and no temporary is left."""
+    runs = {row["folder"] for row in _summary(sweep / "summary.csv")}
+    assert runs == {f"theta_{a:g}" for a in ANGLES}
+    entries = {p.name for p in sweep.iterdir()}
+    assert runs <= entries and all((sweep / r).is_dir() for r in runs)
+    own = entries - runs
+    assert {"sweep.nc", "summary.csv", "units.csv"} <= own <= set(SWEEP_FILES)
+    assert not any(name.endswith(".tmp") for name in entries)
+
+
+#: Both sides are written with 10 significant digits (``%.10g``): each is
+#: within 5e-10 of the double, so two of them within 1e-9 (relative); 2e-9
+#: leaves a margin for the last digit.
+PRINTED = 2e-9
+
+
+def _series(path):
+    rows = _summary(path)
+    return {k: np.array([float(r[k]) for r in rows]) for k in ("t", "Vs", "Q", "h")}
+
+
+def test_vs_and_q_of_the_sweep_are_those_of_each_run(sweep):
+    """Vs, Q and h of every angle, read from that run's own timeseries.csv and
+    run.json, equal the summary row (their final values) and the sweep.nc
+    series (at every output time)."""
+    summary = {float(r["angle_deg"]): r for r in _summary(sweep / "summary.csv")}
+    with xr.open_dataset(sweep / "sweep.nc") as swept:
+        for i, angle in enumerate(ANGLES):
+            folder = sweep / f"theta_{angle:g}"
+            series = _series(folder / "timeseries.csv")
+            record = json.loads((folder / "run.json").read_text())
+            assert series["t"][-1] == pytest.approx(float(summary[angle]["t_reached"]))
+            # the nearest sweep time of each printed one
+            rows = np.abs(swept["time"].values[None, :] - series["t"][:, None]).argmin(axis=1)
+            np.testing.assert_allclose(swept["time"].values[rows], series["t"], rtol=PRINTED)
+            for key in ("Vs", "Q", "h"):
+                final = series[key][-1]
+                assert float(summary[angle][key]) == pytest.approx(final, rel=PRINTED, abs=1e-300)
+                assert record["final"][key] == pytest.approx(final, rel=PRINTED, abs=1e-300)
+                np.testing.assert_allclose(swept[key].values[i][rows], series[key], rtol=PRINTED,
+                                           atol=1e-300, err_msg=f"{key} at {angle} deg")
+            if summary[angle]["state"] != "not integrated":
+                assert series["Vs"][-1] > 0 and series["Q"][-1] > 0       # 28 deg flows
+                # h = Q / Vs, recomputed from the run's own columns
+                assert series["h"][-1] == pytest.approx(series["Q"][-1] / series["Vs"][-1],
+                                                        rel=3 * PRINTED)
 
 
 def test_overwrite_replaces_the_sweep_files_and_nothing_else(tmp_path):
