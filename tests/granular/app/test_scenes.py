@@ -17,10 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import mol
 from problems.granular.cli import PAPER_ANGLES, main
 from problems.granular.model.params import ChannelParams
 from problems.granular.app.runner import build_system, run
 from problems.granular.app.scene import read_scene, shipped_scenes
+
+from tests.conftest import fit_order
 
 ROOT = Path(__file__).resolve().parents[3]
 SMALL_SCENE = """
@@ -144,8 +147,55 @@ def test_without_wall_friction_the_1d_column_equals_the_2d_grid():
         np.testing.assert_allclose(column.solution[key], grid.solution[key], rtol=2e-6, atol=1e-9)
     np.testing.assert_allclose(column.solution["V_wall"], grid.solution["V_wall"],
                                rtol=2e-6, atol=1e-9)
-    # and it is the Bagnold profile's flow (known answer 1 of docs/model.md) once developed:
-    assert column.solution["Vs"][-1] > 1.0
+
+
+#: Errors of the column's steady state against Bagnold's profile, relative to
+#: its surface value, at 24 deg on H = 20 d (measured at dz = 0.5, 0.25,
+#: 0.125: profile 1.45e-4, 5.3e-5, 1.9e-5; Vs 7.9e-4, 2.8e-4, 1.0e-4; Q 9.1e-5,
+#: 2.3e-5, 5.9e-6).  The finite volumes are second order, but the profile's
+#: z^(3/2) has an unbounded second derivative at the free surface, which
+#: limits the cell values and the surface extrapolation Vs to order 3/2; the
+#: depth integral Q keeps order 2.  Each fitted order must reach its expected
+#: order less 0.2, and the coarsest grid's errors stay within twice the
+#: measured ones.
+BAGNOLD_ORDER = {"profile": 1.5, "Vs": 1.5, "Q": 2.0}
+BAGNOLD_COARSE_ERROR = {"profile": 3e-4, "Vs": 1.6e-3, "Q": 2e-4}
+
+
+def _bagnold(z, p):
+    """Known answer 1, written here from the model's statement:
+    V(z) = (2/3) I_t sqrt(phi cos(theta)) (H^(3/2) - z^(3/2)),
+    I_t = I_0 (tan(theta) - mu_s) / (mu_2 - tan(theta))."""
+    tan = math.tan(p.theta)
+    i_t = p.I0 * (tan - p.mu_s) / (p.mu_2 - tan)
+    return (2.0 / 3.0) * i_t * math.sqrt(p.phi * math.cos(p.theta)) * (p.H ** 1.5 - z ** 1.5)
+
+
+def test_without_walls_the_steady_state_is_bagnolds_profile_at_the_grid_order():
+    """The column from rest at 24 deg (mu_s < tan(theta) < mu_2: the whole
+    depth flows) is steady by t = 1000 (|dV/dt| < 3e-8) and then equals
+    Bagnold's profile; the error falls with the grid at the order the
+    profile allows."""
+    from problems.granular.model.column import GranularColumn
+
+    errors = {k: [] for k in BAGNOLD_ORDER}
+    sizes = (0.5, 0.25, 0.125)
+    for dz in sizes:
+        p = ChannelParams(angle_deg=24.0, mu_w=0.0, depth=20.0, ny=6, nz=round(20.0 / dz))
+        column = GranularColumn(p)
+        sol = mol.solve(column, [0.0, 1000.0, 1200.0], rtol=1e-8, atol=1e-12, keep_fields=True)
+        assert sol.success, sol.message
+        u = sol.fields[-1]
+        assert np.max(np.abs(column.rhs(0.0, u))) < 1e-7                     # steady
+        surface = _bagnold(0.0, p)
+        exact_q = surface * p.H * (1 - 1 / 2.5)          # integral of H^1.5 - z^1.5
+        errors["profile"].append(np.max(np.abs(u - _bagnold(column.grid.z_centres, p))) / surface)
+        errors["Vs"].append(abs(sol["Vs"][-1] / surface - 1))
+        errors["Q"].append(abs(sol["Q"][-1] / exact_q - 1))
+    for key, expected in BAGNOLD_ORDER.items():
+        order = fit_order(sizes, errors[key])
+        assert order >= expected - 0.2, (key, order, errors[key])
+        assert errors[key][0] <= BAGNOLD_COARSE_ERROR[key], (key, errors[key])
 
 
 def test_no_walls_builds_the_column_from_the_command_line(tmp_path):
