@@ -32,6 +32,78 @@ def test_momentum_budget_holds_to_round_off(grid):
         assert forces["wall"] < 0 and forces["bottom"] <= 0    # both resist the flow
 
 
+#: Output times of the budget run: every 0.05 from t = 0.5 (the wall friction
+#: jumps from 0 to mu_w P as the pile starts at t = 0+, which no quadrature
+#: of the outputs resolves) to t = 3.
+BUDGET_TIMES = np.linspace(0.5, 3.0, 51)
+#: The budget's mismatch relative to the momentum gained: Simpson's rule on
+#: the outputs (error ~dt^4: measured 1.6e-8 at dt = 0.05, 1.1e-7 at 0.1) and
+#: the run's own error (rtol 1e-10); the bound is 1e-6, 60 x the measured value.
+BUDGET_TOLERANCE = 1e-6
+
+
+def _momentum_budget(params, model_params=None):
+    """``(gained, impulse)`` over :data:`BUDGET_TIMES` of a run of the model
+    built from ``model_params`` (default ``params``): the change of the total
+    momentum ``phi * integral V dA`` and the time integral of gravity plus the
+    wall friction and the bottom stress, each recomputed from the run's
+    outputs with the laws of the model and the constants of ``params``:
+
+    * wall (y = W/2, outward normal +y): ``-mu_w P V_w / sqrt(V_w^2 + eps^2)``
+      on every wall face, ``V_w`` the observable ``V_wall``;
+    * bottom (z = H, no slip): ``tau_xz = mu(I) P (dV/dz) / |gdot|`` with
+      ``|gdot| = sqrt((dV/dz)^2 + delta^2)`` (``dV/dy = 0`` along ``V = 0``) and
+      ``dV/dz`` that of the quadratic through ``V = 0`` at ``H`` and the two
+      cells above it."""
+    from scipy.integrate import simpson
+
+    system = GranularChannel(model_params or params)
+    g, p = system.grid, params
+    times = np.concatenate([[0.0], BUDGET_TIMES])
+    sol = mol.solve(system, times, rtol=1e-10, atol=1e-14, keep_fields=True)
+    assert sol.success, sol.message
+    fields, vw = sol.fields[1:], sol["V_wall"][1:]
+    momentum = p.phi * fields @ g.cell_areas()
+
+    pcos = p.phi * math.cos(p.theta)
+    gravity = p.phi * math.sin(p.theta) * g.cell_areas().sum()
+    wall = -(p.mu_w * pcos * g.z_centres * vw / np.sqrt(vw ** 2 + p.eps ** 2)) @ g.z_widths
+
+    V = fields.reshape(len(fields), g.nz, g.ny)
+    s1, s2 = g.z_hi - g.z_centres[-1], g.z_hi - g.z_centres[-2]   # heights above the bottom
+    # V = a s + b s^2 through (s1, V1) and (s2, V2); dV/dz = -dV/ds = -a at s = 0
+    a = (V[:, -1] * s2 ** 2 - V[:, -2] * s1 ** 2) / (s1 * s2 ** 2 - s2 * s1 ** 2)
+    gz, P = -a, pcos * p.H
+    gr = np.sqrt(gz ** 2 + p.delta ** 2)
+    mu = p.mu_s + (p.mu_2 - p.mu_s) / (p.I0 * math.sqrt(P) / gr + 1)
+    bottom = (mu * P * gz / gr) @ g.y_widths
+
+    impulse = simpson(gravity + wall + bottom, x=BUDGET_TIMES)
+    # both boundaries carry a large share: the budget tests each of them
+    assert np.all(wall < -0.2 * gravity) and np.all(bottom < -0.2 * gravity)
+    return momentum[-1] - momentum[0], impulse
+
+
+BUDGET_PARAMS = ChannelParams(29.0, depth=15, ny=6, nz=20)
+
+
+def test_momentum_gained_in_a_run_equals_gravity_minus_wall_and_bottom_friction():
+    """Known answer 3 integrated over a run: the momentum the pile gains from
+    t = 0.5 to 3 equals the impulse of gravity, Coulomb wall friction and the
+    bottom stress, all computed from the run's outputs."""
+    gained, impulse = _momentum_budget(BUDGET_PARAMS)
+    assert gained > 0
+    assert abs(gained - impulse) <= BUDGET_TOLERANCE * gained, (gained, impulse)
+
+
+def test_the_momentum_budget_detects_a_wall_friction_off_by_a_tenth_of_a_percent():
+    """A model whose wall friction coefficient is 0.1 % low fails the same
+    budget (the check can fail)."""
+    p = BUDGET_PARAMS
+    gained, impulse = _momentum_budget(p, p.with_(mu_w=0.999 * p.mu_w))
+    assert abs(gained - impulse) > 100 * BUDGET_TOLERANCE * gained, (gained, impulse)
+
+
 def test_full_channel_rhs_is_the_mirrored_half_channel_rhs():
     half = GranularChannel(ChannelParams(28.0, ny=5, nz=12, depth=10))
     full = GranularChannel(ChannelParams(28.0, ny=5, nz=12, depth=10, full_channel=True))
