@@ -71,6 +71,46 @@ def test_dmda_layout_matches_grid(channel):
     assert x.getSize() == channel.n
 
 
+#: PETSc (BDF) and IDA at the same rtol on the channel at 31.2 deg (coarse
+#: grid, to t = 30): measured apart by at most 0.19 rtol (rtol 1e-4) and 0.47
+#: rtol (1e-6) in Vs, Q and h; the bounds, in units of rtol, are about twice
+#: these (PETSc's tolerances are mapped so that rtol means IDA's, and a TS given
+#: 30 x the mapped tolerance is 0.73 and 1.74 rtol away: it fails).
+PETSC_IDA_AGREEMENT = {1e-4: 0.5, 1e-6: 1.0}
+
+
+@pytest.mark.parametrize("rtol", [1e-4, 1e-6])
+def test_petsc_agrees_with_ida_at_the_same_tolerance_and_its_counters_are_physical(rtol):
+    runs = {m: mol.solve(GranularChannel(coarse(31.2)), TIMES, method=m, rtol=rtol,
+                         atol=rtol * 1e-4) for m in ("petsc", "ida")}
+    for sol in runs.values():
+        assert sol.success, sol.message
+    petsc, ida = runs["petsc"], runs["ida"]
+    for key in ("Vs", "Q", "h"):
+        err = max_rel_error(petsc, ida, key)
+        assert err <= PETSC_IDA_AGREEMENT[rtol] * rtol, (key, err / rtol)
+
+    st = petsc.stats
+    assert st.reason == "CONVERGED_TIME" and petsc.info["mallocs"] == 0
+    assert st.n_steps > 0 and st.n_nonlin_fails == 0
+    assert 0 <= st.n_err_test_fails < st.n_steps
+    assert st.n_nonlin_iters >= st.n_steps             # at least one Newton iteration a step
+    assert st.n_lin_iters == st.n_nonlin_iters         # LU: one linear solve per iteration
+    assert st.n_rhs >= st.n_nonlin_iters               # one residual per iteration at least
+    assert 0 < st.n_jac <= st.n_nonlin_iters
+    assert petsc.t[-1] == TIMES[-1]
+
+    # the flow: from rest, accelerating at 31.2 deg, a layer thinner than the pile
+    H = coarse(31.2).H
+    vs, q, h = petsc["Vs"], petsc["Q"], petsc["h"]
+    assert vs[0] == q[0] == h[0] == 0
+    assert np.all(np.diff(vs) > 0) and np.all(np.diff(q) > 0)
+    np.testing.assert_allclose(h[1:], q[1:] / vs[1:], rtol=1e-12)
+    assert np.all((h[1:] > 0) & (h[1:] < H))
+    wall = petsc["V_wall"]
+    assert np.all(wall[1:, 0] > wall[1:, -1])          # faster at the surface than at the bottom
+
+
 
 
 
