@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mol import fd_jacobian
+from mol import SparsityPattern, fd_jacobian
 from problems.granular import ChannelParams, GranularChannel
 
 
@@ -116,6 +116,8 @@ def test_jacobian_pattern_is_the_stencil_and_its_values_are_the_derivatives(full
     g = system.grid
     expected = _stencil_from_the_grid(g.ny, g.nz, full)
     np.testing.assert_array_equal(system.pattern.to_dense_mask(), expected)
+    # the wall columns reach beyond the 3 x 3 box: a box pattern would fail
+    assert not np.array_equal(SparsityPattern.box_stencil(g).to_dense_mask(), expected)
 
     u = _smooth_state(system)
     fd = _central_differences(system, u)
@@ -126,6 +128,54 @@ def test_jacobian_pattern_is_the_stencil_and_its_values_are_the_derivatives(full
     assert np.abs(fd[~expected]).max() <= 1e-8 * scale
     assert np.abs(fd[expected]).min() >= 1e-6 * scale
     assert _relative_row_error(system, u) <= FD_TOLERANCE
+
+
+def _dae_stencil_from_the_grid(ny: int, nz: int, full: bool) -> np.ndarray:
+    """The DAE form's couplings (unknowns: the cells, then the wall faces, east
+    wall first, each top to bottom): the cells as in the ODE form, plus the
+    wall cell of row ``k`` on its face ``k`` (the face's flux is the Coulomb
+    friction of ``w`` alone); the face ``k`` on itself and, through the normal
+    gradient from the two wall-side columns and their z-derivatives, on those
+    columns at rows ``k - 1 .. k + 1``."""
+    n_cells = ny * nz
+    walls = [(ny - 1, -1)] + ([(0, 1)] if full else [])
+    n = n_cells + len(walls) * nz
+    mask = np.zeros((n, n), dtype=bool)
+    mask[:n_cells, :n_cells] = _stencil_from_the_grid(ny, nz, full)
+    for j, (i_wall, inward) in enumerate(walls):
+        for k in range(nz):
+            face = n_cells + j * nz + k
+            mask[k * ny + i_wall, face] = mask[face, face] = True
+            for i in (i_wall, i_wall + inward):
+                for b in (-1, 0, 1):
+                    if 0 <= k + b < nz:
+                        mask[face, (k + b) * ny + i] = True
+    return mask
+
+
+#: The DAE's rows against central differences: at delta = eps = 1e-3 (the
+#: slowest wall faces of this state, w ~ 6e-4, sit on the Coulomb sign's steep
+#: part, which the differences must resolve); measured at most 5.4e-6 (balance
+#: rows, full channel); the bound is 1e-4.
+DAE_FD_TOLERANCE = 1e-4
+
+
+@pytest.mark.parametrize("constraint", ["closure", "balance"])
+@pytest.mark.parametrize("full", [False, True], ids=["half", "full"])
+def test_dae_jacobian_pattern_is_the_stencil_with_the_wall_unknowns(full, constraint):
+    from problems.granular.model.channel_dae import GranularChannelDAE
+
+    p = ChannelParams(28.0, ny=4, nz=8, depth=8, full_channel=full, delta=1e-3, eps=1e-3)
+    dae = GranularChannelDAE(p, constraint=constraint)
+    expected = _dae_stencil_from_the_grid(dae.grid.ny, dae.grid.nz, full)
+    np.testing.assert_array_equal(dae.pattern.to_dense_mask(), expected)
+
+    y = dae.consistent_state(_smooth_state(dae.ode))
+    fd = _central_differences(dae, y)
+    assert np.abs(fd[~expected]).max() <= 1e-8 * np.abs(fd).max()     # measured 0
+    analytic = dae.pattern.to_csc(dae.jacobian(0.0, y)).toarray()
+    err = np.abs(analytic - fd).max(axis=1) / np.abs(fd).max(axis=1)
+    assert err.max() <= DAE_FD_TOLERANCE, float(err.max())
 
 
 def test_the_difference_check_rejects_a_jacobian_without_the_tangential_derivative(monkeypatch):
