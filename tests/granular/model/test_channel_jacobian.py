@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mol import fd_jacobian
+from mol import SparsityPattern, fd_jacobian
 from problems.granular import ChannelParams, GranularChannel
 
 
@@ -49,12 +49,148 @@ def test_analytic_jacobian_matches_coloured_fd(full, reg, grid):
     assert row_scale[: system.grid.ny].min() > 0
 
 
-def test_jacobian_pattern_comes_from_the_stencil():
-    """Every structural entry of the flux operator lies in the box stencil; a
-    random state fills entries across all of it."""
-    p = ChannelParams(28.0, ny=4, nz=8, depth=8)
+def _stencil_from_the_grid(ny: int, nz: int, full: bool) -> np.ndarray:
+    """The couplings the finite volumes imply, from the cell indices alone
+    (cell ``(i, k)`` is unknown ``k * ny + i``): every face flux depends on the
+    two cells beside it through the normal gradient and on their centred
+    derivatives along the face, so each cell couples to the 3 x 3 box around
+    it; the column beside a side wall takes its y-derivative one-sided over
+    three columns, so its z-face fluxes, and hence its rows, also reach the
+    third column from the wall at ``k - 1 .. k + 1``.  The wall unknowns are
+    eliminated (their Coulomb balance involves the two wall-side columns and
+    their z-derivatives, inside the box).  Dense boolean mask ``(n, n)``."""
+    n = ny * nz
+    mask = np.zeros((n, n), dtype=bool)
+    walls = [(ny - 1, -2)] + ([(0, 2)] if full else [])
+    for k in range(nz):
+        for i in range(ny):
+            reach = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+            reach += [(off, b) for iw, off in walls if i == iw for b in (-1, 0, 1)]
+            for a, b in reach:
+                if 0 <= i + a < ny and 0 <= k + b < nz:
+                    mask[k * ny + i, (k + b) * ny + i + a] = True
+    return mask
+
+
+#: Relative step of the central differences, per column ``h_j = STEP * |u_j|``
+#: (the unknowns are 0.1 .. 1 here).
+STEP = 1e-5
+#: Largest error of the analytic rows, relative to the row's largest entry:
+#: the central difference's truncation (STEP^2 ~ 1e-10) and the wall-face
+#: Newton's convergence (5e-14 relative, divided by STEP: ~5e-9) allow about
+#: 1e-8, measured 1.2e-8; the bound is 1e-6 (100 x the measured value).
+FD_TOLERANCE = 1e-6
+
+
+def _central_differences(system, u: np.ndarray) -> np.ndarray:
+    """Dense Jacobian of ``system.rhs`` by central differences, one column at a
+    time, with the step scaled to that unknown (no pattern, no colouring)."""
+    J = np.empty((u.size, u.size))
+    for j in range(u.size):
+        h = STEP * max(abs(u[j]), 1e-3)
+        up, um = u.copy(), u.copy()
+        up[j] += h
+        um[j] -= h
+        J[:, j] = (system.rhs(0.0, up) - system.rhs(0.0, um)) / (2 * h)
+    return J
+
+
+def _smooth_state(system) -> np.ndarray:
+    # every gradient is far above delta, so every entry of the stencil is O(1)
+    return np.random.default_rng(3).uniform(0.1, 1.0, system.n)
+
+
+def _relative_row_error(system, u) -> float:
+    analytic = system.pattern.to_csc(system.jacobian(0.0, u)).toarray()
+    fd = _central_differences(system, u)
+    return float((np.abs(analytic - fd).max(axis=1) / np.abs(fd).max(axis=1)).max())
+
+
+@pytest.mark.parametrize("full", [False, True], ids=["half", "full"])
+def test_jacobian_pattern_is_the_stencil_and_its_values_are_the_derivatives(full):
+    """The pattern equals the stencil derived from the grid indices, the
+    differences vanish outside it and are non-zero on all of it, and the
+    analytic values equal the central differences."""
+    p = ChannelParams(28.0, ny=4, nz=8, depth=8, full_channel=full)
     system = GranularChannel(p)
-    u = np.random.default_rng(3).uniform(0.1, 1.0, system.n)
-    values = system.jacobian(0.0, u)
-    assert values.shape == (system.pattern.nnz,)
-    assert np.count_nonzero(values) > 0.9 * values.size
+    g = system.grid
+    expected = _stencil_from_the_grid(g.ny, g.nz, full)
+    np.testing.assert_array_equal(system.pattern.to_dense_mask(), expected)
+    # the wall columns reach beyond the 3 x 3 box: a box pattern would fail
+    assert not np.array_equal(SparsityPattern.box_stencil(g).to_dense_mask(), expected)
+
+    u = _smooth_state(system)
+    fd = _central_differences(system, u)
+    scale = np.abs(fd).max()
+    # the stencil is complete (nothing couples outside it: round-off of the
+    # wall Newton, measured 1.6e-10 of the largest entry) and tight (every entry
+    # of it is used: the smallest measured 5e-5 of the largest)
+    assert np.abs(fd[~expected]).max() <= 1e-8 * scale
+    assert np.abs(fd[expected]).min() >= 1e-6 * scale
+    assert _relative_row_error(system, u) <= FD_TOLERANCE
+
+
+def _dae_stencil_from_the_grid(ny: int, nz: int, full: bool) -> np.ndarray:
+    """The DAE form's couplings (unknowns: the cells, then the wall faces, east
+    wall first, each top to bottom): the cells as in the ODE form, plus the
+    wall cell of row ``k`` on its face ``k`` (the face's flux is the Coulomb
+    friction of ``w`` alone); the face ``k`` on itself and, through the normal
+    gradient from the two wall-side columns and their z-derivatives, on those
+    columns at rows ``k - 1 .. k + 1``."""
+    n_cells = ny * nz
+    walls = [(ny - 1, -1)] + ([(0, 1)] if full else [])
+    n = n_cells + len(walls) * nz
+    mask = np.zeros((n, n), dtype=bool)
+    mask[:n_cells, :n_cells] = _stencil_from_the_grid(ny, nz, full)
+    for j, (i_wall, inward) in enumerate(walls):
+        for k in range(nz):
+            face = n_cells + j * nz + k
+            mask[k * ny + i_wall, face] = mask[face, face] = True
+            for i in (i_wall, i_wall + inward):
+                for b in (-1, 0, 1):
+                    if 0 <= k + b < nz:
+                        mask[face, (k + b) * ny + i] = True
+    return mask
+
+
+#: The DAE's rows against central differences: at delta = eps = 1e-3 (the
+#: slowest wall faces of this state, w ~ 6e-4, sit on the Coulomb sign's steep
+#: part, which the differences must resolve); measured at most 5.4e-6 (balance
+#: rows, full channel); the bound is 1e-4.
+DAE_FD_TOLERANCE = 1e-4
+
+
+@pytest.mark.parametrize("constraint", ["closure", "balance"])
+@pytest.mark.parametrize("full", [False, True], ids=["half", "full"])
+def test_dae_jacobian_pattern_is_the_stencil_with_the_wall_unknowns(full, constraint):
+    from problems.granular.model.channel_dae import GranularChannelDAE
+
+    p = ChannelParams(28.0, ny=4, nz=8, depth=8, full_channel=full, delta=1e-3, eps=1e-3)
+    dae = GranularChannelDAE(p, constraint=constraint)
+    expected = _dae_stencil_from_the_grid(dae.grid.ny, dae.grid.nz, full)
+    np.testing.assert_array_equal(dae.pattern.to_dense_mask(), expected)
+
+    y = dae.consistent_state(_smooth_state(dae.ode))
+    fd = _central_differences(dae, y)
+    assert np.abs(fd[~expected]).max() <= 1e-8 * np.abs(fd).max()     # measured 0
+    analytic = dae.pattern.to_csc(dae.jacobian(0.0, y)).toarray()
+    err = np.abs(analytic - fd).max(axis=1) / np.abs(fd).max(axis=1)
+    assert err.max() <= DAE_FD_TOLERANCE, float(err.max())
+
+
+def test_the_difference_check_rejects_a_jacobian_without_the_tangential_derivative(monkeypatch):
+    """The same check on a Jacobian that drops d tau / d g_t (the coupling
+    through the face-tangential gradient) fails: the check can fail."""
+    from problems.granular.model import channel as channel_module
+
+    system = GranularChannel(ChannelParams(28.0, ny=4, nz=8, depth=8))
+    u = _smooth_state(system)
+    assert _relative_row_error(system, u) <= FD_TOLERANCE
+    true_stress = channel_module.shear_stress
+
+    def without_tangential(*args):
+        tau, dtn, dtt = true_stress(*args)
+        return tau, dtn, 0.0 * dtt
+
+    monkeypatch.setattr(channel_module, "shear_stress", without_tangential)
+    assert _relative_row_error(system, u) > 100 * FD_TOLERANCE
