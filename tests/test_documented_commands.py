@@ -294,7 +294,7 @@ def target_error(done: Done) -> None:
     ts = series(folder)
     assert pde_error(ts, 28.0, "Vs") < 1e-3 and pde_error(ts, 28.0, "Q") < 1e-3
     import xarray as xr
-    with xr.open_dataset(folder / "run.nc") as ds:
+    with xr.open_dataset(folder / "run.nc", mask_and_scale=False) as ds:
         for key in ("Vs_error", "Q_error"):
             estimate = ds[key].values
             assert np.all(np.isfinite(estimate[-1:])) and estimate[-1] > 0, key
@@ -339,7 +339,7 @@ def paper_28(done: Done) -> None:
 def fields_at_200(done: Done) -> None:
     import xarray as xr
     info = finished(done.folder / "a")
-    with xr.open_dataset(done.folder / "a" / "run.nc") as ds:
+    with xr.open_dataset(done.folder / "a" / "run.nc", mask_and_scale=False) as ds:   # sqrt(d/g)
         assert ds["field_time"].values.tolist() == [200.0]
         v = ds["V"].values
     assert v.shape[0] == 1 and np.all(np.isfinite(v)) and v.max() > 0

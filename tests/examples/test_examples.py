@@ -94,12 +94,13 @@ def test_run_28deg_plots_both_backends_and_they_agree(tmp_path):
 
 # ------------------------------------------------------------- sweep_dataset
 def _check_sweep_dataset(out: str, folder: Path) -> None:
-    ds = xr.load_dataset(folder / "sweep.nc")
+    ds = xr.load_dataset(folder / "sweep.nc", mask_and_scale=False)    # as stored: sqrt(g d)
     assert ds["angle"].values.tolist() == [27.0, 28.0, 29.0]
     assert ds["Vs"].dims == ("angle", "time") and ds["V_wall"].dims == ("angle", "time", "z")
     final = ds["Vs"].isel(time=-1).values
     assert np.all(final > 0) and np.all(np.diff(final) > 0)
-    assert ds["Vs"].attrs["model_units"] == "sqrt(g d)" and ds.sizes["time"] > 100
+    assert ds["Vs"].attrs["units"] == "m/s" and ds.sizes["time"] > 100
+    assert ds["Vs"].attrs["scale_factor"] == pytest.approx(0.0721, rel=1e-3)
     assert "angle = 28.0" in str(ds["scene"].sel(angle=28.0).values)
     assert ds["verdict"].dims == ("angle",)
     printed = {float(a): float(v) for a, v in

@@ -126,7 +126,7 @@ def _read(path: Path, wanted, flag, name):
     import xarray as xr
 
     try:
-        ds = xr.open_dataset(path)
+        ds = xr.open_dataset(path, mask_and_scale=False)     # as stored: in d, sqrt(d/g)
     except (OSError, ValueError) as exc:
         reason = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
         raise InputError(f"{flag} {str(path)!r} is not a readable NetCDF file ({reason}): "

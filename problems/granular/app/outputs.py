@@ -13,19 +13,24 @@ outright keeps the CSV rows and a ``run.json`` that still says ``running``.
 Units (dimensionless, as in :mod:`problems.granular.model.params`): lengths in d,
 times in sqrt(d/g), velocities in sqrt(g d), flow rate in d sqrt(g d).
 
-``run.nc`` follows the CF conventions (CF-1.10).  Every variable keeps the
-model's dimensionless value with ``units = "1"``, and says in attributes what
-it is measured in (``model_units``, e.g. ``"sqrt(g d)"``) and how to get SI
-(``si_scale`` times the value is in ``si_units``).  Why "1" rather than a
-scaled SI unit such as ``"0.00053 m"``: the numbers hold for every grain
-size d with the same dimensionless parameters (the width and depth in d, the
-friction coefficients, I0, ...), so binding them to one d in ``units`` would
-state more than the model knows; and the model's own names (``"d"``, read by UDUNITS
-as a day, ``"sqrt(d/g)"``) are not units a CF reader can parse.  The one
-exception is ``time_s``, the output times in seconds for d = 0.53 mm, an
-auxiliary coordinate on the ``time`` axis with ``standard_name = "time"``,
-for tools that look for a CF time.  ``field_time`` (the times at which the
-field ``V`` was kept) is a subset of ``time``: the same values.
+``run.nc`` follows the CF conventions (CF-1.10), so that cf-xarray, pint
+(pint-xarray) and UDUNITS (cf-units) read it with no product code.  Every
+variable is stored as the model's dimensionless value, with ``units`` its SI
+unit (``"m"``, ``"s"``, ``"m/s"``, ``"m^2/s"``: UDUNITS strings that pint
+reads too; ``"1"`` for the dimensionless ones) and ``scale_factor`` the model's unit in that SI unit
+(sqrt(g d) = 0.0721 m/s for the run's d and g): the CF way to state a
+scaled unit, since CF does not take UDUNITS' scaled units (``"0.00053 m"``)
+and pint cannot parse them.  So ``xarray.open_dataset`` gives SI values
+(``mask_and_scale=False``: the model's values, as stored), and the numbers
+on disk still hold for every d with the same dimensionless parameters.
+``time`` is the CF time (``axis = "T"``, ``standard_name = "time"``);
+``z`` (depth below the free surface, normal to the bed, ``positive =
+"down"``, ``axis = "Z"``) and ``y`` (``axis = "Y"``) have CF cell
+``bounds`` (``z_bounds``, ``y_bounds``: shape (n, 2), built from the faces,
+which stay as ``z_face`` and ``y_face``); no coordinate has a fill value.
+``field_time`` (the times at which the field ``V`` was kept) is a subset of
+``time``: the same values.  ``references`` cites the paper the model comes
+from (:data:`REFERENCES`).
 """
 from __future__ import annotations
 
@@ -38,7 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model.params import GRAIN_DIAMETER_M as D_M, TIME_UNIT_S, VELOCITY_UNIT_M_S
+from ..model.params import (GRAIN_DIAMETER_M as D_M, GRAVITY_M_S2, TIME_UNIT_S,
+                            VELOCITY_UNIT_M_S)
 from ..atomic import (replace_atomically, write_dataset, write_failure,
                       write_text_atomically)
 from .config import FORMATS
@@ -77,21 +83,55 @@ END_SERIES = ("Vs_error", "Q_error", "Vs_error_low", "Vs_error_high", "Q_error_l
 #: The CF version ``run.nc`` and ``sweep.nc`` follow.
 CONVENTIONS = "CF-1.10"
 #: ``axis`` (and ``positive``) of the coordinates; z is depth measured down
-#: from the free surface, normal to the inclined bed.  ``time`` has no
-#: ``axis``: CF's T axis asks for units "<unit> since <date>", and the model's
-#: time has neither a date nor a physical unit (``time_s`` is the CF time).
-#: No CF standard name fits z or y (``depth`` is vertical, z is not on a
-#: slope), nor the flow variables; ``time_s`` is the one ``standard_name``.
-AXES = {"time": {}, "z": {"axis": "Z", "positive": "down"}, "y": {"axis": "Y"}}
+#: from the free surface, normal to the inclined bed.  No CF standard name
+#: fits z or y (``depth`` is vertical, z is not on a slope), nor the flow
+#: variables; ``time`` has ``standard_name = "time"`` (canonical units s).
+AXES = {"time": {"axis": "T", "standard_name": "time"},
+        "z": {"axis": "Z", "positive": "down"}, "y": {"axis": "Y"}}
+#: The CF (UDUNITS) SI unit of each model unit.
+CF_UNITS = {"1": "1", "d": "m", "sqrt(d/g)": "s", "sqrt(g d)": "m/s", "d sqrt(g d)": "m^2/s"}
+#: The paper the model comes from, and the one that proposed its rheology
+#: (``references`` of ``run.nc`` and ``sweep.nc``; CITATION.cff lists them too).
+REFERENCES = ("P. Jop, Y. Forterre and O. Pouliquen, Initiation of granular surface flows "
+              "in a narrow channel (IUSTI, CNRS UMR 6595, Marseille); "
+              "P. Jop, Y. Forterre and O. Pouliquen, A constitutive law for dense granular "
+              "flows, Nature 441, 727-730 (2006), doi:10.1038/nature04801")
 
 
-def cf_attrs(name: str) -> dict:
-    """The CF attributes of a variable measured as ``VARIABLES[name]``:
-    ``units = "1"`` (dimensionless; see the module docstring), the model's
-    unit, the SI scale and unit, and the long name."""
-    units, si, si_units, long_name = VARIABLES[name]
-    return {"units": "1", "model_units": units, "si_scale": si, "si_units": si_units,
-            "long_name": long_name}
+def unit_scale(model_units: str, d: float = D_M, g: float = GRAVITY_M_S2) -> float:
+    """The model unit ``model_units`` in its SI unit (:data:`CF_UNITS`), for
+    grains of diameter ``d`` (m) under gravity ``g`` (m s-2)."""
+    return {"1": 1.0, "d": d, "sqrt(d/g)": math.sqrt(d / g), "sqrt(g d)": math.sqrt(g * d),
+            "d sqrt(g d)": d * math.sqrt(g * d)}[model_units]
+
+
+def cf_attrs(name: str, d: float = D_M, g: float = GRAVITY_M_S2) -> dict:
+    """The CF attributes of a variable measured as ``VARIABLES[name]``: its
+    SI ``units``, the ``scale_factor`` that takes the stored model value to
+    them (none for a dimensionless variable), and the long name; ``d`` (m)
+    and ``g`` (m s-2) fix the scale."""
+    units, _, _, long_name = VARIABLES[name]
+    attrs = {"units": CF_UNITS[units], "long_name": long_name}
+    if units != "1":
+        attrs["scale_factor"] = unit_scale(units, d, g)
+        attrs["comment"] = (f"stored in the model's unit {units} (d = {d:g} m, g = {g:g} m s-2); "
+                            f"scale_factor times the stored value is in {CF_UNITS[units]}")
+    return attrs
+
+
+def bounds(faces) -> np.ndarray:
+    """CF cell bounds, shape (n, 2), of the cells between ``faces`` (n + 1)."""
+    faces = np.asarray(faces, float)
+    return np.stack([faces[:-1], faces[1:]], axis=-1)
+
+
+def no_fill(ds) -> dict:
+    """The encoding that writes ``ds``'s coordinates and cell bounds with no
+    ``_FillValue`` (CF: a coordinate has no missing values)."""
+    names = set(ds.coords) | {v.attrs["bounds"] for v in ds.variables.values()
+                              if "bounds" in v.attrs} | {"z_face", "y_face"}
+    return {n: {"_FillValue": None} for n in names if n in ds.variables
+            and ds[n].dtype.kind == "f"}
 
 
 def units_rows(columns: dict) -> list[list[str]]:
@@ -355,7 +395,8 @@ def write_netcdf(path: Path, t, arrays: dict, grid, field_t, fields, record: dic
     """``run.nc`` (CF-1.10; see the module docstring): the time series,
     profiles and fields with their units, and the scene and provenance as
     global attributes (:func:`dataset`)."""
-    write_dataset(path, dataset(t, arrays, grid, field_t, fields, record))
+    ds = dataset(t, arrays, grid, field_t, fields, record)
+    write_dataset(path, ds, encoding=no_fill(ds))
 
 
 def write_npz(path: Path, **arrays) -> None:
@@ -369,15 +410,32 @@ def write_npz(path: Path, **arrays) -> None:
     replace_atomically(path, write)
 
 
+def grain_and_gravity(record: dict) -> tuple[float, float]:
+    """``(d, g)`` (m, m s-2) of a run, from the SI units its ``run.json``
+    states (``units``: ``time_unit_s`` sqrt(d/g), ``velocity_unit_m_s``
+    sqrt(g d)); the paper's glass beads when it states none."""
+    units = record.get("units") or {}
+    try:
+        t_s, v_m_s = float(units["time_unit_s"]), float(units["velocity_unit_m_s"])
+    except (KeyError, TypeError, ValueError):
+        return D_M, GRAVITY_M_S2
+    return t_s * v_m_s, v_m_s / t_s
+
+
 def dataset(t, arrays: dict, grid, field_t, fields, record: dict):
-    """The :class:`xarray.Dataset` that ``run.nc`` holds: ``arrays`` (name ->
-    values at the output times ``t``, sqrt(d/g)) on ``grid``, the fields
-    ``V(y, z)`` at ``field_t``, and ``record`` (what ``run.json`` says) as
-    global attributes."""
+    """The :class:`xarray.Dataset` that ``run.nc`` holds, as stored:
+    ``arrays`` (name -> values at the output times ``t``, sqrt(d/g)) on
+    ``grid``, the fields ``V(y, z)`` at ``field_t``, and ``record`` (what
+    ``run.json`` says) as global attributes.  The values are the model's
+    (dimensionless); each variable's ``scale_factor`` takes them to its SI
+    ``units`` (:func:`xarray.decode_cf` applies it, as reading ``run.nc``
+    does)."""
     import xarray as xr
 
+    d, g = grain_and_gravity(record)
+
     def var(dims, data, name, **extra):
-        return (dims, data, {**cf_attrs(name), **extra})
+        return (dims, data, {**cf_attrs(name, d, g), **extra})
 
     data = {}
     for k, a in arrays.items():
@@ -386,16 +444,16 @@ def dataset(t, arrays: dict, grid, field_t, fields, record: dict):
     if "lambda" in data:        # the same series under a name that is an identifier
         data["lambda_"] = (data["lambda"][0], data["lambda"][1],
                            {**data["lambda"][2], "comment": "the same values as lambda"})
-    coords = {"time": var(("time",), t, "t", **AXES["time"]),
-              "time_s": (("time",), np.asarray(t, float) * TIME_UNIT_S,
-                         {"units": "s", "standard_name": "time",
-                          "long_name": "time since release from rest, in seconds for "
-                                       "d = 0.53 mm (time times si_scale of time)"}),
-              "z": var(("z",), grid.z_centres, "z", **AXES["z"]),
-              "y": var(("y",), grid.y_centres, "y", **AXES["y"])}
-    # the cell faces: a graded grid is not known from its centres alone
-    data["z_face"] = var(("z_face",), grid.z_faces, "z", positive="down",
-                         long_name="cell faces in depth")
+    coords = {"time": var(("time",), np.asarray(t, float), "t", **AXES["time"]),
+              "z": var(("z",), grid.z_centres, "z", bounds="z_bounds", **AXES["z"]),
+              "y": var(("y",), grid.y_centres, "y", bounds="y_bounds", **AXES["y"])}
+    # CF cell bounds, and the faces themselves (a graded grid is not known
+    # from its centres alone); bounds take the coordinate's units (CF) and
+    # carry its scale_factor, so that reading scales them alike
+    length = {"scale_factor": unit_scale("d", d, g)}
+    data["z_bounds"] = (("z", "nv"), bounds(grid.z_faces), dict(length))
+    data["y_bounds"] = (("y", "nv"), bounds(grid.y_faces), dict(length))
+    data["z_face"] = var(("z_face",), grid.z_faces, "z", long_name="cell faces in depth")
     data["y_face"] = var(("y_face",), grid.y_faces, "y", long_name="cell faces across the width")
     if fields:
         coords["field_time"] = var(("field_time",), field_t, "t",
@@ -408,6 +466,7 @@ def dataset(t, arrays: dict, grid, field_t, fields, record: dict):
              "source": f"granular-mol {version}" + (f" (git {commit})" if commit else ""),
              "history": f"{record.get('finished', _now())}: "
                         f"{' '.join(record.get('command', []))}",
+             "references": REFERENCES,
              "scene": record.get("scene_toml", ""),
              "command": " ".join(record.get("command", [])),
              "date": record.get("finished", _now()),
@@ -416,7 +475,8 @@ def dataset(t, arrays: dict, grid, field_t, fields, record: dict):
              "state": record.get("state", ""), "verdict": str(record.get("verdict", "")),
              "message": str(record.get("message", "")), "backend": str(record.get("backend", "")),
              "t_reached": float(t[-1]) if len(t) else 0.0,
-             "length_unit": "d (grain diameter, 0.53 mm)", "time_unit": "sqrt(d/g)",
+             "grain_diameter_m": d, "gravity_m_s2": g,
+             "length_unit": f"d (grain diameter, {d * 1e3:g} mm)", "time_unit": "sqrt(d/g)",
              "velocity_unit": "sqrt(g d)"}
     for section, table in (record.get("scene") or {}).items():
         if isinstance(table, dict):

@@ -11,8 +11,9 @@ own files once they have ended (so it says exactly what they say).
     whose run never started (a sweep interrupted first) has state
     ``not run``.  ``units.csv`` beside it gives each column's units.
 
-``sweep.nc`` (CF-1.10, the units as in ``run.nc``; written when the runs
-write NetCDF)
+``sweep.nc`` (CF-1.10, the units as in ``run.nc``: the model's values
+stored, each with its SI ``units`` and ``scale_factor``; written when the
+runs write NetCDF)
     Every angle along an ``angle`` dimension.  The scalar series (``Vs, Q,
     h, lambda, ...``) are ``(angle, time)`` on one time axis, the union of
     the runs' output times: a sweep's runs share their output times, so
@@ -23,8 +24,10 @@ write NetCDF)
     ``V_centre`` are ``(angle, time, z_index)`` with the auxiliary
     coordinate ``z(angle, z_index)``, ``z_front`` is ``(angle, time,
     y_index)`` with ``y(angle, y_index)``, and the cell faces are
-    ``z_face(angle, z_face_index)`` and ``y_face(angle, y_face_index)``; a
-    shorter grid is NaN-padded.  The fields ``V(y, z)`` stay in the runs'
+    ``z_face(angle, z_face_index)`` and ``y_face(angle, y_face_index)``, and the cell bounds
+    ``z_bounds(angle, z_index, nv)`` and ``y_bounds(angle, y_index, nv)``
+    (of ``z`` and ``y``); a shorter grid is NaN-padded.  No coordinate has
+    a fill value.  The fields ``V(y, z)`` stay in the runs'
     ``run.nc``.  ``state``, ``t_reached`` and ``t_steady`` are per angle.
 """
 from __future__ import annotations
@@ -35,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import write_dataset
-from ..model.params import TIME_UNIT_S
-from .outputs import CONVENTIONS, VARIABLES, _now, cf_attrs, write_csv
+from .outputs import (CONVENTIONS, REFERENCES, VARIABLES, _now, cf_attrs,
+                      no_fill, write_csv)
 from .provenance import git_commit, package_version
 
 #: The columns of ``summary.csv``.
@@ -114,7 +117,7 @@ def write_sweep_netcdf(path: Path, runs, command: list[str]) -> bool:
     for _, folder in runs:
         nc = folder / "run.nc"
         if nc.is_file():
-            with xr.open_dataset(nc) as ds:
+            with xr.open_dataset(nc, mask_and_scale=False) as ds:     # as stored
                 loaded.append(ds.load())
         else:
             loaded.append(None)
@@ -153,7 +156,7 @@ def write_sweep_netcdf(path: Path, runs, command: list[str]) -> bool:
                 continue
             if name not in series:
                 series[name] = (key[1], blank(*shape))
-                attrs[name] = dict(var.attrs)
+                attrs[name] = {k: v for k, v in var.attrs.items() if k != "_FillValue"}
             target = series[name][1]
             if len(shape) == 2:
                 target[i, rows] = var.values
@@ -168,34 +171,44 @@ def write_sweep_netcdf(path: Path, runs, command: list[str]) -> bool:
     data = {name: (dims, values, attrs[name]) for name, (dims, values) in series.items()}
     data["state"] = (("angle",), np.array([r.get("state", "not run") for r in records], object),
                      {"long_name": "how the run ended"})
+    time_attrs = {k: v for k, v in present[0]["time"].attrs.items() if k != "_FillValue"}
+    scale = {k: v for k, v in time_attrs.items() if k in ("units", "scale_factor", "comment")}
     data["t_reached"] = (("angle",), per_angle("t_reached"),
-                         {**cf_attrs("t"), "long_name": "last output time reached"})
+                         {**scale, "long_name": "last output time reached"})
     data["t_steady"] = (("angle",), per_angle("t_steady"),
-                        {**cf_attrs("t"), "long_name": "time at which the steady state was "
-                                                       "detected (NaN: not reached)"})
-    time_attrs = dict(present[0]["time"].attrs)
+                        {**scale, "long_name": "time at which the steady state was "
+                                               "detected (NaN: not reached)"})
     coords = {"angle": (("angle",), angles, {"units": "degree",
                                              "long_name": "inclination of the channel"}),
               "time": (("time",), times, time_attrs),
-              "time_s": (("time",), times * TIME_UNIT_S, dict(present[0]["time_s"].attrs)),
               "folder": (("angle",), np.array([f.name for _, f in runs], object),
                          {"long_name": "the run's folder, beside this file"})}
     for g, d in _GRIDS.items():     # the faces: variables (no series lies on them)
-        grid_attrs = dict(attrs.get(g, cf_attrs(g.split("_")[0])))
+        grid_attrs = {k: v for k, v in attrs.get(g, cf_attrs(g.split("_")[0])).items()
+                      if k != "_FillValue"}
         if g.endswith("_face"):
             grid_attrs.pop("positive", None)        # CF: on a vertical coordinate only
         (data if g.endswith("_face") else coords)[g] = (("angle", d), grids[g], grid_attrs)
+    for g in ("z", "y"):            # CF cell bounds of each angle's cells, from its faces
+        faces = grids[f"{g}_face"]
+        cells = np.full((len(runs), size[_GRIDS[g]], 2), nan)
+        cells[:, :, 0], cells[:, :, 1] = faces[:, :-1], faces[:, 1:]
+        cells[np.isnan(cells).any(axis=-1)] = nan       # past an angle's last cell
+        length = {k: v for k, v in coords[g][2].items() if k == "scale_factor"}
+        data[f"{g}_bounds"] = (("angle", _GRIDS[g], "nv"), cells, length)
+        coords[g][2]["bounds"] = f"{g}_bounds"
     version, commit = package_version(), git_commit()
     ds = xr.Dataset(data, coords=coords, attrs={
         "Conventions": CONVENTIONS,
         "title": "granular channel flow: a sweep over the inclination",
         "source": f"granular-mol {version}" + (f" (git {commit})" if commit else ""),
-        "history": f"{_now()}: {' '.join(command)}", "command": " ".join(command),
+        "history": f"{_now()}: {' '.join(command)}", "references": REFERENCES,
+        "command": " ".join(command),
         "date": _now(), "version": version, "git_commit": commit or "",
         "length_unit": "d (grain diameter, 0.53 mm)", "time_unit": "sqrt(d/g)",
         "velocity_unit": "sqrt(g d)"})
     # the labels as character arrays, which every CF reader takes (not all
     # take NetCDF-4 variable-length strings)
     chars = {name: {"dtype": "S1"} for name in ("state", "folder")}
-    write_dataset(path, ds, encoding=chars)
+    write_dataset(path, ds, encoding={**no_fill(ds), **chars})
     return True

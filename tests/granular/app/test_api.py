@@ -21,7 +21,9 @@ def _same_dataset(a: xr.Dataset, b: xr.Dataset, skip_attrs=("date",)) -> None:
     for name in [*a.data_vars, *a.coords]:
         assert a[name].dims == b[name].dims, name
         np.testing.assert_allclose(a[name].values, b[name].values, rtol=1e-12, err_msg=name)
-        assert a[name].attrs == b[name].attrs, name
+        fill = ("_FillValue",)      # NaN, as stored: no value equals it
+        assert {k: v for k, v in a[name].attrs.items() if k not in fill} \
+            == {k: v for k, v in b[name].attrs.items() if k not in fill}, name
     keys = set(a.attrs) - set(skip_attrs)
     assert keys == set(b.attrs) - set(skip_attrs)
     for key in keys:
@@ -37,10 +39,11 @@ def test_a_run_writes_nothing_and_its_dataset_is_the_run_nc_of_the_cli(tmp_path,
     ds = result.to_xarray()
     assert main(["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet",
                  "--out", str(tmp_path / "cli")]) == 0
-    cli = xr.load_dataset(tmp_path / "cli" / "run.nc")
+    cli = xr.load_dataset(tmp_path / "cli" / "run.nc", mask_and_scale=False)
     _same_dataset(ds, cli, skip_attrs=("date", "command", "history", "versions"))
     np.testing.assert_allclose(ds["Vs"], result.solution["Vs"])
-    assert ds["Vs"].attrs["units"] == "1" and ds["Vs"].attrs["model_units"] == "sqrt(g d)"
+    assert ds["Vs"].attrs["units"] == "m/s"      # the values as stored: in sqrt(g d)
+    assert ds["Vs"].attrs["scale_factor"] == pytest.approx(0.0721, rel=1e-3)
 
 
 def test_out_writes_the_files_of_the_cli_and_to_xarray_is_its_run_nc(tmp_path):
@@ -50,7 +53,7 @@ def test_out_writes_the_files_of_the_cli_and_to_xarray_is_its_run_nc(tmp_path):
     assert {"run.json", "run.nc", "timeseries.csv", "scene.toml", "Vs.png"} <= names
     record = json.loads((result.out / "run.json").read_text())
     assert record["state"] == "finished" and record["command"][0] == "problems.granular.run"
-    written = xr.load_dataset(result.out / "run.nc")
+    written = xr.load_dataset(result.out / "run.nc", mask_and_scale=False)
     ds = result.to_xarray()
     assert ds["V"].dims == ("field_time", "z", "y") and ds["field_time"].values.tolist() == [1, 3]
     _same_dataset(ds, written, skip_attrs=())

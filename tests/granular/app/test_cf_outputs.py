@@ -1,6 +1,7 @@
 """The outputs load the way people expect: ``run.nc`` follows the CF
-conventions (units a UDUNITS parser reads, the axes of the coordinates, one
-time axis), the CSV files have their units beside them, and both ``run.nc``
+conventions (SI units a UDUNITS parser reads with the model's unit as
+``scale_factor``, the axes of the coordinates, one time axis), the CSV
+files have their units beside them, and both ``run.nc``
 and ``run.json`` say which code wrote them."""
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ import pytest
 
 from problems.granular.cli import main
 from problems.granular.app import provenance
-from problems.granular.model.params import TIME_UNIT_S
+from problems.granular.model.params import (GRAIN_DIAMETER_M, TIME_UNIT_S,
+                                            VELOCITY_UNIT_M_S)
 
 import xarray as xr  # noqa: E402  (a dependency of the package: never skipped)
 
@@ -36,45 +38,49 @@ def parses_as_udunits(units: str) -> bool:
 
 
 def check_cf(ds) -> list[str]:
-    """What in ``ds`` breaks the CF rules these outputs follow."""
+    """What in ``ds`` (read as stored: ``mask_and_scale=False``) breaks the
+    CF rules these outputs follow."""
     problems = []
     if ds.attrs.get("Conventions") != "CF-1.10":
         problems.append(f"Conventions = {ds.attrs.get('Conventions')!r}")
+    if "Jop" not in ds.attrs.get("references", ""):
+        problems.append("no references")
     for name, var in ds.variables.items():
         if var.dtype.kind in "OSU":             # labels (state, folder) have no units
             continue
         units = var.attrs.get("units")
+        if name.endswith("_bounds"):            # CF: a bounds variable takes its coordinate's
+            units = ds[name.replace("_bounds", "")].attrs["units"]
         if units is None:
             problems.append(f"{name}: no units")
         elif not parses_as_udunits(units):
             problems.append(f"{name}: units {units!r} do not parse")
-        si = var.attrs.get("si_units")
-        if si is not None and not parses_as_udunits(si):
-            problems.append(f"{name}: si_units {si!r} do not parse")
-        if "long_name" not in var.attrs and "standard_name" not in var.attrs:
+        for custom in ("model_units", "si_scale", "si_units"):
+            if custom in var.attrs:
+                problems.append(f"{name}: custom attribute {custom}")
+        if not name.endswith("_bounds") and "long_name" not in var.attrs \
+                and "standard_name" not in var.attrs:
             problems.append(f"{name}: neither long_name nor standard_name")
     z = ds["z"].attrs
     if z.get("positive") != "down" or z.get("axis") != "Z":
         problems.append(f"z: positive {z.get('positive')!r}, axis {z.get('axis')!r}")
     if ds["y"].attrs.get("axis") != "Y":
         problems.append("y without its axis")
-    if "axis" in ds["time"].attrs:          # a T axis needs units "<unit> since <date>"
-        problems.append("time (model units) has an axis")
-    if ds["time_s"].attrs.get("standard_name") != "time" or ds["time_s"].attrs["units"] != "s":
-        problems.append(f"time_s: {ds['time_s'].attrs}")
+    t = ds["time"].attrs
+    if t.get("axis") != "T" or t.get("standard_name") != "time" or t.get("units") != "s":
+        problems.append(f"time: {t}")
     return problems
 
 
 def test_the_checks_catch_what_they_check():
     bad = xr.Dataset({"Vs": (("time",), [0.0], {"units": "sqrt(g d)", "long_name": "v"}),
-                      "h": (("time",), [0.0], {"long_name": "h"})},
+                      "h": (("time",), [0.0], {"long_name": "h", "si_scale": 1.0})},
                      coords={"time": ("time", [0.0], {"units": "1", "long_name": "t"}),
-                             "time_s": ("time", [0.0], {"units": "s", "long_name": "t"}),
                              "z": ("z", [0.0], {"units": "1", "long_name": "z"}),
                              "y": ("y", [0.0], {"units": "1", "long_name": "y"})})
     problems = "\n".join(check_cf(bad))
-    for words in ("Conventions", "Vs: units 'sqrt(g d)' do not parse", "h: no units", "z:",
-                  "y without", "time_s"):
+    for words in ("Conventions", "references", "Vs: units 'sqrt(g d)' do not parse",
+                  "h: no units", "h: custom attribute si_scale", "z:", "y without", "time:"):
         assert words in problems, problems
     assert not parses_as_udunits("sqrt(d/g)")
 
@@ -87,13 +93,16 @@ def one_run(tmp_path_factory):
 
 
 def test_run_nc_follows_the_cf_conventions(one_run):
-    with xr.open_dataset(one_run / "run.nc") as ds:
+    with xr.open_dataset(one_run / "run.nc", mask_and_scale=False) as ds:
         assert check_cf(ds) == []
-        assert ds["Vs"].attrs["model_units"] == "sqrt(g d)"
-        assert ds["z"].attrs["model_units"] == "d" and ds["z"].attrs["si_units"] == "m"
-        # one time axis: seconds beside the model's times, the fields at a subset of them
-        np.testing.assert_allclose(ds["time_s"].values, ds["time"].values * TIME_UNIT_S,
-                                   rtol=1e-15)
+        assert ds["Vs"].attrs["units"] == "m/s" and ds["z"].attrs["units"] == "m"
+        # the model's values are stored, the scale of its unit beside them
+        assert ds["Vs"].attrs["scale_factor"] == pytest.approx(VELOCITY_UNIT_M_S, rel=1e-14)
+        assert ds["time"].attrs["scale_factor"] == pytest.approx(TIME_UNIT_S, rel=1e-14)
+        assert ds["z"].attrs["scale_factor"] == pytest.approx(GRAIN_DIAMETER_M, rel=1e-14)
+        stored_t = ds["time"].values
+    with xr.open_dataset(one_run / "run.nc") as ds:       # read: in SI
+        np.testing.assert_allclose(ds["time"].values, stored_t * TIME_UNIT_S, rtol=1e-14)
         assert set(ds["field_time"].values) <= set(ds["time"].values)
         assert "subset of time" in ds["field_time"].attrs["comment"]
         # every earlier name is kept, and lambda is there under an identifier too

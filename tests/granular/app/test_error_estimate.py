@@ -52,7 +52,7 @@ def test_the_estimate_brackets_the_true_error(tmp_path, capsys):
     assert "target_prediction" not in est
     import xarray as xr
 
-    with xr.open_dataset(out / "run.nc") as ds:
+    with xr.open_dataset(out / "run.nc", mask_and_scale=False) as ds:
         for name in ("Q_error", "Q_error_low", "Q_error_high", "Vs_error"):
             assert ds[name].attrs["units"] == "1"
         assert np.allclose(ds["Q_error"].values[idx], np.array(est["Q_total"], float)[idx])

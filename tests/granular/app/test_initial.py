@@ -27,7 +27,8 @@ def test_a_continued_run_takes_up_where_the_stored_one_was(stored, tmp_path):
     out = tmp_path / "more"
     assert main(["run", "--angle", "28", "--t-end", "60", "--initial", str(stored),
                  "--initial-time", "20", "--fields", "40", "--out", str(out)] + SMALL) == 0
-    with xr.open_dataset(stored / "run.nc") as a, xr.open_dataset(out / "run.nc") as b:
+    with xr.open_dataset(stored / "run.nc", mask_and_scale=False) as a, \
+            xr.open_dataset(out / "run.nc", mask_and_scale=False) as b:     # as stored
         assert float(b["time"][0]) == 20.0 and float(b["time"][-1]) == 60.0
         for k in ("Vs", "Q"):
             x, y = float(a[k].sel(time=40)), float(b[k].sel(time=40))
@@ -42,7 +43,8 @@ def test_a_flowing_state_below_the_threshold_is_integrated_and_slows(stored, tmp
     out = tmp_path / "stop"
     assert main(["run", "--angle", "20", "--depth", "35", "--t-end", "60", "--initial",
                  str(stored), "--out", str(out)] + SMALL) == 0
-    with xr.open_dataset(stored / "run.nc") as a, xr.open_dataset(out / "run.nc") as b:
+    with xr.open_dataset(stored / "run.nc", mask_and_scale=False) as a, \
+            xr.open_dataset(out / "run.nc", mask_and_scale=False) as b:     # as stored
         assert float(b["time"][0]) == 40.0
         assert float(b["Vs"][-1]) < 0.5 * float(a["Vs"].sel(time=40))
 

@@ -52,7 +52,8 @@ def test_the_documented_pair_runs_on_the_default_graded_grid(stored, tmp_path):
     change = record["effect"]["relative_change"]
     assert abs(change["flux"]) < 1e-12 and abs(change["Q"]) < 1e-12     # conservative in z
     assert abs(change["Vs"]) < 1e-3
-    with xr.open_dataset(stored / "run.nc") as a, xr.open_dataset(out / "run.nc") as b:
+    with xr.open_dataset(stored / "run.nc", mask_and_scale=False) as a, \
+            xr.open_dataset(out / "run.nc", mask_and_scale=False) as b:     # as stored
         assert float(b["time"][0]) == T and float(b["time"][-1]) == T_END
         for k in ("Vs", "Q"):       # the start at 29 deg is the stored state at 28 deg
             x, y = float(a[k].sel(time=T)), float(b[k].sel(time=T))
@@ -70,7 +71,7 @@ def test_the_documented_pair_runs_on_the_default_graded_grid(stored, tmp_path):
 def test_the_remap_keeps_the_flux_of_the_stored_field(stored, params, q_bound):
     s = start(stored, params)
     assert s.record["interpolated"] is True
-    with xr.open_dataset(stored / "run.nc") as ds:
+    with xr.open_dataset(stored / "run.nc", mask_and_scale=False) as ds:
         V = ds["V"].sel(field_time=T).values
     source = Grid2D.from_faces(np.array(ds["y_face"]), np.array(ds["z_face"]))
     grid = channel_grid(params)
@@ -92,7 +93,7 @@ def test_a_shallower_pile_leaves_the_flow_below_its_bed_out(stored):
 
 def test_the_same_grid_is_the_identity(stored):
     s = start(stored, ChannelParams(28))
-    with xr.open_dataset(stored / "run.nc") as ds:
+    with xr.open_dataset(stored / "run.nc", mask_and_scale=False) as ds:
         V = ds["V"].sel(field_time=T).values
     assert s.record["interpolated"] is False and "effect" not in s.record
     assert np.array_equal(s.V, V.reshape(-1))

@@ -171,8 +171,8 @@ def test_only_the_requested_observables_are_computed_and_kept(tmp_path):
     assert list(csv.reader(open(out / "timeseries.csv")))[0] == ["t", "Vs", "Q", "h"]
     import xarray as xr
 
-    with xr.open_dataset(out / "run.nc") as ds:
-        assert set(ds.data_vars) == {"Vs", "Q", "h"}
+    with xr.open_dataset(out / "run.nc", mask_and_scale=False) as ds:
+        assert set(ds.data_vars) == {"Vs", "Q", "h", "z_bounds", "y_bounds"}   # + cell bounds
 
 
 def test_build_system_picks_the_smallest_build():
@@ -191,13 +191,12 @@ def test_netcdf_carries_series_profiles_fields_units_and_provenance(tmp_path):
     assert main(["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--fields", "1,2.5",
                  "--quiet", "--no-plots", "--out", str(out)]) == 0
     series = _series(out / "timeseries.csv")
-    with xr.open_dataset(out / "run.nc") as ds:
+    with xr.open_dataset(out / "run.nc", mask_and_scale=False) as ds:
         np.testing.assert_allclose(ds["Vs"].values, series["Vs"], rtol=1e-9)
         np.testing.assert_allclose(ds["time"].values, series["t"], rtol=1e-9)
         assert ds["V"].shape == (2, 20, 4) and list(ds["field_time"].values) == [1.0, 2.5]
-        assert ds["Vs"].attrs["units"] == "1" and ds["Vs"].attrs["model_units"] == "sqrt(g d)"
-        assert ds["Vs"].attrs["si_units"] == "m/s"
-        assert ds["Vs"].attrs["si_scale"] == pytest.approx(math.sqrt(9.81 * 0.53e-3))
+        assert ds["Vs"].attrs["units"] == "m/s"      # stored in sqrt(g d), scaled to m/s
+        assert ds["Vs"].attrs["scale_factor"] == pytest.approx(math.sqrt(9.81 * 0.53e-3))
         assert ds.attrs["command"].startswith("granular-flow run --angle 28")
         assert ds.attrs["version"] and ds.attrs["date"].startswith("20")
         assert ds.attrs["state"] == "finished" and ds.attrs["scene_inclination_angle"] == 28.0
@@ -220,7 +219,7 @@ def test_a_failed_run_keeps_its_outputs_up_to_the_failure(tmp_path):
 
     rows = list(csv.reader(open(out / "timeseries.csv")))[1:]
     assert record["state"] == "failed" and record["outputs_written"] == len(rows) >= 2
-    with xr.open_dataset(out / "run.nc") as ds:
+    with xr.open_dataset(out / "run.nc", mask_and_scale=False) as ds:
         assert ds.sizes["time"] == len(rows) and ds.attrs["state"] == "failed"
 
 
@@ -251,7 +250,7 @@ def test_an_interrupted_run_keeps_everything_up_to_where_it_stopped(tmp_path):
     assert float(rows[-1][0]) == pytest.approx(record["t_reached"]) and record["t_reached"] < 200
     import xarray as xr
 
-    with xr.open_dataset(out / "run.nc") as ds:
+    with xr.open_dataset(out / "run.nc", mask_and_scale=False) as ds:
         assert ds.sizes["time"] == len(rows) and ds.attrs["state"] == "interrupted"
 
 

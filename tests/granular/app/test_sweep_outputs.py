@@ -43,6 +43,12 @@ def _same_as_the_run(swept, i, run):
         if "field_time" in var.dims:
             assert name not in swept
             continue
+        if "nv" in var.dims:        # cell bounds: the run's cells, then NaN
+            n = var.shape[0]
+            np.testing.assert_array_equal(swept[name].values[i][:n], var.values, err_msg=name)
+            assert np.isnan(swept[name].values[i][n:]).all()
+            assert swept[name].attrs["scale_factor"] == var.attrs["scale_factor"]
+            continue
         got = swept[name].values[i][rows]
         if var.ndim == 2:
             got = got[:, : var.shape[1]]
@@ -55,7 +61,7 @@ def _same_as_the_run(swept, i, run):
 
 
 def test_sweep_nc_has_every_angle_and_each_runs_values(sweep):
-    with xr.open_dataset(sweep / "sweep.nc") as swept:
+    with xr.open_dataset(sweep / "sweep.nc", mask_and_scale=False) as swept:
         assert check_cf(swept) == []
         assert swept["angle"].dims == ("angle",) and list(swept["angle"].values) == list(ANGLES)
         assert parses_as_udunits(swept["angle"].attrs["units"])
@@ -65,7 +71,7 @@ def test_sweep_nc_has_every_angle_and_each_runs_values(sweep):
         for i, angle in enumerate(ANGLES):
             folder = sweep / f"theta_{angle:g}"
             record = json.loads((folder / "run.json").read_text())
-            with xr.open_dataset(folder / "run.nc") as run:
+            with xr.open_dataset(folder / "run.nc", mask_and_scale=False) as run:
                 _same_as_the_run(swept, i, run)
             assert swept["state"].values[i] == record["state"]
             assert swept["t_reached"].values[i] == record["t_reached"]
@@ -114,7 +120,7 @@ def test_overwrite_replaces_the_sweep_files_and_nothing_else(tmp_path):
     assert (out / "summary_old.csv").read_text() == "kept\n"
     assert [float(r["t_reached"]) for r in _summary(out / "summary.csv")] == [2.0, 2.0]
     assert (out / "sweep.nc").stat().st_ino != before
-    with xr.open_dataset(out / "sweep.nc") as swept:
+    with xr.open_dataset(out / "sweep.nc", mask_and_scale=False) as swept:
         assert swept["time"].values[-1] == 2.0
     # a sweep that writes no NetCDF leaves no sweep.nc of an earlier one
     assert main(args + ["--overwrite", "--formats", "csv"] + SMALL) == 0
@@ -142,11 +148,11 @@ def test_grids_times_and_ends_that_differ_and_a_run_that_never_started(tmp_path)
     assert float(rows[0]["t_steady"]) == pytest.approx(steady["t_steady"], rel=1e-9)
     assert float(rows[0]["Vs"]) == pytest.approx(steady["final"]["Vs"], rel=1e-9)
     assert rows[1]["t_steady"] == "" and rows[3]["Vs"] == "" and rows[3]["folder"] == "never"
-    with xr.open_dataset(tmp_path / "sweep.nc") as swept:
+    with xr.open_dataset(tmp_path / "sweep.nc", mask_and_scale=False) as swept:
         assert list(swept["angle"].values) == [26.1, 28.0, 28.5, 30.0]
         assert swept.sizes["z_index"] == 20
         for i, name in ((0, "c"), (1, "a"), (2, "b")):
-            with xr.open_dataset(tmp_path / name / "run.nc") as run:
+            with xr.open_dataset(tmp_path / name / "run.nc", mask_and_scale=False) as run:
                 _same_as_the_run(swept, i, run)
                 later = swept["time"].values > run["time"].values[-1]
                 assert np.isnan(swept["Vs"].values[i][later]).all()
