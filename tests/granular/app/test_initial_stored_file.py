@@ -20,7 +20,7 @@ def stored(tmp_path_factory):
     out = tmp_path_factory.mktemp("stored") / "run"
     assert main(["run", "--angle", "28", "--t-end", "2", "--fields", "all",
                  "--out", str(out)] + SMALL) == 0
-    with xr.open_dataset(out / "run.nc") as ds:
+    with xr.open_dataset(out / "run.nc", mask_and_scale=False) as ds:
         return ds.load()
 
 

@@ -145,7 +145,7 @@ def test_fields_from_two_ranks_equal_those_of_one_process(tmp_path):
         out = tmp_path / f"f{ranks}"
         done = _run(["--out", str(out), "--fields", "2,5"], ranks=ranks)
         assert done.returncode == 0, done.stderr
-        with xr.open_dataset(out / "run.nc") as ds:
+        with xr.open_dataset(out / "run.nc", mask_and_scale=False) as ds:
             fields.append((ds["field_time"].values.copy(), ds["V"].values.copy()))
     (t1, v1), (t2, v2) = fields
     assert t1.tolist() == t2.tolist() == [2.0, 5.0]

@@ -131,7 +131,7 @@ def test_vs_and_q_of_the_sweep_are_those_of_each_run(sweep):
     run.json, equal the summary row (their final values) and the sweep.nc
     series (at every output time)."""
     summary = {float(r["angle_deg"]): r for r in _summary(sweep / "summary.csv")}
-    with xr.open_dataset(sweep / "sweep.nc") as swept:
+    with xr.open_dataset(sweep / "sweep.nc", mask_and_scale=False) as swept:
         for i, angle in enumerate(ANGLES):
             folder = sweep / f"theta_{angle:g}"
             series = _series(folder / "timeseries.csv")
