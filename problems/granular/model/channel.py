@@ -180,7 +180,7 @@ class GranularChannel(InclinedFlow):
     def _fluxes(self, u: np.ndarray, with_derivatives: bool):
         gn, gt = self.Gn @ u, self.Gt @ u
         si, sw = self.sl_interior, self.sl_wall
-        if with_derivatives or not kernels.AVAILABLE:
+        if with_derivatives:
             tau, dtn, dtt = shear_stress(gn[si], gt[si], self.P_face[si], *self._stress_args)
         else:
             tau = kernels.face_stress(gn[si], gt[si], self.P_face[si], *self._stress_args)

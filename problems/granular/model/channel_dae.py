@@ -134,12 +134,10 @@ class GranularChannelDAE(SemiDiscreteSystem):
         V, w = self.split(y)
         a1, gt = ode._Gn_wall @ V, ode._Gt_wall @ V
         P, c = ode.P_face[ode.sl_wall], ode.wall_c
-        W = wall_face_velocity(a1, gt, P, c, p.mu_w, p.eps, ode.wall_src, ode._stress_args,
-                               guess=w)[0]
-        _, dtn, dtt = shear_stress(a1 + c * W, gt, P, *ode._stress_args)
-        _, ds = coulomb_sign(W, p.eps)
-        db_dw = c * dtn + p.mu_w * P * ds
-        return W, -dtn / db_dw, -dtt / db_dw
+        W, _, _, _, dW_da1, dW_dgt = wall_face_velocity(
+            a1, gt, P, c, p.mu_w, p.eps, ode.wall_src, ode._stress_args, guess=w,
+            with_root_derivatives=True)
+        return W, dW_da1, dW_dgt
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         """Cells: ``dV/dt`` (``sqrt(g d) / sqrt(d/g)``); wall faces: ``w -

@@ -1,4 +1,5 @@
-"""The numba wall-face kernel against the numpy iteration it replaces."""
+"""The compiled kernels: numba present, the linear solvers of a run, the frontier depth
+(the rheology and the wall Newton themselves: test_rheology.py)."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,33 +7,12 @@ import pytest
 
 from problems.granular.model import kernels
 from problems.granular.model.params import ChannelParams
-from problems.granular.model.rheology import wall_face_velocity
 
 
 def test_numba_is_installed_so_the_compiled_kernels_run():
     """numba is a dependency: without it the kernels would silently fall back
-    to numpy and the comparisons below would test nothing new.  Fail, never skip."""
+    to plain Python and every run would be slow.  Fail, never skip."""
     assert kernels.AVAILABLE, "numba is not importable: install the project's dependencies"
-
-
-@pytest.mark.parametrize("seed", range(4))
-def test_the_compiled_wall_newton_equals_the_numpy_one(seed):
-    """Sliding and stuck faces (a1 over nine decades), with and without a warm
-    guess: root, flux and both derivatives agree to round-off."""
-    p = ChannelParams(28.0)
-    args = (p.mu_s, p.mu_2, p.I0, p.delta)
-    rng = np.random.default_rng(seed)
-    m = 200
-    a1 = rng.normal(size=m) * 10.0 ** rng.uniform(-8, 1, m)
-    gt = rng.normal(size=m) * 0.1
-    P = rng.uniform(1e-3, 30, m)
-    for guess in (None, rng.normal(size=m)):
-        ref = wall_face_velocity(a1, gt, P, 16 / 3, p.mu_w, p.eps, 0.0, args, guess=guess,
-                                 compiled=False)
-        got = wall_face_velocity(a1, gt, P, 16 / 3, p.mu_w, p.eps, 0.0, args, guess=guess,
-                                 compiled=True)
-        for r, g in zip(ref, got):
-            np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-300)
 
 
 # ------------------------------------------------ band and sparse LU
