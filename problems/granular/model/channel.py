@@ -70,7 +70,6 @@ class GranularChannel(InclinedFlow):
         self.body = np.zeros(self.n) if body_source is None else np.asarray(body_source, float)
         self.wall_src = (np.zeros(self.n_wall) if wall_source is None
                          else np.asarray(wall_source, float))
-        self._w_guess = None
         self._incline(theta, self.P_face)
 
     # ------------------------------------------------------------ operators
@@ -185,7 +184,6 @@ class GranularChannel(InclinedFlow):
         else:
             tau = kernels.face_stress(gn[si], gt[si], self.P_face[si], *self._stress_args)
         w, fw, dfw_a, dfw_t = self._wall_closure(gn[sw], gt[sw])
-        self._w_guess = w
         flux = np.concatenate([tau, fw])
         if not with_derivatives:
             return flux, w
@@ -219,10 +217,15 @@ class GranularChannel(InclinedFlow):
     def _wall_closure(self, a1: np.ndarray, gt: np.ndarray):
         """The Coulomb balance at every wall face, from the cells' part of the
         normal gradient ``a1`` and the tangential gradient ``gt`` there:
-        ``(w, flux, dflux_da1, dflux_dgt)``, started from the last RHS's root."""
+        ``(w, flux, dflux_da1, dflux_dgt)``.  The Newton starts from its own
+        predictor, never from an earlier call's root, so the right-hand side is
+        a function of ``(t, u)`` alone: equal arguments give bit-equal results
+        whatever was evaluated before (a warm start saves nothing: the
+        predictor takes 3.9 iterations per face on average at 28 deg, a start
+        from a root 1e-3 away 4.7)."""
         p = self.params
         return wall_face_velocity(a1, gt, self.P_face[self.sl_wall], self.wall_c, p.mu_w, p.eps,
-                                  self.wall_src, self._stress_args, guess=self._w_guess)
+                                  self.wall_src, self._stress_args)
 
     def boundary_forces(self, u: np.ndarray) -> dict:
         """Integrated outward stresses (force per unit length in x, in

@@ -58,7 +58,6 @@ class LocalChannel:
         c.P_face = channel.P_face[faces]
         c._P_per_cos = channel._P_per_cos[faces]
         c.body = channel.body[owned]
-        c._w_guess = None
         c._deg = channel._deg
         # wall faces of the east wall (the profile the observables use): row k
         east = wall_faces < g.nz
