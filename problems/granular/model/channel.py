@@ -26,18 +26,15 @@ so the Jacobian is assembled exactly by :class:`mol.FluxJacobian`.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
-import scipy.sparse as sp
 
-from mol import FluxJacobian, SparsityPattern
+from mol import FluxJacobian
 
 from .inclined import FRONT_SHEAR_RATE, InclinedFlow, front_depth  # noqa: F401 (re-exported)
 from .observables import OBSERVABLE_NAMES
+from .channel_operators import ChannelOperators, whole_channel
 from .params import ChannelParams, channel_grid
 from . import kernels
-from .stencils import Rows, cell_derivatives, centre_weights, one_sided_gradient
 from .rheology import shear_stress, wall_face_velocity
 
 
@@ -60,111 +57,32 @@ class GranularChannel(InclinedFlow):
 
     def __init__(self, params: ChannelParams, body_source=None, wall_source=None,
                  observables=None, theta=None) -> None:
-        self.params = p = params
+        grid = channel_grid(params)
+        self._adopt(params, grid, whole_channel(params, grid, body_source, wall_source),
+                    observables, theta)
+
+    def _adopt(self, params: ChannelParams, grid, ops: ChannelOperators, observables,
+               theta) -> None:
+        """Evaluate with ``ops`` (the whole channel's or a patch's: this is
+        the one place a channel is set up from its operators)."""
+        self.params, self.grid, self.ops = params, grid, ops
         self.select_observables(observables)
-        self.grid = g = channel_grid(p)
-        self.n = g.n
-        self._build_operators()
-        self._centre = centre_weights(self.grid.y_centres, p.full_channel)
-        self._stress_args = (p.mu_s, p.mu_2, p.I0, p.delta)
-        self.body = np.zeros(self.n) if body_source is None else np.asarray(body_source, float)
-        self.wall_src = (np.zeros(self.n_wall) if wall_source is None
-                         else np.asarray(wall_source, float))
-        self._incline(theta, self.P_face)
-
-    # ------------------------------------------------------------ operators
-    def _build_operators(self) -> None:
-        p, g = self.params, self.grid
-        ny, nz = g.ny, g.nz
-        idx = np.arange(g.n).reshape(nz, ny)          # idx[k, i]
-        pcos = p.phi * math.cos(p.theta)
-        yc, zc, hy, hz = g.y_centres, g.z_centres, g.y_widths, g.z_widths
-        Dy, Dz = cell_derivatives(g, p.full_channel)
-        self.Dy_cell, self.Dz_cell = Dy, Dz
-
-        gn, gt = Rows(g.n), Rows(g.n)
-        pressure, face = [], 0
-        div_r, div_c, div_v = [], [], []
-
-        def new_faces(count):
-            nonlocal face
-            f = np.arange(face, face + count)
-            face += count
-            return f
-
-        def interior(lo, hi, h_lo, h_hi, spacing, tangent, P):
-            """Faces between the cells ``lo`` and ``hi`` (sizes ``h_lo``, ``h_hi``
-            across the face, centres ``spacing`` apart): two-point normal
-            gradient, the tangential one (``tangent``, the cell-centred
-            derivative along the face) interpolated from the two centres."""
-            f = new_faces(lo.size)
-            gn.add(f, hi, 1.0 / spacing)
-            gn.add(f, lo, -1.0 / spacing)
-            tmp = (sp.diags(h_hi / (h_lo + h_hi)) @ tangent[lo]
-                   + sp.diags(h_lo / (h_lo + h_hi)) @ tangent[hi]).tocoo()
-            gt.add(f[tmp.row], tmp.col, tmp.data)
-            pressure.append(P)
-            div_r.extend([lo, hi]); div_c.extend([f, f]); div_v.extend([1 / h_lo, -1 / h_hi])
-            return slice(f[0], f[-1] + 1)
-
-        # interior y-faces between (i, k) and (i+1, k), then z-faces between
-        # (i, k) and (i, k+1)
-        self.sl_yfaces = interior(idx[:, :-1].ravel(), idx[:, 1:].ravel(), np.tile(hy[:-1], nz),
-                                  np.tile(hy[1:], nz), np.tile(np.diff(yc), nz), Dz,
-                                  pcos * np.repeat(zc, ny - 1))
-        self.sl_zfaces = interior(idx[:-1].ravel(), idx[1:].ravel(), np.repeat(hz[:-1], ny),
-                                  np.repeat(hz[1:], ny), np.repeat(np.diff(zc), ny), Dy,
-                                  pcos * np.repeat(g.z_faces[1:-1], ny))
-
-        # bottom faces (outward +z), V = 0 on the face: the quadratic through
-        # the face and the two cells above it (second order)
-        c1, c2 = idx[-1], idx[-2]
-        f = new_faces(ny)
-        c, w1, w2 = one_sided_gradient(hz[-1], hz[-2])
-        gn.add(f, c1, w1)
-        gn.add(f, c2, w2)
-        pressure.append(np.full(ny, pcos * p.H))
-        div_r.append(c1); div_c.append(f); div_v.append(np.full(ny, 1 / hz[-1]))
-        self.sl_bottom = slice(f[0], f[-1] + 1)
-        self.sl_interior = slice(0, f[-1] + 1)
-
-        # side-wall faces (outward normal), east first then west (full channel)
-        walls = [(idx[:, -1], idx[:, -2], hy[-1], hy[-2])]
-        if p.full_channel:
-            walls.append((idx[:, 0], idx[:, 1], hy[0], hy[1]))
-        wall_start, wall_c = face, []
-        for c1, c2, h1, h2 in walls:
-            f = new_faces(nz)
-            # g_n = c w + a1, a1 = w1 V1 + w2 V2: the cells' part of the
-            # outward gradient of the quadratic through w, V1 and V2
-            c, w1, w2 = one_sided_gradient(h1, h2)
-            gn.add(f, c1, w1)
-            gn.add(f, c2, w2)
-            wall_c.append(np.full(nz, c))
-            # tangential gradient at the face: the two columns' centred
-            # z-derivatives extrapolated linearly to the wall (second order)
-            d1, d2 = 0.5 * h1, h1 + 0.5 * h2
-            tmp = ((d2 / (d2 - d1)) * Dz[c1] - (d1 / (d2 - d1)) * Dz[c2]).tocoo()
-            gt.add(f[tmp.row], tmp.col, tmp.data)
-            pressure.append(pcos * zc)
-            div_r.append(c1); div_c.append(f); div_v.append(np.full(nz, 1 / h1))
-        self.sl_wall = slice(wall_start, face)
-        self.n_wall = face - wall_start
-        self.wall_c = np.concatenate(wall_c)
-
-        n_faces = face
-        self.Gn = gn.matrix(n_faces)
-        self.Gt = gt.matrix(n_faces)
+        self.n = ops.D.shape[0]
+        self.D, self.Gn, self.Gt = ops.D, ops.Gn, ops.Gt
+        b = ops.blocks
+        self.sl_yfaces, self.sl_zfaces, self.sl_bottom, self.sl_wall = (
+            b["yfaces"], b["zfaces"], b["bottom"], b["wall"])
+        self.sl_interior = slice(0, self.sl_bottom.stop)
+        self.n_wall = ops.wall_c.size
+        self.wall_c, self.wall_src, self.body = ops.wall_c, ops.wall_src, ops.body
+        self.Dy_cell, self.Dz_cell = ops.Dy_cell, ops.Dz_cell
         # The wall rows alone: the observables need only the wall faces.
         self._Gn_wall = self.Gn[self.sl_wall]
         self._Gt_wall = self.Gt[self.sl_wall]
-        D = sp.coo_matrix((np.concatenate(div_v), (np.concatenate(div_r), np.concatenate(div_c))),
-                          shape=(g.n, n_faces)).tocsr()
-        self.D = D / p.phi
-        self.P_face = np.concatenate(pressure)
-        structure = (abs(self.D) @ (abs(self.Gn) + abs(self.Gt)) + sp.identity(g.n)).tocoo()
-        self.pattern = SparsityPattern.from_coo(g.n, structure.row, structure.col)
+        self._stress_args = (params.mu_s, params.mu_2, params.I0, params.delta)
+        self.pattern = ops.pattern()
         self._flux_jacobian = None            # built at the first Jacobian (see _jac)
+        self._incline(theta, ops.P_face)
 
     @property
     def _jac(self) -> FluxJacobian:
@@ -172,7 +90,8 @@ class GranularChannel(InclinedFlow):
         run distributed over MPI ranks never needs the whole grid's (its
         triplets are the largest arrays of the channel)."""
         if self._flux_jacobian is None:
-            self._flux_jacobian = FluxJacobian(self.pattern, self.D, [self.Gn, self.Gt])
+            self._flux_jacobian = FluxJacobian(self.pattern, self.ops.jacobian_divergence(),
+                                               [self.Gn, self.Gt])
         return self._flux_jacobian
 
     # ---------------------------------------------------------------- model
@@ -228,26 +147,31 @@ class GranularChannel(InclinedFlow):
                                   self.wall_src, self._stress_args)
 
     def boundary_forces(self, u: np.ndarray) -> dict:
-        """Integrated outward stresses (force per unit length in x, in
-        ``rho_s g d^2``): ``wall`` and ``bottom``."""
-        g = self.grid
+        """Integrated outward stresses over this channel's bottom and wall
+        faces (force per unit length in x, in ``rho_s g d^2``): ``wall`` and
+        ``bottom``; a patch's are its share of the whole channel's."""
         flux, _ = self._fluxes(np.asarray(u, dtype=float), False)
-        bottom = flux[self.sl_bottom] @ g.y_widths
-        wall = flux[self.sl_wall] @ np.tile(g.z_widths, self.n_wall // g.nz)
-        return {"wall": float(wall), "bottom": float(bottom)}
+        sb, sw, length = self.sl_bottom, self.sl_wall, self.ops.face_length
+        return {"wall": float(flux[sw] @ length[sw]), "bottom": float(flux[sb] @ length[sb])}
 
     def width_averaged_shear(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``<tau_xz>`` averaged over the width on the interior z-faces, with the
-        face depths: arrays of shape ``(nz - 1,)`` (stress in rho_s g d)."""
-        g = self.grid
+        """``<tau_xz>`` on the interior z-faces, integrated over this channel's
+        z-faces of each row and divided by the half (or full) width, with the
+        face depths: arrays of shape ``(rows,)`` (stress in rho_s g d), one per
+        row of z-faces present (all ``nz - 1`` on the whole channel; a
+        patch's are its share)."""
+        g, sz = self.grid, self.sl_zfaces
         flux, _ = self._fluxes(np.asarray(u, dtype=float), False)
-        tz = flux[self.sl_zfaces].reshape(g.nz - 1, g.ny)
-        return g.z_faces[1:-1], tz @ g.y_widths / g.y_widths.sum()
+        k = self.ops.face_row[sz]
+        rows, at = np.unique(k, return_inverse=True)
+        total = np.bincount(at, flux[sz] * self.ops.face_length[sz], minlength=rows.size)
+        return g.z_faces[1:-1][rows], total / g.y_widths.sum()
 
     def shear_rate_cells(self, u: np.ndarray) -> np.ndarray:
-        """``|gdot|`` at cell centres (unregularised), shape ``(nz, ny)``."""
+        """``|gdot|`` at the centres of this channel's cells (unregularised),
+        shape ``(rows, columns)`` (``(nz, ny)`` on the whole channel)."""
         gy, gz = self.Dy_cell @ u, self.Dz_cell @ u
-        return np.hypot(gy, gz).reshape(self.grid.nz, self.grid.ny)
+        return np.hypot(gy, gz).reshape(self.ops.cells_shape)
 
     def observables(self, t: float, u: np.ndarray) -> dict:
         self.follow(t)
@@ -259,6 +183,5 @@ class GranularChannel(InclinedFlow):
         g = self.grid
         w = np.asarray(wall)[: g.nz]                   # east wall
         V = np.asarray(u).reshape(g.nz, g.ny)
-        cols, weights = self._centre
-        return self.profile_observables(u, w, V[:, cols] @ weights)
+        return self.profile_observables(u, w, V[:, self.ops.centre_cols] @ self.ops.centre_weights)
 
