@@ -115,7 +115,7 @@ class Numerics:
         """The form the solve uses: the ODE form unless the DAE form is asked
         for, on every backend.  Both forms finish at every rtol from 1e-4 to
         1e-8 at the seven paper angles on the default grid, in about the same
-        number of steps; the ODE form costs half the CPU time (its pattern
+        number of steps; the DAE form costs about 3 times the CPU time (the ODE pattern
         takes the band LU, the DAE form's wider one the sparse LU;
         docs/numerics.md "DAE form")."""
         return self.form or "ode"

@@ -48,6 +48,7 @@ import scipy.sparse as sp
 
 from mol import FluxJacobian, SemiDiscreteSystem, SparsityPattern
 
+from . import kernels
 from .channel import GranularChannel
 from .params import ChannelParams
 from .rheology import coulomb_sign, shear_stress, wall_face_velocity
@@ -111,7 +112,26 @@ class GranularChannelDAE(SemiDiscreteSystem):
         return y[: self.n_cells], y[self.n_cells:]
 
     # ---------------------------------------------------------------- model
+    def _residual_terms(self, y: np.ndarray):
+        """What the residual needs, without derivatives (as the ODE form's
+        right-hand side: the compiled face stress on the interior faces):
+        ``(tau_i, flux_w, balance)``, ``balance`` only with
+        ``constraint="balance"`` (else None)."""
+        ode, p = self.ode, self.params
+        si, sw = ode.sl_interior, ode.sl_wall
+        P = ode.P_face
+        gn, gt = self.Gn @ y, self.Gt @ y
+        tau_i = kernels.face_stress(gn[si], gt[si], P[si], *ode._stress_args)
+        friction = p.mu_w * P[sw] * coulomb_sign(self.split(y)[1], p.eps)[0]
+        balance = None
+        if self.constraint == "balance":
+            tau_w = kernels.face_stress(gn[sw], gt[sw], P[sw], *ode._stress_args)
+            balance = tau_w + friction - ode.wall_src
+        return tau_i, ode.wall_src - friction, balance
+
     def _terms(self, y: np.ndarray):
+        """The face stresses with their derivatives, for the Jacobian and the
+        constraint residual."""
         ode, p = self.ode, self.params
         V, w = self.split(y)
         gn, gt = self.Gn @ y, self.Gt @ y
@@ -144,7 +164,7 @@ class GranularChannelDAE(SemiDiscreteSystem):
         W(V)`` (velocity, ``sqrt(g d)``), or with ``constraint="balance"``
         the flux balance residual (stress, ``rho_s g d``).  Shape ``(n,)``."""
         self._follow(t)
-        (tau_i, _, _), _, (flux_w, balance, _) = self._terms(y)
+        tau_i, flux_w, balance = self._residual_terms(y)
         cells = self.ode.gravity + self.ode.D @ np.concatenate([tau_i, flux_w]) + self.ode.body
         if self.constraint == "closure":
             return np.concatenate([cells, self.split(y)[1] - self._closure(y)[0]])
