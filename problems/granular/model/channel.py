@@ -139,9 +139,8 @@ class GranularChannel(InclinedFlow):
         ``(w, flux, dflux_da1, dflux_dgt)``.  The Newton starts from its own
         predictor, never from an earlier call's root, so the right-hand side is
         a function of ``(t, u)`` alone: equal arguments give bit-equal results
-        whatever was evaluated before (a warm start saves nothing: the
-        predictor takes 3.9 iterations per face on average at 28 deg, a start
-        from a root 1e-3 away 4.7)."""
+        whatever was evaluated before (the predictor needs fewer iterations
+        than a start from a nearby root: docs/performance.md "Speed")."""
         p = self.params
         return wall_face_velocity(a1, gt, self.P_face[self.sl_wall], self.wall_c, p.mu_w, p.eps,
                                   self.wall_src, self._stress_args)

@@ -291,14 +291,3 @@ def pde_errors(values: dict, reference: Converged, since: float = ERROR_FROM,
     sel = reference.times >= since
     return {k: float(np.max(np.abs(np.asarray(values[k], float)[sel] / reference[k][sel] - 1)))
             for k in keys}
-
-
-def pde_error_series(values: dict, reference: Converged, keys=("Vs", "Q")) -> dict:
-    """Relative error of each observable at every output time (nan at t = 0)."""
-    out = {}
-    for k in keys:
-        r = reference[k]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            e = np.abs(np.asarray(values[k], float) / r - 1)
-        out[k] = np.where(reference.times > 0, e, np.nan)
-    return out
