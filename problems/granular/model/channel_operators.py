@@ -26,10 +26,6 @@ from mol.distributed import Patch, restrict_rows
 
 from .stencils import Rows, cell_derivatives, centre_weights, one_sided_gradient
 
-#: The face blocks, in face order.
-BLOCKS = ("yfaces", "zfaces", "bottom", "wall")
-
-
 @dataclasses.dataclass(frozen=True)
 class ChannelOperators:
     """What a channel (whole or a patch) evaluates with.
@@ -43,7 +39,7 @@ class ChannelOperators:
     ``wall_c`` (``d g_n / d w``), ``wall_src`` (manufactured source),
     ``wall_index`` (its number among the whole channel's wall faces).
     ``Dy_cell``, ``Dz_cell``: the cell-centred derivatives at the output
-    cells, an ``cells_shape`` block of rows x columns of the grid.
+    cells, a ``cells_shape`` block of rows x columns of the grid.
     ``centre_cols`` / ``centre_weights``: the output columns that make the
     centre value and their weights (empty where none is owned)."""
 
@@ -105,8 +101,8 @@ def whole_channel(params, grid, body=None, wall_source=None) -> ChannelOperators
         nonlocal face
         f = np.arange(face, face + count)
         face += count
-        blocks[name] = slice(int(f[0]), face) if name not in blocks else \
-            slice(blocks[name].start, face)
+        # a block's faces may come in parts (the two walls of a full channel)
+        blocks[name] = slice(blocks[name].start if name in blocks else int(f[0]), face)
         pressure.append(P)
         length.append(np.broadcast_to(h, (count,)))
         row.append(np.full(count, -1) if k is None else k)
@@ -186,8 +182,8 @@ def restrict(ops: ChannelOperators, patch: Patch) -> ChannelOperators:
     owned = patch.owned
     D = sp.csr_matrix(ops.D)[owned]
     faces = np.unique(D.indices)
-    blocks = {name: slice(int(np.searchsorted(faces, s.start)), int(np.searchsorted(faces, s.stop)))
-              for name, s in ops.blocks.items()}
+    at = lambda i: int(np.searchsorted(faces, i))  # noqa: E731 (position among kept faces)
+    blocks = {name: slice(at(b.start), at(b.stop)) for name, b in ops.blocks.items()}
     wall = faces[blocks["wall"]] - ops.blocks["wall"].start
     (i0, i1), (k0, k1) = patch.y_range, patch.z_range
     mine = (ops.centre_cols >= i0) & (ops.centre_cols < i1)
