@@ -25,6 +25,11 @@ GRADED = dict(spacing=0.5, surface_spacing=0.15, wall_spacing=0.2, centre_spacin
               bed_spacing=1.2, growth=1.3)
 
 
+def _mask(pattern) -> np.ndarray:
+    """The pattern as a dense boolean array (the test grids are small)."""
+    return pattern.to_csc(np.ones(pattern.nnz)).toarray() != 0
+
+
 @pytest.mark.parametrize("grid", ["uniform", "graded"])
 @pytest.mark.parametrize("full", [False, True])
 @pytest.mark.parametrize("reg", [1e-4, 1e-7])
@@ -115,9 +120,9 @@ def test_jacobian_pattern_is_the_stencil_and_its_values_are_the_derivatives(full
     system = GranularChannel(p)
     g = system.grid
     expected = _stencil_from_the_grid(g.ny, g.nz, full)
-    np.testing.assert_array_equal(system.pattern.to_dense_mask(), expected)
+    np.testing.assert_array_equal(_mask(system.pattern), expected)
     # the wall columns reach beyond the 3 x 3 box: a box pattern would fail
-    assert not np.array_equal(SparsityPattern.box_stencil(g).to_dense_mask(), expected)
+    assert not np.array_equal(_mask(SparsityPattern.box_stencil(g)), expected)
 
     u = _smooth_state(system)
     fd = _central_differences(system, u)
@@ -168,7 +173,7 @@ def test_dae_jacobian_pattern_is_the_stencil_with_the_wall_unknowns(full, constr
     p = ChannelParams(28.0, ny=4, nz=8, depth=8, full_channel=full, delta=1e-3, eps=1e-3)
     dae = GranularChannelDAE(p, constraint=constraint)
     expected = _dae_stencil_from_the_grid(dae.grid.ny, dae.grid.nz, full)
-    np.testing.assert_array_equal(dae.pattern.to_dense_mask(), expected)
+    np.testing.assert_array_equal(_mask(dae.pattern), expected)
 
     y = dae.consistent_state(_smooth_state(dae.ode))
     fd = _central_differences(dae, y)
