@@ -4,7 +4,6 @@
 ``granular-flow run`` does (:func:`problems.granular.app.api.run`)."""
 from .. import __version__  # noqa: F401  (the distribution's version)
 from .errors import InputError
-from .model.params import ChannelParams, ParameterError
 
 __all__ = ["run", "RunResult", "RunConfig", "InputError", "GranularChannel",
            "GranularChannelDAE", "ChannelParams", "ParameterError"]
@@ -13,6 +12,9 @@ __all__ = ["run", "RunResult", "RunConfig", "InputError", "GranularChannel",
 def __getattr__(name):
     # The systems import numba and scipy (0.4 s); loaded when first used, so
     # that the command line answers a bad input without waiting for them.
+    if name in ("ChannelParams", "ParameterError"):
+        from .model import params
+        return getattr(params, name)
     if name == "run":
         from .app.api import run
         return run

@@ -7,11 +7,7 @@ import signal
 import sys
 import threading
 
-import mol
-
-from .app.cli import main
 from .errors import InputError
-from .model.params import ParameterError
 
 
 class _Terminated(BaseException):
@@ -70,6 +66,18 @@ def _entry(argv=None) -> int:
     a value out of range found late), 3 for an error of the program itself;
     1 stays the integration that failed."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv == ["--version"]:
+        # answered before the command line's modules are imported (numpy,
+        # scipy: 0.6 s), in the words of the parser's own --version
+        from problems import __version__
+
+        print(f"granular-flow {__version__}")
+        return 0
+    import mol
+
+    from .app.cli import main
+    from .model.params import ParameterError
+
     debug = "--debug" in argv
     if threading.current_thread() is threading.main_thread():
         # SIGTERM (and SIGHUP, ...) ends every command as Ctrl-C does, so that its folder's lock

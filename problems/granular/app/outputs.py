@@ -211,8 +211,12 @@ class RunWriter:
         if self._profiles is not None:
             cols = [obs[k] for k in PROFILES if k in self.names]
             z = self.system.grid.z_centres
-            self._profiles[0].rows([_fmt(t), _fmt(z[j])] + [_fmt(c[j]) for c in cols]
-                                   for j in range(z.size))
+            # one row per depth, as _fmt formats (one printf per row: the
+            # rows of every output time are most of a run's CSV cost)
+            block = np.column_stack([np.full(z.size, float(t)), z,
+                                     *(np.asarray(c, dtype=float) for c in cols)])
+            line = ",".join(["%.10g"] * block.shape[1]) + "\r\n"
+            self._profiles[0].text("".join(line % tuple(r) for r in block.tolist()))
         if self.wants_state(t) and u.size == self.system.grid.n:
             g = self.system.grid
             self.field_t.append(float(t))
@@ -336,8 +340,15 @@ class _Stream:
         self.size = 0           # bytes of whole rows on the disk
 
     def rows(self, rows) -> None:
+        self._write(lambda: self.writer.writerows(rows))
+
+    def text(self, text: str) -> None:
+        """Whole rows already in CSV form (the csv module's ``\\r\\n`` ends)."""
+        self._write(lambda: self.fh.write(text))
+
+    def _write(self, write) -> None:
         try:
-            self.writer.writerows(rows)
+            write()
             self.fh.flush()
         except OSError as exc:
             try:

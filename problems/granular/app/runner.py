@@ -228,6 +228,7 @@ def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=
     times = np.unique(np.concatenate([times, stops,
                                       stop_outputs(params, inc, theta, float(times[-1]))]))
     bar = Progress(float(times[-1]), f"theta={params.angle_deg:g}", progress)
+    _load_before_solve(n.backend)
     stopper = mol.SteadyStop(("Vs", "Q"), o.stop_steady, o.steady_window) \
         if o.stop_steady is not None else None
     try:
@@ -259,6 +260,28 @@ def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=
                 f"{stopper.window:g}; the run stopped there")
     return RunResult(final, system, sol, said, tuple(inc.steps),
                      stopper.t_steady if stopper is not None else None)
+
+
+#: The library a backend imports when its solve starts (scikit-sundae takes
+#: scipy.optimize with it: 0.25 s measured).
+_BACKEND_LIBRARY = {"ida": "sksundae", "cvode": "sksundae"}
+
+
+def _load_before_solve(backend: str) -> None:
+    """The backend's library imported, and the compiled face-stress kernel
+    loaded from numba's cache (0.2 s at its first call), before the solve:
+    the solve's ``wall_time`` in ``run.json`` is then the integration's own,
+    as in a process that has solved before.  (The wall kernel is loaded
+    already: the initial output's observables call it.)"""
+    import importlib
+
+    from ..model import kernels
+
+    if backend in _BACKEND_LIBRARY:
+        importlib.import_module(_BACKEND_LIBRARY[backend])
+    if kernels.AVAILABLE:
+        one = np.ones(1)
+        kernels.face_stress(one, one, one, 0.5, 0.6, 0.3, 1e-3)
 
 
 def _answer_no_flow(params: ChannelParams, system, times, observers) -> RunResult:
