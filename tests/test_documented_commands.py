@@ -280,9 +280,9 @@ def the_default_run(done: Done) -> None:
 
 def the_default_run_with_plots(done: Done) -> None:
     the_default_run(done)
-    for name in ("summary.png", "Vs.png", "Q.png", "h.png", "wall_profiles.png"):
-        png = (done.folder / "theta_28" / name).read_bytes()
-        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000, name
+    png = (done.folder / "theta_28" / "summary.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    assert not (done.folder / "theta_28" / "Vs.png").exists()      # --plots all draws it
 
 
 def target_error(done: Done) -> None:

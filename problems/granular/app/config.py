@@ -136,8 +136,8 @@ class Output:
     the default set), observables (``None``: all), fields (``"none"``,
     ``"all"`` or a list of times), the steady stop (``stop_steady``: a
     relative rate per time unit, ``None``: run to t_end; over
-    ``steady_window``), formats, plots, and ``force`` (integrate below the
-    threshold)."""
+    ``steady_window``), formats, plots (``figures``: ``"summary"`` or
+    ``"all"``), and ``force`` (integrate below the threshold)."""
 
     t_end: float = 200.0
     times: tuple | None = None
@@ -147,6 +147,7 @@ class Output:
     steady_window: float = 20.0
     formats: tuple = FORMATS
     plots: bool = True
+    figures: str = "summary"        # which figures: "summary" or "all"
     force: bool = False
     log_time: bool = True           # the figures' time axis logarithmic (a run from rest)
     plot_format: str = "png"        # png, pdf or svg
@@ -168,7 +169,7 @@ FIELD_OF = {
     "option": ("numerics", "options"),
     **{k: ("output", k) for k in ("t_end", "times", "observables", "fields", "stop_steady",
                                   "steady_window", "formats", "force", "log_time",
-                                  "plot_format")},
+                                  "plot_format", "figures")},
     "plots": ("output", "plots"),
 }
 _TUPLES = {"angle_step", "angle_ramp", "option", "times", "observables", "formats", "grid"}
@@ -303,7 +304,8 @@ class RunConfig:
                   "observables": list(o.observables or OBSERVABLE_NAMES),
                   "fields": {"all": True, "none": False}.get(fields, fields)
                   if isinstance(fields, str) else list(fields),
-                  "stop": stop, "formats": list(o.formats), "plots": o.plots, "force": o.force,
+                  "stop": stop, "formats": list(o.formats), "plots": o.plots,
+                  "figures": o.figures, "force": o.force,
                   "log_time": o.log_time, "plot_format": o.plot_format}
         if stop == "steady":
             output.update(steady_rate=o.stop_steady, steady_window=o.steady_window)

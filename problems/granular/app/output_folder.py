@@ -68,7 +68,8 @@ def run_written(output) -> list:
     if "csv" in output.formats:
         files += ["timeseries.csv", "profiles.csv", "profiles.npz", "units.csv"]
         if output.plots:
-            files += [f"{name}.{output.plot_format}" for name in FIGURES]
+            drawn = FIGURES if output.figures == "all" else FIGURES[:1]
+            files += [f"{name}.{output.plot_format}" for name in drawn]
     if "netcdf" in output.formats:
         files.append("run.nc")
     return files

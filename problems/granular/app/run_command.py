@@ -246,7 +246,7 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
                                        log_time=config.output.log_time,
                                        fmt=config.output.plot_format,
                                        stop=lambda: signals.end_signal is not None,
-                                       written=figures)
+                                       written=figures, figures=config.output.figures)
                 except OSError as exc:
                     from .outputs import disk_words
 
@@ -264,7 +264,8 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
         if draw:
             from .plots import run_figures
 
-            planned = run_figures(sol.observables, config.output.plot_format)
+            planned = run_figures(sol.observables, config.output.plot_format,
+                                  config.output.figures)
         writer.pending = tuple(planned)     # listed in the final run.json as it is written
         _end_files(signals, writer, record, end_files, figures, planned)
         if signals.end_signal is not None and not stopped:

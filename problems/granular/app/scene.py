@@ -54,6 +54,7 @@ Lengths are in grain diameters d, times in sqrt(d/g) (see ``model/params.py``)::
     steady_window = 20.0
     formats = ["csv", "netcdf"]
     plots = true
+    figures = "summary"     # or "all": also Vs, Q, h and the wall profiles
     force = false           # integrate even below the threshold tan(theta) <= mu_s
 
 A scene resolves into the command line's argument names (``dest``), the
@@ -298,6 +299,7 @@ KEYS = (
     Key("output", "force", "force", _bool, "--force"),
     Key("output", "log_time", "log_time", _bool, "--log-time"),
     Key("output", "plot_format", "plot_format", _choice("png", "pdf", "svg"), "--plot-format"),
+    Key("output", "figures", "figures", _choice("summary", "all"), "--plots"),
 )
 SECTIONS = tuple(dict.fromkeys(k.section for k in KEYS if k.section))
 KEY_OF_DEST = {k.dest: k for k in KEYS}

@@ -47,7 +47,7 @@ def test_out_writes_the_files_of_the_cli_and_to_xarray_is_its_run_nc(tmp_path):
     result = granular.run(angle=28, out=tmp_path / "r", fields=[1.0, 3.0], **SMALL)
     assert result.out == tmp_path / "r"
     names = set(os.listdir(result.out))
-    assert {"run.json", "run.nc", "timeseries.csv", "scene.toml", "Vs.png"} <= names
+    assert {"run.json", "run.nc", "timeseries.csv", "scene.toml", "summary.png"} <= names
     record = json.loads((result.out / "run.json").read_text())
     assert record["state"] == "finished" and record["command"][0] == "problems.granular.run"
     written = xr.load_dataset(result.out / "run.nc")

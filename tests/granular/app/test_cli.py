@@ -4,6 +4,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import tomllib
 
 import numpy as np
 import pytest
@@ -16,10 +17,21 @@ SMALL = ["--grid", "4x20", "--t-end", "3", "--quiet"]
 
 def test_run_writes_every_output(tmp_path):
     out = tmp_path / "r"
-    assert main(["run", "--angle", "28", "--out", str(out)] + SMALL) == 0
+    assert main(["run", "--angle", "28", "--plots", "all", "--out", str(out)] + SMALL) == 0
     names = {p.name for p in out.iterdir()}
-    assert {"timeseries.csv", "profiles.csv", "profiles.npz", "run.json", "Vs.png", "Q.png",
-            "h.png", "wall_profiles.png"} <= names
+    assert {"timeseries.csv", "profiles.csv", "profiles.npz", "run.json", "summary.png",
+            "Vs.png", "Q.png", "h.png", "wall_profiles.png"} <= names
+    record = json.loads((out / "run.json").read_text())
+    assert {"summary.png", "Vs.png", "wall_profiles.png"} <= set(record["files"])
+
+
+def test_a_run_draws_its_summary_figure_alone_by_default(tmp_path):
+    out = tmp_path / "r"
+    assert main(["run", "--angle", "28", "--out", str(out)] + SMALL) == 0
+    assert {p.name for p in out.glob("*.png")} == {"summary.png"}
+    record = json.loads((out / "run.json").read_text())
+    assert "summary.png" in record["files"] and "Vs.png" not in record["files"]
+    assert tomllib.loads((out / "scene.toml").read_text())["output"]["figures"] == "summary"
     rows = list(csv.reader(open(out / "timeseries.csv")))
     assert rows[0] == ["t", "Vs", "Q", "h", "lambda"]
     t = np.array([float(r[0]) for r in rows[1:]])
@@ -207,7 +219,8 @@ def test_an_input_error_points_to_the_subcommands_help(capsys):
 def test_the_run_figures_in_the_format_asked(tmp_path):
     out = tmp_path / "r"
     assert main(["run", "--angle", "28", "--grid", "4x20", "--t-end", "5", "--quiet",
-                 "--plot-format", "svg", "--no-log-time", "--out", str(out)]) == 0
+                 "--plot-format", "svg", "--no-log-time", "--plots", "all",
+                 "--out", str(out)]) == 0
     names = {p.name for p in out.iterdir()}
     assert {"summary.svg", "Vs.svg", "Q.svg", "h.svg", "wall_profiles.svg"} <= names
     assert not any(n.endswith(".png") for n in names)

@@ -15,7 +15,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[3]
 DRIVER = Path(__file__).with_name("faulty_disk.py")
-RUN = ["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet"]
+RUN = ["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet", "--plots", "all"]
 #: Every file of such a run, as it writes them (the figures last).
 PRODUCT = ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "units.csv",
            "profiles.npz", "run.nc", "solver.log", "summary.png", "Vs.png", "Q.png", "h.png",

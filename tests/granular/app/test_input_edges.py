@@ -38,7 +38,7 @@ def test_overwrite_keeps_a_figure_of_another_format(tmp_path):
     out.mkdir()
     (out / "Vs.pdf").write_text("a draft")
     assert main(["run", "--angle", "28", "--grid", "4x20", "--t-end", "5", "--quiet",
-                 "--out", str(out), "--overwrite"]) == 0
+                 "--plots", "all", "--out", str(out), "--overwrite"]) == 0
     assert (out / "Vs.pdf").read_text() == "a draft" and (out / "Vs.png").exists()
 
 

@@ -14,7 +14,8 @@ import pytest
 
 from .test_safe_outputs import LONG, _started, cli
 
-SMALL_PLOTTED = ["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet"]
+SMALL_PLOTTED = ["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet",
+                 "--plots", "all"]
 
 
 def _leftovers(out: Path) -> list[str]:
@@ -125,8 +126,8 @@ def test_the_figures_of_a_short_run_draw_without_warnings(times, tmp_path):
     scene.write_text(f"[inclination]\nangle = 28.0\n[output]\ntimes = [{times}]\n"
                      if "," in times else "[inclination]\nangle = 28.0\n")
     extra = ["--t-end", times] if "," not in times else []
-    res = cli(["run", str(scene), "--grid", "4x20", "--quiet", "--out", "r", *extra],
-              tmp_path)
+    res = cli(["run", str(scene), "--grid", "4x20", "--quiet", "--plots", "all", "--out", "r",
+               *extra], tmp_path)
     assert res.returncode == 0, res.stderr
     assert "Warning" not in res.stderr and "Traceback" not in res.stderr
     out = tmp_path / "r"

@@ -77,7 +77,7 @@ GROUP_OF = {
                                "--reduce", "--force", "--target-error", "--error-estimate",
                                "--initial", "--initial-time")},
     **{f: "output" for f in ("--t-end", "--observables", "--fields", "--formats", "--no-plots",
-                             "--log-time", "--plot-format",
+                             "--log-time", "--plot-format", "--plots",
                              "--quiet", "--out", "--overwrite", "--stop-steady",
                              "--no-stop-steady", "--steady-window", "--jobs")},
 }
@@ -203,6 +203,9 @@ def _add_solver_args(p: argparse.ArgumentParser) -> None:
                    help='PETSc options for --backend petsc, one quoted string, e.g. '
                         '"-ts_type rosw" or "-ts_type bdf -ts_bdf_order 3 -log_view"')
     p.add_argument("--no-plots", action="store_true", default=None, help="skip the figures")
+    p.add_argument("--plots", dest="figures", choices=("summary", "all"), default=None,
+                   help="which figures: summary (default: Vs, Q, h and lambda in one figure) "
+                        "or all (also one per observable and the wall profiles)")
     p.add_argument("--log-time", action=argparse.BooleanOptionalAction, default=None,
                    help="the figures' time axis logarithmic (default: on; the onset from rest "
                         "is where the dynamics are)")
