@@ -101,25 +101,28 @@ class NewtonMatrix:
         self.rate = 1.0
         if self.band:
             # LAPACK band storage with room for the fill-in of pivoting:
-            # entry (i, j) sits in row lower + upper + i - j.
+            # entry (i, j) sits in row lower + upper + i - j.  Fortran order,
+            # factorised in place: LAPACK's wrappers copy a C-ordered array
+            # at every factorisation and every solve.
             self.slot_rows = lower + upper + pattern.indices.astype(np.int64) - pattern.cols
-            self.ab = np.zeros((2 * lower + upper + 1, self.n))
+            self.ab = np.zeros((2 * lower + upper + 1, self.n), order="F")
         self.kind = "band LU (LAPACK dgbtrf)" if self.band else "SuperLU (splu)"
 
     def new_jacobian(self, t, u) -> None:
         self.jac = np.asarray(self.system.jacobian(t, u), dtype=float)
         self.lu, self.rate, self.stale = None, 1.0, False
 
-    def factor(self, hg: float) -> None:
-        """Factorise ``I - hg J`` at the stored Jacobian."""
+    def factor(self, hg: float, diagonal=None) -> None:
+        """Factorise ``I - hg J`` at the stored Jacobian (``D - hg J`` with
+        ``diagonal`` ``D``: a DAE's mass matrix, zeros on algebraic rows)."""
         if self.band:
             from scipy.linalg import lapack
 
             ab = self.ab
             ab[:] = 0.0
             ab[self.slot_rows, self.pattern.cols] = -hg * self.jac
-            ab[self.lower + self.upper] += 1.0
-            lu, piv, info = lapack.dgbtrf(ab, self.lower, self.upper)
+            ab[self.lower + self.upper] += 1.0 if diagonal is None else diagonal
+            lu, piv, info = lapack.dgbtrf(ab, self.lower, self.upper, overwrite_ab=1)
             if info < 0:
                 raise ValueError(f"dgbtrf: argument {-info} is invalid")
             # info > 0: an exact zero pivot; the solve then gives non-finite
@@ -129,7 +132,9 @@ class NewtonMatrix:
             import scipy.sparse as sp
             from scipy.sparse.linalg import splu
 
-            matrix = sp.identity(self.n, format="csc") - hg * self.pattern.to_csc(self.jac)
+            unit = (sp.identity(self.n, format="csc") if diagonal is None
+                    else sp.diags(np.asarray(diagonal, dtype=float), format="csc"))
+            matrix = unit - hg * self.pattern.to_csc(self.jac)
             self.lu = splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
         self.hg = hg
         self.n_factor += 1

@@ -1,6 +1,8 @@
 """SUNDIALS IDA (variable-order BDF for DAEs) through scikit-sundae, with a
 direct linear solver (band LU or SuperLU_MT, chosen as for CVODE) and the
-analytic Jacobian.
+analytic Jacobian; or (``linear_solver=band-gmres``) GMRES preconditioned by
+LAPACK's band LU of the iteration matrix, in compact band storage up to
+``band_max_bytes`` (:func:`.sundials.band_preconditioned`).
 
 The system ``M y' = f(t, y)`` (``M`` the identity with zeros on the system's
 ``algebraic_mask``; an ODE system has no zeros) becomes the residual
@@ -27,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..option_specs import Choice
+from ..option_specs import Choice, Integer
 from . import sundials
 from .base import BackendOutcome
 
@@ -42,18 +44,21 @@ OPTIONS = {
     "max_steps": 500_000,
     "nthreads": 1,
     "calc_ic": "auto",       # "auto", "always" or "never"
-    "linear_solver": "auto",  # "auto", "band" or "sparse", as for CVODE
+    "linear_solver": "auto",  # "auto", "band", "sparse" (as for CVODE) or "band-gmres"
     "band_max_unknowns": 6000,
+    "band_max_bytes": sundials.BAND_MAX_BYTES,  # band-gmres: its compact band LU
 }
 CALC_IC = ("auto", "always", "never")
 #: Allowed values of every option (:mod:`mol.option_specs`), as for CVODE;
 #: times in the system's time unit.
-OPTION_SPECS = {**sundials.option_specs("IDA"), "calc_ic": Choice(*CALC_IC)}
+OPTION_SPECS = {**sundials.option_specs("IDA"), "calc_ic": Choice(*CALC_IC),
+                "linear_solver": Choice(*sundials.IDA_LINEAR_SOLVERS),
+                "band_max_bytes": Integer(1)}
 
 
 def validate(options) -> None:
     """The linear-solver options' values (before a run writes anything)."""
-    sundials.validate(options)
+    sundials.validate(options, sundials.IDA_LINEAR_SOLVERS)
 
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
@@ -73,17 +78,26 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     def resfn(t, y, yp, res):
         res[:] = mass * yp - system.rhs(t, y)
 
-    solver_args, fill, described = sundials.direct_solver(pattern, options)
+    kind, lower, upper = sundials.linear_solver(pattern, options)
+    if kind == "band-gmres":
+        solver_args, described, setups = sundials.band_preconditioned(sun, system, mass,
+                                                                     lower, upper)
+        jacobian = {}
+    else:
+        solver_args, fill = sundials.linear_solver_args(pattern, kind, lower, upper,
+                                                        int(options["nthreads"]))
+        described = f"{kind} (bandwidths {lower}, {upper})"
+        setups = [0]
 
-    setups = [0]
-
-    def jacfn(t, y, yp, res, cj, jj):
-        # IDA's direct linear solver asks for the whole iteration matrix at
-        # every set-up (it keeps no Jacobian of its own): one call, one set-up
-        setups[0] += 1
-        vals = -system.jacobian(t, y)
-        vals[diag] += cj * mass
-        fill(jj, vals)
+        def jacfn(t, y, yp, res, cj, jj):
+            # IDA's direct linear solver asks for the whole iteration matrix
+            # at every set-up (it keeps no Jacobian of its own): one call,
+            # one set-up
+            setups[0] += 1
+            vals = -system.jacobian(t, y)
+            vals[diag] += cj * mass
+            fill(jj, vals)
+        jacobian = {"jacfn": jacfn}
 
     t0 = float(times[0])
     f0 = system.rhs(t0, u0)
@@ -92,7 +106,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     calc = {"auto": inconsistent, "always": algebraic.any(), "never": False}[options["calc_ic"]]
     span = float(times[-1]) - t0
     solver = sundials.built(lambda: sun.ida.IDA(
-        resfn, jacfn=jacfn, **solver_args, **common,
+        resfn, **jacobian, **solver_args, **common,
         algebraic_idx=[int(i) for i in np.flatnonzero(algebraic)] or None,
         calc_initcond="yp0" if calc else None,
         calc_init_dt=min(1e-3 * span, float(times[1]) - t0)))

@@ -2,15 +2,24 @@
 solvers fed from the system's fixed CSC pattern, the solver settings both
 take, and the driver that steps either solver to the output times.
 
-The linear solver (option ``linear_solver``): ``band`` (SUNDIALS' band LU) or
-``sparse`` (SuperLU_MT).  ``auto`` takes band when the pattern is narrow
-(bandwidth at most a quarter of the unknowns) and there are at most
-``band_max_unknowns`` unknowns, else sparse.  Band is measured faster per run
-on the grids of docs/performance.md ("Speed": 2.7 times at 1,330 unknowns, 1.6 times
-at 5,320, 1.08 times at 8,084): SuperLU_MT redoes its column ordering at every
-factorisation.  scikit-sundae hands a band Jacobian over as a dense ``n x n``
-array, so band costs ``8 n^2`` bytes (288 MB at the default limit of 6,000
-unknowns); hence the limit.
+The linear solver (option ``linear_solver``): ``band`` or ``sparse``
+(SuperLU_MT).  ``auto`` takes band when the pattern is narrow (bandwidth at
+most a quarter of the unknowns) and it fits the band limit, else sparse.
+Band is measured faster per run on the grids of docs/performance.md
+("Speed": 2.7 times at 1,330 unknowns, 1.6 times at 5,320, 1.08 times at
+8,084): SuperLU_MT redoes its column ordering at every factorisation.
+
+Band is SUNDIALS' band LU, to which scikit-sundae hands the Jacobian over
+as a dense ``n x n`` array: ``8 n^2`` bytes (288 MB at the default limit
+``band_max_unknowns`` of 6,000 unknowns), hence the limit.  IDA has a third
+choice without that array, ``band-gmres``: SUNDIALS' GMRES preconditioned by
+LAPACK's band LU of the iteration matrix itself
+(:func:`band_preconditioned`), in compact band storage, so that one or two
+Krylov iterations solve it; its only limit is a byte bound on that storage
+(``band_max_bytes``, :func:`band_bytes`).  It is not the default: measured
+on the default grid (3,040 unknowns) it takes 1.4 times the CPU time of the
+direct band LU, and at 6,989 unknowns 1.35 times that of SuperLU_MT
+(docs/performance.md, "IDA's linear algebra").
 
 The driver (:func:`drive`) takes one internal step at a time (``onestep``)
 so that steps are counted and observers see them; each output time is then
@@ -31,6 +40,10 @@ from ..option_specs import Choice, Integer, Real
 from .base import BackendOutcome, UnknownOptionError
 
 LINEAR_SOLVERS = ("auto", "band", "sparse")
+#: IDA's choices: those and GMRES on the band LU (:func:`band_preconditioned`).
+IDA_LINEAR_SOLVERS = (*LINEAR_SOLVERS, "band-gmres")
+#: Default bound on the compact band storage of IDA's band LU (bytes).
+BAND_MAX_BYTES = 2 ** 30
 #: SUNDIALS flags after which a restart from the last accepted step is tried:
 #: the error test (-3) or the corrector (-4) failed repeatedly in one step.
 RESTARTABLE = (-3, -4)
@@ -63,12 +76,13 @@ def option_specs(library: str) -> dict:
     }
 
 
-def validate(options) -> None:
-    """The linear-solver options' values (before a run writes anything)."""
-    if options["linear_solver"] not in LINEAR_SOLVERS:
+def validate(options, allowed=LINEAR_SOLVERS) -> None:
+    """The linear-solver options' values (before a run writes anything);
+    ``allowed``: the backend's linear solvers."""
+    if options["linear_solver"] not in allowed:
         raise UnknownOptionError(f"linear_solver = {options['linear_solver']!r} is invalid: "
-                                 f"allowed {', '.join(LINEAR_SOLVERS)}")
-    for key, low in (("band_max_unknowns", 1), ("max_restarts", 0)):
+                                 f"allowed {', '.join(allowed)}")
+    for key, low in (("band_max_unknowns", 1), ("max_restarts", 0), ("band_max_bytes", 1)):
         value = options.get(key, low)
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise UnknownOptionError(f"{key} = {value!r} is invalid: allowed an integer >= {low}")
@@ -95,13 +109,81 @@ def linear_solver(pattern, options) -> tuple[str, int, int]:
     """``(kind, lower, upper)``: the direct solver for ``pattern`` under the
     ``linear_solver`` option, with the pattern's bandwidths."""
     choice = options["linear_solver"]
-    if choice not in LINEAR_SOLVERS:
+    if choice not in IDA_LINEAR_SOLVERS:
         raise ValueError(f"linear_solver must be one of {', '.join(LINEAR_SOLVERS)}, got {choice!r}")
     lower, upper = pattern.bandwidths()
     if choice == "auto":
         narrow = lower + upper + 1 <= max(pattern.n // 4, 3)
         choice = "band" if narrow and pattern.n <= options["band_max_unknowns"] else "sparse"
+    elif choice == "band-gmres":
+        size = band_bytes(pattern.n, lower, upper)
+        if size > options["band_max_bytes"]:
+            raise UnknownOptionError(
+                f"linear_solver = band-gmres needs {size / 1e6:.4g} MB of band storage "
+                f"({pattern.n} unknowns, bandwidths {lower} and {upper}), above "
+                f"band_max_bytes = {options['band_max_bytes']}: allowed linear_solver = "
+                f"sparse (or auto), or a larger band_max_bytes")
     return choice, lower, upper
+
+
+def band_bytes(n: int, lower: int, upper: int) -> int:
+    """Bytes of LAPACK's compact band storage of an ``n x n`` matrix of
+    bandwidths ``lower`` and ``upper``, with the fill-in of pivoting."""
+    return 8 * n * (2 * lower + upper + 1)
+
+
+def band_preconditioned(sun, system, mass, lower: int, upper: int):
+    """scikit-sundae's arguments for IDA's band path: GMRES, preconditioned
+    by the LU of the iteration matrix ``P = c_j M - J`` at each linear set-up
+    (``J`` the system's analytic Jacobian, ``M`` the diagonal ``mass``),
+    factorised as ``M - J / c_j`` by LAPACK's band LU
+    (:class:`~.fixed_step_newton.NewtonMatrix`), and Jacobian-vector
+    products ``(c_j M - J) v`` with that same ``J``.  With the exact matrix
+    as its preconditioner GMRES converges in one iteration (two when
+    ``c_j`` has changed since the set-up).  No dense ``n x n`` array is
+    made.  Returns the arguments, the solver in words and the set-up
+    counter.
+
+    GMRES applies the preconditioner to each product ``(c_j M - J) v`` it
+    has just asked for; while ``c_j`` is that of the set-up, the product is
+    ``P v`` and its solve is ``v`` itself, returned without a
+    back-substitution (half of them: measured on the default grid)."""
+    from .fixed_step_newton import NewtonMatrix
+
+    matrix = NewtonMatrix(system)
+    pattern = system.pattern
+    setups = [0]
+    # J in CSR for the products, its values taken from the pattern's order
+    # by a permutation fixed once (no sparse matrix built per set-up)
+    product = pattern.to_csc(np.arange(pattern.nnz, dtype=float)).tocsr()
+    order = product.data.astype(np.int64)
+    held = {}
+
+    def psetup(t, y, yp, res, cj):
+        setups[0] += 1
+        values = np.asarray(system.jacobian(t, y), dtype=float)
+        matrix.jac = values
+        matrix.factor(1.0 / cj, diagonal=mass)
+        product.data[:] = values[order]
+        held.update(J=product, cj=float(cj), product=None)
+
+    def psolve(t, y, yp, res, rv, zv, cj, delta):
+        last = held.get("product")
+        if last is not None and cj == held["cj"] and np.array_equal(rv, last[1]):
+            zv[:] = last[0]
+            return
+        zv[:] = matrix.solve(np.asarray(rv, dtype=float)) / held["cj"]
+
+    def jtimes(t, y, yp, res, v, jv, cj):
+        jv[:] = cj * mass * v - held["J"] @ v
+        held["product"] = (np.array(v), np.array(jv)) if cj == held["cj"] else None
+
+    args = {"linsolver": "gmres", "krylov_dim": 5,
+            "precond": sun.ida.IDAPrecond(psetup, psolve),
+            "jactimes": sun.ida.IDAJacTimes(None, jtimes)}
+    words = (f"band-gmres (bandwidths {lower}, {upper}): GMRES preconditioned by the "
+             f"{matrix.kind} of c_j M - J")
+    return args, words, setups
 
 
 def linear_solver_args(pattern, kind: str, lower: int, upper: int,

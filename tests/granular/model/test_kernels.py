@@ -60,6 +60,17 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
     small = mol.solve(GranularChannel(params), times[:20], method=method,
                       linear_solver="auto", band_max_unknowns=100, **saved)
     assert small.info["linear_solver"].startswith("sparse")          # 180 > 100 unknowns
+    if method == "ida":
+        # GMRES on the band LU: the same run, its storage compact (a bound on
+        # bytes: 180 unknowns x 24 rows x 8 bytes = 34,560)
+        gmres = mol.solve(GranularChannel(params), times, method=method, rtol=1e-8,
+                          atol=1e-12, linear_solver="band-gmres")
+        assert "GMRES preconditioned by the band LU" in gmres.info["linear_solver"]
+        for key in ("Vs", "Q"):
+            np.testing.assert_allclose(gmres[key], runs["band"][key], rtol=2e-6, atol=1e-10)
+        with pytest.raises(mol.UnknownOptionError, match="band_max_bytes = 30000"):
+            mol.solve(GranularChannel(params), times[:20], method=method,
+                      linear_solver="band-gmres", band_max_bytes=30_000)
     if method == "ida":                                              # wall unknowns last: wide
         dae = mol.solve(GranularChannelDAE(params), times[:20], method="ida")
         assert dae.info["linear_solver"].startswith("sparse")

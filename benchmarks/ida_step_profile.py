@@ -1,0 +1,125 @@
+"""Where IDA's time goes per step on the default grid (28 deg, 3,040
+unknowns, t = 0..200, rtol 1e-4, atol 1e-8: what ``granular-flow run
+--angle 28`` solves), for each linear solver of IDA.
+
+    PYTHONPATH=. .venv/bin/python benchmarks/ida_step_profile.py [--repeats 3]
+        [--solvers band band-gmres sparse]
+
+Each solve is :func:`mol.solve` on the system the command builds, with no
+observers, after one warm-up solve.  The parts are timed inside the process
+(CPU time of this thread, so that a loaded machine counts less; wall time
+beside it):
+
+* rhs, Jacobian, observables: ``SolverStats``' own timers (wall);
+* linear set-up: the Jacobian's values written into scikit-sundae's dense
+  ``n x n`` band template (``band``), or the band LU of ``c_j M - J``
+  (``band-gmres``: ``NewtonMatrix.factor``); SuperLU_MT's factorisation
+  happens inside the library (``sparse``) and counts there;
+* linear solve: the band back-substitutions of ``band-gmres``
+  (``NewtonMatrix.solve``); the direct solvers' solves happen inside the
+  library;
+* library and callback glue: the rest: SUNDIALS' own work (its BDF steps,
+  Newton iterations, GMRES, its direct LU), scikit-sundae's conversions
+  between its vectors and numpy arrays, and the Python lines of the
+  callbacks outside the parts above.
+
+The table rows are medians over the repeats; each ends with the time per
+step.  The last line is ``band_gmres_over_band_cpu=R``.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+
+#: The command's tolerances for IDA (problems.granular.model.params).
+RTOL, ATOL = 1e-4, 1e-8
+
+
+def _timed(owner, name: str, totals: dict, key: str):
+    """Wrap ``owner.name`` so that its wall time adds into ``totals[key]``."""
+    original = getattr(owner, name)
+
+    def wrapper(*a, **kw):
+        start = time.perf_counter()
+        try:
+            return original(*a, **kw)
+        finally:
+            totals[key] += time.perf_counter() - start
+    setattr(owner, name, wrapper)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--solvers", nargs="+", default=["band", "band-gmres", "sparse"])
+    args = ap.parse_args(argv)
+
+    import mol
+    from mol.backends import sundials
+    from mol.backends.fixed_step_newton import NewtonMatrix
+    from problems.granular.app.runner import build_system, output_times_of
+    from problems.granular.app.config import RunConfig
+    from problems.granular.model.params import ChannelParams
+
+    config = RunConfig.of(ChannelParams(angle_deg=28.0))
+    times = output_times_of(config)
+    totals = {"setup": 0.0, "solve": 0.0}
+    _timed(NewtonMatrix, "factor", totals, "setup")
+    _timed(NewtonMatrix, "solve", totals, "solve")
+    plain_args = sundials.linear_solver_args
+
+    def linear_solver_args(*a, **kw):
+        solver_args, fill = plain_args(*a, **kw)
+
+        def timed_fill(jj, values):
+            start = time.perf_counter()
+            fill(jj, values)
+            totals["setup"] += time.perf_counter() - start
+        return solver_args, timed_fill
+    sundials.linear_solver_args = linear_solver_args
+
+    rows = {}
+    for solver in args.solvers:
+        runs = []
+        for k in range(args.repeats + 1):
+            system = build_system(ChannelParams(angle_deg=28.0), "ode")
+            totals.update(setup=0.0, solve=0.0)
+            start, cpu = time.perf_counter(), time.thread_time()
+            sol = mol.solve(system, times, method="ida", rtol=RTOL, atol=ATOL,
+                            linear_solver=solver)
+            wall, cpu = time.perf_counter() - start, time.thread_time() - cpu
+            if k == 0:
+                continue                    # the warm-up
+            s = sol.stats
+            rest = wall - s.rhs_time - s.jac_time - s.observables_time - totals["setup"] \
+                - totals["solve"]
+            runs.append({"wall": wall, "cpu": cpu, "rhs": s.rhs_time, "jac": s.jac_time,
+                         "setup": totals["setup"], "solve": totals["solve"],
+                         "obs": s.observables_time, "rest": rest, "steps": s.n_steps,
+                         "n_rhs": s.n_rhs, "n_jac": s.n_jac, "Vs": float(sol["Vs"][-1]),
+                         "Q": float(sol["Q"][-1])})
+        rows[solver] = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
+        rows[solver]["info"] = sol.info.get("linear_solver", "")
+
+    print(f"unknowns {system.n}; IDA, rtol {RTOL:g}, atol {ATOL:g}, t = {times[0]:g}.."
+          f"{times[-1]:g}, {len(times)} outputs; medians of {args.repeats}")
+    print("| linear solver | steps | CPU [s] | wall [s] | rhs [s] | Jacobian [s] | linear set-up [s]"
+          " | linear solve [s] | observables [s] | library and glue [s] | per step [ms] |"
+          " Vs(200) | Q(200) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for solver, r in rows.items():
+        print(f"| {solver} | {r['steps']:.0f} | {r['cpu']:.3f} | {r['wall']:.3f} | "
+              f"{r['rhs']:.3f} ({r['n_rhs']:.0f}) | {r['jac']:.3f} ({r['n_jac']:.0f}) | "
+              f"{r['setup']:.3f} | {r['solve']:.3f} | {r['obs']:.3f} | {r['rest']:.3f} | "
+              f"{1e3 * r['wall'] / r['steps']:.2f} | {r['Vs']:.6f} | {r['Q']:.5f} |")
+    for solver, r in rows.items():
+        print(f"{solver}: {r['info']}")
+    if "band" in rows and "band-gmres" in rows:
+        print(f"band_gmres_over_band_cpu={rows['band-gmres']['cpu'] / rows['band']['cpu']:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
