@@ -398,3 +398,25 @@ def assert_percent3(measured: float, shown: str, what: str) -> None:
     """A relative error against a percentage shown to 0.001 %."""
     assert abs(100 * measured - percent(shown)) <= 0.0005 + 1e-9, (
         f"{what}: the document says {shown}, the code gives {100 * measured:.4f} %")
+
+
+# ------------------------------------------- docs/performance.md: IDA's linear algebra
+def test_performance_ida_linear_solvers_steps_and_answers():
+    """docs/performance.md's table of `benchmarks/ida_step_profile.py`: the
+    steps and Vs(200), Q(200) of IDA on the default grid with the direct band
+    LU and with GMRES on the band LU (its last columns; the times are the
+    machine's)."""
+    import mol
+    from problems.granular.app.config import RunConfig
+    from problems.granular.app.runner import build_system, output_times_of
+    from problems.granular.model.params import ChannelParams
+
+    params = ChannelParams(angle_deg=28.0)
+    times = output_times_of(RunConfig.of(params))
+    for solver in ("band", "band-gmres"):
+        rows = table_rows("docs/performance.md", re.escape(solver))
+        row = next(r for r in rows if len(r) == 13)
+        sol = mol.solve(build_system(params, "ode"), times, method="ida", rtol=1e-4,
+                        atol=1e-8, linear_solver=solver)
+        assert sol.stats.n_steps == int(row[1]), solver
+        assert f"{sol['Vs'][-1]:.6f}" == row[11] and f"{sol['Q'][-1]:.5f}" == row[12], solver
