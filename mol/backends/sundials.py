@@ -181,8 +181,12 @@ def drive(solver, times, start, options, recorder, name: str, restart=None) -> B
     or corrector-convergence failures (SUNDIALS status -3 or -4) is then
     retried once from the last accepted step, at most ``max_restarts`` times
     in the run; the restart times are returned in ``extra["restarts"]``.
-    A restart that fails again before taking a step is the failure reported.
-    The message says how many restarts there were, and when."""
+    A restart that fails again before taking a step is the failure reported,
+    and so is a re-initialisation that fails (its result is checked).  The
+    message says how many restarts there were, and when.  One-step calls
+    that return the time already reached are counted: after
+    :data:`STALLED_CALLS` of them in a row the run ends (status -27) with a
+    message giving the time, instead of looping."""
     # scikit-sundae prints SUNDIALS' error messages from its wrapper while the
     # solver runs: marked, so that an enclosing LibraryOutput logs them
     with library_call():
@@ -227,7 +231,14 @@ def _drive(solver, times, start, options, recorder, name, restart) -> BackendOut
                         and y_cur is not None and len(restarts) < options["max_restarts"]):
                     restarts.append(t_cur)
                     since_restart = 0
-                    restart(t_cur, y_cur)
+                    again = restart(t_cur, y_cur)
+                    if again is not None and not getattr(again, "success", True):
+                        # a solver that cannot be re-initialised must not be stepped on
+                        return outcome(getattr(again, "status", -1),
+                                       f"{name} could not restart at t = {t_cur:.6g} after a "
+                                       f"failed step ({res.message}): "
+                                       f"{getattr(again, 'message', '')}",
+                                       t_fail=t_cur, last_step=t_cur - t_prev)
                     continue
                 return outcome(res.status, f"{name} failed after t = {t_cur:.6g} "
                                f"(last accepted step {t_cur - t_prev:.3g}, "

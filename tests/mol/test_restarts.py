@@ -133,3 +133,52 @@ def test_ida_at_the_default_tolerance_restarts_and_finishes_at_delta_1e8():
     for key in ("Vs", "Q"):
         err = np.max(np.abs(loose[key][1:] - tight[key][1:]) / np.abs(tight[key][1:]))
         assert err < 5e-4, (key, err)
+
+
+class _NoRestartSolver(_StubSolver):
+    """A solver whose re-initialisation after the failed step fails."""
+
+    def init_step(self, t, y):
+        result = super().init_step(t, y)
+        if len(self.inits) > 1:
+            return _Result(t, y, False, -22, "illegal input at the restart")
+        return result
+
+
+def test_a_restart_that_cannot_reinitialise_ends_the_run_with_its_reason():
+    out, _ = _drive(_NoRestartSolver(fail_at=[3]), [0.0, 1.0])
+    assert out.status == -22
+    assert "could not restart at t = 0.2" in out.message
+    assert "illegal input at the restart" in out.message
+    assert out.t_fail == pytest.approx(0.2)
+
+
+class _Stiff(mol.SemiDiscreteSystem):
+    """u' = -1e9 (u - cos(1e-3 t)) started at t = 1e12, where a step of the
+    size the stiffness asks for (~1e-12) is far below the spacing of double
+    precision numbers near t (1.2e-4): t + h == t."""
+
+    n = 1
+    pattern = mol.SparsityPattern.from_coo(1, [0], [0])
+
+    def rhs(self, t, u):
+        return -1e9 * (u - np.cos(1e-3 * t))
+
+    def jacobian(self, t, u):
+        return np.array([-1e9])
+
+    def initial_state(self):
+        return np.ones(1)
+
+    def observables(self, t, u):
+        return {"u": np.array(u)}
+
+
+def test_steps_below_the_round_off_of_t_end_the_run_instead_of_looping():
+    """IDA returns the time already reached on every one-step call: the
+    driver counts those and stops, saying where and why."""
+    sol = mol.solve(_Stiff(), [1e12, 1e12 + 1.0], method="ida", rtol=1e-8, atol=1e-12)
+    assert not sol.success and sol.status == -27
+    assert "made no progress at t = 1e+12" in sol.message
+    assert "round-off of t" in sol.message
+    assert sol.t_fail == 1e12 and sol.stats.n_steps == 0
