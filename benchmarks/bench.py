@@ -84,6 +84,7 @@ import mol
 from mol.backends.cvode import OPTIONS as CVODE_OPTIONS
 from problems.granular import ChannelParams, GranularChannel
 from problems.granular.app.provenance import generated_by
+from problems.granular.app.solver_tuning import tuned
 from problems.granular.app.runner import output_times
 
 RTOL, ATOL = 1e-6, 1e-10
@@ -114,7 +115,7 @@ def handwritten(params, times):
 
 def ours(params, times, method, rtol=RTOL, **options):
     sol = mol.solve(GranularChannel(params), times, method=method, rtol=rtol,
-                    atol=ATOL * rtol / RTOL, **options)
+                    atol=ATOL * rtol / RTOL, **tuned(method, options))
     return {"seconds": sol.stats.wall_time, "ok": sol.success, "steps": sol.stats.n_steps,
             "rhs": sol.stats.n_rhs, "jac": sol.stats.n_jac, "Vs": sol["Vs"], "Q": sol["Q"]}
 
@@ -123,7 +124,8 @@ def where_time_goes(params, times, method) -> dict:
     """Split one solve's wall time (``SolverStats``): inside the model's RHS,
     Jacobian and observables (Python with the numba kernels), and the rest
     (the integrator, its linear solver and the callback glue, in C/Cython)."""
-    sol = mol.solve(GranularChannel(params), times, method=method, rtol=RTOL, atol=ATOL)
+    sol = mol.solve(GranularChannel(params), times, method=method, rtol=RTOL, atol=ATOL,
+                    **tuned(method))
     st = sol.stats
     spent = {"rhs": st.rhs_time, "jacobian": st.jac_time, "observables": st.observables_time}
     spent["integrator, linear solver, glue"] = st.wall_time - sum(spent.values())
@@ -170,7 +172,7 @@ def time_section(args) -> None:
     params = base.with_(ny=math.ceil(base.width / 2 / args.spacing - 1e-9),
                         nz=math.ceil(base.H / args.spacing - 1e-9))
     times = output_times(args.t_end)
-    ref = mol.solve(GranularChannel(params), times, rtol=1e-10, atol=1e-14)
+    ref = mol.solve(GranularChannel(params), times, rtol=1e-10, atol=1e-14, **tuned("cvode"))
     assert ref.success, ref.message
     rows = [("(a) scipy BDF on the product's RHS, FD Jacobian on the pattern",
              lambda: handwritten(params, times)),

@@ -26,6 +26,7 @@ import numpy as np
 import mol
 from problems.granular import ChannelParams, GranularChannel
 from problems.granular.app.provenance import generated_by
+from problems.granular.app.solver_tuning import tuned
 
 ROOT = Path(__file__).resolve().parents[1]
 CONVERGED = ROOT / "problems/granular/data/converged.json"
@@ -64,14 +65,14 @@ def main(argv=None) -> int:
         ref = data["angles"][f"{a:g}"]
         med = {}
         for name, (params, kw) in setups(a).items():
-            mol.solve(GranularChannel(params), [0, 0.1], **kw)            # warm-up
+            mol.solve(GranularChannel(params), [0, 0.1], **kw, **tuned(kw["method"]))            # warm-up
         runs = {name: [] for name in ("default", "former")}
         sols = {}
         for _ in range(args.repeats):
             for name, (params, kw) in setups(a).items():
                 system = GranularChannel(params)
                 system.select_observables(["Vs", "Q"])
-                sol = mol.solve(system, times, **kw)
+                sol = mol.solve(system, times, **kw, **tuned(kw["method"]))
                 if not sol.success:
                     raise SystemExit(f"{a} deg, {name}: {sol.message}")
                 runs[name].append(sol.stats.wall_time)

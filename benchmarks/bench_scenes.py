@@ -29,13 +29,14 @@ import numpy as np
 import mol
 from problems.granular import ChannelParams
 from problems.granular.app.provenance import generated_by
+from problems.granular.app.solver_tuning import tuned
 from problems.granular.app.runner import build_system, output_times
 
 
 def one(params, times, *, reduce=True, observables=None, keep_fields=False):
     system = build_system(params, observables=observables, reduce=reduce)
     sol = mol.solve(system, times, method="cvode", rtol=1e-6, atol=1e-10,
-                    keep_fields=keep_fields)
+                    keep_fields=keep_fields, **tuned("cvode"))
     assert sol.success, sol.message
     stored = sum(np.asarray(v).nbytes for v in sol.observables.values())
     stored += sol.fields.nbytes if sol.fields is not None else 0

@@ -20,6 +20,7 @@ import numpy as np
 import mol
 from problems.granular import ChannelParams, GranularChannel, GranularChannelDAE
 from problems.granular.app.runner import output_times
+from problems.granular.app.solver_tuning import tuned
 
 
 def rel_err(sol, ref, key):
@@ -46,7 +47,7 @@ def main() -> None:
     args = ap.parse_args()
     params = ChannelParams(28.0)
     times = output_times(args.t_end)
-    ref = mol.solve(GranularChannel(params), times, rtol=1e-10, atol=1e-14)
+    ref = mol.solve(GranularChannel(params), times, rtol=1e-10, atol=1e-14, **tuned("cvode"))
     assert ref.success, ref.message
     print(f"## 1. default run: 28 deg, {params.cells_y}x{params.cells_z}, t = 0..{args.t_end:g}, "
           f"rtol 1e-6, atol 1e-10\n")
@@ -54,7 +55,8 @@ def main() -> None:
           "| err V_wall(z) |")
     print("|---|---|---|---|---|---|---|---|---|")
     for form, method, opts in CASES:
-        sol = mol.solve(build(form, params), times, method=method, rtol=1e-6, atol=1e-10, **opts)
+        sol = mol.solve(build(form, params), times, method=method, rtol=1e-6, atol=1e-10,
+                        **tuned(method, opts))
         name = method + (f" `{opts['petsc']}`" if opts else "")
         if not sol.success:
             print(f"| {form} | {name} | failed: {sol.message} |")
@@ -72,7 +74,7 @@ def main() -> None:
         cells = []
         for rtol in rtols:
             sol = mol.solve(build(form, params), times, method=method, rtol=rtol,
-                            atol=rtol * 1e-4, max_steps=20_000, **opts)
+                            atol=rtol * 1e-4, max_steps=20_000, **tuned(method, opts))
             cells.append(f"{rel_err(sol, ref, 'Vs'):.1e} ({sol.stats.wall_time:.1f} s)"
                          if sol.success else f"failed at t = {sol.t_fail:.3g}")
         print(f"| {form} | {method} | " + " | ".join(cells) + " |", flush=True)
@@ -84,7 +86,8 @@ def main() -> None:
     for label, big in (("1e-10 (in the test)", 1e-10), ("1e+6 (out of the test)", 1e6)):
         atol = np.full(dae.n, 1e-10)
         atol[dae.algebraic_mask] = big
-        sol = mol.solve(GranularChannelDAE(params), times, method="petsc", rtol=1e-6, atol=atol)
+        sol = mol.solve(GranularChannelDAE(params), times, method="petsc", rtol=1e-6, atol=atol,
+                        **tuned("petsc"))
         if not sol.success:
             print(f"| {label} | failed: {sol.message} |")
             continue
@@ -104,7 +107,8 @@ def main() -> None:
         p = params.with_(ny=ny, nz=nz)
         row = {}
         for form, method in (("ode", "cvode"), ("dae", "ida")):
-            sol = mol.solve(build(form, p), t10, method=method, rtol=1e-8, atol=1e-12)
+            sol = mol.solve(build(form, p), t10, method=method, rtol=1e-8, atol=1e-12,
+                            **tuned(method))
             assert sol.success, sol.message
             row[form] = (sol["Vs"][-1], sol["Q"][-1])
             out[form].append(row[form])

@@ -118,7 +118,10 @@ def one(args) -> None:
         options["comm"] = comm
     if args.steps:
         options["max_steps"] = args.steps          # a fixed count of steps: cost per step
-    sol = mol.solve(system, times, method="petsc", rtol=1e-6, atol=1e-10, **options)
+    from problems.granular.app.solver_tuning import tuned
+
+    sol = mol.solve(system, times, method="petsc", rtol=1e-6, atol=1e-10,
+                    **tuned("petsc", options))
     rss = comm.gather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
     if comm.Get_rank() == 0:
         st = sol.stats

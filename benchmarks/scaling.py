@@ -61,6 +61,9 @@ def one_run(config: str, unknowns: int, t_end: float, wide: bool) -> dict:
 
     # warm up (imports, the numba cache, PETSc's first set-up) outside the timing
     method, options = CONFIGS[config]
+    from problems.granular.app.solver_tuning import tuned
+
+    options = tuned(method, options)       # the channel's tuning, as a run has it
     mol.solve(GranularChannel(ChannelParams(28.0, ny=4, nz=20)), np.array([0.0, 0.5]),
               method=method, **options)
     width = 76.0 if wide else 19.0

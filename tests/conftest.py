@@ -7,6 +7,7 @@ import pytest
 
 import mol
 from problems.granular import ChannelParams, GranularChannel
+from problems.granular.app.solver_tuning import tuned
 
 #: Output times of the backend-agreement tests (sqrt(d/g)).
 AGREE_TIMES = [0, 0.5, 1, 2, 5, 10, 20, 30]
@@ -39,7 +40,8 @@ def max_rel_error(sol, ref, key) -> float:
 
 def flowing_state(params, t=2.0, rtol=1e-9, atol=1e-13) -> np.ndarray:
     """The ODE-form cell field reached at ``t`` from rest (a tight CVODE run)."""
-    sol = mol.solve(GranularChannel(params), [0.0, t], rtol=rtol, atol=atol, keep_fields=True)
+    sol = mol.solve(GranularChannel(params), [0.0, t], rtol=rtol, atol=atol, keep_fields=True,
+                    **tuned("cvode"))
     assert sol.success, sol.message
     return sol.fields[-1]
 
@@ -50,7 +52,8 @@ def references():
     at two angles, at :data:`AGREE_TIMES`."""
     out = {}
     for angle in (26.1, 31.2):
-        sol = mol.solve(GranularChannel(coarse(angle)), AGREE_TIMES, rtol=1e-10, atol=1e-14)
+        sol = mol.solve(GranularChannel(coarse(angle)), AGREE_TIMES, rtol=1e-10, atol=1e-14,
+                        **tuned("cvode"))
         assert sol.success, sol.message
         out[angle] = sol
     return out

@@ -19,6 +19,7 @@ import pytest
 
 import mol
 from problems.granular import ChannelParams, GranularChannel
+from problems.granular.app.solver_tuning import tuned
 from problems.granular.app.runner import build_system, output_times
 from problems.granular.model import converged as pde
 
@@ -114,7 +115,7 @@ def default_runs() -> dict:
         for name, (params, kw) in _setups(angle).items():
             system = GranularChannel(params)
             system.select_observables(["Vs", "Q"])
-            sol = mol.solve(system, times, **kw)
+            sol = mol.solve(system, times, **kw, **tuned(kw["method"]))
             assert sol.success, (angle, name, sol.message)
             out[angle, name] = {"n": system.n, "steps": sol.stats.n_steps,
                                 "t>=1": _errors(sol, ref, times, 1.0),
@@ -206,11 +207,12 @@ def uniform_grid_runs() -> dict:
     base = ChannelParams(28.0)
     params = base.with_(ny=math.ceil(base.width / 2 / 0.5 - 1e-9), nz=math.ceil(base.H / 0.5 - 1e-9))
     times = output_times(200.0)
-    ref = mol.solve(GranularChannel(params), times, rtol=1e-10, atol=1e-14)
+    ref = mol.solve(GranularChannel(params), times, rtol=1e-10, atol=1e-14, **tuned("cvode"))
     assert ref.success, ref.message
     out = {"cells": f"{params.cells_y}x{params.cells_z}"}
     for label, method in (("(c) CVODE", "cvode"), ("(d) IDA, ODE form", "ida")):
-        sol = mol.solve(GranularChannel(params), times, method=method, rtol=1e-6, atol=1e-10)
+        sol = mol.solve(GranularChannel(params), times, method=method, rtol=1e-6, atol=1e-10,
+                        **tuned(method))
         assert sol.success, sol.message
         out[label] = {"steps": sol.stats.n_steps,
                       "Vs": float(np.max(np.abs(sol["Vs"][1:] - ref["Vs"][1:]) / np.abs(ref["Vs"][1:])))}

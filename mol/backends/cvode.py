@@ -40,11 +40,7 @@ from . import sundials
 from .base import BackendOutcome, UnknownOptionError
 
 OPTIONS = {
-    # BDF order limit, 1..5.  3, not CVODE's 5: on a right-hand side with
-    # kinks (non-smooth in u) the high orders gain little; measured, order 3
-    # reached an error of 1e-6 in 0.79 of the time of order 5
-    # (benchmarks/order_study.py, docs/performance.md "Speed").
-    "max_order": 3,
+    "max_order": 5,          # BDF order limit, 1..5 (CVODE's default)
     "max_nonlin_iters": 3,   # Newton iterations per step (CVODE default 3)
     # nonlinear convergence failures per step.  With jacobian = "current",
     # 30 carries a start from rest through the sudden release of creeping

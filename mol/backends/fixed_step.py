@@ -118,7 +118,7 @@ def validate(options) -> None:
     dt = options["dt"]
     if dt is None:
         raise UnknownOptionError(f"the fixed-step method {scheme} needs a step size: dt, a "
-                                 f"finite number > 0 (--dt on the command line)")
+                                 f"finite number > 0")
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise UnknownOptionError(f"dt = {dt!r} is invalid: allowed a finite number > 0")
     for name in ("max_newton", "max_newton_full", "max_steps", "power_iterations"):

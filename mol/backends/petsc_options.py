@@ -9,9 +9,9 @@ import shlex
 
 from .base import UnknownOptionError
 
-#: What a run with no -ts_type gets: BDF of order 4, the fastest and most
-#: accurate of the orders measured (docs/numerics.md, "PETSc TS backend").
-DEFAULT_METHOD = [("ts_type", "bdf"), ("ts_bdf_order", "4")]
+#: What a run with no -ts_type gets: BDF, with PETSc's own defaults for it
+#: (order 2, TSAdapt basic); an application that wants another order says so.
+DEFAULT_METHOD = [("ts_type", "bdf")]
 #: TS types that call only the right-hand side (explicit methods).
 EXPLICIT_TYPES = {"euler", "rk", "ssp"}
 #: Options PETSc reads from the global database, not from a solver's prefix.

@@ -24,7 +24,7 @@ semi-explicit index-1 DAE goes through unchanged.  ``form="rhs"`` gives TS the
 right-hand side and its Jacobian (``RHSFunction``/``RHSJacobian``); explicit
 methods (``euler``, ``rk``, ``ssp``) need it and get it under ``form="auto"``.
 
-With no ``-ts_type`` the method is BDF of order 4 (:data:`DEFAULT_METHOD`).
+With no ``-ts_type`` the method is BDF at PETSc's default order, 2 (:data:`DEFAULT_METHOD`).
 Defaults set before ``setFromOptions`` (so options override them): a direct
 LU solve (``-ksp_type preonly -pc_type lu``), no limit on nonlinear-solve
 failures (each one halves the step), at most 50 rejections per step, and a

@@ -17,7 +17,9 @@ from tests.conftest import coarse, max_rel_error
 
 #: Output times through the onset (sqrt(d/g)): from rest to the flow at t = 20.
 ONSET_TIMES = [0, 1, 2, 5, 10, 20]
-METHODS = {"bdf": "", "rosw": "-ts_type rosw", "arkimex": "-ts_type arkimex"}
+#: BDF of order 4: the channel's PETSc method (problems.granular.app.solver_tuning).
+BDF4 = "-ts_type bdf -ts_bdf_order 4"
+METHODS = {"bdf": BDF4, "rosw": "-ts_type rosw", "arkimex": "-ts_type arkimex"}
 
 
 def _err(sol, ref) -> float:
@@ -58,7 +60,7 @@ def test_without_the_map_bdf_is_not_tolerance_proportional(small):
     more than 3 times IDA's error."""
     ch, ref, ida = small
     sol = mol.solve(ch, ONSET_TIMES, method="petsc", rtol=1e-6, atol=1e-11,
-                    tolerance_map="none")
+                    tolerance_map="none", petsc=BDF4)
     assert sol.success, sol.message
     assert sol.info["tolerance_scale"] == 1.0
     assert _err(sol, ref) > 3 * ida[1e-6]
@@ -109,7 +111,7 @@ def test_bdf_through_the_onset_on_the_default_grid():
     a small multiple of rtol."""
     ch = GranularChannel(ChannelParams(28.0))
     ref = mol.solve(ch, ONSET_TIMES, method="ida", rtol=1e-7, atol=1e-10)
-    sol = mol.solve(ch, ONSET_TIMES, method="petsc", rtol=1e-4, atol=1e-8)
+    sol = mol.solve(ch, ONSET_TIMES, method="petsc", rtol=1e-4, atol=1e-8, petsc=BDF4)
     assert ref.success and sol.success, (ref.message, sol.message)
     assert sol.stats.n_lin_setups == sol.stats.n_jac
     assert _err(sol, ref) < 1e-4

@@ -93,15 +93,19 @@ def check_regularisation(delta: float, eps: float, name) -> None:
 def check_backend_options(backend: str, options: dict, t_end: float, name,
                           dt_flag: str | None = None) -> dict:
     """The backend options, range-checked and converted
-    (:func:`mol.check_options`), plus what depends on the run: ``dt`` and
+    (:func:`mol.check_options`) with the channel's tuning under them
+    (:func:`~.solver_tuning.tuned`), plus what depends on the run: ``dt`` and
     ``first_step`` at most ``t_end``, and a fixed-step grid of at most
     ``max_steps`` steps.  Raises :class:`InputError` naming the option
     (``dt_flag``: how ``dt`` was given, default ``--option dt``)."""
     option = name("option", "--option")
     dt_flag = dt_flag or f"{option} dt"
     from .ranks import world
+    from .solver_tuning import tuned
 
     comm = world() if backend == "petsc" else None
+    # the channel's tuning under the options given (mol's defaults are the libraries')
+    options = tuned(backend, options) if backend in mol.METHODS else dict(options)
     try:
         # checked against the ranks the run will have (the partition options)
         options = mol.check_options(backend, {**options, **({"comm": comm} if comm else {})},

@@ -35,6 +35,7 @@ import mol
 from mol.accuracy import (Reference, ReferenceCache, WorkPoint, relative_errors,
                           time_reference)
 
+from ..app.solver_tuning import tuned
 from ..model import converged as pde
 from ..model.channel import GranularChannel
 from ..model.params import ChannelParams
@@ -123,7 +124,8 @@ def get_time_reference(params: ChannelParams, times, cache: ReferenceCache,
     atol = rtol * REFERENCE_ATOL / REFERENCE_RTOL
     definition = _definition(params, times, "time", rtol=rtol, atol=atol)
     return cache.get(definition, lambda: time_reference(
-        lambda: GranularChannel(params), times, KEYS, rtol=10 * rtol, atol=10 * atol))
+        lambda: GranularChannel(params), times, KEYS, rtol=10 * rtol, atol=10 * atol,
+        **tuned("cvode")))
 
 
 def refined(params: ChannelParams) -> ChannelParams:
@@ -140,7 +142,8 @@ def get_refinement_reference(params: ChannelParams, times, cache: ReferenceCache
 
     def compute() -> Reference:
         base, _ = get_time_reference(params, times, cache)
-        sol = mol.solve(GranularChannel(fine), times, rtol=rtol, atol=rtol * 1e-4)
+        sol = mol.solve(GranularChannel(fine), times, rtol=rtol, atol=rtol * 1e-4,
+                        **tuned("cvode"))
         if not sol.success:
             raise RuntimeError(f"the refinement reference failed: {sol.message}")
         return Reference(
@@ -328,7 +331,7 @@ def measure(make_system, times, method: str, setting: str, reference: Reference,
         start = time.perf_counter()
         system = make_system()
         setup = min(setup, time.perf_counter() - start)
-        sol = mol.solve(system, times, method=method, **options)
+        sol = mol.solve(system, times, method=method, **tuned(method, options))
         best, n = min(best, sol.stats.wall_time), n + 1
         if not sol.success or sol.stats.wall_time >= REPEAT_BELOW:
             break
