@@ -10,11 +10,11 @@ from . import accuracy  # noqa: E402
 from .grid import Grid2D
 from .jacobian import FluxJacobian, fd_jacobian
 from .solution import Solution, SolverFailure, SolverStats
-from .solve import FIXED_STEP_METHODS, METHODS, BackendUnavailableError, UnknownOptionError, backend_options, check_options, solve, solve_piecewise, LastState
+from .solve import FIXED_STEP_METHODS, METHODS, BackendUnavailableError, UnknownOptionError, array_rtol_methods, backend_options, check_options, solve, solve_piecewise, LastState
 from .sparsity import SparsityPattern
 from .steady import SteadyResult, SteadyStop, steady_state
 from .system import SemiDiscreteSystem
 
 __all__ = ["accuracy", "Grid2D", "FluxJacobian", "fd_jacobian", "Solution", "SolverFailure",
-           "SolverStats", "FIXED_STEP_METHODS", "METHODS", "BackendUnavailableError", "UnknownOptionError", "backend_options", "check_options", "solve", "solve_piecewise", "LastState",
+           "SolverStats", "FIXED_STEP_METHODS", "METHODS", "BackendUnavailableError", "UnknownOptionError", "array_rtol_methods", "backend_options", "check_options", "solve", "solve_piecewise", "LastState",
            "SparsityPattern", "SemiDiscreteSystem", "SteadyResult", "SteadyStop", "steady_state"]

@@ -113,6 +113,23 @@ def _check_tolerance(name: str, value, n: int):
     return float(arr) if arr.ndim == 0 else arr
 
 
+def _takes_array_rtol(module, options) -> bool:
+    """Whether the backend's library takes rtol per unknown (the backend's
+    ``array_rtol(options)``; without it, a scalar rtol only)."""
+    fn = getattr(module, "array_rtol", None)
+    return bool(fn(options)) if fn is not None else False
+
+
+def array_rtol_methods() -> list[str]:
+    """The methods whose library takes an array rtol of shape ``(n,)``."""
+    out = []
+    for name in METHODS:
+        module, fixed = _lookup(name)
+        if _takes_array_rtol(module, {**module.OPTIONS, **fixed}):
+            out.append(name)
+    return out
+
+
 def backend_options(method: str) -> dict:
     """The options (with defaults) that ``method`` accepts."""
     module, fixed = _lookup(method)
@@ -176,8 +193,12 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
         Strictly increasing output times; ``times[0]`` is the initial time.
     method : str
         A key of :data:`METHODS`.
-    rtol, atol : float (atol may be an array of shape ``(n,)``)
-        Local error tolerances.
+    rtol, atol : float, or an array of shape ``(n,)``
+        Local error tolerances (``Solution.info["tolerance_meaning"]`` says
+        what they mean to the backend that ran).  An array rtol only for the
+        methods of :func:`array_rtol_methods` (SUNDIALS and scipy's BDF and
+        Radau take one relative tolerance): elsewhere it is a
+        :class:`ValueError`.
     u0 : array_like, optional
         Initial state; default ``system.initial_state()``.
     keep_fields : bool
@@ -198,6 +219,10 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
         raise ValueError("times must be a strictly increasing 1-D array of length >= 2")
     rtol = _check_tolerance("rtol", rtol, system.n)
     atol = _check_tolerance("atol", atol, system.n)
+    if np.ndim(rtol) and not _takes_array_rtol(module, opts):
+        raise ValueError(f"rtol must be a scalar for method {method!r} (its library takes one "
+                         f"relative tolerance); an array of shape ({system.n},) is allowed for "
+                         f"{', '.join(array_rtol_methods())}")
     u0 = system.initial_state() if u0 is None else np.array(u0, dtype=float)
     if u0.shape != (system.n,):
         raise ValueError(f"u0 must have shape ({system.n},), got {u0.shape}")

@@ -14,6 +14,9 @@ What a backend module defines
     Raises :class:`UnknownOptionError` for option values the library would
     reject; :func:`mol.check_options` calls it, so that bad input fails
     before a run.
+``array_rtol(options) -> bool`` (optional)
+    Whether the library takes rtol as an array of shape ``(n,)`` under
+    ``options``; without it :func:`mol.solve` refuses an array rtol.
 ``run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome``
     The integration.  The library is imported inside ``run`` (and
     ``validate``), so that a missing optional backend fails only when chosen,
@@ -34,8 +37,9 @@ What ``run`` receives
 ``u0``
     The initial state, a float array of shape ``(n,)``.
 ``rtol``, ``atol``
-    Positive local error tolerances: a float, or (``atol`` only, in the
-    units of the unknowns) an array of shape ``(n,)``.
+    Positive local error tolerances: a float, or an array of shape ``(n,)``
+    (``atol`` in the units of the unknowns; ``rtol`` only where
+    ``array_rtol`` allows it).
 ``options``
     Complete: the defaults of ``OPTIONS`` with the caller's values and the
     method's fixed ones (e.g. ``scheme`` of a fixed-step method) on top.

@@ -110,6 +110,11 @@ OPTION_SPECS = {
 ORDER = {"euler": 1, "rk4": 4, "beuler": 1, "bdf2": 2, "cn": 2, "trbdf2": 2}
 
 
+def array_rtol(options) -> bool:
+    """rtol per unknown weights Newton's norm as a scalar does."""
+    return True
+
+
 def validate(options) -> None:
     scheme = options["scheme"]
     if scheme not in SCHEMES:

@@ -274,6 +274,11 @@ class _NullEvent:
         pass
 
 
+def array_rtol(options) -> bool:
+    """TSSetTolerances takes rtol as a vector."""
+    return True
+
+
 def validate(options: dict) -> None:
     """Check the PETSc options of ``options`` on a tiny system, so that bad
     options fail before a run writes anything.

@@ -34,6 +34,12 @@ def _banded(pattern, values, lower, upper):
     return ab
 
 
+def array_rtol(options) -> bool:
+    """LSODA takes rtol per unknown; scipy's BDF and Radau compare it as one
+    number in their step-size control (an array fails there)."""
+    return options["method"] == "LSODA"
+
+
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     from scipy.integrate import BDF, LSODA, Radau
 

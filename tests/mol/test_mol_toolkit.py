@@ -187,3 +187,33 @@ def test_stats_time_the_model_callbacks_within_the_wall_time(method):
     # the 5 outputs after t0 (the initial one is recorded before the solve starts)
     assert 5 * _SlowDecay.OBS_S <= st.observables_time < 6 * _SlowDecay.OBS_S + 0.05
     assert st.rhs_time + st.jac_time + st.observables_time <= st.wall_time
+
+
+@pytest.mark.parametrize("method", ["cvode", "ida", "scipy-bdf", "scipy-radau"])
+def test_an_array_rtol_is_refused_where_the_library_takes_one_number(method):
+    with pytest.raises(ValueError, match=r"rtol must be a scalar for method") as info:
+        mol.solve(_Decay(), [0, 1], method=method, rtol=np.full(3, 1e-6))
+    assert "allowed for" in str(info.value) and method not in mol.array_rtol_methods()
+    # the scalar of the same value runs
+    assert mol.solve(_Decay(), [0, 1], method=method, rtol=1e-6).success
+
+
+@pytest.mark.parametrize("method", ["scipy-lsoda", "petsc", "bdf2"])
+def test_an_array_rtol_is_taken_per_unknown_where_the_library_takes_one(method):
+    """A tight rtol on the first unknown only: that unknown is far more
+    accurate than under the loose scalar, the second far less than under the
+    tight one (the steps serve every unknown, so neither matches exactly)."""
+    times = np.linspace(0, 2, 9)
+    exact = np.exp(-np.outer(times, _Decay().k))
+    kw = {"dt": 1e-3} if method == "bdf2" else {}
+    err = {}
+    for label, rtol in (("tight", 1e-9), ("loose", 1e-4), ("mixed", np.array([1e-9, 1e-4, 1e-4]))):
+        sol = mol.solve(_Decay(), times, method=method, rtol=rtol, atol=1e-14, **kw)
+        assert sol.success, sol.message
+        err[label] = np.abs(sol["u"] - exact).max(axis=0)
+    assert method in mol.array_rtol_methods()
+    if method == "bdf2":        # fixed steps: the tolerances weight only Newton's test
+        np.testing.assert_allclose(err["mixed"], err["tight"], rtol=0.05, atol=1e-12)
+        return
+    assert err["mixed"][0] < err["loose"][0] / 10
+    assert err["mixed"][1] > 30 * err["tight"][1]
