@@ -243,6 +243,9 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
                         observables_time=recorder.observables_time)
     stats.not_reported = unreported_counters(stats, method)
     info = {**outcome.extra, **counted.jacobian_note()}
+    meaning = getattr(module, "tolerance_meaning", None)
+    if meaning is not None:
+        info["tolerance_meaning"] = meaning(opts, info)
     message = outcome.message
     if counted.n_failed_evaluations:
         info["failed_evaluations"] = counted.n_failed_evaluations

@@ -17,6 +17,10 @@ What a backend module defines
 ``array_rtol(options) -> bool`` (optional)
     Whether the library takes rtol as an array of shape ``(n,)`` under
     ``options``; without it :func:`mol.solve` refuses an array rtol.
+``tolerance_meaning(options, info) -> str`` (optional)
+    What rtol and atol meant to the run, in words (``info`` is the run's
+    :attr:`mol.Solution.info`); :func:`mol.solve` puts it in
+    ``info["tolerance_meaning"]``.
 ``run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome``
     The integration.  The library is imported inside ``run`` (and
     ``validate``), so that a missing optional backend fails only when chosen,

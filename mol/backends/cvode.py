@@ -37,7 +37,7 @@ import numpy as np
 
 from ..option_specs import Choice, Integer
 from . import sundials
-from .base import BackendOutcome, UnknownOptionError
+from .base import BackendOutcome
 
 OPTIONS = {
     "max_order": 5,          # BDF order limit, 1..5 (CVODE's default)
@@ -66,12 +66,10 @@ OPTION_SPECS = {**sundials.option_specs("CVODE"), "jacobian": Choice(*JACOBIANS)
                 "krylov_dim": Integer(1, 500)}
 
 
-def validate(options) -> None:
-    """The linear-solver options' values (before a run writes anything)."""
-    sundials.validate(options)
-    if options.get("jacobian", "current") not in JACOBIANS:
-        raise UnknownOptionError(f"jacobian = {options['jacobian']!r} is invalid: "
-                                 f"allowed {', '.join(JACOBIANS)}")
+tolerance_meaning = sundials.tolerance_meaning
+
+
+validate = sundials.validate
 
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:

@@ -115,35 +115,19 @@ def array_rtol(options) -> bool:
     return True
 
 
+def tolerance_meaning(options, info) -> str:
+    """No error control: rtol and atol weight Newton's test only."""
+    if options["scheme"] in TABLEAUX:
+        return "unused: explicit fixed steps of dt, no error control"
+    return "Newton tolerance only (fixed steps of dt, no error control)"
+
+
 def validate(options) -> None:
-    scheme = options["scheme"]
-    if scheme not in SCHEMES:
-        raise UnknownOptionError(f"scheme {scheme!r} is not a fixed-step scheme; choose one of "
-                                 f"{', '.join(SCHEMES)}")
-    dt = options["dt"]
-    if dt is None:
-        raise UnknownOptionError(f"the fixed-step method {scheme} needs a step size: dt, a "
-                                 f"finite number > 0")
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise UnknownOptionError(f"dt = {dt!r} is invalid: allowed a finite number > 0")
-    for name in ("max_newton", "max_newton_full", "max_steps", "power_iterations"):
-        if int(options[name]) < 1:
-            raise UnknownOptionError(f"{name} = {options[name]!r} is invalid: allowed an integer >= 1")
-    if not 0 <= int(options["start_substeps"]) <= 30:
-        raise UnknownOptionError(f"start_substeps = {options['start_substeps']!r} is invalid: "
-                                 f"allowed an integer in [0, 30] (0: no start procedure)")
-    if not 0 < float(options["newton_fraction"]) <= 1:
-        raise UnknownOptionError(f"newton_fraction = {options['newton_fraction']!r} is invalid: "
-                                 f"allowed a number in (0, 1]")
-    if int(options["startup_steps"]) < 0:
-        raise UnknownOptionError(f"startup_steps = {options['startup_steps']!r} is invalid: "
-                                 f"allowed an integer >= 0")
-    if int(options["stability_check_every"]) < 0:
-        raise UnknownOptionError(f"stability_check_every = {options['stability_check_every']!r} "
-                                 f"is invalid: allowed an integer >= 0 (0: never)")
-    for name in ("newton_tol", "blowup_factor"):
-        if not float(options[name]) > 0:
-            raise UnknownOptionError(f"{name} = {options[name]!r} is invalid: allowed a number > 0")
+    """What the specs cannot say: a fixed-step method needs ``dt`` (its
+    range, and every other option's, is :data:`OPTION_SPECS`')."""
+    if options["dt"] is None:
+        raise UnknownOptionError(f"the fixed-step method {options['scheme']} needs a step "
+                                 f"size: dt, {OPTION_SPECS['dt'].allowed}")
 
 
 def step_grid(t0: float, t_end: float, dt: float) -> tuple[int, float]:

@@ -51,9 +51,10 @@ CALC_IC = ("auto", "always", "never")
 OPTION_SPECS = {**sundials.option_specs("IDA"), "calc_ic": Choice(*CALC_IC)}
 
 
-def validate(options) -> None:
-    """The linear-solver options' values (before a run writes anything)."""
-    sundials.validate(options)
+tolerance_meaning = sundials.tolerance_meaning
+
+
+validate = sundials.validate
 
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
@@ -67,8 +68,6 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     diag = pattern.slots(np.arange(n), np.arange(n))
 
     common = sundials.settings(options, rtol, atol)
-    if options["calc_ic"] not in CALC_IC:
-        raise ValueError(f"calc_ic must be one of {', '.join(CALC_IC)}, got {options['calc_ic']!r}")
 
     def resfn(t, y, yp, res):
         res[:] = mass * yp - system.rhs(t, y)

@@ -76,9 +76,7 @@ def _ts_type(pairs) -> str:
 def resolve_form(form: str, pairs) -> str:
     """``"implicit"`` or ``"rhs"``: the option ``form`` under the TS type of
     ``pairs`` (``auto``: the right-hand side for explicit types)."""
-    if form not in FORMS:
-        raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
-    if form == "auto":
+    if form == "auto":                 # form is one of FORMS (the backend's OPTION_SPECS)
         return "rhs" if _ts_type(pairs) in EXPLICIT_TYPES else "implicit"
     return form
 

@@ -45,6 +45,7 @@ import numpy as np
 from ..distributed import comm_size
 from ..option_specs import Choice, Communicator, Integer, Ownership, Real, Text
 from . import petsc_newton, petsc_tolerances
+from .petsc_tolerances import array_rtol, tolerance_meaning  # noqa: F401  (the backend's)
 from .base import BackendOutcome, BackendUnavailableError
 from .petsc_counters import SetupCounter, outcome as counted_outcome, reason_name as _reason_name
 from .petsc_options import (DEFAULT_METHOD, FORMS, STEP_OPTIONS, OptionScope, PetscOptionError,
@@ -274,11 +275,6 @@ class _NullEvent:
         pass
 
 
-def array_rtol(options) -> bool:
-    """TSSetTolerances takes rtol as a vector."""
-    return True
-
-
 def validate(options: dict) -> None:
     """Check the PETSc options of ``options`` on a tiny system, so that bad
     options fail before a run writes anything.
@@ -365,6 +361,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
         outcome = petsc_mpi.run(PETSc, system, times, u0, rtol, atol, options, recorder,
                                 pairs, options["comm"], _drive, _first_step,
                                 lambda p: OptionScope(PETSc, p), configure_ts)
+        outcome.extra.setdefault("tolerance_scale", tol_scale)
         if log:
             PETSc.Log.view()         # collective; rank 0 prints
         return outcome

@@ -5,6 +5,14 @@ The ``OdeSolver`` classes are stepped directly (rather than through
 times are filled from each step's dense output.  BDF and Radau take the sparse
 CSC Jacobian; LSODA takes it in LAPACK banded storage, whose bandwidths come
 from the pattern.
+
+What rtol means: the local error per step in scipy's weighted RMS norm, as
+for SUNDIALS.  Radau's error estimate is of a lower order than the solution
+it propagates, and its global error per unit rtol is about 20 times below
+the other methods' (measured on the linear problems of
+:mod:`problems.verification.tolerance`, docs/numerics.md "What rtol
+means"), so Radau is given ``RTOL_SCALE["Radau"] rtol`` (atol as given):
+one rtol then buys about the error it buys elsewhere.
 """
 from __future__ import annotations
 
@@ -19,6 +27,8 @@ OPTIONS = {
     "max_step": np.inf,
     "max_steps": 500_000,
 }
+#: The factor on rtol per scipy method (module docstring); 1 where absent.
+RTOL_SCALE = {"Radau": 20.0}
 #: Allowed values of every option (:mod:`mol.option_specs`).
 OPTION_SPECS = {
     "method": Choice("BDF", "Radau", "LSODA"),
@@ -26,6 +36,14 @@ OPTION_SPECS = {
     "max_step": Real(0.0, open_low=True, allow_inf=True, note="inf: unbounded"),
     "max_steps": Integer(1),
 }
+
+
+def tolerance_meaning(options, info) -> str:
+    """Local error per step in scipy's weighted RMS norm; Radau's rtol scaled."""
+    scale = RTOL_SCALE.get(options["method"], 1.0)
+    given = f", scipy {options['method']} given rtol x {scale:g}" if scale != 1 else ""
+    return ("local error per step, weighted RMS norm with weights 1/(rtol |u| + atol) "
+            f"(scipy){given}")
 
 
 def _banded(pattern, values, lower, upper):
@@ -46,7 +64,8 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     pattern = system.pattern
     method = options["method"]
     classes = {"BDF": BDF, "Radau": Radau, "LSODA": LSODA}
-    kwargs = dict(rtol=rtol, atol=atol, max_step=options["max_step"],
+    scale = RTOL_SCALE.get(method, 1.0)
+    kwargs = dict(rtol=rtol * scale, atol=atol, max_step=options["max_step"],
                   first_step=options["first_step"], vectorized=False)
     if method == "LSODA":
         lower, upper = pattern.bandwidths()

@@ -44,6 +44,16 @@ LIBRARY_MAX_STEPS = 1_000_000
 STALLED_CALLS = 3
 
 
+#: What rtol and atol mean to CVODE and IDA (``info["tolerance_meaning"]``).
+TOLERANCE_MEANING = ("local error per step, weighted RMS norm with weights "
+                     "1/(rtol |u| + atol) (SUNDIALS)")
+
+
+def tolerance_meaning(options, info) -> str:
+    """:data:`TOLERANCE_MEANING` (the same for CVODE and IDA)."""
+    return TOLERANCE_MEANING
+
+
 def option_specs(library: str) -> dict:
     """Allowed values of the options both backends take
     (:mod:`mol.option_specs`); times in the system's time unit.  ``library``
@@ -64,14 +74,8 @@ def option_specs(library: str) -> dict:
 
 
 def validate(options) -> None:
-    """The linear-solver options' values (before a run writes anything)."""
-    if options["linear_solver"] not in LINEAR_SOLVERS:
-        raise UnknownOptionError(f"linear_solver = {options['linear_solver']!r} is invalid: "
-                                 f"allowed {', '.join(LINEAR_SOLVERS)}")
-    for key, low in (("band_max_unknowns", 1), ("max_restarts", 0)):
-        value = options.get(key, low)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise UnknownOptionError(f"{key} = {value!r} is invalid: allowed an integer >= {low}")
+    """The step controls against each other (each option's own range is
+    :func:`option_specs`', checked by :func:`mol.check_options`)."""
     check_step_bounds(options)
 
 
@@ -94,9 +98,7 @@ def check_step_bounds(options) -> None:
 def linear_solver(pattern, options) -> tuple[str, int, int]:
     """``(kind, lower, upper)``: the direct solver for ``pattern`` under the
     ``linear_solver`` option, with the pattern's bandwidths."""
-    choice = options["linear_solver"]
-    if choice not in LINEAR_SOLVERS:
-        raise ValueError(f"linear_solver must be one of {', '.join(LINEAR_SOLVERS)}, got {choice!r}")
+    choice = options["linear_solver"]          # one of LINEAR_SOLVERS (option_specs)
     lower, upper = pattern.bandwidths()
     if choice == "auto":
         narrow = lower + upper + 1 <= max(pattern.n // 4, 3)
@@ -135,9 +137,7 @@ def settings(options, rtol, atol) -> dict:
     """The keyword arguments both solvers take from the options: the
     tolerances, the BDF order limit and the step controls (times in the
     system's time unit)."""
-    order = int(options["max_order"])
-    if not 1 <= order <= 5:
-        raise ValueError(f"max_order must be in 1..5 for BDF, got {order}")
+    order = int(options["max_order"])          # 1..5 (option_specs)
     min_step, max_step = float(options["min_step"]), float(options["max_step"])
     if max_step == 0 and min_step > 0:
         # scikit-sundae compares the two before SUNDIALS reads 0 as

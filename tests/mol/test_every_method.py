@@ -21,10 +21,12 @@ TIMES = [0.0, 0.25, 0.5, 0.75, 1.0]
 #: Step sizes of the fixed-step methods (sqrt(d/g)): the explicit ones below
 #: their stability limit (euler 1.2e-3, rk4 1.7e-3), the implicit ones at 200 steps.
 DT = {"euler": 2e-4, "rk4": 5e-4, "beuler": 5e-3, "bdf2": 5e-3, "cn": 5e-3, "trbdf2": 5e-3}
-#: Measured (steps, RHS evaluations) at rtol 1e-6, atol 1e-10; each budget
-#: is twice these.
-MEASURED = {"cvode": (286, 310), "ida": (246, 317), "scipy-bdf": (145, 320),
-            "scipy-radau": (80, 607), "scipy-lsoda": (220, 425), "petsc": (124, 354),
+#: Measured (steps, RHS evaluations) at rtol 1e-6, atol 1e-10 with mol's
+#: defaults (the libraries': CVODE up to order 5, PETSc BDF of order 2, its
+#: rtol scaled so that it means what it means to IDA, and so Radau's);
+#: each budget is twice these.
+MEASURED = {"cvode": (228, 296), "ida": (246, 317), "scipy-bdf": (145, 320),
+            "scipy-radau": (41, 322), "scipy-lsoda": (220, 425), "petsc": (3074, 9231),
             "euler": (5000, 5001), "rk4": (2000, 8001), "beuler": (200, 601),
             "bdf2": (200, 517), "cn": (200, 970), "trbdf2": (200, 1685)}
 #: Largest relative difference from the reference in Vs and Q over the

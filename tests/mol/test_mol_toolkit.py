@@ -74,19 +74,15 @@ class _Decay(mol.SemiDiscreteSystem):
 @pytest.mark.parametrize("method", [m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS])
 def test_every_adaptive_backend_solves_a_stiff_linear_system_within_tolerance(method):
     times = np.linspace(0, 2, 9)
-    sol = mol.solve(_Decay(), times, method=method, rtol=1e-8, atol=1e-12)
+    rtol = 1e-6
+    sol = mol.solve(_Decay(), times, method=method, rtol=rtol, atol=1e-6 * rtol)
     assert sol.success, sol.message
     exact = np.exp(-np.outer(times, _Decay().k))
-    # error normalised by the tolerances stays small (scipy's test practice)
-    scaled = np.abs(sol["u"] - exact) / (1e-12 + 1e-8 * np.abs(exact))
-    if method == "petsc":
-        # PETSc's BDF controls the error per step and is not tolerance
-        # proportional (measured: 120x rtol at 1e-6, 320x at 1e-8).  On a
-        # contractive system the global error is at most the sum of the local
-        # errors, each within the tolerance in the RMS norm (sqrt(n) in max).
-        assert scaled.max() < np.sqrt(3) * sol.stats.n_steps
-    else:
-        assert scaled.max() < 200
+    # the global error per unit rtol lies in one fixed band for every
+    # backend, whatever its step count (measured 0.08 to 0.6: docs/numerics.md
+    # "What rtol means"); PETSc's BDF through its tolerance map
+    per_rtol = np.abs(sol["u"] - exact).max() / rtol
+    assert 0.02 < per_rtol < 2, per_rtol
     assert sol.stats.n_rhs > 0 and sol.stats.n_jac > 0 and sol.stats.n_steps > 0
 
 
@@ -217,3 +213,39 @@ def test_an_array_rtol_is_taken_per_unknown_where_the_library_takes_one(method):
         return
     assert err["mixed"][0] < err["loose"][0] / 10
     assert err["mixed"][1] > 30 * err["tight"][1]
+
+
+def _out_of_range(spec):
+    """A value each kind of spec refuses (None where the kind has none)."""
+    from mol import option_specs as specs
+
+    if isinstance(spec, specs.Integer):
+        return spec.low - 1
+    if isinstance(spec, specs.Real):
+        return spec.low - 1.0 if not spec.open_low else spec.low
+    if isinstance(spec, specs.Choice):
+        return "no-such-choice"
+    return None
+
+
+@pytest.mark.parametrize("method", list(mol.METHODS))
+def test_every_option_range_is_checked_once_by_its_spec(method):
+    """A value out of an option's range is refused with the spec's own words
+    (OPTION_SPECS is the one place a range is stated), before anything runs."""
+    from mol.solve import _lookup
+
+    module, fixed = _lookup(method)
+    base = {"dt": 0.1} if method in mol.FIXED_STEP_METHODS else {}
+    checked = 0
+    for name, spec in module.OPTION_SPECS.items():
+        bad = _out_of_range(spec)
+        if name in fixed or bad is None:
+            continue
+        allowed = spec.allowed() if callable(spec.allowed) else spec.allowed
+        with pytest.raises(mol.UnknownOptionError) as info:
+            mol.check_options(method, {**base, name: bad})
+        assert str(info.value) == f"option {name} = {bad!r} is invalid: allowed {allowed}"
+        checked += 1
+    assert checked >= 3
+    assert set(module.OPTION_SPECS) == set(module.OPTIONS)      # every option has its spec
+
