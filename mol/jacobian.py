@@ -57,13 +57,29 @@ class FluxJacobian:
         return out
 
 
+#: The tolerances :func:`fd_jacobian` takes its steps' scale from when none
+#: are given: :func:`mol.solve`'s defaults.
+FD_RTOL, FD_ATOL = 1e-6, 1e-10
+
+
 def fd_jacobian(fun: Callable[[np.ndarray], np.ndarray], u: np.ndarray,
                 pattern: SparsityPattern, colouring: np.ndarray | None = None,
-                *, step: float | None = None, central: bool = True) -> np.ndarray:
+                *, step: float | None = None, central: bool = True,
+                rtol: float = FD_RTOL, atol=FD_ATOL) -> np.ndarray:
     """Finite-difference Jacobian of ``fun`` at ``u`` by column colouring.
 
     One perturbation (two if ``central``) per colour; each row's entry is read
     off the perturbed column that the pattern says it belongs to.
+
+    The step of unknown ``j`` comes from the error weights, as SUNDIALS'
+    difference quotients take it (``sigma_j = max(srur |u_j|, minInc /
+    ewt_j)``, ``1/ewt_j = rtol |u_j| + atol_j``): ``h_j = b max(|u_j|,
+    (rtol |u_j| + atol_j) / rtol)``, with ``b = eps^(1/3)`` (central) or
+    ``eps^(1/2)`` (one-sided).  An unknown far below ``atol / rtol`` (a
+    creeping velocity, say) is stepped relative to its tolerance, not to 1,
+    so the step resolves structure on the scale the integration resolves.
+    ``step``, when given, replaces ``b`` and the scale is ``max(|u_j|, 1)``.
+    ``atol`` (in the units of ``u``) may be an array of shape ``(n,)``.
 
     Returns
     -------
@@ -73,8 +89,12 @@ def fd_jacobian(fun: Callable[[np.ndarray], np.ndarray], u: np.ndarray,
     u = np.asarray(u, dtype=float)
     colour = pattern.column_colouring() if colouring is None else np.asarray(colouring)
     eps = np.finfo(float).eps
-    base_step = (eps ** (1 / 3) if central else eps ** 0.5) if step is None else step
-    h = base_step * np.maximum(np.abs(u), 1.0)
+    if step is None:
+        base = eps ** (1 / 3) if central else eps ** 0.5
+        h = base * np.maximum(np.abs(u), (rtol * np.abs(u) + np.asarray(atol, float)) / rtol)
+    else:
+        h = step * np.maximum(np.abs(u), 1.0)
+    h = (u + h) - u                # a step that is exact in floating point
     f0 = None if central else fun(u)
     values = np.zeros(pattern.nnz)
     col_colour = colour[pattern.cols]

@@ -101,18 +101,51 @@ class SparsityPattern:
         return int(max(d.max(), 0)), int(max(-d.min(), 0))
 
     def column_colouring(self) -> np.ndarray:
-        """Greedy colouring of the columns: no two columns of one colour share a
-        row, so one finite-difference perturbation per colour recovers every
-        entry.  Returns the colour of each column, shape ``(n,)``."""
-        csr = self.to_csc(np.ones(self.nnz)).tocsr()
-        colour = np.full(self.n, -1, dtype=np.int64)
-        for c in range(self.n):
-            rows_c = self.indices[self.indptr[c]:self.indptr[c + 1]]
-            # columns that share a row with column c
-            neighbours = np.unique(np.concatenate(
-                [csr.indices[csr.indptr[r]:csr.indptr[r + 1]] for r in rows_c]))
-            used = np.unique(colour[neighbours])
-            used = used[used >= 0]
-            free = np.setdiff1d(np.arange(used.size + 1), used)
-            colour[c] = free[0]
-        return colour
+        """Greedy colouring of the columns in index order: no two columns of
+        one colour share a row, so one finite-difference perturbation per
+        colour recovers every entry.  The columns that share a row are the
+        off-diagonal entries of ``A^T A`` (``A`` the pattern's 0/1 matrix),
+        one sparse product; the greedy pass over them is compiled
+        (:func:`_greedy_colours`).  Returns the colour of each column, shape
+        ``(n,)``."""
+        a = sp.csc_matrix((np.ones(self.nnz, dtype=np.int32), self.indices, self.indptr),
+                          shape=(self.n, self.n))
+        shared = (a.T @ a).tocsr()
+        shared.sort_indices()
+        return _greedy_colours(self.n, shared.indptr.astype(np.int64),
+                               shared.indices.astype(np.int64))
+
+
+def _greedy_colours(n: int, indptr: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """Each column in turn takes the smallest colour none of its neighbours
+    (``indices[indptr[c]:indptr[c+1]]``, itself included) has yet: the
+    sequential greedy colouring, in machine code (numba)."""
+    return _greedy_kernel()(n, indptr, indices)
+
+
+_KERNEL = []
+
+
+def _greedy_kernel():
+    """The compiled greedy pass (numba, cached on disk), built on first use."""
+    if not _KERNEL:
+        from numba import njit
+
+        @njit(cache=True)
+        def greedy(n, indptr, indices):
+            colour = np.full(n, -1, dtype=np.int64)
+            # mark[k] == c: colour k is taken by a neighbour of column c
+            mark = np.full(n + 1, -1, dtype=np.int64)
+            for c in range(n):
+                for p in range(indptr[c], indptr[c + 1]):
+                    k = colour[indices[p]]
+                    if k >= 0:
+                        mark[k] = c
+                k = 0
+                while mark[k] == c:
+                    k += 1
+                colour[c] = k
+            return colour
+
+        _KERNEL.append(greedy)
+    return _KERNEL[0]

@@ -249,3 +249,20 @@ def test_every_option_range_is_checked_once_by_its_spec(method):
     assert checked >= 3
     assert set(module.OPTION_SPECS) == set(module.OPTIONS)      # every option has its spec
 
+
+def test_fd_steps_follow_the_error_weights_of_creep_level_unknowns():
+    """f(u) = tanh(u / r) with r = 1e-7 at u ~ r (a regularised switch): a
+    step relative to max(|u|, 1) (6e-6, 60 widths) misses the derivative;
+    steps from the error weights of an atol below r resolve it."""
+    r, n = 1e-7, 5
+    pat = SparsityPattern.from_coo(n, np.arange(n), np.arange(n))
+    u = r * np.linspace(-2, 2, n)
+    exact = 1 / r / np.cosh(u / r) ** 2
+
+    def f(v):
+        return np.tanh(v / r)
+
+    weighted = fd_jacobian(f, u, pat, rtol=1e-4, atol=1e-2 * r)
+    np.testing.assert_allclose(weighted, exact, rtol=1e-6)
+    unit_scale = fd_jacobian(f, u, pat, step=np.finfo(float).eps ** (1 / 3))
+    assert np.max(np.abs(unit_scale / exact - 1)) > 0.5

@@ -3,10 +3,11 @@ states with sliding and stuck wall cells and cells near the free surface."""
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 import pytest
 
 from mol import fd_jacobian
-from problems.granular import ChannelParams, GranularChannel
+from problems.granular import ChannelParams, GranularChannel, GranularChannelDAE
 
 
 def _mixed_state(system, rng):
@@ -38,9 +39,12 @@ def test_analytic_jacobian_matches_coloured_fd(full, reg, grid):
     assert np.any(np.abs(w) < p.eps) and np.any(np.abs(w) > 1e3 * p.eps)  # stuck and sliding
 
     analytic = system.jacobian(0.0, u)
-    # the step must resolve the regularisation scale of the stuck cells (the
-    # difference falls as step^2 down to 3e-4 reg: it is the FD error)
-    fd = fd_jacobian(lambda v: system.rhs(0.0, v), u, system.pattern, step=3e-4 * reg)
+    # the steps come from the error weights (mol.fd_jacobian): at an atol of
+    # a hundredth of the regularisation a stuck cell is stepped on the scale
+    # of its tolerance, inside the regularisation width, at either reg
+    # (measured: 1.4e-6 to 5.4e-6 of the row scale)
+    fd = fd_jacobian(lambda v: system.rhs(0.0, v), u, system.pattern, rtol=1e-4,
+                     atol=1e-2 * reg)
     J, F = system.pattern.to_csc(analytic), system.pattern.to_csc(fd)
     row_scale = abs(J).max(axis=1).toarray().ravel()
     err = abs(J - F).max(axis=1).toarray().ravel()
@@ -58,3 +62,27 @@ def test_jacobian_pattern_comes_from_the_stencil():
     values = system.jacobian(0.0, u)
     assert values.shape == (system.pattern.nnz,)
     assert np.count_nonzero(values) > 0.9 * values.size
+
+
+@pytest.mark.parametrize("system, former", [
+    (GranularChannel(ChannelParams(28.0)), 9),
+    (GranularChannelDAE(ChannelParams(28.0)), 10),
+    (GranularChannel(ChannelParams(28.0, full_channel=True)), 9),
+])
+def test_the_column_colouring_is_valid_and_no_larger_than_before(system, former):
+    """No row holds two columns of one colour (so one perturbation per colour
+    recovers every entry), and the colours are no more than the former
+    column-by-column greedy pass used on these patterns (``former``); on the
+    ODE form they are the fewest possible, the largest number of entries in
+    a row."""
+    pattern = system.pattern
+    colour = pattern.column_colouring()
+    assert colour.shape == (pattern.n,) and colour.min() == 0
+    per_row_and_colour = sp.csr_matrix((np.ones(pattern.nnz), (pattern.indices,
+                                        colour[pattern.cols])))
+    assert per_row_and_colour.max() == 1
+    assert colour.max() + 1 <= former
+    row_nnz = np.bincount(pattern.indices, minlength=pattern.n).max()
+    assert colour.max() + 1 >= row_nnz
+    if system.algebraic_mask is None or not np.any(system.algebraic_mask):
+        assert colour.max() + 1 == row_nnz
