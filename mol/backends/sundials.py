@@ -6,9 +6,8 @@ The linear solver (option ``linear_solver``): ``band`` (SUNDIALS' band LU) or
 ``sparse`` (SuperLU_MT).  ``auto`` takes band when the pattern is narrow
 (bandwidth at most a quarter of the unknowns) and there are at most
 ``band_max_unknowns`` unknowns, else sparse.  Band is measured faster per run
-on the grids of docs/performance.md ("Speed": 2.7 times at 1,330 unknowns, 1.6 times
-at 5,320, 1.08 times at 8,084): SuperLU_MT redoes its column ordering at every
-factorisation.  scikit-sundae hands a band Jacobian over as a dense ``n x n``
+on the grids of docs/performance.md ("Speed", with the figures and their
+dates): SuperLU_MT redoes its column ordering at every factorisation.  scikit-sundae hands a band Jacobian over as a dense ``n x n``
 array, so band costs ``8 n^2`` bytes (288 MB at the default limit of 6,000
 unknowns); hence the limit.
 
