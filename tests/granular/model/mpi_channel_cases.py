@@ -14,6 +14,7 @@ import numpy as np
 from mpi4py import MPI
 
 import mol
+from problems.granular.app.solver_tuning import tuned
 from problems.granular.model.channel import GranularChannel
 from problems.granular.model.channel_local import LocalChannel
 from problems.granular.model.params import ChannelParams
@@ -33,8 +34,9 @@ def agreement(ownership) -> None:
     serial run (both PETSc BDF, the same tolerances)."""
     options = {} if ownership is None else {"ownership": ownership}
     dist = mol.solve(GranularChannel(PARAMS), TIMES, method="petsc", rtol=1e-6, atol=1e-9,
-                     comm=COMM, **options)
-    serial = mol.solve(GranularChannel(PARAMS), TIMES, method="petsc", rtol=1e-6, atol=1e-9)
+                     comm=COMM, **tuned("petsc", options))
+    serial = mol.solve(GranularChannel(PARAMS), TIMES, method="petsc", rtol=1e-6, atol=1e-9,
+                       **tuned("petsc"))
     out = {"success": bool(dist.success), "partition": dist.info.get("partition"),
            "steps": [dist.stats.n_steps, serial.stats.n_steps]}
     for k in ("Vs", "Q", "V_wall", "V_centre", "z_front", "h"):
