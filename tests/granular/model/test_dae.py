@@ -40,16 +40,17 @@ def test_dae_equations_are_the_ode_on_the_constraint_manifold():
 @pytest.mark.parametrize("constraint", CONSTRAINTS)
 @pytest.mark.parametrize("consistent", [True, False])
 def test_dae_jacobian_matches_coloured_finite_differences(consistent, constraint):
-    """Exact Jacobian against central differences, with a larger
-    regularisation so that the differences resolve the sign function."""
+    """Exact Jacobian against central differences (steps from mol's default
+    error weights: measured 8e-11 to 2.4e-10 of the largest entry), with a
+    larger regularisation so that the differences resolve the sign function."""
     p = coarse(28.0, delta=1e-3, eps=1e-3)
     dae = GranularChannelDAE(p, constraint=constraint)
     y = dae.consistent_state(flowing_state(p))
     if not consistent:
         y[dae.n_cells:] *= 0.7
     exact = dae.jacobian(0.0, y)
-    fd = mol.fd_jacobian(lambda v: dae.rhs(0.0, v), y, dae.pattern, step=1e-7)
-    assert np.abs(exact - fd).max() <= 1e-6 * np.abs(exact).max()
+    fd = mol.fd_jacobian(lambda v: dae.rhs(0.0, v), y, dae.pattern)
+    assert np.abs(exact - fd).max() <= 1e-8 * np.abs(exact).max()
     # the wall rows really couple the cells and w (not an empty block)
     jac = dae.pattern.to_csc(exact).tocsr()
     wall_rows = jac[dae.n_cells:]
