@@ -144,6 +144,21 @@ def _check_system(system) -> None:
     if missing:
         raise TypeError(f"{type(system).__name__} is not a mol system: it lacks "
                         f"{'; '.join(missing)} (the contract: mol.system, docs/toolkit.md)")
+def _takes_array_rtol(module, options) -> bool:
+    """Whether the backend's library takes rtol per unknown (the backend's
+    ``array_rtol(options)``; without it, a scalar rtol only)."""
+    fn = getattr(module, "array_rtol", None)
+    return bool(fn(options)) if fn is not None else False
+
+
+def array_rtol_methods() -> list[str]:
+    """The methods whose library takes an array rtol of shape ``(n,)``."""
+    out = []
+    for name in METHODS:
+        module, fixed = _lookup(name)
+        if _takes_array_rtol(module, {**module.OPTIONS, **fixed}):
+            out.append(name)
+    return out
 
 
 def backend_options(method: str) -> dict:
@@ -213,8 +228,12 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
         ``times[0]`` is the initial time.
     method : str
         A key of :data:`METHODS`.
-    rtol, atol : float (atol may be an array of shape ``(n,)``)
-        Local error tolerances.
+    rtol, atol : float, or an array of shape ``(n,)``
+        Local error tolerances (``Solution.info["tolerance_meaning"]`` says
+        what they mean to the backend that ran).  An array rtol only for the
+        methods of :func:`array_rtol_methods` (SUNDIALS and scipy's BDF and
+        Radau take one relative tolerance): elsewhere it is a
+        :class:`ValueError`.
     u0 : array_like, shape ``(n,)``, optional
         Initial state.  Without it the system's ``initial_state()`` gives
         it, and a system that has none is refused (:class:`ValueError`
@@ -240,6 +259,10 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
         raise ValueError("times must be a strictly increasing 1-D array of length >= 2")
     rtol = _check_tolerance("rtol", rtol, system.n)
     atol = _check_tolerance("atol", atol, system.n)
+    if np.ndim(rtol) and not _takes_array_rtol(module, opts):
+        raise ValueError(f"rtol must be a scalar for method {method!r} (its library takes one "
+                         f"relative tolerance); an array of shape ({system.n},) is allowed for "
+                         f"{', '.join(array_rtol_methods())}")
     if u0 is None:
         initial_state = getattr(system, "initial_state", None)
         if initial_state is None:
@@ -268,6 +291,9 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
                         observables_time=recorder.observables_time)
     stats.not_reported = unreported_counters(stats, method)
     info = {**outcome.extra, **counted.jacobian_note()}
+    meaning = getattr(module, "tolerance_meaning", None)
+    if meaning is not None:
+        info["tolerance_meaning"] = meaning(opts, info)
     message = outcome.message
     if counted.n_failed_evaluations:
         info["failed_evaluations"] = counted.n_failed_evaluations

@@ -56,9 +56,10 @@ OPTION_SPECS = {**sundials.option_specs("IDA"), "calc_ic": Choice(*CALC_IC),
                 "band_max_bytes": Integer(1)}
 
 
-def validate(options) -> None:
-    """The linear-solver options' values (before a run writes anything)."""
-    sundials.validate(options, sundials.IDA_LINEAR_SOLVERS)
+tolerance_meaning = sundials.tolerance_meaning
+
+
+validate = sundials.validate
 
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
@@ -72,8 +73,6 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     diag = pattern.slots(np.arange(n), np.arange(n))
 
     common = sundials.settings(options, rtol, atol)
-    if options["calc_ic"] not in CALC_IC:
-        raise ValueError(f"calc_ic must be one of {', '.join(CALC_IC)}, got {options['calc_ic']!r}")
 
     def resfn(t, y, yp, res):
         res[:] = mass * yp - system.rhs(t, y)

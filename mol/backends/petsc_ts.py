@@ -24,7 +24,7 @@ semi-explicit index-1 DAE goes through unchanged.  ``form="rhs"`` gives TS the
 right-hand side and its Jacobian (``RHSFunction``/``RHSJacobian``); explicit
 methods (``euler``, ``rk``, ``ssp``) need it and get it under ``form="auto"``.
 
-With no ``-ts_type`` the method is BDF of order 4 (:data:`DEFAULT_METHOD`).
+With no ``-ts_type`` the method is BDF at PETSc's default order, 2 (:data:`DEFAULT_METHOD`).
 Defaults set before ``setFromOptions`` (so options override them): a direct
 LU solve (``-ksp_type preonly -pc_type lu``), no limit on nonlinear-solve
 failures (each one halves the step), at most 50 rejections per step, and a
@@ -45,6 +45,7 @@ import numpy as np
 from ..distributed import comm_size
 from ..option_specs import Choice, Communicator, Integer, Ownership, Real, Text
 from . import petsc_newton, petsc_tolerances
+from .petsc_tolerances import array_rtol, tolerance_meaning  # noqa: F401  (the backend's)
 from .base import BackendOutcome, BackendUnavailableError
 from .petsc_counters import SetupCounter, outcome as counted_outcome, reason_name as _reason_name
 from .petsc_options import (DEFAULT_METHOD, FORMS, STEP_OPTIONS, OptionScope, PetscOptionError,
@@ -360,6 +361,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
         outcome = petsc_mpi.run(PETSc, system, times, u0, rtol, atol, options, recorder,
                                 pairs, options["comm"], _drive, _first_step,
                                 lambda p: OptionScope(PETSc, p), configure_ts)
+        outcome.extra.setdefault("tolerance_scale", tol_scale)
         if log:
             PETSc.Log.view()         # collective; rank 0 prints
         return outcome

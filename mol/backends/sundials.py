@@ -2,23 +2,20 @@
 solvers fed from the system's fixed CSC pattern, the solver settings both
 take, and the driver that steps either solver to the output times.
 
-The linear solver (option ``linear_solver``): ``band`` or ``sparse``
-(SuperLU_MT).  ``auto`` takes band when the pattern is narrow (bandwidth at
-most a quarter of the unknowns) and it fits the band limit, else sparse.
-Band is measured faster per run on the grids of docs/performance.md
-("Speed": 2.7 times at 1,330 unknowns, 1.6 times at 5,320, 1.08 times at
-8,084): SuperLU_MT redoes its column ordering at every factorisation.
-
-Band is SUNDIALS' band LU, to which scikit-sundae hands the Jacobian over
-as a dense ``n x n`` array: ``8 n^2`` bytes (288 MB at the default limit
-``band_max_unknowns`` of 6,000 unknowns), hence the limit.  IDA has a third
-choice without that array, ``band-gmres``: SUNDIALS' GMRES preconditioned by
-LAPACK's band LU of the iteration matrix itself
-(:func:`band_preconditioned`), in compact band storage, so that one or two
-Krylov iterations solve it; its only limit is a byte bound on that storage
-(``band_max_bytes``, :func:`band_bytes`).  It is not the default: measured
-on the default grid (3,040 unknowns) it takes 1.4 times the CPU time of the
-direct band LU, and at 6,989 unknowns 1.35 times that of SuperLU_MT
+The linear solver (option ``linear_solver``): ``band`` (SUNDIALS' band LU) or
+``sparse`` (SuperLU_MT).  ``auto`` takes band when the pattern is narrow
+(bandwidth at most a quarter of the unknowns) and there are at most
+``band_max_unknowns`` unknowns, else sparse.  Band is measured faster per run
+on the grids of docs/performance.md ("Speed", with the figures and their
+dates): SuperLU_MT redoes its column ordering at every factorisation.
+scikit-sundae hands a band Jacobian over as a dense ``n x n`` array, so band
+costs ``8 n^2`` bytes (288 MB at the default limit of 6,000 unknowns); hence
+the limit.  IDA has a third choice without that array, ``band-gmres``:
+SUNDIALS' GMRES preconditioned by LAPACK's band LU of the iteration matrix
+itself (:func:`band_preconditioned`), in compact band storage, so that one or
+two Krylov iterations solve it; its only limit is a byte bound on that
+storage (``band_max_bytes``, :func:`band_bytes`).  It is not the default, being
+measured slower than the direct band LU on the default grid
 (docs/performance.md, "IDA's linear algebra").
 
 The driver (:func:`drive`) takes one internal step at a time (``onestep``)
@@ -57,6 +54,16 @@ LIBRARY_MAX_STEPS = 1_000_000
 STALLED_CALLS = 3
 
 
+#: What rtol and atol mean to CVODE and IDA (``info["tolerance_meaning"]``).
+TOLERANCE_MEANING = ("local error per step, weighted RMS norm with weights "
+                     "1/(rtol |u| + atol) (SUNDIALS)")
+
+
+def tolerance_meaning(options, info) -> str:
+    """:data:`TOLERANCE_MEANING` (the same for CVODE and IDA)."""
+    return TOLERANCE_MEANING
+
+
 def option_specs(library: str) -> dict:
     """Allowed values of the options both backends take
     (:mod:`mol.option_specs`); times in the system's time unit.  ``library``
@@ -76,16 +83,9 @@ def option_specs(library: str) -> dict:
     }
 
 
-def validate(options, allowed=LINEAR_SOLVERS) -> None:
-    """The linear-solver options' values (before a run writes anything);
-    ``allowed``: the backend's linear solvers."""
-    if options["linear_solver"] not in allowed:
-        raise UnknownOptionError(f"linear_solver = {options['linear_solver']!r} is invalid: "
-                                 f"allowed {', '.join(allowed)}")
-    for key, low in (("band_max_unknowns", 1), ("max_restarts", 0), ("band_max_bytes", 1)):
-        value = options.get(key, low)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise UnknownOptionError(f"{key} = {value!r} is invalid: allowed an integer >= {low}")
+def validate(options) -> None:
+    """The step controls against each other (each option's own range is
+    :func:`option_specs`', checked by :func:`mol.check_options`)."""
     check_step_bounds(options)
 
 
@@ -108,9 +108,7 @@ def check_step_bounds(options) -> None:
 def linear_solver(pattern, options) -> tuple[str, int, int]:
     """``(kind, lower, upper)``: the direct solver for ``pattern`` under the
     ``linear_solver`` option, with the pattern's bandwidths."""
-    choice = options["linear_solver"]
-    if choice not in IDA_LINEAR_SOLVERS:
-        raise ValueError(f"linear_solver must be one of {', '.join(LINEAR_SOLVERS)}, got {choice!r}")
+    choice = options["linear_solver"]          # one of LINEAR_SOLVERS (option_specs)
     lower, upper = pattern.bandwidths()
     if choice == "auto":
         narrow = lower + upper + 1 <= max(pattern.n // 4, 3)
@@ -217,9 +215,7 @@ def settings(options, rtol, atol) -> dict:
     """The keyword arguments both solvers take from the options: the
     tolerances, the BDF order limit and the step controls (times in the
     system's time unit)."""
-    order = int(options["max_order"])
-    if not 1 <= order <= 5:
-        raise ValueError(f"max_order must be in 1..5 for BDF, got {order}")
+    order = int(options["max_order"])          # 1..5 (option_specs)
     min_step, max_step = float(options["min_step"]), float(options["max_step"])
     if max_step == 0 and min_step > 0:
         # scikit-sundae compares the two before SUNDIALS reads 0 as
@@ -263,8 +259,12 @@ def drive(solver, times, start, options, recorder, name: str, restart=None) -> B
     or corrector-convergence failures (SUNDIALS status -3 or -4) is then
     retried once from the last accepted step, at most ``max_restarts`` times
     in the run; the restart times are returned in ``extra["restarts"]``.
-    A restart that fails again before taking a step is the failure reported.
-    The message says how many restarts there were, and when."""
+    A restart that fails again before taking a step is the failure reported,
+    and so is a re-initialisation that fails (its result is checked).  The
+    message says how many restarts there were, and when.  One-step calls
+    that return the time already reached are counted: after
+    :data:`STALLED_CALLS` of them in a row the run ends (status -27) with a
+    message giving the time, instead of looping."""
     # scikit-sundae prints SUNDIALS' error messages from its wrapper while the
     # solver runs: marked, so that an enclosing LibraryOutput logs them
     with library_call():
@@ -309,7 +309,14 @@ def _drive(solver, times, start, options, recorder, name, restart) -> BackendOut
                         and y_cur is not None and len(restarts) < options["max_restarts"]):
                     restarts.append(t_cur)
                     since_restart = 0
-                    restart(t_cur, y_cur)
+                    again = restart(t_cur, y_cur)
+                    if again is not None and not getattr(again, "success", True):
+                        # a solver that cannot be re-initialised must not be stepped on
+                        return outcome(getattr(again, "status", -1),
+                                       f"{name} could not restart at t = {t_cur:.6g} after a "
+                                       f"failed step ({res.message}): "
+                                       f"{getattr(again, 'message', '')}",
+                                       t_fail=t_cur, last_step=t_cur - t_prev)
                     continue
                 return outcome(res.status, f"{name} failed after t = {t_cur:.6g} "
                                f"(last accepted step {t_cur - t_prev:.3g}, "

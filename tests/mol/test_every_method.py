@@ -35,10 +35,12 @@ ORDER = {"euler": 1, "rk4": 4, "beuler": 1, "bdf2": 2, "cn": 2, "trbdf2": 2}
 EXPLICIT_STAGES = {"euler": 1, "rk4": 4}
 #: Efficiency guards of the methods whose counts depend on their own control
 #: (adaptive) or Newton iterations (implicit fixed-step): measured (steps, RHS
-#: evaluations) at rtol 1e-6, atol 1e-10 (adaptive) or at DT (implicit); each
+#: evaluations) at rtol 1e-6, atol 1e-10 (adaptive, with mol's defaults: the
+#: libraries' own, CVODE up to order 5, PETSc BDF of order 2 and Radau with
+#: their rtol scaled to mean what it means to IDA) or at DT (implicit); each
 #: budget is twice the measured value, so a regression by a factor 2 fails.
-MEASURED = {"cvode": (286, 310), "ida": (246, 317), "scipy-bdf": (145, 320),
-            "scipy-radau": (80, 607), "scipy-lsoda": (220, 425), "petsc": (189, 576),
+MEASURED = {"cvode": (228, 296), "ida": (246, 317), "scipy-bdf": (145, 320),
+            "scipy-radau": (41, 322), "scipy-lsoda": (220, 425), "petsc": (3074, 9231),
             "beuler": (200, 369), "bdf2": (200, 270), "cn": (200, 329), "trbdf2": (200, 676)}
 #: The adaptive runs' largest error in Vs and Q, in units of rtol: measured at
 #: most 4.3 (cvode) at rtol 1e-6; the bound is 20 (the global error of a

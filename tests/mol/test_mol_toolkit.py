@@ -74,19 +74,15 @@ class _Decay(mol.SemiDiscreteSystem):
 @pytest.mark.parametrize("method", [m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS])
 def test_every_adaptive_backend_solves_a_stiff_linear_system_within_tolerance(method):
     times = np.linspace(0, 2, 9)
-    sol = mol.solve(_Decay(), times, method=method, rtol=1e-8, atol=1e-12)
+    rtol = 1e-6
+    sol = mol.solve(_Decay(), times, method=method, rtol=rtol, atol=1e-6 * rtol)
     assert sol.success, sol.message
     exact = np.exp(-np.outer(times, _Decay().k))
-    # error normalised by the tolerances stays small (scipy's test practice)
-    scaled = np.abs(sol["u"] - exact) / (1e-12 + 1e-8 * np.abs(exact))
-    if method == "petsc":
-        # PETSc's BDF controls the error per step and is not tolerance
-        # proportional (measured: 120x rtol at 1e-6, 320x at 1e-8).  On a
-        # contractive system the global error is at most the sum of the local
-        # errors, each within the tolerance in the RMS norm (sqrt(n) in max).
-        assert scaled.max() < np.sqrt(3) * sol.stats.n_steps
-    else:
-        assert scaled.max() < 200
+    # the global error per unit rtol lies in one fixed band for every
+    # backend, whatever its step count (measured 0.08 to 0.6: docs/numerics.md
+    # "What rtol means"); PETSc's BDF through its tolerance map
+    per_rtol = np.abs(sol["u"] - exact).max() / rtol
+    assert 0.02 < per_rtol < 2, per_rtol
     assert sol.stats.n_rhs > 0 and sol.stats.n_jac > 0 and sol.stats.n_steps > 0
 
 
@@ -187,3 +183,86 @@ def test_stats_time_the_model_callbacks_within_the_wall_time(method):
     # the 5 outputs after t0 (the initial one is recorded before the solve starts)
     assert 5 * _SlowDecay.OBS_S <= st.observables_time < 6 * _SlowDecay.OBS_S + 0.05
     assert st.rhs_time + st.jac_time + st.observables_time <= st.wall_time
+
+
+@pytest.mark.parametrize("method", ["cvode", "ida", "scipy-bdf", "scipy-radau"])
+def test_an_array_rtol_is_refused_where_the_library_takes_one_number(method):
+    with pytest.raises(ValueError, match=r"rtol must be a scalar for method") as info:
+        mol.solve(_Decay(), [0, 1], method=method, rtol=np.full(3, 1e-6))
+    assert "allowed for" in str(info.value) and method not in mol.array_rtol_methods()
+    # the scalar of the same value runs
+    assert mol.solve(_Decay(), [0, 1], method=method, rtol=1e-6).success
+
+
+@pytest.mark.parametrize("method", ["scipy-lsoda", "petsc", "bdf2"])
+def test_an_array_rtol_is_taken_per_unknown_where_the_library_takes_one(method):
+    """A tight rtol on the first unknown only: that unknown is far more
+    accurate than under the loose scalar, the second far less than under the
+    tight one (the steps serve every unknown, so neither matches exactly)."""
+    times = np.linspace(0, 2, 9)
+    exact = np.exp(-np.outer(times, _Decay().k))
+    kw = {"dt": 1e-3} if method == "bdf2" else {}
+    err = {}
+    for label, rtol in (("tight", 1e-9), ("loose", 1e-4), ("mixed", np.array([1e-9, 1e-4, 1e-4]))):
+        sol = mol.solve(_Decay(), times, method=method, rtol=rtol, atol=1e-14, **kw)
+        assert sol.success, sol.message
+        err[label] = np.abs(sol["u"] - exact).max(axis=0)
+    assert method in mol.array_rtol_methods()
+    if method == "bdf2":        # fixed steps: the tolerances weight only Newton's test
+        np.testing.assert_allclose(err["mixed"], err["tight"], rtol=0.05, atol=1e-12)
+        return
+    assert err["mixed"][0] < err["loose"][0] / 10
+    assert err["mixed"][1] > 30 * err["tight"][1]
+
+
+def _out_of_range(spec):
+    """A value each kind of spec refuses (None where the kind has none)."""
+    from mol import option_specs as specs
+
+    if isinstance(spec, specs.Integer):
+        return spec.low - 1
+    if isinstance(spec, specs.Real):
+        return spec.low - 1.0 if not spec.open_low else spec.low
+    if isinstance(spec, specs.Choice):
+        return "no-such-choice"
+    return None
+
+
+@pytest.mark.parametrize("method", list(mol.METHODS))
+def test_every_option_range_is_checked_once_by_its_spec(method):
+    """A value out of an option's range is refused with the spec's own words
+    (OPTION_SPECS is the one place a range is stated), before anything runs."""
+    from mol.solve import _lookup
+
+    module, fixed = _lookup(method)
+    base = {"dt": 0.1} if method in mol.FIXED_STEP_METHODS else {}
+    checked = 0
+    for name, spec in module.OPTION_SPECS.items():
+        bad = _out_of_range(spec)
+        if name in fixed or bad is None:
+            continue
+        allowed = spec.allowed() if callable(spec.allowed) else spec.allowed
+        with pytest.raises(mol.UnknownOptionError) as info:
+            mol.check_options(method, {**base, name: bad})
+        assert str(info.value) == f"option {name} = {bad!r} is invalid: allowed {allowed}"
+        checked += 1
+    assert checked >= 3
+    assert set(module.OPTION_SPECS) == set(module.OPTIONS)      # every option has its spec
+
+
+def test_fd_steps_follow_the_error_weights_of_creep_level_unknowns():
+    """f(u) = tanh(u / r) with r = 1e-7 at u ~ r (a regularised switch): a
+    step relative to max(|u|, 1) (6e-6, 60 widths) misses the derivative;
+    steps from the error weights of an atol below r resolve it."""
+    r, n = 1e-7, 5
+    pat = SparsityPattern.from_coo(n, np.arange(n), np.arange(n))
+    u = r * np.linspace(-2, 2, n)
+    exact = 1 / r / np.cosh(u / r) ** 2
+
+    def f(v):
+        return np.tanh(v / r)
+
+    weighted = fd_jacobian(f, u, pat, rtol=1e-4, atol=1e-2 * r)
+    np.testing.assert_allclose(weighted, exact, rtol=1e-6)
+    unit_scale = fd_jacobian(f, u, pat, step=np.finfo(float).eps ** (1 / 3))
+    assert np.max(np.abs(unit_scale / exact - 1)) > 0.5
