@@ -232,7 +232,7 @@ def _out_of_range(spec):
 def test_every_option_range_is_checked_once_by_its_spec(method):
     """A value out of an option's range is refused with the spec's own words
     (OPTION_SPECS is the one place a range is stated), before anything runs."""
-    from mol.solve import _lookup
+    from mol.solving import _lookup
 
     module, fixed = _lookup(method)
     base = {"dt": 0.1} if method in mol.FIXED_STEP_METHODS else {}
