@@ -10,14 +10,16 @@ import time
 from problems.granular import entry
 
 if os.environ.get("PMI_RANK") == "1":
-    real = entry.main
+    from problems.granular.app import cli     # the command the entry point calls
+
+    real = cli.main
 
     def _signalled(argv):
         os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(1)               # the handler raises here
         return real(argv)
 
-    entry.main = _signalled
+    cli.main = _signalled
 
 if __name__ == "__main__":
     sys.exit(entry.entry(sys.argv[1:]))
