@@ -3,30 +3,33 @@ system's analytic Jacobian in its fixed CSC pattern.
 
 Option ``jacobian`` says which Jacobian CVODE's Newton iteration uses:
 
-``"current"``
-    The Jacobian at the current Newton iterate.  CVODE's Krylov path is used
-    for it: its Jacobian-vector products are exact products with ``J(t, y)``
-    evaluated at each Newton iteration (scikit-sundae's ``jactimes``), and
-    GMRES is preconditioned by the LU of ``I - gamma J`` formed at every
-    linear set-up CVODE asks for, whatever its ``jok`` flag offers to reuse
-    (band LU from LAPACK where the pattern is narrow, else SuperLU).  With a
-    preconditioner that is the inverse of the matrix at the set-up, GMRES
-    takes one or two iterations.
-``"saved"`` (default)
+``"current"`` (default)
+    The Jacobian at the current Newton iterate: full Newton.  CVODE's Krylov
+    path is used for it: its Jacobian-vector products are exact products
+    with ``J(t, y)`` at each Newton iterate (scikit-sundae's ``jactimes``),
+    and GMRES is preconditioned by the LU of ``I - gamma J`` at that same
+    iterate and ``gamma`` (band LU from LAPACK where the pattern is narrow,
+    else SuperLU; :class:`.newton_matrix.NewtonMatrix`), so that one GMRES
+    iteration solves the Newton system.  Cost: one Jacobian and one
+    factorisation per Newton iteration.
+``"saved"``
     CVODE's own direct solver (band LU or SuperLU_MT, option
     ``linear_solver``) with the Jacobian CVODE saves and reuses for up to 50
     steps.
 
-Why ``"current"`` exists: across the moving yield front of a start from rest a
-saved Jacobian is stale, and CVODE then fails or crawls at tolerances IDA
-passes (measured in docs/numerics.md "CVODE through the onset": at rtol
-1e-4, atol 1e-8 on the default channel grid, "saved" fails at t = 1.78
-after 11,600 steps, "current" finishes in 490 steps, IDA in 259).  The default stays
-``"saved"`` while "current" is slower than IDA at loose rtol near the
-threshold (1,371 steps against 238 at 26.1 deg, rtol 1e-3).  scikit-sundae
-does not expose how often CVODE refreshes its saved Jacobian
-(``CVodeSetJacEvalFrequency``), so the preconditioner is the way to a fresh
-one.
+Why ``"current"`` is the default: across the moving yield front of a start
+from rest a saved Jacobian is stale, and CVODE then fails or crawls at
+tolerances IDA passes (docs/numerics.md "CVODE through the onset": at rtol
+1e-4, atol 1e-8 on the default channel grid, "saved" fails at t = 1.78 after
+11,600 steps).  A preconditioner factored only at CVODE's own linear set-ups
+(every 20 steps, or when gamma changes by 30 %) is stale in the same way:
+GMRES then does not converge in ``krylov_dim`` iterations, each such solve is
+a convergence failure, and at 26.1 deg, rtol 1e-3 the run crawled at
+h = 8e-10 for 1,200 steps (1,371 steps to t = 20).  Factored at every Newton
+iterate, CVODE takes fewer steps than IDA at every angle and rtol measured
+(the table in docs/numerics.md).  scikit-sundae does not expose how often
+CVODE refreshes its saved Jacobian (``CVodeSetJacEvalFrequency``), so the
+preconditioner is the way to a fresh one.
 
 The stepping to the output times and the restarts after failed steps are
 those of :mod:`.sundials`, shared with IDA.
@@ -46,11 +49,9 @@ OPTIONS = {
     # (benchmarks/order_study.py, docs/performance.md "Speed").
     "max_order": 3,
     "max_nonlin_iters": 3,   # Newton iterations per step (CVODE default 3)
-    # nonlinear convergence failures per step.  With jacobian = "current",
-    # 30 carries a start from rest through the sudden release of creeping
-    # cells at the side wall (measured, 28 deg, rtol 1e-4, atol 1e-8: with
-    # 10 the run crawls after a failed step near t = 7; with 30 it reaches
-    # t = 20 in 490 steps)
+    # nonlinear convergence failures per step; 10 carries jacobian = "current"
+    # through every start from rest measured (seven angles, rtol 1e-3..1e-8,
+    # default and x2 grids: docs/numerics.md "CVODE through the onset")
     "max_conv_fails": 10,
     "first_step": 0.0,       # 0: CVODE estimates it
     "max_step": 0.0,         # 0: unbounded
@@ -60,8 +61,8 @@ OPTIONS = {
     "linear_solver": "auto",  # "auto", "band" or "sparse" (see mol.backends.sundials)
     "band_max_unknowns": 6000,
     "max_restarts": 10,      # restarts from the last accepted step after a failed step (sundials.drive)
-    "jacobian": "saved",     # "saved" (CVODE's own reuse) or "current" (at each Newton iterate)
-    "krylov_dim": 5,         # GMRES basis size for "current" (1-2 iterations are the rule)
+    "jacobian": "current",   # "current" (at each Newton iterate) or "saved" (CVODE's own reuse)
+    "krylov_dim": 5,         # GMRES basis size for "current" (one iteration is the rule)
 }
 JACOBIANS = ("current", "saved")
 #: Allowed values of every option (:mod:`mol.option_specs`); times in the
@@ -73,7 +74,7 @@ OPTION_SPECS = {**sundials.option_specs("CVODE"), "jacobian": Choice(*JACOBIANS)
 def validate(options) -> None:
     """The linear-solver options' values (before a run writes anything)."""
     sundials.validate(options)
-    if options.get("jacobian", "current") not in JACOBIANS:
+    if options.get("jacobian", OPTIONS["jacobian"]) not in JACOBIANS:
         raise UnknownOptionError(f"jacobian = {options['jacobian']!r} is invalid: "
                                  f"allowed {', '.join(JACOBIANS)}")
 
@@ -117,21 +118,24 @@ def _current_jacobian(sun, system, options):
     iterate (module docstring): GMRES, a preconditioner that factors
     ``I - gamma J`` at every set-up, exact Jacobian-vector products.
     Returns the arguments, the solver in words and the set-up counter."""
-    from .fixed_step_newton import NewtonMatrix
+    from .newton_matrix import NewtonMatrix
 
     matrix = NewtonMatrix(system)
     pattern = system.pattern
-    # option linear_solver chooses the preconditioner's LU as it chooses
-    # CVODE's direct solver: band only where the pattern is narrow
-    kind, _, _ = sundials.linear_solver(pattern, options)
-    if kind == "sparse" and matrix.band:
+    # the preconditioner's LU is LAPACK's band LU where the pattern is narrow
+    # (NewtonMatrix), at any size: its band storage is (2 l + u + 1) x n, not
+    # the dense n x n through which scikit-sundae hands CVODE a band matrix,
+    # so band_max_unknowns does not apply; linear_solver = "sparse" asks for
+    # SuperLU
+    if options["linear_solver"] == "sparse" and matrix.band:
         matrix.band, matrix.kind = False, "SuperLU (splu)"
     setups = [0]
     current = {"y": None, "J": None}
+    factored = {"y": None, "gamma": None}
 
     def jacobian_at(t, y):
-        # the set-up and the next Jacobian-vector product often ask at the
-        # same state: one evaluation serves both
+        # the Jacobian-vector products and the factorisation ask at the same
+        # Newton iterate: one evaluation serves both
         if current["y"] is None or not np.array_equal(current["y"], y):
             values = np.asarray(system.jacobian(t, y), dtype=float)
             current.update(y=np.array(y, dtype=float), values=values,
@@ -139,12 +143,24 @@ def _current_jacobian(sun, system, options):
         return current
 
     def psetup(t, y, fy, jok, jnew, gamma):
-        setups[0] += 1
-        matrix.jac = jacobian_at(t, y)["values"]
-        matrix.factor(float(gamma))
+        # nothing to prepare: psolve factors at the iterate it is given
         jnew[0] = 1
 
     def psolve(t, y, fy, rv, zv, gamma, delta, lr):
+        # the LU of I - gamma J at this Newton iterate and this gamma, so that
+        # the preconditioner is the inverse of GMRES's matrix and one GMRES
+        # iteration solves the Newton system exactly.  A preconditioner kept
+        # from CVODE's last set-up (up to 20 steps and a 30 % change of gamma
+        # old) left GMRES unconverged after its krylov_dim iterations across
+        # the moving yield front: each such solve is a convergence failure
+        # and a step cut, and at 26.1 deg, rtol 1e-3 the run crawled at
+        # h = 8e-10 for 1,200 steps (docs/numerics.md "CVODE through the onset")
+        gamma = float(gamma)
+        if factored["gamma"] != gamma or not np.array_equal(factored["y"], y):
+            matrix.jac = jacobian_at(t, y)["values"]
+            matrix.factor(gamma)
+            factored.update(y=np.array(y, dtype=float), gamma=gamma)
+            setups[0] += 1
         zv[:] = matrix.solve(np.asarray(rv, dtype=float))
 
     def jtsetup(t, y, fy):

@@ -60,6 +60,7 @@ import numpy as np
 
 from ..option_specs import Choice, Integer, Real
 from . import fixed_step_newton as newton
+from .newton_matrix import NewtonMatrix
 from .base import BackendOutcome, UnknownOptionError
 
 OPTIONS = {
@@ -284,7 +285,7 @@ def _implicit(system, times, u, h, n_steps, rtol, atol, options, recorder) -> Ba
     t = t_start
     f = system.rhs(t, u)
     u_prev = u_prev2 = None
-    matrix = newton.NewtonMatrix(system)
+    matrix = NewtonMatrix(system)
     matrix.new_jacobian(t, u)
     outputs = _Outputs(times, recorder)
     count = {"iters": 0, "fails": 0, "ratio": 0.0, "substepped": []}

@@ -2,16 +2,9 @@
 ``u - psi - hg f(t1, u) = 0`` for one step or stage, by Newton on the matrix
 ``I - hg J``.
 
-Linear algebra (:class:`NewtonMatrix`)
-    LAPACK's band LU (``dgbtrf`` once per factorisation, ``dgbtrs`` per
-    solve) when the pattern is narrow (bandwidth at most a quarter of the
-    unknowns, as for SUNDIALS' band solver in :mod:`.sundials`), else SuperLU
-    (``splu``, ``MMD_AT_PLUS_A`` ordering, the fastest of its orderings
-    measured).  On a 3,040-unknown graded grid of bandwidths 21 and 20 one
-    band factorisation takes 3 ms against 10 to 15 ms for SuperLU, with
-    about the same solve time (``benchmarks/fixed_step_cost.py``).  The Jacobian and
-    its factorisation are kept across steps; ``hg`` changing (BDF2 after its
-    Euler start) refactorises the stored Jacobian without evaluating a new one.
+Linear algebra
+    :class:`.newton_matrix.NewtonMatrix`, the LU of ``I - hg J`` (band LU from
+    LAPACK or SuperLU), shared with CVODE's current-Jacobian preconditioner.
 
 Iteration (:func:`solve`), in three stages, each tried only if the one before fails:
     1. modified Newton on the stored factorisation;
@@ -53,6 +46,8 @@ import math
 
 import numpy as np
 
+from .newton_matrix import NewtonMatrix
+
 #: Error constants ``C`` of each step kind: ``u_step - u_exact = C h^(p+1) u^(p+1)``
 #: (measured on ``u' = lambda u``: 1/2, 2/9, 1/12 and (-3g^2 + 4g - 2)/(12(2-g))
 #: with the opposite sign, 0.0404 for g = 2 - sqrt 2).
@@ -81,73 +76,6 @@ def wrms(x, weights) -> float:
 
 def wmax(x, weights) -> float:
     return float(np.max(np.abs(x * weights), initial=0.0))
-
-
-class NewtonMatrix:
-    """``I - hg J`` at a stored Jacobian, factorised once per ``(J, hg)``.
-
-    ``n_factor`` counts factorisations; the Jacobian evaluations are counted
-    by the system wrapper around it."""
-
-    def __init__(self, system) -> None:
-        pattern = system.pattern
-        self.system, self.pattern, self.n = system, pattern, system.n
-        lower, upper = pattern.bandwidths()
-        self.band = lower + upper + 1 <= max(self.n // 4, 3)
-        self.lower, self.upper = lower, upper
-        self.jac = self.hg = self.lu = None
-        self.n_factor, self.stale = 0, False
-        #: contraction rate of the last modified-Newton solve (1: unknown)
-        self.rate = 1.0
-        if self.band:
-            # LAPACK band storage with room for the fill-in of pivoting:
-            # entry (i, j) sits in row lower + upper + i - j.
-            self.slot_rows = lower + upper + pattern.indices.astype(np.int64) - pattern.cols
-            self.ab = np.zeros((2 * lower + upper + 1, self.n))
-        self.kind = "band LU (LAPACK dgbtrf)" if self.band else "SuperLU (splu)"
-
-    def new_jacobian(self, t, u) -> None:
-        self.jac = np.asarray(self.system.jacobian(t, u), dtype=float)
-        self.lu, self.rate, self.stale = None, 1.0, False
-
-    def factor(self, hg: float) -> None:
-        """Factorise ``I - hg J`` at the stored Jacobian."""
-        if self.band:
-            from scipy.linalg import lapack
-
-            ab = self.ab
-            ab[:] = 0.0
-            ab[self.slot_rows, self.pattern.cols] = -hg * self.jac
-            ab[self.lower + self.upper] += 1.0
-            lu, piv, info = lapack.dgbtrf(ab, self.lower, self.upper)
-            if info < 0:
-                raise ValueError(f"dgbtrf: argument {-info} is invalid")
-            # info > 0: an exact zero pivot; the solve then gives non-finite
-            # corrections, which Newton reports as a failure.
-            self.lu = (lu, piv)
-        else:
-            import scipy.sparse as sp
-            from scipy.sparse.linalg import splu
-
-            matrix = sp.identity(self.n, format="csc") - hg * self.pattern.to_csc(self.jac)
-            self.lu = splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
-        self.hg = hg
-        self.n_factor += 1
-
-    def ready(self, hg: float) -> None:
-        """A factorisation for ``hg`` (refactorising the stored Jacobian if
-        ``hg`` changed)."""
-        if self.lu is None or self.hg != hg:
-            self.factor(hg)
-
-    def solve(self, b) -> np.ndarray:
-        if self.band:
-            from scipy.linalg import lapack
-
-            lu, piv = self.lu
-            x, info = lapack.dgbtrs(lu, self.lower, self.upper, b, piv)
-            return x
-        return self.lu.solve(b)
 
 
 class Tolerance:

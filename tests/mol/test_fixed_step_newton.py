@@ -11,6 +11,7 @@ import pytest
 import mol
 from mol import SparsityPattern
 from mol.backends import fixed_step_newton as newton
+from mol.backends.newton_matrix import NewtonMatrix
 from mol.backends.fixed_step import ORDER
 from problems.granular import ChannelParams, GranularChannel
 
@@ -88,7 +89,7 @@ def test_band_and_sparse_factorisations_solve_alike():
     banded.n, banded.pattern = n, SparsityPattern.from_coo(n, rows, cols)
     values = rng.standard_normal(banded.pattern.nnz)
     banded.jacobian = lambda t, u: values
-    band = newton.NewtonMatrix(banded)
+    band = NewtonMatrix(banded)
     assert band.band
     wide = _Banded()
     # one far entry makes the pattern wide: SuperLU
@@ -98,7 +99,7 @@ def test_band_and_sparse_factorisations_solve_alike():
     order = wide.pattern.slots(rows, cols)
     wide_values[order] = values[banded.pattern.slots(rows, cols)]
     wide.jacobian = lambda t, u: wide_values
-    sparse = newton.NewtonMatrix(wide)
+    sparse = NewtonMatrix(wide)
     assert not sparse.band
     b = rng.standard_normal(n)
     for matrix in (band, sparse):

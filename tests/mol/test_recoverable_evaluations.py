@@ -76,12 +76,13 @@ def test_fixed_step_methods_report_the_failing_time(scheme):
 
 def test_unreported_counters_say_why():
     sol = mol.solve(Decay(9.0, 0), np.linspace(0.0, 1.0, 3), method="cvode", rtol=1e-6,
-                    atol=1e-10)
+                    atol=1e-10, jacobian="saved")
     stats = sol.stats
     for name in ("n_lin_setups", "n_err_test_fails", "n_nonlin_fails", "n_nonlin_iters"):
         assert getattr(stats, name) is None and "scikit-sundae" in stats.not_reported[name]
+    # the default, jacobian="current", counts its factorisations of I - gamma J
     current = mol.solve(Decay(9.0, 0), np.linspace(0.0, 1.0, 3), method="cvode", rtol=1e-6,
-                        atol=1e-10, jacobian="current")
+                        atol=1e-10)
     assert 0 < current.stats.n_lin_setups <= current.stats.n_jac
     assert "n_lin_setups" not in current.stats.not_reported
     ida = mol.solve(Decay(9.0, 0), np.linspace(0.0, 1.0, 3), method="ida", rtol=1e-6, atol=1e-10)

@@ -64,10 +64,13 @@ MU_W_MIN = 1e-6
 DEFAULT_BACKEND = "ida"
 DEFAULT_RTOL = 1e-4
 DEFAULT_ATOL = 1e-8
-#: Default tolerances per backend where they differ: CVODE (and the scipy
-#: integrators) fail or crawl at rtol 1e-4 on the graded grid (CVODE: 8,825
-#: steps and 10 restarts, then a failure at t = 4.6, at 28 deg), so they keep
-#: rtol 1e-6, atol 1e-10; PETSc's BDF finishes at 1e-4 like IDA.
+#: Default tolerances per backend where they differ: CVODE and the scipy
+#: integrators keep rtol 1e-6, atol 1e-10, chosen when they failed or crawled
+#: at rtol 1e-4 on the graded grid (CVODE with its saved Jacobian: 8,825 steps
+#: and 10 restarts, then a failure at t = 4.6, at 28 deg; with Newton on the
+#: current Jacobian, its default now, it finishes at rtol 1e-3 to 1e-8:
+#: docs/numerics.md "CVODE through the onset"); PETSc's BDF finishes at 1e-4
+#: like IDA.
 LOOSE_TOLERANCE_BACKENDS = ("ida", "petsc")
 TIGHT_RTOL, TIGHT_ATOL = 1e-6, 1e-10
 

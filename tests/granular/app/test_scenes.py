@@ -213,7 +213,7 @@ def test_netcdf_carries_series_profiles_fields_units_and_provenance(tmp_path):
 def test_a_failed_run_keeps_its_outputs_up_to_the_failure(tmp_path):
     out = tmp_path / "f"
     assert main(["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--backend", "cvode",
-                 "--rtol", "1e-6", "--atol", "1e-10", "--option", "max_steps=300", "--quiet",
+                 "--rtol", "1e-6", "--atol", "1e-10", "--option", "max_steps=200", "--quiet",
                  "--no-plots", "--out", str(out)]) == 1
     record = json.loads((out / "run.json").read_text())
     import xarray as xr

@@ -1,9 +1,11 @@
 """CVODE through the onset on the default graded grid (19 x 160 cells) at
-IDA's tolerances (rtol 1e-4, atol 1e-8): with Newton on the Jacobian at the
-current iterate (option ``jacobian="current"``) it goes through
-in about IDA's number of steps and agrees with IDA; with the Jacobian CVODE
-saves and reuses (``"saved"``) it did not (docs/numerics.md "CVODE through
-the onset")."""
+IDA's tolerances (rtol 1e-4, atol 1e-8): with its default, Newton on the
+Jacobian at the current iterate (option ``jacobian="current"``, GMRES
+preconditioned by the LU of ``I - gamma J`` at that iterate), it goes through
+without a restart in at most IDA's number of steps and agrees with IDA; with
+the Jacobian CVODE saves and reuses (``"saved"``) it did not, nor with a
+preconditioner factored only at CVODE's own set-ups (1,371 steps to t = 20 at
+26.1 deg, rtol 1e-3; docs/numerics.md "CVODE through the onset")."""
 from __future__ import annotations
 
 import numpy as np
@@ -29,11 +31,12 @@ def reference_28():
 
 def test_cvode_goes_through_the_onset_at_idas_tolerances(reference_28):
     system = GranularChannel(ChannelParams(28.0))
-    cvode = mol.solve(system, TIMES, method="cvode", rtol=1e-4, atol=1e-8, jacobian="current")
+    cvode = mol.solve(system, TIMES, method="cvode", rtol=1e-4, atol=1e-8)
     ida = mol.solve(system, TIMES, method="ida", rtol=1e-4, atol=1e-8)
     assert cvode.success, cvode.message
     assert "restarts" not in cvode.info
-    # the same method (BDF) at the same tolerances: about the same steps
+    # the same method (BDF) at the same tolerances: at most 1.5 times IDA's
+    # steps, the requirement (measured 2026-12-17: 0.7 times on t = 0..20)
     assert cvode.stats.n_steps <= 1.5 * ida.stats.n_steps
     # and the same answer, to the accuracy the tolerances give the ODE:
     # at t = 1e-4 atol 1e-8 bounds the relative accuracy of Vs = 1.5e-5 near 1e-3
@@ -41,9 +44,26 @@ def test_cvode_goes_through_the_onset_at_idas_tolerances(reference_28):
         assert max_rel_error(cvode, reference_28, key) < 3e-3, key
         late = np.abs(cvode[key][-3:] - reference_28[key][-3:]) / np.abs(reference_28[key][-3:])
         assert np.max(late) < 50 * 1e-4, key
-    # every linear set-up formed a new Jacobian, and CVODE's counts say so
-    assert cvode.stats.n_lin_setups is not None and cvode.stats.n_lin_setups <= cvode.stats.n_jac
+    # I - gamma J is factored at every Newton iterate (each step at least
+    # once), each time at a Jacobian evaluated there
+    assert cvode.stats.n_steps <= cvode.stats.n_lin_setups <= cvode.stats.n_jac
     assert "current" in cvode.info["linear_solver"]
+
+
+def test_cvode_at_loose_rtol_near_the_threshold_takes_no_more_steps_than_ida():
+    """26.1 deg, rtol 1e-3: the release at the side wall near t = 5.3 is where
+    a preconditioner kept from CVODE's last set-up left GMRES unconverged and
+    the run crawled at h = 8e-10 (1,371 steps to t = 20, IDA 189)."""
+    system = GranularChannel(ChannelParams(26.1))
+    times = [0.0, 1.0, 5.0, 6.0]
+    cvode = mol.solve(system, times, method="cvode", rtol=1e-3, atol=1e-8)
+    ida = mol.solve(system, times, method="ida", rtol=1e-3, atol=1e-8)
+    assert cvode.success and ida.success, (cvode.message, ida.message)
+    assert "restarts" not in cvode.info
+    assert cvode.stats.n_steps <= 1.5 * ida.stats.n_steps
+    # the two BDF codes at rtol 1e-3 agree to a few rtol
+    for key in ("Vs", "Q"):
+        assert max_rel_error(cvode, ida, key) < 1e-2, key
 
 
 def test_saved_and_current_jacobians_agree_on_a_small_grid():

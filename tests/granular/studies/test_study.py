@@ -105,13 +105,16 @@ def test_study_writes_every_output_and_keeps_failures(tmp_path, capsys):
     assert record["summary"]["time_alone"]["0.001"]["adaptive"]["error_time_Vs"] <= 1e-3
     # No run on these grids reaches 1 % in Vs against the PDE: the summary says so.
     assert record["summary"]["targets"]["0.01/Vs"]["adaptive"] is None
-    # The counters beside the errors: CVODE reports no set-ups or Newton
-    # iterations through mol (n/a), BDF2 does; a run not made has none.
+    # The counters beside the errors: CVODE counts its factorisations of
+    # I - gamma J (at every Newton iterate, at least one a step) but not its
+    # Newton iterations through mol (n/a), BDF2 both; a run not made has none.
     for r in rows:
         if r["status"] == "ok":
             assert float(r["seconds_per_step"]) == pytest.approx(
                 float(r["seconds"]) / int(r["steps"]), rel=1e-3)
-    assert by["x1", "cvode", "rtol=1e-05"]["lin_setups"] == ""
+    cvode_row = by["x1", "cvode", "rtol=1e-05"]
+    assert int(cvode_row["lin_setups"]) >= int(cvode_row["steps"]) > 0
+    assert cvode_row["nonlin_iters"] == ""
     bdf2 = by["x1", "bdf2", "dt=0.1"]
     assert int(bdf2["nonlin_iters"]) >= int(bdf2["steps"]) == 100
     text = (out / "work_precision.md").read_text()
@@ -122,7 +125,7 @@ def test_study_writes_every_output_and_keeps_failures(tmp_path, capsys):
     assert head[10:17] == ["solve [s]", "steps", "ms/step", "RHS", "Jac", "lin set-ups",
                            "Newton iters"]
     cvode = dict(zip(head, table["x1", "80", "cvode", "rtol=1e-05"]))
-    assert cvode["lin set-ups"] == cvode["Newton iters"] == "n/a" and int(cvode["RHS"]) > 0
+    assert cvode["Newton iters"] == "n/a" and int(cvode["lin set-ups"]) > 0 < int(cvode["RHS"])
     bdf2 = dict(zip(head, table["x1", "80", "bdf2", "dt=0.1"]))
     assert bdf2["steps"] == "100" and int(bdf2["Newton iters"]) >= 100
     skipped = table["x2", "320", "euler", "dt=0.1"]
