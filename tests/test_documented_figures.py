@@ -398,3 +398,21 @@ def assert_percent3(measured: float, shown: str, what: str) -> None:
     """A relative error against a percentage shown to 0.001 %."""
     assert abs(100 * measured - percent(shown)) <= 0.0005 + 1e-9, (
         f"{what}: the document says {shown}, the code gives {100 * measured:.4f} %")
+
+
+# ------------------------------------ docs/numerics.md's CVODE through the onset
+def test_cvode_onset_table_rows_near_the_threshold():
+    """docs/numerics.md "CVODE through the onset": the steps of CVODE and IDA
+    at the two ends of the paper's range at rtol 1e-3 on the default grid
+    (the first table headed so), as `benchmarks/cvode_onset.py` solves them."""
+    from benchmarks import cvode_onset
+
+    rows = table("docs/numerics.md", "| angle (deg) | rtol | CVODE steps | IDA steps |")
+    by = {(float(r[0]), r[1]): r for r in rows}
+    for angle in (26.1, 32.15):
+        _, _, cvode, ida, ratio = by[angle, "1e-3"]
+        got = [cvode_onset.run(angle, 1e-3, m, 1.0, 200.0) for m in ("cvode", "ida")]
+        assert all(ok for _, ok, _ in got), angle
+        assert got[0][0] == int(cvode.replace(",", "")), (angle, got[0][0], cvode)
+        assert got[1][0] == int(ida.split()[0].replace(",", "")), (angle, got[1][0], ida)
+        assert round(got[0][0] / got[1][0], 2) == float(ratio)

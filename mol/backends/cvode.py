@@ -116,8 +116,9 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
 def _current_jacobian(sun, system, options):
     """scikit-sundae's arguments for Newton on the Jacobian at the current
     iterate (module docstring): GMRES, a preconditioner that factors
-    ``I - gamma J`` at every set-up, exact Jacobian-vector products.
-    Returns the arguments, the solver in words and the set-up counter."""
+    ``I - gamma J`` at every Newton iterate and gamma, exact Jacobian-vector
+    products.  Returns the arguments, the solver in words and the counter of
+    factorisations (the run's linear set-ups)."""
     from .newton_matrix import NewtonMatrix
 
     matrix = NewtonMatrix(system)
@@ -149,12 +150,12 @@ def _current_jacobian(sun, system, options):
     def psolve(t, y, fy, rv, zv, gamma, delta, lr):
         # the LU of I - gamma J at this Newton iterate and this gamma, so that
         # the preconditioner is the inverse of GMRES's matrix and one GMRES
-        # iteration solves the Newton system exactly.  A preconditioner kept
-        # from CVODE's last set-up (up to 20 steps and a 30 % change of gamma
-        # old) left GMRES unconverged after its krylov_dim iterations across
-        # the moving yield front: each such solve is a convergence failure
-        # and a step cut, and at 26.1 deg, rtol 1e-3 the run crawled at
-        # h = 8e-10 for 1,200 steps (docs/numerics.md "CVODE through the onset")
+        # iteration solves the Newton system exactly.  With a preconditioner
+        # kept from CVODE's last set-up (up to 20 steps and a 30 % change of
+        # gamma old) GMRES stopped at its tolerance or at krylov_dim
+        # iterations, short of the Newton correction, across the moving yield
+        # front, and at 26.1 deg, rtol 1e-3 the run crawled at h = 8e-10 for
+        # 1,200 steps (docs/numerics.md "CVODE through the onset")
         gamma = float(gamma)
         if factored["gamma"] != gamma or not np.array_equal(factored["y"], y):
             matrix.jac = jacobian_at(t, y)["values"]
