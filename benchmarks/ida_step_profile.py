@@ -58,7 +58,7 @@ def main(argv=None) -> int:
 
     import mol
     from mol.backends import sundials
-    from mol.backends.fixed_step_newton import NewtonMatrix
+    from mol.backends.newton_matrix import NewtonMatrix
     from problems.granular.app.runner import build_system, output_times_of
     from problems.granular.app.config import RunConfig
     from problems.granular.model.params import ChannelParams

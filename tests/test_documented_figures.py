@@ -422,3 +422,21 @@ def test_performance_ida_linear_solvers_steps_and_answers():
                         atol=1e-8, linear_solver=solver)
         assert sol.stats.n_steps == int(row[1]), solver
         assert f"{sol['Vs'][-1]:.6f}" == row[11] and f"{sol['Q'][-1]:.5f}" == row[12], solver
+
+
+# ------------------------------------ docs/numerics.md's CVODE through the onset
+def test_cvode_onset_table_rows_near_the_threshold():
+    """docs/numerics.md "CVODE through the onset": the steps of CVODE and IDA
+    at the two ends of the paper's range at rtol 1e-3 on the default grid
+    (the first table headed so), as `benchmarks/cvode_onset.py` solves them."""
+    from benchmarks import cvode_onset
+
+    rows = table("docs/numerics.md", "| angle (deg) | rtol | CVODE steps | IDA steps |")
+    by = {(float(r[0]), r[1]): r for r in rows}
+    for angle in (26.1, 32.15):
+        _, _, cvode, ida, ratio = by[angle, "1e-3"]
+        got = [cvode_onset.run(angle, 1e-3, m, 1.0, 200.0) for m in ("cvode", "ida")]
+        assert all(ok for _, ok, _ in got), angle
+        assert got[0][0] == int(cvode.replace(",", "")), (angle, got[0][0], cvode)
+        assert got[1][0] == int(ida.split()[0].replace(",", "")), (angle, got[1][0], ida)
+        assert round(got[0][0] / got[1][0], 2) == float(ratio)

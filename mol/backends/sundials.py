@@ -135,7 +135,7 @@ def band_preconditioned(sun, system, mass, lower: int, upper: int):
     by the LU of the iteration matrix ``P = c_j M - J`` at each linear set-up
     (``J`` the system's analytic Jacobian, ``M`` the diagonal ``mass``),
     factorised as ``M - J / c_j`` by LAPACK's band LU
-    (:class:`~.fixed_step_newton.NewtonMatrix`), and Jacobian-vector
+    (:class:`~.newton_matrix.NewtonMatrix`), and Jacobian-vector
     products ``(c_j M - J) v`` with that same ``J``.  With the exact matrix
     as its preconditioner GMRES converges in one iteration (two when
     ``c_j`` has changed since the set-up).  No dense ``n x n`` array is
@@ -146,7 +146,7 @@ def band_preconditioned(sun, system, mass, lower: int, upper: int):
     has just asked for; while ``c_j`` is that of the set-up, the product is
     ``P v`` and its solve is ``v`` itself, returned without a
     back-substitution (half of them: measured on the default grid)."""
-    from .fixed_step_newton import NewtonMatrix
+    from .newton_matrix import NewtonMatrix
 
     matrix = NewtonMatrix(system)
     pattern = system.pattern
