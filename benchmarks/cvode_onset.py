@@ -23,6 +23,7 @@ import numpy as np
 
 import mol
 from problems.granular import ChannelParams, GranularChannel
+from problems.granular.app.solver_tuning import tuned
 
 ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15)
 RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
@@ -36,7 +37,7 @@ def run(angle: float, rtol: float, method: str, refine: float, t_end: float):
     if refine != 1:
         params = params.refined(refine)
     sol = mol.solve(GranularChannel(params), np.linspace(0.0, t_end, 21), method=method,
-                    rtol=rtol, atol=ATOL)
+                    rtol=rtol, atol=ATOL, **tuned(method))
     return sol.stats.n_steps, sol.success, len(sol.info.get("restarts", []))
 
 

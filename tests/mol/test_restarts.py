@@ -114,6 +114,9 @@ def test_cvode_finishes_the_channel_at_delta_1e9_and_agrees_with_ida():
 #: without restarts CVODE fails at t = 1.5e-7 and IDA at t = 3.66 (status -4,
 #: measured), so the run finishes only through real restarts of the library.
 FRAGILE = dict(max_conv_fails=1, max_nonlin_iters=2)
+#: CVODE with its saved Jacobian (the library's own reuse): with the Jacobian
+#: of each Newton iterate it converges through these settings, no restart.
+FRAGILE_BY_METHOD = {"cvode": dict(FRAGILE, jacobian="saved"), "ida": FRAGILE}
 RESTART_TIMES = [0, 0.5, 1, 2, 3, 4, 5]
 RTOL = 1e-6
 #: Agreement of the restarted run with the default run (no restart) in Vs and
@@ -128,7 +131,7 @@ def _fragile_params():
 
 def _solve_fragile(method, **options):
     return mol.solve(GranularChannel(_fragile_params()), RESTART_TIMES, method=method, rtol=RTOL,
-                     atol=1e-10, **{**FRAGILE, **options})
+                     atol=1e-10, **{**FRAGILE_BY_METHOD[method], **options})
 
 
 @pytest.mark.parametrize("method", ["cvode", "ida"])
@@ -165,7 +168,7 @@ def test_a_piecewise_solve_reports_the_restarts_of_every_segment():
     """CVODE through two segments, each restarting: the joined solution lists
     the restarts of both, in order, and agrees with the run in one piece."""
     params = _fragile_params()
-    options = dict(method="cvode", rtol=RTOL, atol=1e-10, **FRAGILE)
+    options = dict(method="cvode", rtol=RTOL, atol=1e-10, **FRAGILE_BY_METHOD["cvode"])
     first = mol.solve(GranularChannel(params), [0, 0.5, 1, 2], keep_fields=True, **options)
     second = mol.solve(GranularChannel(params), [2, 3, 4, 5], u0=first.fields[-1], **options)
     assert first.success and second.success
