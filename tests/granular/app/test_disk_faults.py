@@ -121,8 +121,9 @@ def test_a_full_disk_while_a_study_writes_its_tables_names_the_file_and_stages_n
                   tmp_path, "work_precision.md")
     out = tmp_path / "st"
     says_no_space(done, out / "work_precision.md")
-    # nothing of the study is published (its tables are moved in only when all are whole)
-    assert set(os.listdir(out)) <= {"solver.log"}, os.listdir(out)
+    # nothing of the study is published (its tables are moved in only when all
+    # are whole): the folder it made is empty but for its log, or gone
+    assert not out.exists() or set(os.listdir(out)) <= {"solver.log"}, os.listdir(out)
 
 
 def test_a_full_disk_while_a_reference_is_cached_names_the_cache(tmp_path):
