@@ -13,6 +13,7 @@ import pytest
 
 import mol
 from problems.granular import ChannelParams, GranularChannel
+from problems.granular.app.solver_tuning import tuned
 
 from tests.conftest import coarse, max_rel_error
 
@@ -31,7 +32,8 @@ def reference_28():
 
 def test_cvode_goes_through_the_onset_at_idas_tolerances(reference_28):
     system = GranularChannel(ChannelParams(28.0))
-    cvode = mol.solve(system, TIMES, method="cvode", rtol=1e-4, atol=1e-8)
+    cvode = mol.solve(system, TIMES, method="cvode", rtol=1e-4, atol=1e-8,
+                      **tuned("cvode"))
     ida = mol.solve(system, TIMES, method="ida", rtol=1e-4, atol=1e-8)
     assert cvode.success, cvode.message
     assert "restarts" not in cvode.info
@@ -56,7 +58,8 @@ def test_cvode_at_loose_rtol_near_the_threshold_takes_no_more_steps_than_ida():
     the run crawled at h = 8e-10 (1,371 steps to t = 20, IDA 189)."""
     system = GranularChannel(ChannelParams(26.1))
     times = [0.0, 1.0, 5.0, 6.0]
-    cvode = mol.solve(system, times, method="cvode", rtol=1e-3, atol=1e-8)
+    cvode = mol.solve(system, times, method="cvode", rtol=1e-3, atol=1e-8,
+                      **tuned("cvode"))
     ida = mol.solve(system, times, method="ida", rtol=1e-3, atol=1e-8)
     assert cvode.success and ida.success, (cvode.message, ida.message)
     assert "restarts" not in cvode.info
@@ -69,7 +72,8 @@ def test_cvode_at_loose_rtol_near_the_threshold_takes_no_more_steps_than_ida():
 def test_saved_and_current_jacobians_agree_on_a_small_grid():
     system = GranularChannel(coarse(28.0))
     times = [0.0, 0.5, 1.0, 2.0]
-    runs = {jac: mol.solve(system, times, method="cvode", rtol=1e-8, atol=1e-12, jacobian=jac)
+    runs = {jac: mol.solve(system, times, method="cvode", rtol=1e-8, atol=1e-12,
+                             **tuned("cvode", {"jacobian": jac}))
             for jac in ("current", "saved")}
     for sol in runs.values():
         assert sol.success, sol.message
