@@ -55,7 +55,7 @@ OPTIONS = {
     "max_steps": 500_000,    # total internal steps before giving up
     "nthreads": 1,           # SuperLU_MT threads
     "linear_solver": "auto",  # "auto", "band" or "sparse" (see mol.backends.sundials)
-    "band_max_unknowns": 6000,
+    "band_max_unknowns": sundials.BAND_MAX_UNKNOWNS,
     "max_restarts": 10,      # restarts from the last accepted step after a failed step (sundials.drive)
     "jacobian": "current",   # "current" (at each Newton iterate) or "saved" (CVODE's own reuse)
     "krylov_dim": 5,         # GMRES basis size for "current" (one iteration is the rule)

@@ -45,7 +45,7 @@ OPTIONS = {
     "nthreads": 1,
     "calc_ic": "auto",       # "auto", "always" or "never"
     "linear_solver": "auto",  # "auto", "band", "sparse" (as for CVODE) or "band-gmres"
-    "band_max_unknowns": 6000,
+    "band_max_unknowns": sundials.BAND_MAX_UNKNOWNS,
     "band_max_bytes": sundials.BAND_MAX_BYTES,  # band-gmres: its compact band LU
 }
 CALC_IC = ("auto", "always", "never")

@@ -39,6 +39,10 @@ from .base import BackendOutcome, UnknownOptionError
 LINEAR_SOLVERS = ("auto", "band", "sparse")
 #: IDA's choices: those and GMRES on the band LU (:func:`band_preconditioned`).
 IDA_LINEAR_SOLVERS = (*LINEAR_SOLVERS, "band-gmres")
+#: Most unknowns for which ``auto`` takes the direct band LU (both
+#: libraries' default ``band_max_unknowns``): scikit-sundae hands its band
+#: Jacobian over as a dense ``n x n`` array, 288 MB at this size.
+BAND_MAX_UNKNOWNS = 6000
 #: Default bound on the compact band storage of IDA's band LU (bytes).
 BAND_MAX_BYTES = 2 ** 30
 #: SUNDIALS flags after which a restart from the last accepted step is tried:

@@ -24,13 +24,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mol.backends import sundials
+
 from ..errors import InputError
 from ..model.params import GRID_SIZES, ChannelParams, flowing_depth_estimate, flowing_layer_depth
 
 #: Share of the physical memory a run may plan to use by default.
 MEMORY_SHARE = 0.5
-#: Below this many unknowns CVODE and IDA use the band solver (its dense template).
-BAND_MAX_UNKNOWNS = 6000
+#: Up to this many unknowns CVODE and IDA use the band solver (its dense
+#: template): the libraries' default, one number in mol.
+BAND_MAX_UNKNOWNS = sundials.BAND_MAX_UNKNOWNS
 #: Vectors of length n besides the LU factors.
 VECTORS = 40
 #: Unknowns a run may have by default, per process (times the MPI ranks).
