@@ -249,7 +249,7 @@ def product_run(angle: float, target: float, times) -> "mol.Solution":
     (the default grid refined by R and IDA's rtol, from the measured error
     model).  Builds the system and solves; the whole call is what the bench
     times."""
-    from problems.granular.model import error_model
+    from problems.granular.app import error_model
 
     choice = error_model.choose(angle, target)
     return mol.solve(GranularChannel(ChannelParams(angle).refined(choice.refine)), times,
@@ -257,14 +257,14 @@ def product_run(angle: float, target: float, times) -> "mol.Solution":
 
 
 def product_label(angle: float, target: float) -> str:
-    from problems.granular.model import error_model
+    from problems.granular.app import error_model
 
     c = error_model.choose(angle, target)
     return f"product: --target-error {target:g} (default grid x{c.refine:g}, IDA rtol {c.rtol:g})"
 
 
 def error_model_choice(angle: float, target: float) -> float:
-    from problems.granular.model import error_model
+    from problems.granular.app import error_model
 
     return error_model.choose(angle, target).refine
 

@@ -1,6 +1,6 @@
 """CPU time of the DAE form against the ODE form of the channel under IDA, both
 forms in one run: 28 deg, default grid, t = 0..20, default IDA tolerances of
-each form (:func:`~problems.granular.model.params.default_tolerances`), the
+each form (:func:`~problems.granular.app.solver_tuning.default_tolerances`), the
 median of ``--repeat`` solves each (process CPU seconds, this process only).
 Then the CPU time of one residual evaluation of each form at the state
 reached at t = 5 (best of 5 batches of 100 calls).
@@ -17,7 +17,7 @@ import time
 import mol
 from problems.granular import ChannelParams, GranularChannel, GranularChannelDAE
 from problems.granular.app.runner import output_times
-from problems.granular.model.params import default_tolerances
+from problems.granular.app.solver_tuning import default_tolerances
 
 
 def cpu_of(build, form, times, repeat):

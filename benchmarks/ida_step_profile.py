@@ -33,7 +33,7 @@ import statistics
 import sys
 import time
 
-#: The command's tolerances for IDA (problems.granular.model.params).
+#: The command's tolerances for IDA (problems.granular.app.solver_tuning).
 RTOL, ATOL = 1e-4, 1e-8
 
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The converged solution of the channel PDE at the paper's angles: Vs(t),
-Q(t) and h(t) from two independent grid families (``problems.granular.model.converged``).
+Q(t) and h(t) from two independent grid families (``problems.granular.studies.converged``).
 
 * The reference family (r = 2, 3, 4): Richardson extrapolation with the order
   solved per output time.
@@ -29,7 +29,7 @@ from pathlib import Path
 
 from problems.granular import ChannelParams
 from problems.granular.app.provenance import generated_by
-from problems.granular.model import converged as pde
+from problems.granular.studies import converged as pde
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -50,7 +50,7 @@ START = ("import mol; from problems.granular import ChannelParams, GranularChann
 def _solve(params, t_end, method, **options):
     import mol
     from problems.granular import GranularChannel
-    from problems.granular.model.converged import TIMES
+    from problems.granular.studies.converged import TIMES
 
     times = [t for t in TIMES if t < t_end] + [t_end]
     system = GranularChannel(params)

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The measured error model of the default grid family, stored with the
-package for ``granular-flow run --target-error`` (``problems.granular.model.error_model``).
+package for ``granular-flow run --target-error`` (``problems.granular.app.error_model``).
 
 For each of the paper's angles and each refinement R of the default grid
 (``ChannelParams(angle).refined(R)``), Vs(t) and Q(t) at the converged
@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_one(angle: float, factor: float, rtol: float, cache: str) -> dict:
-    from problems.granular.model.error_model import atol_of
+    from problems.granular.app.error_model import atol_of
 
     atol = atol_of(rtol)
     path = Path(cache) / f"theta_{angle!r}_x{factor!r}_rtol{rtol!r}_atol{atol!r}.json"
@@ -49,7 +49,7 @@ def run_one(angle: float, factor: float, rtol: float, cache: str) -> dict:
         return json.loads(path.read_text())
     import mol
     from problems.granular import ChannelParams, GranularChannel
-    from problems.granular.model.converged import TIMES
+    from problems.granular.studies.converged import TIMES
 
     system = GranularChannel(ChannelParams(angle).refined(factor))
     system.select_observables(["Vs", "Q"])
@@ -68,8 +68,8 @@ def run_one(angle: float, factor: float, rtol: float, cache: str) -> dict:
 
 
 def main(argv=None) -> int:
-    from problems.granular.model import error_model
-    from problems.granular.model.converged import ANGLES, TIMES
+    from problems.granular.app import error_model
+    from problems.granular.studies.converged import ANGLES, TIMES
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--angles", type=float, nargs="+", default=list(ANGLES))
@@ -112,7 +112,7 @@ def main(argv=None) -> int:
 
 def estimate_runs(error_model, args) -> int:
     """The estimate's runs of every grid and rtol of the model into ``--estimate-json``."""
-    from problems.granular.model.converged import TIMES
+    from problems.granular.studies.converged import TIMES
 
     if Path(args.estimate_json).exists() and not args.overwrite:
         raise SystemExit(f"{args.estimate_json} exists: give --overwrite to replace it")

@@ -2,7 +2,9 @@
 :mod:`ast` (nothing is imported): ``mol/`` has no import cycle and never
 imports ``problems/``; ``problems/`` has no import cycle among its modules,
 and among its packages the dependency goes one way (verification problems
-build on the granular model, never the other way round).
+build on the granular model, never the other way round); inside
+``problems/granular`` the layers model <- app (the run path) <- studies <-
+cli go one way (:data:`LAYERS`).
 
 What counts as an import of module ``A`` by module ``B``: ``import A``,
 ``from A import x`` and ``from A.pkg import A`` in ``B``, relative or
@@ -167,7 +169,7 @@ GRAPH = import_graph()
 def test_the_graph_sees_the_packages_and_their_lazy_imports():
     assert {"mol", "mol.solving", "mol.backends.base", "problems.granular.cli"} <= set(GRAPH)
     assert "mol.backends.cvode" in GRAPH["mol.solving"]           # by name, through METHODS
-    assert "problems.granular.app.cli.study" in GRAPH["problems.granular.app.cli"]   # inside main()
+    assert "problems.granular.cli.study" in GRAPH["problems.granular.cli"]   # inside main()
     assert "mol.backends.base" in GRAPH["mol.backends.cvode"]   # relative
 
 
@@ -203,22 +205,82 @@ def test_the_packages_of_problems_depend_one_way():
     assert not granular, f"the model imports its verification problems: {'; '.join(granular)}"
 
 
+#: The layers of ``problems.granular``, lowest first: a module may import its
+#: own layer and the layers below it, never one above.  The shared helpers
+#: (errors, atomic writes), the model (equations and discretisation), the run
+#: path (configuration, runner, outputs), the studies, the command line (with
+#: the program that runs it), and the package's front (its public names).
+LAYERS = (("helpers", ("problems.granular.errors", "problems.granular.atomic")),
+          ("model", ("problems.granular.model",)),
+          ("app", ("problems.granular.app",)),
+          ("studies", ("problems.granular.studies",)),
+          ("cli", ("problems.granular.cli", "problems.granular.entry")),
+          ("front", ("problems.granular",)))
+
+
+def layer_of(name: str) -> int | None:
+    """The index in :data:`LAYERS` of module ``name`` (the longest prefix
+    that names it); None outside ``problems.granular``."""
+    best, found = -1, None
+    for index, (_, prefixes) in enumerate(LAYERS):
+        for prefix in prefixes:
+            if _in(prefix)(name) and len(prefix) > best:
+                best, found = len(prefix), index
+    return found
+
+
+def back_imports(graph) -> list[str]:
+    """Every import of ``graph`` from a layer into a higher one, as ``"a
+    (layer) -> b (layer)"``."""
+    bad = []
+    for a, deps in sorted(graph.items()):
+        la = layer_of(a)
+        if la is None:
+            continue
+        for b in sorted(deps):
+            lb = layer_of(b)
+            if lb is not None and lb > la:
+                bad.append(f"{a} ({LAYERS[la][0]}) -> {b} ({LAYERS[lb][0]})")
+    return bad
+
+
+def test_every_module_of_granular_is_in_a_layer():
+    granular = [name for name in GRAPH if _in("problems.granular")(name)]
+    assert granular and all(layer_of(name) is not None for name in granular)
+    assert {LAYERS[layer_of(name)][0] for name in granular} == {name for name, _ in LAYERS}
+
+
 def test_the_layers_of_granular_depend_one_way():
-    """model/ (the equations and their discretisation) imports neither the
-    application nor the studies; the studies use the run path of app/ but
-    not its command line; app/ outside its command line never imports the
-    studies (the command line calls them)."""
-    model, app, cli, studies = (_in(f"problems.granular.{p}")
-                                for p in ("model", "app", "app.cli", "studies"))
-    rules = [("model/ imports app/ or studies/", model, lambda b: app(b) or studies(b)),
-             ("studies/ imports the command line", studies, cli),
-             ("app/ imports studies/ outside the command line",
-              lambda a: app(a) and not cli(a), studies)]
-    for what, source, target in rules:
-        bad = sorted(f"{a} -> {b}" for a, deps in GRAPH.items() if source(a)
-                     for b in deps if target(b))
-        assert not bad, f"{what}: {'; '.join(bad)}"
-    assert any(model(name) for name in GRAPH) and any(studies(name) for name in GRAPH)
+    """model <- app (run path) <- studies <- cli: no module imports a layer
+    above its own (the model neither the application, the studies nor the
+    command line; the run path neither the studies nor the command line; the
+    studies not the command line), lazily or not."""
+    bad = back_imports(GRAPH)
+    assert not bad, f"imports against the layers model <- app <- studies <- cli: {'; '.join(bad)}"
+
+
+def test_a_back_import_is_found(tmp_path):
+    """The checker itself, on a copy of the package's layer folders: one
+    module of each layer importing the next layer up, lazily, is refused."""
+    root = tmp_path / "problems" / "granular"
+    for folder in ("model", "app", "studies", "cli"):
+        (root / folder).mkdir(parents=True)
+        (root / folder / "__init__.py").write_text("")
+    for path in (tmp_path / "problems" / "__init__.py", root / "__init__.py",
+                 root / "errors.py", root / "entry.py"):
+        path.write_text("")
+    (root / "model" / "params.py").write_text("from ..errors import InputError\n")
+    (root / "app" / "config.py").write_text("from ..model import params\n")
+    (root / "studies" / "study.py").write_text("from ..app import config\n")
+    (root / "cli" / "run.py").write_text("from ..studies import study\nfrom .. import entry\n")
+    assert back_imports(import_graph(tmp_path, ("problems",))) == []
+    (root / "model" / "params.py").write_text("def f():\n    from ..app import config\n")
+    (root / "app" / "config.py").write_text("import problems.granular.studies.study\n")
+    (root / "studies" / "study.py").write_text("from ..cli import run\n")
+    assert back_imports(import_graph(tmp_path, ("problems",))) == [
+        "problems.granular.app.config (app) -> problems.granular.studies.study (studies)",
+        "problems.granular.model.params (model) -> problems.granular.app.config (app)",
+        "problems.granular.studies.study (studies) -> problems.granular.cli.run (cli)"]
 
 
 def test_a_cycle_is_found_however_it_is_imported(tmp_path):

@@ -42,7 +42,7 @@ import numpy as np
 import pytest
 
 import problems
-from problems.granular.model import converged as pde
+from problems.granular.studies import converged as pde
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ("README.md", "docs/cli.md")

@@ -21,7 +21,7 @@ import mol
 from problems.granular import ChannelParams, GranularChannel
 from problems.granular.app.solver_tuning import tuned
 from problems.granular.app.runner import build_system, output_times
-from problems.granular.model import converged as pde
+from problems.granular.studies import converged as pde
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The paper's seven angles (docs/model.md).
@@ -327,7 +327,7 @@ def test_studies_onset_figures(onsets):
 def test_readme_smallest_targets():
     """README: the smallest ``--target-error`` accepted at each paper angle, as
     the error model gives it (two digits)."""
-    from problems.granular.model import error_model
+    from problems.granular.app import error_model
 
     doc = " ".join(text("README.md").split())
     m = re.search(r"the smallest target it accepts is (.*?) \(so", doc)
@@ -371,7 +371,7 @@ def test_pde_bench_errors_of_the_product_and_the_coarse_baselines():
     5e-3`` chooses at 28 deg, its unknowns and errors, and the hand-written
     baseline's errors on 0.5 and 0.25 d (the finer ones take a minute)."""
     from benchmarks import handwritten_channel as hc
-    from problems.granular.model import error_model
+    from problems.granular.app import error_model
 
     rows = table("docs/performance/pde_error_bench.md", "| run | grid | unknowns |")
     times = list(pde.TIMES)

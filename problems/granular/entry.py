@@ -75,7 +75,7 @@ def _entry(argv=None) -> int:
         return 0
     import mol
 
-    from .app.cli import main
+    from .cli import main
     from .model.params import ParameterError
 
     debug = "--debug" in argv

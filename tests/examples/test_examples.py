@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from problems.granular.model.converged import from_table
+from problems.granular.studies.converged import from_table
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"

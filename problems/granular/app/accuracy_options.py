@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from ..model import error_model
+from . import error_model
 from ..errors import InputError
 from ..model.params import ChannelParams
 
@@ -126,7 +126,7 @@ BRACKET = ("the run's relative error against the PDE from t = 1 lies in [low, hi
            "space from the grid coarsened by 2 (|d|/31 .. |d|, or |d| + |d2| where the grids "
            "coarsened by 2 and 4 do not converge monotonically), time from rtol x 10 "
            "(|d_t|/21 .. |d_t|); central: the sum of each part's geometric middle "
-           "(docs/accuracy.md; problems/granular/model/error_model.py)")
+           "(docs/accuracy.md; problems/granular/app/error_model.py)")
 
 
 def estimate_record(values: dict, extra: dict, times) -> tuple[dict, dict]:

@@ -17,10 +17,10 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from ..model.observables import OBSERVABLE_NAMES
-from ..model.params import (DEFAULT_BACKEND, DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING,
-                            DEFAULT_DELTA, DEFAULT_EPS, DEFAULT_GROWTH, DEFAULT_SPACING,
-                            DEFAULT_SURFACE_SPACING, DEFAULT_WALL_SPACING, GRID_SIZES,
-                            ChannelParams)
+from ..model.params import (DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING, DEFAULT_DELTA,
+                            DEFAULT_EPS, DEFAULT_GROWTH, DEFAULT_SPACING, DEFAULT_SURFACE_SPACING,
+                            DEFAULT_WALL_SPACING, GRID_SIZES, ChannelParams)
+from .solver_tuning import DEFAULT_BACKEND
 
 #: Output formats a run can write beside run.json.
 FORMATS = ("csv", "netcdf")
@@ -122,8 +122,8 @@ class Numerics:
 
     def with_default_tolerances(self) -> "Numerics":
         """The tolerances not given set to the backend's defaults
-        (:func:`~..model.params.default_tolerances`)."""
-        from ..model.params import default_tolerances
+        (:func:`~.solver_tuning.default_tolerances`)."""
+        from .solver_tuning import default_tolerances
 
         rtol, atol = default_tolerances(self.backend, self.form)
         return dataclasses.replace(self, rtol=rtol if self.rtol is None else self.rtol,

@@ -83,7 +83,7 @@ def _check_error_estimate(config: RunConfig, params, name) -> None:
     has no stored state)."""
     import mol
 
-    from ..model.converged import ERROR_FROM
+    from .converged_table import ERROR_FROM
 
     flag = name("error_estimate", "--error-estimate")
     n = config.numerics

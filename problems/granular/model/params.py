@@ -57,33 +57,6 @@ DEPTH_MAX = 1e12
 #: and the automatic depth overflow.
 MU_W_MIN = 1e-6
 
-#: The default integrator and its tolerances: IDA (BDF) at rtol 1e-4, the
-#: loosest setting whose time error stays below a tenth of the default grid's
-#: space error (docs/accuracy.md "Accuracy against the PDE"); IDA takes fewer steps than
-#: CVODE at loose tolerances and finishes at every paper angle.
-DEFAULT_BACKEND = "ida"
-DEFAULT_RTOL = 1e-4
-DEFAULT_ATOL = 1e-8
-#: Default tolerances per backend where they differ: CVODE and the scipy
-#: integrators keep rtol 1e-6, atol 1e-10, chosen when they failed or crawled
-#: at rtol 1e-4 on the graded grid (CVODE with its saved Jacobian: 8,825 steps
-#: and 10 restarts, then a failure at t = 4.6, at 28 deg; with Newton on the
-#: current Jacobian, its default now, it finishes at rtol 1e-3 to 1e-8:
-#: docs/numerics.md "CVODE through the onset"); PETSc's BDF finishes at 1e-4
-#: like IDA.
-LOOSE_TOLERANCE_BACKENDS = ("ida", "petsc")
-TIGHT_RTOL, TIGHT_ATOL = 1e-6, 1e-10
-
-
-def default_tolerances(backend: str, form: str | None = None) -> tuple[float, float]:
-    """``(rtol, atol)`` a run on ``backend`` (in ``form``, ``"ode"`` or
-    ``"dae"``) uses unless told otherwise; the same for both forms (IDA on
-    the DAE form finishes at every rtol from 1e-4 to 1e-8 at the seven paper
-    angles on the default grid: docs/numerics.md "DAE form")."""
-    if backend in LOOSE_TOLERANCE_BACKENDS:
-        return DEFAULT_RTOL, DEFAULT_ATOL
-    return TIGHT_RTOL, TIGHT_ATOL
-
 #: Default regularisation of the yield (delta, in 1/time units) and of the wall
 #: friction (eps, in velocity units).  Chosen by the measurement recorded in
 #: docs/accuracy.md ("Regularisation"): dividing both by 10 changes no observable by

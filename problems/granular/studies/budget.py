@@ -24,7 +24,8 @@ from mol.accuracy import relative_errors
 
 from ..model.channel import GranularChannel
 from ..app.config import RunConfig
-from ..model.params import DEFAULT_BACKEND, DEFAULT_RTOL, ChannelParams
+from ..app.solver_tuning import DEFAULT_BACKEND, DEFAULT_RTOL
+from ..model.params import ChannelParams
 from ..app.runner import run
 from .study import KEYS
 
@@ -131,7 +132,7 @@ def total_part(params, times, converged) -> dict:
     """The scene as a run makes it (the default integrator and tolerance)
     against the converged solution of the PDE: every source together, from
     t = 1 (:mod:`.converged`)."""
-    from ..model import converged as pde
+    from . import converged as pde
 
     sol = _run(params, times, rtol=DEFAULT_RTOL)
     err = pde.pde_errors({k: sol[k] for k in KEYS}, converged)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from ..app import cost_model as cm
 from ..app.cost_model import unknowns
-from ..model import converged as pde
+from . import converged as pde
 from ..model.params import ChannelParams
 
 #: Computing the converged solution of a scene outside the package's table:

@@ -36,7 +36,7 @@ from mol.accuracy import (Reference, ReferenceCache, WorkPoint, relative_errors,
                           time_reference)
 
 from ..app.solver_tuning import tuned
-from ..model import converged as pde
+from . import converged as pde
 from ..model.channel import GranularChannel
 from ..model.params import ChannelParams
 

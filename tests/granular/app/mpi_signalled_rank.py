@@ -10,7 +10,7 @@ import time
 from problems.granular import entry
 
 if os.environ.get("PMI_RANK") == "1":
-    from problems.granular.app import cli     # the command the entry point calls
+    from problems.granular import cli     # the command the entry point calls
 
     real = cli.main
 

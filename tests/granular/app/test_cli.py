@@ -189,7 +189,7 @@ def test_graded_sizes_with_a_uniform_grid_are_said_to_be_unused(tmp_path, capsys
 
 
 def test_the_command_line_is_consistent_across_subcommands():
-    from problems.granular.app.cli.arguments import build_parser
+    from problems.granular.cli.arguments import build_parser
 
     parser = build_parser()
     for name, sub in parser.subcommands.items():

@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from problems.granular.model import converged as pde
+from problems.granular.studies import converged as pde
 from problems.granular.cli import main
 
 T_END = 20.0
@@ -94,7 +94,7 @@ def test_a_run_with_a_target_error_meets_it(tmp_path, angle, capsys):
 
 
 def test_a_coarser_target_takes_a_cheaper_grid():
-    from problems.granular.model import error_model
+    from problems.granular.app import error_model
 
     loose, tight = error_model.choose(28.0, 1e-2), error_model.choose(28.0, 1e-3)
     assert loose.refine < tight.refine or loose.rtol > tight.rtol

@@ -10,7 +10,7 @@ import numpy as np
 
 import mol
 from problems.granular import ChannelParams, GranularChannel
-from problems.granular.model.params import DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_RTOL
+from problems.granular.app.solver_tuning import DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_RTOL
 
 
 def _converged():

@@ -4,7 +4,7 @@ error estimate of a run.
 **The model** (``data/error_model.json``, made by ``scripts/error_model.py``):
 at each of the paper's angles and each refinement R in :data:`FACTORS` of the
 default grid, Vs(t) and Q(t) by IDA at rtol :data:`SPACE_RTOL` and at each
-rtol of :data:`RTOLS`.  Against the converged solution (:mod:`.converged`)
+rtol of :data:`RTOLS`.  Against the converged solution (:mod:`.converged_table`)
 they give, per observable, the grid's *space* error (the tight run) and the
 *time* error of each rtol (against the tight run on the same grid), each the
 largest relative error over the output times from t = 1.
@@ -58,7 +58,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import converged as pde
+from . import converged_table as pde
 
 #: Refinements of the default grid in the model.
 FACTORS = (0.5, 0.7, 1.0, 1.4, 2.0)

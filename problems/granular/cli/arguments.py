@@ -12,17 +12,17 @@ import re
 
 import mol
 
-from ..config import FIELD_OF, RunConfig, from_inputs
-from ...errors import InputError
-from ...model.observables import OBSERVABLE_NAMES
-from ..options import parse_option
-from ..output_folder import path_type
-from ...model.params import (DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_BED_SPACING,
-                             DEFAULT_CENTRE_SPACING, DEFAULT_DELTA, DEFAULT_EPS, DEFAULT_GROWTH,
-                             DEFAULT_RTOL, DEFAULT_SPACING, DEFAULT_SURFACE_SPACING,
-                             DEFAULT_WALL_SPACING)
-from ..config import FORMATS
-from ..scene import SceneError, read_scene
+from ..app.config import FIELD_OF, RunConfig, from_inputs
+from ..errors import InputError
+from ..model.observables import OBSERVABLE_NAMES
+from ..app.options import parse_option
+from ..app.output_folder import path_type
+from ..model.params import (DEFAULT_BED_SPACING, DEFAULT_CENTRE_SPACING, DEFAULT_DELTA,
+                            DEFAULT_EPS, DEFAULT_GROWTH, DEFAULT_SPACING, DEFAULT_SURFACE_SPACING,
+                            DEFAULT_WALL_SPACING)
+from ..app.solver_tuning import DEFAULT_ATOL, DEFAULT_BACKEND, DEFAULT_RTOL
+from ..app.config import FORMATS
+from ..app.scene import SceneError, read_scene
 
 #: ``--depth auto``: given, and automatic (``None`` would read as not given).
 AUTO = "auto"

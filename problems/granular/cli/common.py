@@ -9,10 +9,10 @@ from contextlib import contextmanager
 import mol
 from mol.accuracy import ReferenceCache
 
-from ...errors import InputError
-from ...studies import study
-from ..output_folder import check_target
-from ..validate import check_params
+from ..errors import InputError
+from ..studies import study
+from ..app.output_folder import check_target
+from ..app.validate import check_params
 from .arguments import config_of
 
 ADAPTIVE_METHODS = tuple(m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS)

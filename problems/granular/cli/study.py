@@ -8,15 +8,15 @@ import sys
 import mol
 from mol.accuracy import plot, write_json
 
-from ..provenance import generated_by
-from ...errors import InputError
-from ...model import converged as pde
-from ...studies import study, study_report
-from ..output_folder import LOG_NAME, claim_out, folder_label, record_of
-from ..runner import _versions
-from ..run_command import Aborted
-from ..size_guard import check_size
-from ..solver_log import SolverLog, petsc_of_methods
+from ..app.provenance import generated_by
+from ..errors import InputError
+from ..studies import converged as pde
+from ..studies import study, study_report
+from ..app.output_folder import LOG_NAME, claim_out, folder_label, record_of
+from ..app.runner import _versions
+from ..app.run_command import Aborted
+from ..app.size_guard import check_size
+from ..app.solver_log import SolverLog, petsc_of_methods
 from .common import cache_of, cache_writes, check_adaptive, checked_scene
 
 #: The files the command writes into its --out folder (what --overwrite replaces).
@@ -78,8 +78,8 @@ def study_command(args, command) -> int:
 
 def _study(args, t_end, command, params, specs, adaptive, fixed, tolerances, dts, cache,
            folder) -> int:
-    from ...studies import durations
-    from ..long_run import Progress, RowSignals, announce, exit_of, interrupted_words
+    from ..studies import durations
+    from ..app.long_run import Progress, RowSignals, announce, exit_of, interrupted_words
 
     out = folder.path
     times = study.study_times(t_end)
@@ -150,7 +150,7 @@ def _interrupted(args, command, params, grids, rows, converged, times, folder, s
                  planned) -> int:
     """The tables of the runs that finished before ``signum``, marked as
     interrupted; nothing is written when none had."""
-    from ..long_run import exit_of, interrupted_words
+    from ..app.long_run import exit_of, interrupted_words
 
     what = interrupted_words(signum)
     if not rows:

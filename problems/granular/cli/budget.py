@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 import sys
 
-from ...model import converged as pde
-from ...studies import budget, study
-from ..output_folder import LOG_NAME, claim_out, folder_label, record_of
-from ..runner import _jsonable, _versions
-from ..solver_log import SolverLog
+from ..studies import converged as pde
+from ..studies import budget, study
+from ..app.output_folder import LOG_NAME, claim_out, folder_label, record_of
+from ..app.runner import _jsonable, _versions
+from ..app.solver_log import SolverLog
 from .common import cache_of, cache_writes, checked_scene
 
 #: The files the command writes into its --out folder (what --overwrite replaces).
@@ -28,8 +28,8 @@ def budget_command(args, command) -> int:
 
 
 def _budget(args, t_end, command, params, cache, folder) -> int:
-    from ...studies import durations
-    from ..long_run import Progress, RowSignals, announce, exit_of, interrupted_words
+    from ..studies import durations
+    from ..app.long_run import Progress, RowSignals, announce, exit_of, interrupted_words
 
     out = folder.path
     times = study.study_times(t_end)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from ..scene import read_scene, shipped_scenes
+from ..app.scene import read_scene, shipped_scenes
 
 
 def scenes_command(args, command=None) -> int:

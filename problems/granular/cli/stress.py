@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import sys
 
-from ..provenance import generated_by
-from ...errors import InputError
-from ...studies import stress
-from ...studies.stress_report import STRESS_FILES, regularisation_convergence, run_suite, write
-from ..output_folder import LOG_NAME, claim_out, record_of
-from ..solver_log import SolverLog
+from ..app.provenance import generated_by
+from ..errors import InputError
+from ..studies import stress
+from ..studies.stress_report import STRESS_FILES, regularisation_convergence, run_suite, write
+from ..app.output_folder import LOG_NAME, claim_out, record_of
+from ..app.solver_log import SolverLog
 
 
 def stress_command(args, command) -> int:
@@ -36,9 +36,9 @@ def stress_command(args, command) -> int:
 
 
 def _stress(args, command, cases, methods, folder) -> int:
-    from ...studies import durations
-    from ...studies import stress_report
-    from ..long_run import Progress, RowSignals, announce, exit_of, interrupted_words
+    from ..studies import durations
+    from ..studies import stress_report
+    from ..app.long_run import Progress, RowSignals, announce, exit_of, interrupted_words
 
     estimate, row_seconds, _ = durations.stress(cases, methods, args.jobs)
     progress = Progress(row_seconds, quiet=args.quiet)

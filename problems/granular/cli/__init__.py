@@ -1,6 +1,10 @@
 """The ``granular-flow`` command line: one module per subcommand (``run``,
 ``sweep``, ``reference``, ``study``, ``budget``, ``reproduce``, ``stress``,
-``scenes``), the parser in :mod:`.arguments`.
+``scenes``), the parser in :mod:`.arguments`.  The top layer of the
+application: it calls the run path (:mod:`..app`) and the studies
+(:mod:`..studies`), and neither imports it.  ``python -m
+problems.granular.cli`` is the ``granular-flow`` program
+(:mod:`.__main__`, :func:`problems.granular.entry.entry`).
 
 Exit status: 0 done, 1 the integration failed (partial outputs are written and
 say so), 2 bad input (nothing is written).
@@ -9,9 +13,9 @@ from __future__ import annotations
 
 import sys
 
-from ...errors import InputError
+from ..errors import InputError
 from .arguments import PAPER_ANGLES, build_parser
-from ..ranks import mpi_launch, refusal
+from ..app.ranks import mpi_launch, refusal
 from .run import check_inputs
 
 __all__ = ["PAPER_ANGLES", "InputError", "build_parser", "check_inputs", "main", "mpi_launch"]

@@ -1,4 +1,7 @@
-"""The converged solution of the channel PDE and errors against it.
+"""The converged solution of the channel PDE and errors against it: how it
+is computed, and its computation where the package's table
+(:mod:`problems.granular.app.converged_table`, whose names this module
+also gives) has no entry.
 
 Two independent estimates of Vs(t), Q(t) and h(t), from two grid families
 that refine differently, are combined:
@@ -36,28 +39,19 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq
 
+from ..app.converged_table import (ANGLES, ERROR_FROM, KEYS, PACKAGE_DIR, TIMES,  # noqa: F401
+                                   Converged, _default_scene, from_table, pde_errors, stored)
 from ..atomic import write_text_atomically
-from .params import ChannelParams
+from ..model.params import ChannelParams
 
-#: The folder of the package ``problems.granular`` (its ``data/``).
-PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
-#: Output times of the stored converged solution (sqrt(d/g)).
-TIMES = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 150.0, 200.0)
-#: The paper's seven angles, where the package stores the converged solution.
-ANGLES = (26.1, 27.03, 28.0, 28.85, 29.5, 31.2, 32.15)
 #: The three refinement factors of the reference family.
 FACTORS = (2.0, 3.0, 4.0)
-#: Errors against the PDE are taken over the output times from this one on.
-ERROR_FROM = 1.0
-KEYS = ("Vs", "Q", "h")
 FAMILY = ("spacing 0.25/r, surface 0.05/r, wall 0.05/r, centre 0.5/r, bed 1/r d, "
           "growth 1.1^(1/r), layer 1.5 z_c + 2 d")
 INTEGRATOR = {"method": "ida", "rtol": 1e-6, "atol": 1e-10}
@@ -71,26 +65,6 @@ METHOD = ("the mean of two estimates (Richardson extrapolation over three grids 
           "by the linear change from delta = eps to a tenth of them; uncertainty the larger of "
           "half their difference and the extrapolation's margin, plus a quarter of the "
           "regularisation correction")
-
-
-@dataclass(frozen=True)
-class Converged:
-    """The converged Vs, Q, h at ``times`` with their absolute uncertainty
-    (velocity in sqrt(g d), Q in d sqrt(g d), h in d)."""
-
-    angle_deg: float
-    times: np.ndarray
-    values: dict
-    uncertainty: dict
-    source: str
-
-    def __getitem__(self, key: str) -> np.ndarray:
-        return self.values[key]
-
-    def relative_uncertainty(self, key: str, since: float = ERROR_FROM) -> float:
-        """Largest relative uncertainty of ``key`` over the times from ``since``."""
-        sel = self.times >= since
-        return float(np.max(self.uncertainty[key][sel] / np.abs(self.values[key][sel])))
 
 
 def family(angle_deg: float, r: float, base: ChannelParams | None = None) -> ChannelParams:
@@ -186,42 +160,8 @@ def run_family_grid(params: ChannelParams, times, integrator: dict | None = None
             **{k: [float(v) for v in sol[k]] for k in KEYS}}
 
 
-@lru_cache(maxsize=1)
-def stored() -> dict:
-    """The package's table (``data/converged.json``)."""
-    text = (PACKAGE_DIR / "data" / "converged.json").read_text()
-    return json.loads(text)
-
-
 #: The fields of ChannelParams that are the model (not the grid).
 _MODEL = ("width", "depth", "mu_s", "mu_2", "I0", "phi", "mu_w", "delta", "eps", "full_channel")
-
-
-def _default_scene(params: ChannelParams) -> bool:
-    """True when ``params`` differs from the default scene at its angle only
-    in the grid and the integration (the stored table is for the default
-    scene)."""
-    grid = ("ny", "nz", "spacing", "surface_spacing", "wall_spacing", "centre_spacing",
-            "bed_spacing", "growth", "layer")
-    base = ChannelParams(params.angle_deg)
-    return all(getattr(params, f) == getattr(base, f) for f in params.__dataclass_fields__
-               if f not in grid + ("extra",))
-
-
-def from_table(angle_deg: float, times) -> Converged | None:
-    """The stored converged solution at ``times``, or None when the angle
-    or one of the times is not in the table."""
-    data = stored()
-    entry = data["angles"].get(f"{angle_deg:g}")
-    table_t = np.array(data["t"])
-    idx = [int(np.flatnonzero(np.isclose(table_t, t, rtol=0, atol=1e-12))[0])
-           if np.isclose(table_t, t, rtol=0, atol=1e-12).any() else -1 for t in times]
-    if entry is None or -1 in idx:
-        return None
-    return Converged(angle_deg=angle_deg, times=np.asarray(times, float),
-                     values={k: np.asarray(entry[k])[idx] for k in KEYS},
-                     uncertainty={k: np.asarray(entry[f"{k}_uncertainty"])[idx] for k in KEYS},
-                     source="the package's table (data/converged.json)")
 
 
 def converged(params: ChannelParams, times, cache: Path | None = None,
@@ -282,12 +222,3 @@ def _cache_key(params: ChannelParams, times, integrator: dict | None = None) -> 
     text = json.dumps({"scene": params.describe(), "times": [float(t) for t in times],
                        "integrator": integrator or INTEGRATOR}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
-
-
-def pde_errors(values: dict, reference: Converged, since: float = ERROR_FROM,
-               keys=("Vs", "Q")) -> dict:
-    """Largest relative error of each observable in ``values`` (arrays at
-    ``reference.times``) over the times from ``since``."""
-    sel = reference.times >= since
-    return {k: float(np.max(np.abs(np.asarray(values[k], float)[sel] / reference[k][sel] - 1)))
-            for k in keys}

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from problems.granular.model import error_model
+from problems.granular.app import error_model
 
 #: The angles whose estimate runs are stored (data/error_estimate.json).
 ANGLES = (26.1, 28.0, 29.5, 31.2)

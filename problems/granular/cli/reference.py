@@ -2,8 +2,8 @@
 references of a scene (times in sqrt(d/g))."""
 from __future__ import annotations
 
-from ...studies import study
-from ..solver_log import SolverLog
+from ..studies import study
+from ..app.solver_log import SolverLog
 from .common import cache_of, cache_writes, checked_scene
 
 

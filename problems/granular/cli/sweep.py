@@ -10,7 +10,7 @@ from .run import check_inputs
 def sweep_command(args, command: list[str]) -> int:
     """Check every angle, then run them (:func:`~..sweep_run.run_sweep`);
     raises :class:`InputError` before anything is written."""
-    from ..sweep_run import run_sweep
+    from ..app.sweep_run import run_sweep
 
     checked = check_inputs(args)
     return run_sweep(checked, args.out, args.overwrite, args.jobs, command,

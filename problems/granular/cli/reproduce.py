@@ -6,11 +6,11 @@ import json
 import math
 import sys
 
-from ..provenance import generated_by
-from ...errors import InputError
-from ..output_folder import LOG_NAME, claim_out, record_of
-from ..runner import _versions
-from ..solver_log import SolverLog
+from ..app.provenance import generated_by
+from ..errors import InputError
+from ..app.output_folder import LOG_NAME, claim_out, record_of
+from ..app.runner import _versions
+from ..app.solver_log import SolverLog
 from .common import check_adaptive
 
 
@@ -25,7 +25,7 @@ REPRODUCE_FILES = (REPRODUCE_RECORD, "paper_claims.md", *(f"{f}.png" for f in FI
 
 
 def reproduce_command(args, command) -> int:
-    from ...studies import reproduce
+    from ..studies import reproduce
 
     check_adaptive("--backend", args.backend)
     if args.spacing is not None:
@@ -41,8 +41,8 @@ def reproduce_command(args, command) -> int:
 
 
 def _reproduce(args, command, spacing, folder) -> int:
-    from ...studies import durations, reproduce
-    from ..long_run import Progress, RowSignals, announce, exit_of, interrupted_words
+    from ..studies import durations, reproduce
+    from ..app.long_run import Progress, RowSignals, announce, exit_of, interrupted_words
 
     estimate, rows = durations.reproduce(spacing, args.backend)
     progress = Progress(rows, quiet=args.quiet, what="angle")
@@ -95,8 +95,8 @@ def _reproduce(args, command, spacing, folder) -> int:
 
 
 def _write_reproduce(args, command, spacing, runs, tmp) -> list:
-    from ...studies import reproduce
-    from ...studies.reproduce_plots import all_figures
+    from ..studies import reproduce
+    from ..studies.reproduce_plots import all_figures
 
     figures = all_figures(runs, tmp)
     items = reproduce.claims(runs)

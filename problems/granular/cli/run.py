@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import sys
 
-from ...errors import InputError
-from .. import ranks
-from ..output_folder import claim_out, folder_label
-from ..solver_log import SolverLog
-from ..validate import Checked, check_run
+from ..errors import InputError
+from ..app import ranks
+from ..app.output_folder import claim_out, folder_label
+from ..app.solver_log import SolverLog
+from ..app.validate import Checked, check_run
 from .arguments import config_of
 
 
@@ -33,10 +33,10 @@ def check_inputs(args) -> Checked:
 def run_command(args, command: list[str]) -> int:
     """Check, claim the folder, run; raises :class:`InputError` before
     anything is written."""
-    from ..run_command import exit_status_of, report_run, run_one
+    from ..app.run_command import exit_status_of, report_run, run_one
 
-    from ..initial import check_outside
-    from ..output_folder import RUN_RECORD, run_files
+    from ..app.initial import check_outside
+    from ..app.output_folder import RUN_RECORD, run_files
 
     checked = check_inputs(args)
     config = checked.config
@@ -50,7 +50,7 @@ def run_command(args, command: list[str]) -> int:
             config.output.plot_format), record=RUN_RECORD,
             default=config.name or f"theta_{folder_label(config.inclination.angle)}")
         if ranks.mpi_launch()[1] > 1:
-            from ..rank_guard import start
+            from ..app.rank_guard import start
 
             # a rank killed outright takes rank 0 with it: the watcher then
             # finishes run.json and removes the lock (rank_guard's docstring)
