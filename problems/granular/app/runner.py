@@ -60,7 +60,7 @@ class Progress:
 
 @dataclass
 class RunOutputs:
-    """What a run's ``run.nc`` is built from (:func:`.outputs.dataset`): the
+    """What a run's ``run.nc`` is built from (:func:`.run_cf.dataset`): the
     output times ``t`` (sqrt(d/g)), the observables (and end series) at
     them, the grid, the fields ``V(y, z)`` kept at ``field_t``, and the
     record ``run.json`` holds."""
@@ -112,7 +112,7 @@ class RunResult:
             :func:`problems.granular.run`) has no scene: the dataset is then
             built from the solution, without the scene's attributes.
         """
-        from .outputs import dataset
+        from .run_cf import dataset
 
         o = self.outputs
         if o is None:

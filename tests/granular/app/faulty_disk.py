@@ -6,8 +6,9 @@
 the ``FAULT_OPEN``-th time it is opened for writing (default 1), its
 ``FAULT_WRITE``-th write (default 1) raises ``OSError(ENOSPC)`` after half of
 its bytes went to the disk, as a full disk does.  ``run.nc`` and ``sweep.nc``,
-which the NetCDF library writes itself, fail in ``to_netcdf`` after a partial
-file as that library fails on a full disk ("NetCDF: HDF error")."""
+which the NetCDF library writes itself, fail after a partial file as that
+library fails on a full disk ("NetCDF: HDF error"): ``run.nc`` in
+``netCDF4.Dataset``, ``sweep.nc`` in ``xarray.Dataset.to_netcdf``."""
 import builtins
 import errno
 import io
@@ -89,6 +90,19 @@ if NAME:
 
         xr.Dataset.to_netcdf = _to_netcdf
         atomic.NEARLY_FULL_BYTES = 1 << 62      # the library's error is read as a full disk
+    if NAME == "run.nc":        # xarray itself needs netCDF4.Dataset to stay the class
+        import netCDF4
+
+        real_nc_dataset = netCDF4.Dataset
+
+        def _nc_dataset(filename, mode="r", *args, **kwargs):
+            if mode != "r" and _is_target(filename):
+                with _real_open(filename, "wb") as fh:
+                    fh.write(b"\x89HDF partial")
+                raise RuntimeError("NetCDF: HDF error")
+            return real_nc_dataset(filename, mode, *args, **kwargs)
+
+        netCDF4.Dataset = _nc_dataset
 
 if __name__ == "__main__":
     from problems.granular.entry import entry
