@@ -151,17 +151,18 @@ def test_a_full_disk_while_run_nc_is_written_is_said_with_the_path_and_recorded(
     disk ("NetCDF: HDF error", injected at that write, with free space below
     the full-disk mark): exit 2 naming the file and the cause, run.json says
     failed and why, and no temporary is left."""
-    import xarray as xr
+    import netCDF4
 
     from problems.granular import atomic
     from problems.granular.entry import entry
 
-    def full(self, path, *args, **kwargs):
+    def full(path, *args, **kwargs):
         with open(path, "wb") as fh:
             fh.write(b"\x89HDF partial")
         raise RuntimeError("NetCDF: HDF error")
 
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", full)
+    # run.nc is written through the NetCDF library itself (netCDF4.Dataset)
+    monkeypatch.setattr(netCDF4, "Dataset", full)
     monkeypatch.setattr(atomic, "NEARLY_FULL_BYTES", 1 << 62)
     out = tmp_path / "r"
     assert entry(BASE + ["--out", str(out)]) == 2
