@@ -9,6 +9,7 @@ import scipy.sparse as sp
 
 import mol
 from mol import FluxJacobian, Grid2D, SparsityPattern, fd_jacobian
+from problems.verification.tolerance import Decay
 
 
 def test_box_stencil_pattern_counts_and_bandwidth():
@@ -50,25 +51,8 @@ def test_flux_jacobian_of_a_nonlinear_diffusion_matches_fd():
     np.testing.assert_allclose(values, fd_jacobian(r, u, pat), rtol=1e-8, atol=1e-8)
 
 
-class _Decay(mol.SemiDiscreteSystem):
-    """du/dt = -k u, u(0) = 1, observable u[0]: exact exp(-k t)."""
-
-    def __init__(self, k=(1.0, 10.0, 1000.0)):
-        self.k = np.array(k)
-        self.n = self.k.size
-        self.pattern = SparsityPattern.from_coo(self.n, np.arange(self.n), np.arange(self.n))
-
-    def rhs(self, t, u):
-        return -self.k * u
-
-    def jacobian(self, t, u):
-        return -self.k.copy()
-
-    def initial_state(self):
-        return np.ones(self.n)
-
-    def observables(self, t, u):
-        return {"u": np.array(u)}
+#: du/dt = -k u, u(0) = 1, observable u: exact exp(-k t) (the verification problem).
+_Decay = Decay
 
 
 @pytest.mark.parametrize("method", [m for m in mol.METHODS if m not in mol.FIXED_STEP_METHODS])
