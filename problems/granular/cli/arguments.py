@@ -320,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--fixed", nargs="*", default=None, metavar="METHOD",
                        help="fixed-step methods (default: beuler bdf2 trbdf2 cn euler rk4)")
     study.add_argument("--tolerances", type=float, nargs="+", default=None, metavar="RTOL",
-                       help="rtol ladder of the adaptive methods (default 1e-3 ... 1e-10; atol = 1e-4 rtol)")
+                       help="rtol ladder of the adaptive methods (default 1e-3 ... 1e-10; atol = min(1e-4 rtol, 1e-8))")
     study.add_argument("--dts", type=float, nargs="+", default=None, metavar="DT",
                        help="step ladder of the fixed-step methods (default 0.2 0.1 0.05 0.025 0.0125)")
     study.add_argument("--grids", nargs="+", default=None, metavar="GRID",

@@ -35,6 +35,7 @@ import mol
 from mol.accuracy import (Reference, ReferenceCache, WorkPoint, relative_errors,
                           time_reference)
 
+from ..app.error_model import atol_of
 from ..app.solver_tuning import tuned
 from . import converged as pde
 from ..model.channel import GranularChannel
@@ -46,6 +47,13 @@ KEYS = ("Vs", "Q")
 #: against a decade looser.
 REFERENCE_RTOL = 1e-11
 REFERENCE_ATOL = 1e-15
+#: CVODE's options for the references: its saved Jacobian (direct band
+#: solver, a Jacobian every few dozen steps).  At the references' tight
+#: tolerances its Newton converges as well as on the current Jacobian (CVODE's
+#: default, needed at loose ones) and costs a third: 28 deg, default grid,
+#: rtol 1e-9, atol 1e-13, t = 0..200: 3,640 steps in 3.0 s against 3,591 in
+#: 10.6 s, Vs(200) equal to 5e-9.
+REFERENCE_OPTIONS = {"jacobian": "saved"}
 #: Tolerance ladder of the adaptive methods and step ladder of the fixed-step ones.
 TOLERANCES = tuple(10.0 ** -k for k in range(3, 11))
 STEPS = (0.2, 0.1, 0.05, 0.025, 0.0125)
@@ -125,7 +133,7 @@ def get_time_reference(params: ChannelParams, times, cache: ReferenceCache,
     definition = _definition(params, times, "time", rtol=rtol, atol=atol)
     return cache.get(definition, lambda: time_reference(
         lambda: GranularChannel(params), times, KEYS, rtol=10 * rtol, atol=10 * atol,
-        **tuned("cvode")))
+        **tuned("cvode", REFERENCE_OPTIONS)))
 
 
 def refined(params: ChannelParams) -> ChannelParams:
@@ -143,7 +151,7 @@ def get_refinement_reference(params: ChannelParams, times, cache: ReferenceCache
     def compute() -> Reference:
         base, _ = get_time_reference(params, times, cache)
         sol = mol.solve(GranularChannel(fine), times, rtol=rtol, atol=rtol * 1e-4,
-                        **tuned("cvode"))
+                        **tuned("cvode", REFERENCE_OPTIONS))
         if not sol.success:
             raise RuntimeError(f"the refinement reference failed: {sol.message}")
         return Reference(
@@ -285,8 +293,12 @@ def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, 
             _, extra = method_options(spec)
             for rtol in tolerances:
                 # the method's own options win over the study's step limit
+                # atol = 1e-4 rtol, at most the command line's bound below the
+                # creep scale: above it (1e-7 at rtol 1e-3) the creeping cells are
+                # not resolved and CVODE crawls (x0.5, 28 deg: 20,000 steps to
+                # t = 35.8, against 362 steps to t = 200 at 1e-8)
                 settings.append((spec, f"rtol={rtol:.0e}", {
-                    "rtol": rtol, "atol": rtol * 1e-4, "max_steps": ADAPTIVE_MAX_STEPS,
+                    "rtol": rtol, "atol": atol_of(rtol), "max_steps": ADAPTIVE_MAX_STEPS,
                     **extra}))
         for method in fixed:
             for dt in steps:

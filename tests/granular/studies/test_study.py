@@ -222,3 +222,24 @@ def test_bad_backend_options_of_a_study_method_exit_2(tmp_path, monkeypatch, cap
     err = capsys.readouterr().err
     assert "--methods" in err and says in err
     assert os.listdir(tmp_path) == []
+
+
+def test_study_caps_atol_at_the_command_lines_bound(tmp_path):
+    """At rtol 1e-3 the study's atol is 1e-8 (min(1e-4 rtol, 1e-8), the bound
+    ``run`` allows, below the creep scale), not 1e-7: its row takes the steps
+    of a direct solve at atol 1e-8, which differ from those at 1e-7."""
+    import mol
+    from problems.granular.app.solver_tuning import tuned
+    from problems.granular.model.channel import GranularChannel
+
+    out = tmp_path / "study"
+    assert main(["study", "--angle", "28", "--out", str(out), "--cache", str(tmp_path / "c"),
+                 "--methods", "cvode", "--tolerances", "1e-3", "--fixed", "--grids", "x1",
+                 "--repeats", "1", "--quiet"] + TINY) == 0
+    (row,) = csv.DictReader(open(out / "work_precision.csv"))
+    params = ChannelParams(angle_deg=28.0, ny=4, nz=20)
+    steps = {atol: mol.solve(GranularChannel(params), study_times(10.0), method="cvode",
+                             rtol=1e-3, atol=atol, max_steps=20_000,
+                             **tuned("cvode")).stats.n_steps for atol in (1e-8, 1e-7)}
+    assert steps[1e-8] != steps[1e-7]
+    assert int(row["steps"]) == steps[1e-8]
