@@ -18,6 +18,7 @@ import numpy as np
 import xarray as xr
 
 import problems.granular as granular
+from problems.granular.app.run_cf import no_fill
 
 
 def main(quick: bool, out: Path) -> xr.Dataset:
@@ -41,7 +42,9 @@ def main(quick: bool, out: Path) -> xr.Dataset:
     out.mkdir(parents=True, exist_ok=True)
     if (out / "sweep.nc").exists():      # never a file this script did not write
         raise FileExistsError(f"{out / 'sweep.nc'} exists: give a new folder")
-    sweep.to_netcdf(out / "sweep.nc")
+    # CF: coordinates and cell bounds carry no fill value (xarray's default
+    # encoding gives every float variable one)
+    sweep.to_netcdf(out / "sweep.nc", encoding=no_fill(sweep))
     final = sweep["Vs"].isel(time=-1)
     for angle, vs, verdict in zip(angles, final.values, sweep["verdict"].values):
         print(f"theta = {angle:g} deg: Vs(t_end) = {vs:.4g} sqrt(g d); {verdict}")

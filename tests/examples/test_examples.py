@@ -103,6 +103,9 @@ def _check_sweep_dataset(out: str, folder: Path) -> None:
     assert ds["Vs"].attrs["scale_factor"] == pytest.approx(0.0721, rel=1e-3)
     assert "angle = 28.0" in str(ds["scene"].sel(angle=28.0).values)
     assert ds["verdict"].dims == ("angle",)
+    # CF: no coordinate (nor cell bound) has a fill value
+    for name in set(ds.coords) | {"z_bounds", "y_bounds"}:
+        assert "_FillValue" not in ds[name].attrs, name
     printed = {float(a): float(v) for a, v in
                re.findall(r"theta = (\S+) deg: Vs\(t_end\) = (\S+) sqrt\(g d\)", out)}
     assert printed.keys() == {27.0, 28.0, 29.0}

@@ -106,8 +106,12 @@ class RunResult:
             d; ``field_time`` with fields), the observables (``Vs``, ``Q``,
             ``h``, ``lambda`` over ``time``; the profiles over ``time, z``;
             ``z_front`` over ``time, y``), the cell faces, ``V`` when fields
-            were kept, each with ``units``, ``long_name``, ``si_scale`` and
-            ``si_units``; the scene and provenance as global attributes.
+            were kept. The values are in the model's units (d, sqrt(d/g),
+            sqrt(g d)); each variable's ``units`` attribute is the SI unit
+            and its ``scale_factor`` the model unit in it (so that a reader
+            of ``run.nc`` that applies CF scaling gets SI values), with
+            ``long_name`` and a ``comment`` saying so; the scene and
+            provenance as global attributes.
             A result of :func:`run` alone (not through
             :func:`problems.granular.run`) has no scene: the dataset is then
             built from the solution, without the scene's attributes.
