@@ -390,10 +390,23 @@ def _joined(parts, keep_fields: bool) -> Solution:
                         reason=last.stats.reason,
                         not_reported={k: v for p in parts for k, v in p.stats.not_reported.items()})
     return Solution(t=t, observables=observables, fields=fields, success=last.success,
-                    status=last.status, message=last.message, stats=stats, method=last.method,
+                    status=last.status, message=_joined_message(parts), stats=stats,
+                    method=last.method,
                     options=last.options, t_fail=last.t_fail, last_step=last.last_step,
                     u_final=last.u_final, info={**last.info, "segments": len(parts), **_restarts(parts)},
                     grid=last.grid, observable_dims=last.observable_dims)
+
+
+def _joined_message(parts) -> str:
+    """The last segment's message, and the restarts of the segments before it
+    (each segment's message names only its own)."""
+    earlier = [t for p in parts[:-1] for t in p.info.get("restarts", [])]
+    if not earlier:
+        return parts[-1].message
+    many = "s" * (len(earlier) > 1)
+    at = ", ".join(f"{t:.4g}" for t in earlier)
+    return (f"{parts[-1].message} (segments before the last: {len(earlier)} restart{many} "
+            f"after failed steps, at t = {at})")
 
 
 def _restarts(parts) -> dict:

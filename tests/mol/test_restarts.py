@@ -178,6 +178,11 @@ def test_a_piecewise_solve_reports_the_restarts_of_every_segment():
     assert joined.success, joined.message
     assert joined.info["segments"] == 2
     assert joined.info["restarts"] == first.info["restarts"] + second.info["restarts"]
+    # the message names the first segment's restarts too, not only the last one's
+    n_first = len(first.info["restarts"])
+    assert f"segments before the last: {n_first} restart" in joined.message
+    for t in first.info["restarts"] + second.info["restarts"]:
+        assert f"{t:.4g}" in joined.message
     plain = mol.solve(GranularChannel(params), RESTART_TIMES, method="cvode", rtol=RTOL,
                       atol=1e-10)
     for key in ("Vs", "Q"):
