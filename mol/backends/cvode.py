@@ -56,6 +56,7 @@ OPTIONS = {
     "nthreads": 1,           # SuperLU_MT threads
     "linear_solver": "auto",  # "auto", "band" or "sparse" (see mol.backends.sundials)
     "band_max_unknowns": sundials.BAND_MAX_UNKNOWNS,
+    "band_max_bytes": sundials.BAND_MAX_BYTES,  # the direct band's dense template (saved Jacobian)
     "max_restarts": 10,      # restarts from the last accepted step after a failed step (sundials.drive)
     "jacobian": "current",   # "current" (at each Newton iterate) or "saved" (CVODE's own reuse)
     "krylov_dim": 5,         # GMRES basis size for "current" (one iteration is the rule)

@@ -46,14 +46,13 @@ OPTIONS = {
     "calc_ic": "auto",       # "auto", "always" or "never"
     "linear_solver": "auto",  # "auto", "band", "sparse" (as for CVODE) or "band-gmres"
     "band_max_unknowns": sundials.BAND_MAX_UNKNOWNS,
-    "band_max_bytes": sundials.BAND_MAX_BYTES,  # band-gmres: its compact band LU
+    "band_max_bytes": sundials.BAND_MAX_BYTES,  # band: its dense template; band-gmres: its band LU
 }
 CALC_IC = ("auto", "always", "never")
 #: Allowed values of every option (:mod:`mol.option_specs`), as for CVODE;
 #: times in the system's time unit.
 OPTION_SPECS = {**sundials.option_specs("IDA"), "calc_ic": Choice(*CALC_IC),
-                "linear_solver": Choice(*sundials.IDA_LINEAR_SOLVERS),
-                "band_max_bytes": Integer(1)}
+                "linear_solver": Choice(*sundials.IDA_LINEAR_SOLVERS)}
 
 
 tolerance_meaning = sundials.tolerance_meaning

@@ -10,7 +10,9 @@ on the grids of docs/performance.md ("Speed", with the figures and their
 dates): SuperLU_MT redoes its column ordering at every factorisation.
 scikit-sundae hands a band Jacobian over as a dense ``n x n`` array, so band
 costs ``8 n^2`` bytes (288 MB at the default limit of 6,000 unknowns); hence
-the limit.  IDA has a third choice without that array, ``band-gmres``:
+the limit, and a byte bound ``band_max_bytes`` on that array, also when
+``band`` is asked for by name (1 GiB by default: 11,585 unknowns).  IDA has
+a third choice without that array, ``band-gmres``:
 SUNDIALS' GMRES preconditioned by LAPACK's band LU of the iteration matrix
 itself (:func:`band_preconditioned`), in compact band storage, so that one or
 two Krylov iterations solve it; its only limit is a byte bound on that
@@ -43,7 +45,9 @@ IDA_LINEAR_SOLVERS = (*LINEAR_SOLVERS, "band-gmres")
 #: libraries' default ``band_max_unknowns``): scikit-sundae hands its band
 #: Jacobian over as a dense ``n x n`` array, 288 MB at this size.
 BAND_MAX_UNKNOWNS = 6000
-#: Default bound on the compact band storage of IDA's band LU (bytes).
+#: Default bound (bytes) on what a band LU allocates: the dense n x n
+#: template of the direct band solver (11,585 unknowns at this bound), the
+#: compact band storage of IDA's band-gmres.
 BAND_MAX_BYTES = 2 ** 30
 #: SUNDIALS flags after which a restart from the last accepted step is tried:
 #: the error test (-3) or the corrector (-4) failed repeatedly in one step.
@@ -83,6 +87,7 @@ def option_specs(library: str) -> dict:
         "nthreads": Integer(1, 1024),
         "linear_solver": Choice(*LINEAR_SOLVERS),
         "band_max_unknowns": Integer(1),
+        "band_max_bytes": Integer(1),
         "max_restarts": Integer(0, note="0: no restart after a failed step"),
     }
 
@@ -114,9 +119,19 @@ def linear_solver(pattern, options) -> tuple[str, int, int]:
     ``linear_solver`` option, with the pattern's bandwidths."""
     choice = options["linear_solver"]          # one of LINEAR_SOLVERS (option_specs)
     lower, upper = pattern.bandwidths()
+    limit = options["band_max_bytes"]
     if choice == "auto":
         narrow = lower + upper + 1 <= max(pattern.n // 4, 3)
-        choice = "band" if narrow and pattern.n <= options["band_max_unknowns"] else "sparse"
+        choice = ("band" if narrow and pattern.n <= options["band_max_unknowns"]
+                  and dense_template_bytes(pattern.n) <= limit else "sparse")
+    elif choice == "band":
+        size = dense_template_bytes(pattern.n)
+        if size > limit:
+            raise UnknownOptionError(
+                f"linear_solver = band needs {size / 1e6:.4g} MB ({pattern.n} unknowns: "
+                f"scikit-sundae hands the band matrix over as a dense n x n array), above "
+                f"band_max_bytes = {limit}: allowed linear_solver = sparse (or auto; "
+                f"band-gmres with IDA), or a larger band_max_bytes")
     elif choice == "band-gmres":
         size = band_bytes(pattern.n, lower, upper)
         if size > options["band_max_bytes"]:
@@ -126,6 +141,12 @@ def linear_solver(pattern, options) -> tuple[str, int, int]:
                 f"band_max_bytes = {options['band_max_bytes']}: allowed linear_solver = "
                 f"sparse (or auto), or a larger band_max_bytes")
     return choice, lower, upper
+
+
+def dense_template_bytes(n: int) -> int:
+    """Bytes of the dense ``n x n`` array through which scikit-sundae hands
+    SUNDIALS' direct band solver its Jacobian."""
+    return 8 * n * n
 
 
 def band_bytes(n: int, lower: int, upper: int) -> int:

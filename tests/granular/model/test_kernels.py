@@ -40,6 +40,16 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
     small = mol.solve(GranularChannel(params), times[:20], method=method,
                       linear_solver="auto", band_max_unknowns=100, **saved)
     assert small.info["linear_solver"].startswith("sparse")          # 180 > 100 unknowns
+    # the direct band's dense template, 8 x 180^2 = 259,200 bytes, against a
+    # byte bound: auto falls back to sparse, band by name is refused with the size
+    capped = mol.solve(GranularChannel(params), times[:20], method=method,
+                       linear_solver="auto", band_max_bytes=250_000, **saved)
+    assert capped.info["linear_solver"].startswith("sparse")
+    with pytest.raises(mol.UnknownOptionError, match=r"band needs 0.2592 MB.*band_max_bytes = 250000"):
+        mol.solve(GranularChannel(params), times[:20], method=method,
+                  linear_solver="band", band_max_bytes=250_000, **saved)
+    assert mol.solve(GranularChannel(params), times[:20], method=method, linear_solver="band",
+                     band_max_bytes=260_000, **saved).success
     if method == "ida":
         # GMRES on the band LU: the same run, its storage compact (a bound on
         # bytes: 180 unknowns x 24 rows x 8 bytes = 34,560)
