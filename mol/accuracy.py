@@ -166,12 +166,19 @@ class WorkPoint:
         return self.errors[key][norm] if self.ok else math.nan
 
 
+#: Counters of :class:`SolverStats` a work point keeps (``info["counters"]``;
+#: None where the backend reports none): the steps and evaluations a method
+#: needs, apart from the time its implementation takes for them.
+WORK_COUNTERS = ("n_steps", "n_rhs", "n_jac", "n_lin_setups", "n_nonlin_iters")
+
+
 def work_point(make_system, times, method: str, setting: str, reference: Reference,
                keys, *, rtol: float, atol: float, repeats: int = 3,
                repeat_below: float = 2.0, **options) -> WorkPoint:
     """Run ``method`` once, and again up to ``repeats`` times in all while a
     run takes less than ``repeat_below`` seconds; the solve time is the
-    minimum (the system is built apart and its set-up timed on its own)."""
+    minimum (the system is built apart and its set-up timed on its own).
+    The run's :data:`WORK_COUNTERS` are kept in ``info["counters"]``."""
     best, setup, sol, n = math.inf, math.inf, None, 0
     while n < repeats:
         start = _time.perf_counter()
@@ -190,10 +197,11 @@ def work_point(make_system, times, method: str, setting: str, reference: Referen
         why = (f" ({sol.stats.reason}" + (f"; stability limit dt {limit:.2g}" if limit else "")
                + ")") if sol.stats.reason else ""
         errors, status = {}, f"failed{where}{why}"
+    counters = {name: getattr(sol.stats, name) for name in WORK_COUNTERS}
     return WorkPoint(method=method, setting=setting, errors=errors, seconds=best,
                      setup_seconds=setup, repeats=n, steps=sol.stats.n_steps,
                      rhs_evals=sol.stats.n_rhs, jac_evals=sol.stats.n_jac, status=status,
-                     message=sol.message, info=_plain(sol.info),
+                     message=sol.message, info={**_plain(sol.info), "counters": counters},
                      values={k: [float(v) for v in sol[k]] for k in keys} if sol.success else {})
 
 

@@ -25,15 +25,14 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 import mol
-from mol.accuracy import (Reference, ReferenceCache, WorkPoint, relative_errors,
-                          time_reference)
+from mol.accuracy import (WORK_COUNTERS, Reference, ReferenceCache, WorkPoint,
+                          time_reference, work_point)
 
 from ..app.error_model import atol_of
 from ..app.solver_tuning import tuned
@@ -326,7 +325,7 @@ def run_study(grids, times, converged_ref: pde.Converged, *, adaptive=ADAPTIVE, 
 
 
 #: Counters of :class:`mol.SolverStats` the study keeps per run, in table order.
-COUNTERS = ("n_steps", "n_rhs", "n_jac", "n_lin_setups", "n_nonlin_iters")
+COUNTERS = WORK_COUNTERS
 #: A run is repeated while it takes less than this (seconds; the solve time is
 #: the minimum of the repeats), as :func:`mol.accuracy.work_point` does.
 REPEAT_BELOW = 2.0
@@ -334,41 +333,11 @@ REPEAT_BELOW = 2.0
 
 def measure(make_system, times, method: str, setting: str, reference: Reference, *,
             repeats: int = 3, **options) -> WorkPoint:
-    """:func:`mol.accuracy.work_point` of the study's :data:`KEYS`, which also
-    keeps the run's :data:`COUNTERS` (``info["counters"]``, None where the
-    backend reports none): the steps and evaluations a method needs, apart from
-    the time its implementation takes for them."""
-    best, setup, sol, n = math.inf, math.inf, None, 0
-    while n < repeats:
-        start = time.perf_counter()
-        system = make_system()
-        setup = min(setup, time.perf_counter() - start)
-        sol = mol.solve(system, times, method=method, **tuned(method, options))
-        best, n = min(best, sol.stats.wall_time), n + 1
-        if not sol.success or sol.stats.wall_time >= REPEAT_BELOW:
-            break
-    if sol.success:
-        errors, status = {k: relative_errors(sol[k], reference[k]) for k in KEYS}, "ok"
-    else:
-        where = f" at t = {sol.t_fail:.4g}" if sol.t_fail is not None else ""
-        limit = sol.info.get("stability_limit_dt")
-        why = (f" ({sol.stats.reason}" + (f"; stability limit dt {limit:.2g}" if limit else "")
-               + ")") if sol.stats.reason else ""
-        errors, status = {}, f"failed{where}{why}"
-    counters = {name: getattr(sol.stats, name) for name in COUNTERS}
-    info = {**_plain(sol.info), "counters": counters}
-    return WorkPoint(method=method, setting=setting, errors=errors, seconds=best,
-                     setup_seconds=setup, repeats=n, steps=sol.stats.n_steps,
-                     rhs_evals=sol.stats.n_rhs, jac_evals=sol.stats.n_jac, status=status,
-                     message=sol.message, info=info,
-                     values={k: [float(v) for v in sol[k]] for k in KEYS} if sol.success else {})
-
-
-def _plain(obj):
-    """``obj`` with numpy scalars as Python numbers (for the JSON record)."""
-    if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
-    return obj.item() if isinstance(obj, (np.floating, np.integer)) else obj
+    """:func:`mol.accuracy.work_point` of the study's :data:`KEYS` with the
+    channel's tuning of ``method`` under ``options`` (which hold rtol and
+    atol, or dt); the run's :data:`COUNTERS` are in ``info["counters"]``."""
+    return work_point(make_system, times, method, setting, reference, KEYS, repeats=repeats,
+                      repeat_below=REPEAT_BELOW, **tuned(method, options))
 
 
 def _unavailable(method: str, setting: str,
