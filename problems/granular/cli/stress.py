@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from ..app.provenance import generated_by
+from ..app import solver_tuning as tuning
 from ..errors import InputError
 from ..studies import stress
 from ..studies.stress_report import STRESS_FILES, regularisation_convergence, run_suite, write
@@ -49,8 +50,11 @@ def _stress(args, command, cases, methods, folder) -> int:
 
     out = folder.path
     finished: dict = {}
-    header = (f"{generated_by(command)} Every row is one backend on one case at rtol "
-              f"1e-6, atol 1e-10, at most {stress.MAX_STEPS} steps per segment, in a process of "
+    header = (f"{generated_by(command)} Every row is one backend on one case at that "
+              f"backend's default tolerances (the `run` command's: rtol {tuning.DEFAULT_RTOL:g}, "
+              f"atol {tuning.DEFAULT_ATOL:g} for {' and '.join(tuning.LOOSE_TOLERANCE_BACKENDS)}, "
+              f"rtol {tuning.TIGHT_RTOL:g}, atol {tuning.TIGHT_ATOL:g} for the others), at most "
+              f"{stress.MAX_STEPS} steps per segment, in a process of "
               f"its own; `peak RSS` is that process's peak resident memory (interpreter and "
               f"libraries included). `err Vs`: max relative error of Vs(t) against IDA at rtol "
               f"1e-9 on the same case (where made). `check`: the case's own physics criterion.")

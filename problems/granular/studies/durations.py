@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from ..app import cost_model as cm
 from ..app.cost_model import unknowns
+from ..app.solver_tuning import default_tolerances
 from . import converged as pde
 from ..model.params import ChannelParams
 
@@ -117,7 +118,7 @@ def reproduce(spacing, backend: str):
 
 def stress(cases, methods, jobs: int):
     """``granular-flow stress``: every case's reference (IDA at rtol 1e-9),
-    then every (case, backend) at rtol 1e-6, each in a fresh process,
+    then every (case, backend) at its default tolerances, each in a fresh process,
     ``jobs`` at a time."""
     from . import stress as sm
     from . import study as st
@@ -137,8 +138,9 @@ def stress(cases, methods, jobs: int):
             elif dt is not None:
                 one = cm.solve_seconds(m, n, case.t_end, dt=dt)
             else:
-                est = cm.steps(m, case.t_end, rtol=1e-6)
-                one = cm.solve_seconds(m, n, case.t_end, rtol=1e-6) * min(
+                rtol = default_tolerances(m)[0]
+                est = cm.steps(m, case.t_end, rtol=rtol)
+                one = cm.solve_seconds(m, n, case.t_end, rtol=rtol) * min(
                     est, sm.MAX_STEPS) / max(est, 1.0)
             rows.append(proc + one)
     total = proc + (sum(refs) + sum(rows)) / max(1, min(jobs, 2))

@@ -24,6 +24,7 @@ from ..model.channel import GranularChannel
 from ..app.config import RunConfig
 from ..model.params import ChannelParams
 from ..app.runner import build_system, run
+from ..app.solver_tuning import default_tolerances
 
 ADAPTIVE = ("cvode", "ida", "petsc", "scipy-bdf")
 #: Step limit per run: a backend crawling at tiny steps fails instead of hanging.
@@ -253,7 +254,8 @@ def run_case(case: Case, method: str, reference: dict | None = None) -> dict:
     """One row of the report.  Never raises for a solver failure."""
     start = _time.perf_counter()
     try:
-        run = integrate(case, method, rtol=1e-6, atol=1e-10, **case.options)
+        rtol, atol = default_tolerances(method)
+        run = integrate(case, method, rtol=rtol, atol=atol, **case.options)
     except mol.BackendUnavailableError as exc:
         return {"case": case.name, "group": case.group, "backend": method,
                 "status": f"unavailable: {exc}", "check": "", "check_ok": None}
@@ -267,7 +269,7 @@ def run_case(case: Case, method: str, reference: dict | None = None) -> dict:
         err = float(np.max(np.abs(vs - rv) / np.maximum(np.abs(rv), 1e-300)))
     status = "finished" if run["success"] else f"failed: {run['message']}"
     return {"case": case.name, "group": case.group, "backend": method, "status": status,
-            "error_Vs": err, "steps": run["steps"], "failures": run["failures"],
+            "rtol": rtol, "atol": atol, "error_Vs": err, "steps": run["steps"], "failures": run["failures"],
             "restarts": len(run["info"]["restarts"]) if "restarts" in run["info"] else None,
             "rhs": run["rhs"], "jac": run["jac"], "seconds": run["seconds"],
             "wall_seconds": wall, "peak_mb": peak_rss_mb(), "check": finding, "check_ok": ok}

@@ -19,7 +19,7 @@ from . import stress
 
 #: The files the command writes into its --out folder (what --overwrite replaces).
 STRESS_FILES = ("stress.csv", "stress.md", "stress.json")
-COLUMNS = ("group", "case", "backend", "status", "error_Vs", "steps", "failures", "restarts", "rhs", "jac",
+COLUMNS = ("group", "case", "backend", "status", "rtol", "atol", "error_Vs", "steps", "failures", "restarts", "rhs", "jac",
            "seconds", "peak_mb", "check_ok", "check")
 
 
@@ -171,12 +171,13 @@ def write(rows, out: Path, header: str, convergence=(), state=None) -> None:
     lines = [f"# Stress suite\n\n{header}\n\n'time err Vs': the time-integration error alone, "
              "against a tight run of the same case on the same grid (not the error against the "
              "PDE).\n",
-             "| group | case | backend | outcome | time err Vs | steps | failures | restarts | RHS | Jac "
+             "| group | case | backend | rtol, atol | outcome | time err Vs | steps | failures | restarts | RHS | Jac "
              "| solve [s] | peak RSS [MB] | check | what the check found |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         err = f"{r['error_Vs']:.1e}" if r.get("error_Vs") is not None else "—"
-        lines.append(f"| {r['group']} | {r['case']} | {r['backend']} | {r['status']} | {err} | "
+        tols = (f"{r['rtol']:g}, {r['atol']:g}" if r.get("rtol") is not None else "—")
+        lines.append(f"| {r['group']} | {r['case']} | {r['backend']} | {tols} | {r['status']} | {err} | "
                      f"{_fmt(r.get('steps')) or '—'} | {_fmt(r.get('failures')) or '—'} | "
                      f"{_fmt(r.get('restarts')) or '—'} | "
                      f"{_fmt(r.get('rhs'))} | {_fmt(r.get('jac'))} | {_fmt(r.get('seconds'))} | "

@@ -67,7 +67,7 @@ def test_stress_command_writes_the_report(tmp_path):
     assert [r["backend"] for r in rows] == ["ida", "euler"]
     assert rows[0]["check_ok"] == "True" and float(rows[0]["peak_mb"]) > 10
     assert rows[1]["status"].startswith("failed: euler is unstable") and rows[1]["check_ok"] == "True"
-    assert "| near the threshold | 20.5 deg | ida | finished |" in (out / "stress.md").read_text()
+    assert "| near the threshold | 20.5 deg | ida | 0.0001, 1e-08 | finished |" in (out / "stress.md").read_text()
 
 
 def test_a_crashing_run_is_a_row_not_the_end_of_the_suite():
