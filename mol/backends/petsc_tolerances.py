@@ -23,7 +23,11 @@ order 2 (mol's default method) has an error per unit rtol growing as
 ``rtol^-1/3`` (its global error as ``tol^(2/3)``); its ``(0.05, 0.5)`` is
 fitted on the linear problems of :mod:`problems.verification.tolerance`
 (docs/numerics.md "What rtol means"), where it gives 0.15 to 0.26 rtol at
-every rtol from 1e-4 to 1e-8.  A method or variant
+every rtol from 1e-4 to 1e-8.  ARKIMEX's ``(0.2, 0)`` puts it within a
+factor 3 of the other backends' error per unit rtol on those linear
+problems and within 1.75 of IDA's on the channel (geometric means over
+rtol; its former 0.1, fitted on the channel alone, made it 4.4 times more
+accurate than asked on the stiff decay).  A method or variant
 not in the map (another BDF order, another Rosenbrock or ARKIMEX scheme,
 theta, ...) gets its tolerances unchanged (``s = 1``); so does every run
 with the backend option ``tolerance_map="none"``.  atol is never loosened:
@@ -39,7 +43,7 @@ TOLERANCE_MAP = {
     "bdf2": (0.05, 0.5),
     "bdf4": (0.5, 0.25),
     "rosw": (4.0, 0.1),
-    "arkimex": (0.1, 0.0),
+    "arkimex": (0.2, 0.0),
 }
 #: The map loosens rtol at most up to this (it never loosens a larger one).
 MAX_LOOSE_RTOL = 1e-3

@@ -15,10 +15,10 @@ import mol
 from problems.verification.tolerance import METHODS, PROBLEMS, Decay, error_per_rtol
 
 RTOLS = (1e-4, 1e-6)
-#: ARKIMEX's factor 0.1 on rtol is fitted on the channel
-#: (mol.backends.petsc_tolerances) and kept: on the stiff diagonal decay it
-#: makes ARKIMEX 3.5 times more accurate than the centre (docs/numerics.md).
-MORE_ACCURATE_THAN_ASKED = {("decay", "petsc arkimex"): 5.0}
+#: (problem, method) pairs allowed to be more accurate than the centre by
+#: more than 3: none (ARKIMEX's factor 0.2 brought it inside, where its
+#: former 0.1 left it 4.4 times more accurate on the stiff decay).
+MORE_ACCURATE_THAN_ASKED = {}
 
 
 @pytest.fixture(scope="module")
