@@ -147,8 +147,8 @@ def test_a_real_study_reports_the_step_ratio_of_time_integration_alone(tmp_path)
 
 def test_the_committed_studies_give_the_documented_split():
     """docs/studies.md: "the fixed-step methods need 6 to 27 times the steps"
-    and "a fixed-step step costs 2.5 to 10 times an adaptive one on the same
-    grid", from the committed 28 and 31.2 deg studies' CSVs."""
+    and "a fixed-step step costs 0.6 to 1.4 times an adaptive one on the
+    same grid", from the committed 28 and 31.2 deg studies' CSVs."""
     import re
     from pathlib import Path
 
@@ -172,5 +172,5 @@ def test_the_committed_studies_give_the_documented_split():
                      r"the same grid", doc)
     assert shown and cost
     assert (round(min(steps)), round(max(steps))) == tuple(int(v) for v in shown.groups())
-    assert (round(min(per_step), 1), round(max(per_step))) == (float(cost.group(1)),
-                                                               int(cost.group(2)))
+    assert (round(min(per_step), 1), round(max(per_step), 1)) == (float(cost.group(1)),
+                                                                  float(cost.group(2)))
