@@ -25,9 +25,24 @@ MPI_SIZE_VARIABLES = ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "MPI_LOCALNRANKS")
 MPI_RANK_VARIABLES = ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "MPI_LOCALRANKID")
 
 
+#: Set in a process of a pool of independent runs (``--executor mpi``):
+#: each of its runs is one process, whatever the launcher's variables say.
+_ALONE: list = []
+
+
+def run_alone() -> None:
+    """From now on this process runs alone (:func:`mpi_launch` is ``(0,
+    1)``): it is the first rank or a worker of an MPI pool of independent
+    runs, not one rank of a run distributed over them."""
+    _ALONE[:] = [True]
+
+
 def mpi_launch() -> tuple[int, int]:
     """``(rank, size)`` of this process as the MPI launcher started it
-    (``(0, 1)`` without one), read before anything imports MPI."""
+    (``(0, 1)`` without one, or after :func:`run_alone`), read before
+    anything imports MPI."""
+    if _ALONE:
+        return 0, 1
     def first(names):
         for name in names:
             value = os.environ.get(name, "")

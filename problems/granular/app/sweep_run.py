@@ -11,7 +11,14 @@ import threading
 from pathlib import Path
 
 from .config import RunConfig
+from .executor import run_all
 from .run_command import EXIT_OF_SIGNAL, SIGNAL_WORDS, Outcome, Signals, run_one
+
+
+def _run_item(item) -> Outcome:
+    """:func:`_run_logged` of one ``(config, folder, command)``: the form
+    :func:`~.executor.run_all` hands out."""
+    return _run_logged(*item)
 
 
 def _run_logged(config: RunConfig, out: Path, command: list[str]) -> Outcome:
@@ -53,12 +60,13 @@ _FROM_TERMINAL = tuple(getattr(signal, n) for n in ("SIGINT", "SIGHUP", "SIGQUIT
 
 class _SweepSignals:
     """The sweep's own process: a SIGTERM is passed on once to the runs'
-    processes (each then stops at its next output time and writes its end
-    files); Ctrl-C reaches them from the terminal by itself.  The runs not
-    yet started are cancelled."""
+    local processes (each then stops at its next output time and writes its
+    end files); Ctrl-C reaches them from the terminal by itself.  The runs
+    not yet started are not started (:attr:`stop`, which
+    :func:`~.executor.run_all` reads)."""
 
-    def __init__(self, pool, futures, stopped=None) -> None:
-        self.pool, self.futures, self.stopped = pool, futures, stopped
+    def __init__(self, pool, stopped=None) -> None:
+        self.pool, self.stopped = pool, stopped
         self.received: int | None = None
         self._previous: dict = {}
 
@@ -68,17 +76,18 @@ class _SweepSignals:
                 self._previous[s] = signal.signal(s, self._handle)
         return self
 
+    def stop(self) -> bool:
+        return self.received is not None
+
     def _handle(self, signum, frame) -> None:
         first = self.received is None
         self.received = self.received or signum
         if self.stopped is not None:
             self.stopped.set()
-        for fut in self.futures:
-            fut.cancel()
         # a signal sent to this process alone is passed on as SIGTERM; those a
         # terminal sends (Ctrl-C, Ctrl-\\, a hang-up) reach the runs by themselves
-        if first and signum not in _FROM_TERMINAL:
-            for pid in list(getattr(self.pool, "_processes", None) or {}):
+        if first and signum not in _FROM_TERMINAL and self.pool is not None:
+            for pid in self.pool.worker_pids():
                 try:
                     os.kill(pid, signal.SIGTERM)
                 except ProcessLookupError:
@@ -105,16 +114,17 @@ def _write_sweep_record(out: Path, command: list[str], files: list, runs: list) 
 
 
 def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
-              progress: bool, quiet: bool = False) -> int:
+              progress: bool, quiet: bool = False, executor=None) -> int:
     """Every angle of a sweep, each in a process of its own and a folder of
-    its own (``theta_<angle>``, claimed here), then ``summary.csv`` and
+    its own (``theta_<angle>``, claimed here) on ``executor`` (an
+    ``--executor`` spec, :mod:`.executor`; ``None``: a local pool of
+    ``jobs``), then ``summary.csv`` and
     ``sweep.nc`` (:mod:`~problems.granular.app.sweep_outputs`) and the sweep's
     plots.  ``progress``: a bar on a terminal; otherwise, unless ``quiet``, a
     line per finished angle.
     Raises :class:`~problems.granular.errors.InputError` before anything
     runs if a folder cannot be claimed."""
     import multiprocessing
-    from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
     from contextlib import ExitStack
 
     from tqdm import tqdm
@@ -126,6 +136,9 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
 
     from .progress import Progress, announce, sweep_estimate
 
+    from .executor import open_executor, parse_executor
+
+    spec = parse_executor(executor, jobs)
     fmt = checked.config.output.plot_format
     with ExitStack() as held:
         folder = held.enter_context(claim_out(out_arg, overwrite=overwrite,
@@ -149,44 +162,50 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
         announce("sweep", estimate)
         lines = Progress(row_seconds, quiet=quiet or progress, what="angle")
         series, failures, stopped, logged = {}, [], [], []
-        # spawn, not fork: forking a process whose BLAS or SuperLU threads hold
-        # locks can deadlock the children.  What the runs' processes print
-        # outside a run goes to the sweep's own log.
+        # what the runs' local processes print outside a run goes to the
+        # sweep's own log (they are spawned: see .executor)
         context = multiprocessing.get_context("spawn")
-        stopped_event = context.Event()
+        stopped_event = context.Event() if spec.kind == "local" else None
+        initargs = (stopped_event,) if stopped_event is not None else ()
         with SolverLog(out, petsc=[checked.config.numerics.petsc], say=False) as log, \
-                ProcessPoolExecutor(max_workers=jobs, mp_context=context,
-                                    initializer=_idle_worker_ignores_signals,
-                                    initargs=(stopped_event,)) as pool:
-            futures = [pool.submit(_run_logged, checked.config.at_angle(p.angle_deg), path,
-                                   command)
-                       for p, path in runs]
-            with _SweepSignals(pool, futures, stopped_event) as signals:
-                for fut in tqdm(as_completed(futures), total=len(futures), desc="angles",
-                                disable=not progress, file=sys.stderr):
-                    try:
-                        outcome = fut.result()
-                    except CancelledError:
-                        continue
-                    if outcome is None:             # taken after the interruption: not run
-                        continue
-                    series[outcome.angle] = outcome.series
-                    if outcome.log_lines:
-                        logged.append(lines_in(outcome.log_lines,
-                                               out / f"theta_{folder_label(outcome.angle)}"
-                                               / LOG_NAME))
-                    print(f"theta = {outcome.angle:g} deg: {outcome.message}; {outcome.verdict}")
-                    lines.step(f"{outcome.angle:g} deg: {outcome.state}")
-                    if outcome.state == "failed":
-                        failures.append(outcome.angle)
-                    elif outcome.state == "interrupted":
-                        stopped.append(outcome)
+                open_executor(spec, initializer=_idle_worker_ignores_signals,
+                              initargs=initargs) as pool, \
+                tqdm(total=len(runs), desc="angles", disable=not progress,
+                     file=sys.stderr) as bar:
+            items = [(checked.config.at_angle(p.angle_deg), Path(os.path.abspath(path)), command)
+                     for p, path in runs]
+
+            def ended(done) -> None:
+                bar.update(1)
+                outcome = done.value
+                if done.status == "failed":         # the worker was lost: no outcome of its own
+                    angle = runs[done.index][0].angle_deg
+                    print(f"theta = {angle:g} deg: failed: {done.reason}")
+                    lines.step(f"{angle:g} deg: failed")
+                    failures.append(angle)
+                    return
+                if outcome is None:         # not run, or taken after the interruption
+                    return
+                series[outcome.angle] = outcome.series
+                if outcome.log_lines:
+                    logged.append(lines_in(outcome.log_lines,
+                                           out / f"theta_{folder_label(outcome.angle)}"
+                                           / LOG_NAME))
+                print(f"theta = {outcome.angle:g} deg: {outcome.message}; {outcome.verdict}")
+                lines.step(f"{outcome.angle:g} deg: {outcome.state}")
+                if outcome.state == "failed":
+                    failures.append(outcome.angle)
+                elif outcome.state == "interrupted":
+                    stopped.append(outcome)
+
+            with _SweepSignals(pool, stopped_event) as signals:
+                run_all(pool, _run_item, items, progress=ended, stop=signals.stop)
         from .sweep_outputs import write_sweep_outputs
 
         where = Path(os.path.abspath(out))     # the path every writer is given
         # a signal now is noted, not obeyed: the runs are over, and the
         # sweep's own files are what keeps their results together
-        with _SweepSignals(None, []) as ending:
+        with _SweepSignals(None) as ending:
             write_sweep_outputs(where, [(p.angle_deg, Path(os.path.abspath(path)))
                                         for p, path in runs], command)
             if checked.config.output.plots and series:

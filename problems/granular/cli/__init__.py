@@ -69,6 +69,12 @@ def main(argv=None) -> int:
         # named by the subcommand's parser, so that the help it points to is its own
         parser.subcommands.get(args.command, parser).error(
             f"unrecognized arguments: {' '.join(unknown)}")
+    if str(getattr(args, "executor", None) or "").strip() == "mpi":
+        # the first rank of an MPI pool of independent runs (python -m
+        # mpi4py.futures): the runs go to the other ranks, each alone
+        from ..app.ranks import run_alone
+
+        run_alone()
     why = refusal(args.command)
     if why is not None:
         return _refuse_many_ranks(why)

@@ -79,7 +79,7 @@ GROUP_OF = {
     **{f: "output" for f in ("--t-end", "--observables", "--fields", "--formats", "--no-plots",
                              "--log-time", "--plot-format", "--plots",
                              "--quiet", "--out", "--overwrite", "--stop-steady",
-                             "--no-stop-steady", "--steady-window", "--jobs")},
+                             "--no-stop-steady", "--steady-window", "--jobs", "--executor")},
 }
 
 
@@ -223,6 +223,16 @@ def _add_out_args(p: argparse.ArgumentParser, default: str) -> None:
                         "writes are replaced, every other file is kept")
 
 
+def add_executor_arg(p) -> None:
+    """``--executor SPEC``: where a command's independent runs go
+    (:mod:`~problems.granular.app.executor`)."""
+    p.add_argument("--executor", default=None, metavar="SPEC",
+                   help="where the runs go: local:N (N processes here; default local with "
+                        "--jobs), dask:ADDRESS (a dask.distributed scheduler, e.g. "
+                        "dask:tcp://host:8786) or mpi (under mpiexec -n N python -m "
+                        "mpi4py.futures -m problems.granular.cli ...)")
+
+
 def _add_cache_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cache", type=path_type("--cache"), default=None, metavar="DIR",
                    help="reference cache folder (default ~/.cache/granular-mol/references)")
@@ -300,6 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--angles", type=float, nargs="+", default=list(PAPER_ANGLES),
                        help="inclinations in degrees (default: the paper's seven)")
     sweep.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
+    add_executor_arg(sweep)
     _add_out_args(sweep, "a new folder sweep here")
     _add_model_args(sweep)
     ref = sub.add_parser("reference", help="compute and cache the reference solutions of a scene")

@@ -12,6 +12,10 @@ def sweep_command(args, command: list[str]) -> int:
     raises :class:`InputError` before anything is written."""
     from ..app.sweep_run import run_sweep
 
+    from ..app.executor import parse_executor
+
     checked = check_inputs(args)
+    parse_executor(args.executor, args.jobs)        # a bad spec: refused before anything is written
     return run_sweep(checked, args.out, args.overwrite, args.jobs, command,
-                     progress=not args.quiet and sys.stderr.isatty(), quiet=args.quiet)
+                     progress=not args.quiet and sys.stderr.isatty(), quiet=args.quiet,
+                     executor=args.executor)
