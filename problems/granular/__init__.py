@@ -1,11 +1,13 @@
 """Onset of a granular surface flow in a narrow inclined channel (docs/model.md).
 
 ``problems.granular.run(...)`` runs the model once from Python, as
-``granular-flow run`` does (:func:`problems.granular.app.api.run`)."""
+``granular-flow run`` does (:func:`problems.granular.app.api.run`);
+``problems.granular.ensemble(...)`` runs many, as ``granular-flow ensemble``
+does (:func:`problems.granular.app.ensemble_run.ensemble`)."""
 from .. import __version__  # noqa: F401  (the distribution's version)
 from .errors import InputError
 
-__all__ = ["run", "RunResult", "RunConfig", "InputError", "GranularChannel",
+__all__ = ["run", "ensemble", "RunResult", "RunConfig", "InputError", "GranularChannel",
            "GranularChannelDAE", "ChannelParams", "ParameterError"]
 
 
@@ -18,6 +20,9 @@ def __getattr__(name):
     if name == "run":
         from .app.api import run
         return run
+    if name == "ensemble":
+        from .app.ensemble_run import ensemble
+        return ensemble
     if name == "RunResult":
         from .app.runner import RunResult
         return RunResult

@@ -140,7 +140,15 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
 
     spec = parse_executor(executor, jobs)
     fmt = checked.config.output.plot_format
+    context = multiprocessing.get_context("spawn")
+    stopped_event = context.Event() if spec.kind == "local" else None
     with ExitStack() as held:
+        # a cluster that does not answer is refused before anything is written;
+        # the local pool's processes start with the first run, inside the log
+        # below (what they print outside a run goes to the sweep's own log)
+        pool = held.enter_context(open_executor(
+            spec, initializer=_idle_worker_ignores_signals,
+            initargs=(stopped_event,) if stopped_event is not None else ()))
         folder = held.enter_context(claim_out(out_arg, overwrite=overwrite,
                                               default="sweep", names=sweep_files(fmt),
                                               record=SWEEP_RECORD))
@@ -162,14 +170,7 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
         announce("sweep", estimate)
         lines = Progress(row_seconds, quiet=quiet or progress, what="angle")
         series, failures, stopped, logged = {}, [], [], []
-        # what the runs' local processes print outside a run goes to the
-        # sweep's own log (they are spawned: see .executor)
-        context = multiprocessing.get_context("spawn")
-        stopped_event = context.Event() if spec.kind == "local" else None
-        initargs = (stopped_event,) if stopped_event is not None else ()
         with SolverLog(out, petsc=[checked.config.numerics.petsc], say=False) as log, \
-                open_executor(spec, initializer=_idle_worker_ignores_signals,
-                              initargs=initargs) as pool, \
                 tqdm(total=len(runs), desc="angles", disable=not progress,
                      file=sys.stderr) as bar:
             items = [(checked.config.at_angle(p.angle_deg), Path(os.path.abspath(path)), command)

@@ -1,5 +1,5 @@
 """The ``granular-flow`` command line: one module per subcommand (``run``,
-``sweep``, ``reference``, ``study``, ``budget``, ``reproduce``, ``stress``,
+``sweep``, ``ensemble``, ``reference``, ``study``, ``budget``, ``reproduce``, ``stress``,
 ``scenes``), the parser in :mod:`.arguments`.  The top layer of the
 application: it calls the run path (:mod:`..app`) and the studies
 (:mod:`..studies`), and neither imports it.  ``python -m
@@ -46,6 +46,8 @@ def _handler(command: str):
         from .run import run_command as handler
     elif command == "sweep":
         from .sweep import sweep_command as handler
+    elif command == "ensemble":
+        from .ensemble import ensemble_command as handler
     elif command == "reference":
         from .reference import reference_command as handler
     elif command == "study":

@@ -313,6 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_executor_arg(sweep)
     _add_out_args(sweep, "a new folder sweep here")
     _add_model_args(sweep)
+    from .ensemble import add_ensemble_parser
+
+    add_ensemble_parser(sub, _Grouped, _add_out_args, _add_model_args, add_executor_arg)
     ref = sub.add_parser("reference", help="compute and cache the reference solutions of a scene")
     ref.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
     ref.add_argument("--kind", choices=("time", "refinement", "both"), default="both",
