@@ -176,9 +176,13 @@ def _checked(config: RunConfig, values: dict, where: str, check_run):
     """``(config, params)`` of one member, checked; an :class:`InputError`
     that says ``where``."""
     import contextlib
+    import dataclasses
     import io
 
-    member = config.replace(**values)
+    # the varied values count as given, so that a refusal names them (mu_s
+    # above the scene's mu_2 is said as mu_s's range)
+    member = dataclasses.replace(config.replace(**values),
+                                 given=config.given | frozenset(values))
     try:
         with contextlib.redirect_stderr(io.StringIO()):     # the base's warnings, said once
             checked = check_run(member)
