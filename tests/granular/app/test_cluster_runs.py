@@ -1,0 +1,131 @@
+"""Sweeps and ensembles on a cluster give the local pool's numbers: a
+``dask.distributed`` cluster of two worker processes (``LocalCluster``, the
+same scheduler and workers as on many hosts) and an MPI pool under
+``mpiexec -n 3 python -m mpi4py.futures``.  On dask, a worker that dies
+during a run is retried once, then reported, while the other runs finish.
+
+Tiny grids and t_end = 5 so that each command takes seconds; every value
+of the tables is compared, the wall times excepted."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from . import executor_tasks
+
+ROOT = Path(__file__).resolve().parents[3]
+ENSEMBLE = ["ensemble", "--vary", "mu_w=0.2:0.3", "--vary", "I0=0.25:0.3", "--samples", "3",
+            "--angle", "28", "--grid", "3x10", "--t-end", "5", "--seed", "7", "--quiet"]
+SWEEP = ["sweep", "--angles", "27", "29", "--grid", "3x10", "--t-end", "5", "--no-plots",
+         "--quiet"]
+#: Columns that differ from one run to the next whatever the executor.
+TIMED = {"wall_time_s"}
+
+
+def cli(args, cwd, launch=()):
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    done = subprocess.run([*launch, sys.executable, *(["-m", "mpi4py.futures"] if launch
+                                                      else []),
+                           "-m", "problems.granular.cli", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=1500)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert "Traceback" not in done.stderr
+    return done
+
+
+def table(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def assert_same_numbers(a: list[dict], b: list[dict]) -> None:
+    """Every cell equal, numbers to round-off (1e-12 relative)."""
+    assert len(a) == len(b) > 0
+    for row_a, row_b in zip(a, b):
+        assert row_a.keys() == row_b.keys()
+        for key in row_a.keys() - TIMED:
+            x, y = row_a[key], row_b[key]
+            try:
+                fx, fy = float(x), float(y)
+            except ValueError:
+                assert x == y, (key, x, y)
+                continue
+            assert fx == pytest.approx(fy, rel=1e-12, abs=0), (key, x, y)
+
+
+@pytest.fixture(scope="module")
+def local(tmp_path_factory):
+    """The ensemble and the sweep on the local pool of two processes."""
+    folder = tmp_path_factory.mktemp("local")
+    cli(ENSEMBLE + ["--jobs", "2", "--out", "e"], folder)
+    cli(SWEEP + ["--jobs", "2", "--out", "s"], folder)
+    ensemble, sweep = table(folder / "e" / "ensemble.csv"), table(folder / "s" / "summary.csv")
+    assert [r["status"] for r in ensemble] == ["finished"] * 3
+    vs = [float(r["Vs"]) for r in sweep]
+    assert [r["state"] for r in sweep] == ["finished"] * 2 and 0 < vs[0] < vs[1]
+    return ensemble, sweep
+
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """Two worker processes of one thread (a run redirects its process's
+    output into its solver.log); a task whose worker died once is
+    KilledWorker at once (allowed-failures 0), so that run_all's one retry
+    is the only one."""
+    dask = pytest.importorskip("dask")
+    distributed = pytest.importorskip("distributed")
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                           dashboard_address=None)
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
+def test_dask_gives_the_local_pool_numbers(local, dask_cluster, tmp_path):
+    address = f"dask:{dask_cluster.scheduler_address}"
+    cli(ENSEMBLE + ["--executor", address, "--out", "e"], tmp_path)
+    cli(SWEEP + ["--executor", address, "--out", "s"], tmp_path)
+    assert_same_numbers(table(tmp_path / "e" / "ensemble.csv"), local[0])
+    assert_same_numbers(table(tmp_path / "s" / "summary.csv"), local[1])
+    record = json.loads((tmp_path / "e" / "ensemble.json").read_text())
+    assert record["executor"] == address and "distributed" in record["versions"]
+    assert [m["status"] for m in record["members"]] == ["finished"] * 3
+
+
+def test_on_dask_a_lost_worker_is_retried_once_then_reported(dask_cluster, tmp_path):
+    from problems.granular.app.executor import open_executor, run_all
+
+    items = [(0, "ok", tmp_path), (1, "die", tmp_path), (2, "die once", tmp_path),
+             (3, "ok", tmp_path)]
+    with open_executor(f"dask:{dask_cluster.scheduler_address}") as pool:
+        outcomes = run_all(pool, executor_tasks.ends_as_told, items)
+    assert [o.status for o in outcomes] == ["done", "failed", "done", "done"]
+    assert [o.value for o in outcomes] == [0, None, 20, 30]
+    assert outcomes[1].attempts == 2 and "KilledWorker" in outcomes[1].reason
+    assert outcomes[2].attempts == 2
+
+
+def test_mpi_pool_gives_the_local_pool_numbers(local, tmp_path):
+    # mpi4py and MPICH come with the petsc extra's set-up: fail, never skip, without them
+    import mpi4py  # noqa: F401
+    assert shutil.which("mpiexec"), "mpiexec is missing: scripts/install-petsc installs mpich"
+    launch = ["mpiexec", "-n", "3"]
+    cli(ENSEMBLE + ["--executor", "mpi", "--out", "e"], tmp_path, launch)
+    cli(SWEEP + ["--executor", "mpi", "--out", "s"], tmp_path, launch)
+    assert_same_numbers(table(tmp_path / "e" / "ensemble.csv"), local[0])
+    assert_same_numbers(table(tmp_path / "s" / "summary.csv"), local[1])
+    record = json.loads((tmp_path / "e" / "ensemble.json").read_text())
+    assert record["executor"] == "mpi" and "mpi4py" in record["versions"]
+    run = json.loads((tmp_path / "e" / "member_0000" / "run.json").read_text())
+    assert run.get("mpi_ranks", 1) == 1           # each member alone on its rank
+    assert np.isfinite(float(table(tmp_path / "e" / "ensemble.csv")[0]["Q"]))
