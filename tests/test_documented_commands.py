@@ -46,7 +46,7 @@ from problems.granular.studies import converged as pde
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ("README.md", "docs/cli.md")
-SUBCOMMANDS = ("run", "sweep", "scenes", "reference", "study", "budget", "reproduce", "stress")
+SUBCOMMANDS = ("run", "sweep", "ensemble", "scenes", "reference", "study", "budget", "reproduce", "stress")
 #: Languages of fenced blocks that hold shell commands (the Python and TOML
 #: blocks are not commands).
 SHELL_FENCES = ("", "sh", "bash", "console", "shell")
@@ -455,6 +455,39 @@ def small_study(done: Done) -> None:
     assert all(0 < e < 1 for e in ok)
 
 
+def shown_ensemble_table(doc: str = "docs/cli.md") -> list[list[str]]:
+    """The rows of the ensemble example's table in ``doc`` (member, mu_w,
+    I0, status, Vs, Q)."""
+    rows = []
+    for line in (ROOT / doc).read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 6 and cells[0].isdigit() and cells[3] == "finished":
+            rows.append(cells)
+    return rows
+
+
+def ensemble_as_shown(done: Done, folder: str = "e") -> None:
+    """The ensemble example of docs/cli.md: its table, to the digits shown,
+    and the signs of the sensitivities that the text reads off it."""
+    with open(done.folder / folder / "ensemble.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    shown = shown_ensemble_table()
+    assert len(shown) == len(rows) == 4
+    for cells, row in zip(shown, rows):
+        assert cells[0] == row["member"] and cells[3] == row["status"]
+        for text, key in zip(cells[1:3] + cells[4:6], ("mu_w", "I0", "Vs", "Q")):
+            digits = len(text.replace(".", "").lstrip("0"))
+            assert float(row[key]) == pytest.approx(float(text), rel=10 ** (1 - digits)), key
+    with open(done.folder / folder / "sensitivity.csv", newline="") as f:
+        found = {(r["response"], r["parameter"]): r for r in csv.DictReader(f)}
+    assert round(float(found["Vs", "mu_w"]["pearson"]), 2) == -0.98
+    assert round(float(found["Q", "mu_w"]["pearson"]), 2) == -1.00
+    assert float(found["Vs", "mu_w"]["spearman"]) == float(found["Q", "mu_w"]["spearman"]) == -1
+    record = json.loads((done.folder / folder / "ensemble.json").read_text())
+    assert record["design"]["method"] == "lhs" and record["design"]["seed"] == 0
+    assert [m["status"] for m in record["members"]] == ["finished"] * 4
+
+
 def manual_built(done: Done) -> None:
     """The reference manual's pages, written where the command says."""
     out = done.folder / "build" / "manual"
@@ -530,6 +563,8 @@ RULES: dict[str, Rule] = {
         before=("granular-flow run --angle 28 --t-end 20 --no-plots --out DIR",)),
     # run from the repository root, as the README says: its docs/ linked into the folder
     "python -m sphinx -W -b html docs/manual build/manual": Rule(manual_built, tree=("docs",)),
+    "granular-flow ensemble --vary mu_w=0.2:0.3 --vary I0=0.25:0.3 --samples 4 --angle 28 "
+    "--grid 4x20 --t-end 10 --jobs 2 --out e": Rule(ensemble_as_shown),
 }
 #: Shown lines that are not commands of the product to run here, with why.
 NOT_RUN = {
@@ -545,6 +580,7 @@ NOT_RUN = {
     "scripts/granular-flow ...": "the form every command is written in",
     "sweep --out": "names a flag",
     "run --backend petsc": "names the distributed run; its command is the mpiexec line",
+    "granular-flow ensemble": "names the command in prose; its run is the example below it",
 }
 
 

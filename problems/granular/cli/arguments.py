@@ -262,6 +262,32 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\nsee {self.prog} --help\n")
 
 
+def _add_ensemble_parser(sub) -> None:
+    """The ``ensemble`` subcommand's flags (the run's model and numerics
+    flags, the sample's, the executor's)."""
+    from ..app.ensemble_design import DESIGNS, PARAMETERS
+
+    ens = _Grouped(sub.add_parser("ensemble", help="many runs over a sample of mu_w, mu_s, "
+                                                   "mu_2, I0 and the angle, with sensitivities"))
+    ens.add_argument("--vary", action="append", default=None, metavar="NAME=LOW:HIGH",
+                     help=f"a parameter that varies between two bounds, repeatable; NAME one of "
+                          f"{', '.join(PARAMETERS)} (each within the range run allows)")
+    ens.add_argument("--design", choices=DESIGNS, default="lhs",
+                     help="lhs: a Latin hypercube of --samples members (default); random: "
+                          "--samples uniform members; grid: --levels values per parameter")
+    ens.add_argument("--samples", type=int, default=16, metavar="N",
+                     help="members of lhs and random (default 16)")
+    ens.add_argument("--levels", type=int, default=3, metavar="N",
+                     help="values per parameter of grid, from LOW to HIGH (default 3)")
+    ens.add_argument("--seed", type=int, default=0, help="seed of lhs and random (default 0)")
+    ens.add_argument("--angle", type=float, default=None,
+                     help="inclination in degrees, in (0, 90), when it does not vary")
+    ens.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
+    add_executor_arg(ens)
+    _add_out_args(ens, "a new folder ensemble here")
+    _add_model_args(ens)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="granular-flow",
@@ -313,9 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_executor_arg(sweep)
     _add_out_args(sweep, "a new folder sweep here")
     _add_model_args(sweep)
-    from .ensemble import add_ensemble_parser
-
-    add_ensemble_parser(sub, _Grouped, _add_out_args, _add_model_args, add_executor_arg)
+    _add_ensemble_parser(sub)
     ref = sub.add_parser("reference", help="compute and cache the reference solutions of a scene")
     ref.add_argument("--angle", type=float, required=True, help="inclination in degrees, in (0, 90)")
     ref.add_argument("--kind", choices=("time", "refinement", "both"), default="both",
