@@ -73,7 +73,7 @@ def test_the_document_shows_these_commands_and_no_other():
 
 
 def test_an_ensemble_on_a_dask_cluster_as_shown(tmp_path):
-    distributed = pytest.importorskip("distributed")
+    import distributed
     started = []
     try:
         for text in (SCHEDULER, WORKERS):

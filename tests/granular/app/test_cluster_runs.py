@@ -1,8 +1,8 @@
 """Sweeps and ensembles on a cluster give the local pool's numbers: a
 ``dask.distributed`` cluster of two worker processes (``LocalCluster``, the
 same scheduler and workers as on many hosts) and an MPI pool under
-``mpiexec -n 3 python -m mpi4py.futures``.  On dask, a worker that dies
-during a run is retried once, then reported, while the other runs finish.
+``mpiexec -n 3 python -m mpi4py.futures``.  (The retry of a lost worker is
+tested on the local pool, tests/granular/app/test_executor.py.)
 
 Tiny grids and t_end = 5 so that each command takes seconds; every value
 of the tables is compared, the wall times excepted."""
@@ -18,8 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from . import executor_tasks
 
 ROOT = Path(__file__).resolve().parents[3]
 ENSEMBLE = ["ensemble", "--vary", "mu_w=0.2:0.3", "--vary", "I0=0.25:0.3", "--samples", "3",
@@ -77,14 +75,11 @@ def local(tmp_path_factory):
 @pytest.fixture(scope="module")
 def dask_cluster():
     """Two worker processes of one thread (a run redirects its process's
-    output into its solver.log); a task whose worker died once is
-    KilledWorker at once (allowed-failures 0), so that run_all's one retry
-    is the only one."""
-    dask = pytest.importorskip("dask")
-    distributed = pytest.importorskip("distributed")
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                           dashboard_address=None)
+    output into its solver.log)."""
+    import distributed
+
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
     try:
         yield cluster
     finally:
@@ -100,19 +95,6 @@ def test_dask_gives_the_local_pool_numbers(local, dask_cluster, tmp_path):
     record = json.loads((tmp_path / "e" / "ensemble.json").read_text())
     assert record["executor"] == address and "distributed" in record["versions"]
     assert [m["status"] for m in record["members"]] == ["finished"] * 3
-
-
-def test_on_dask_a_lost_worker_is_retried_once_then_reported(dask_cluster, tmp_path):
-    from problems.granular.app.executor import open_executor, run_all
-
-    items = [(0, "ok", tmp_path), (1, "die", tmp_path), (2, "die once", tmp_path),
-             (3, "ok", tmp_path)]
-    with open_executor(f"dask:{dask_cluster.scheduler_address}") as pool:
-        outcomes = run_all(pool, executor_tasks.ends_as_told, items)
-    assert [o.status for o in outcomes] == ["done", "failed", "done", "done"]
-    assert [o.value for o in outcomes] == [0, None, 20, 30]
-    assert outcomes[1].attempts == 2 and "KilledWorker" in outcomes[1].reason
-    assert outcomes[2].attempts == 2
 
 
 def test_mpi_pool_gives_the_local_pool_numbers(local, tmp_path):
