@@ -70,7 +70,8 @@ def test_a_bad_vary_is_refused_naming_the_flag(vary, words):
     (["--vary", "mu_w=0.2:0.3", "--design", "grid", "--levels", "0"], "--levels = 0"),
     (["--vary", "mu_w=0.2:0.3", "--mu-w", "0.25"], "--vary mu_w=... and --mu-w: allowed one")])
 def test_bad_input_exits_2_naming_the_flag_and_writes_nothing(args, words, tmp_path):
-    done = cli(args + SMALL, tmp_path)
+    fixed = SMALL[2:] if args[1].startswith("angle=") else SMALL     # the angle varies
+    done = cli(args + fixed, tmp_path)
     assert done.returncode == 2, done.stderr
     assert words in done.stderr and "Traceback" not in done.stderr
     assert list(tmp_path.iterdir()) == []
