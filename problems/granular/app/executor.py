@@ -261,6 +261,7 @@ def run_all(executor: cf.Executor, fn: Callable, items: Iterable, retries: int =
     queue = list(range(len(items)))           # not yet handed out, in order
     suspects: list[int] = []                  # lost once or more: retried alone
     running: dict[cf.Future, int] = {}
+    alone = None                              # the retried run out on its own, if any
     stopped = False
 
     def finish(index: int, status: str, value=None, reason: str = "") -> None:
@@ -287,8 +288,11 @@ def run_all(executor: cf.Executor, fn: Callable, items: Iterable, retries: int =
             queue, suspects = [], []
         if not stopped:
             if suspects and not running:
-                hand_out(suspects.pop(0))
-            while not suspects and queue and len(running) < width:
+                alone = suspects.pop(0)
+                if not hand_out(alone):
+                    alone = None
+            # while a retried run is out, nothing else is: a second loss is its own
+            while not suspects and alone is None and queue and len(running) < width:
                 hand_out(queue.pop(0))
         if not running:
             if stopped or not (queue or suspects):
@@ -298,6 +302,8 @@ def run_all(executor: cf.Executor, fn: Callable, items: Iterable, retries: int =
                           return_when=cf.FIRST_COMPLETED)
         for fut in done:
             index = running.pop(fut)
+            if index == alone:
+                alone = None
             if fut.cancelled():
                 continue
             exc = fut.exception()

@@ -79,22 +79,33 @@ def test_run_all_answers_in_input_order():
 
 
 def test_a_lost_worker_is_retried_once_then_reported_while_the_others_finish(tmp_path):
+    """Two workers: the run that always kills its worker fails after two
+    attempts; a run that shared the pool when it broke is retried and
+    answers; a run's own exception is its answer, not retried."""
     items = [(0, "ok", tmp_path), (1, "die", tmp_path), (2, "ok", tmp_path),
-             (3, "die once", tmp_path), (4, "ok", tmp_path), (5, "raise", tmp_path),
-             (6, "ok", tmp_path)]
+             (3, "ok", tmp_path), (4, "raise", tmp_path), (5, "ok", tmp_path)]
     seen = []
     with open_executor("local:2") as pool:
         outcomes = run_all(pool, executor_tasks.ends_as_told, items, retries=1,
                            progress=lambda o: seen.append(o.index))
     status = [o.status for o in outcomes]
-    assert status == ["done", "failed", "done", "done", "done", "failed", "done"]
-    assert [o.value for o in outcomes if o.ok] == [0, 20, 30, 40, 60]
+    assert status == ["done", "failed", "done", "done", "failed", "done"]
+    assert [o.value for o in outcomes if o.ok] == [0, 20, 30, 50]
     died = outcomes[1]
     assert died.attempts == 2 and "lost 2 time(s)" in died.reason \
         and "BrokenProcessPool" in died.reason
-    assert outcomes[3].attempts == 2                     # died once, answered the second time
-    assert outcomes[5].attempts == 1 and outcomes[5].reason == "ValueError: no answer for 5"
-    assert sorted(seen) == list(range(7))                # every item reported once
+    assert outcomes[4].attempts == 1 and outcomes[4].reason == "ValueError: no answer for 4"
+    assert sorted(seen) == list(range(6))                # every item reported once
+
+
+def test_a_run_whose_worker_dies_once_answers_on_its_retry(tmp_path):
+    """One worker, so that the run is lost only by its own death (with two,
+    another run's death can take its one retry first)."""
+    with open_executor("local:1") as pool:
+        outcomes = run_all(pool, executor_tasks.ends_as_told,
+                           [(0, "die once", tmp_path), (1, "ok", tmp_path)], retries=1)
+    assert [o.status for o in outcomes] == ["done", "done"]
+    assert outcomes[0].attempts == 2 and [o.value for o in outcomes] == [0, 10]
 
 
 def test_without_retries_a_lost_worker_is_failed_at_once(tmp_path):
