@@ -1,0 +1,242 @@
+"""The model side of a fit: the channel's runs at a parameter vector, on one
+fixed grid, evaluated through an executor and remembered.
+
+Units: angles in degrees, lengths in d, times in sqrt(d/g), Vs in sqrt(g d),
+Q in d sqrt(g d).
+
+One run per (theta, W) group of the data (:meth:`.fit_data.FitData.groups`):
+the grid (depth, flowing layer, cells) is fixed once for the whole fit, at
+the deepest flowing layer any parameter vector within the bounds can give,
+so that a change of a parameter never changes the cells (the default depth
+and the graded grid's layer follow mu_s and mu_w, and a grid that moved
+with them would make the model discontinuous in its parameters).  The
+steady stop is off: every run goes to ``t_end``, whose Q is the steady flow
+rate (the run's verdict says whether it was steady there)."""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..app.error_model import COARSENING, LOOSENING, atol_of, estimate, loose_atol
+from ..model.params import default_depth, flowing_depth_estimate, flowing_layer_depth
+
+#: The parameters a fit can estimate (names as in :class:`ChannelParams`).
+FITTABLE = ("mu_w", "mu_s", "mu_2", "I0")
+#: Evaluations log, one JSON object per run (the fit's ``--resume`` replays it).
+EVALUATIONS_NAME = "evaluations.jsonl"
+
+
+def evaluate_run(task):
+    """One run of the channel (``task``: a checked :class:`RunConfig` with its
+    channel set and its output times, and the times to report): ``{"Vs",
+    "Q"}`` at those times, the verdict, the steps and the seconds.  A
+    module-level function, so that a process pool can pickle it."""
+    from ..app.runner import run
+
+    config, times = task
+    start = time.perf_counter()
+    result = run(config)
+    sol = result.solution
+    times = np.asarray(times, float)
+    if sol is None:         # answered at rest without integrating (below the threshold)
+        values = {k: [0.0] * times.size for k in ("Vs", "Q")}
+        return {**values, "verdict": result.verdict, "success": True, "steps": 0,
+                "seconds": time.perf_counter() - start, "message": ""}
+    t = np.asarray(sol.t, float)
+    values = {k: np.interp(times, t, np.asarray(sol[k], float)).tolist() for k in ("Vs", "Q")}
+    return {**values, "verdict": result.verdict, "success": bool(sol.success) and
+            t[-1] >= times[-1] - 1e-9 * max(1.0, times[-1]),
+            "steps": int(getattr(sol.stats, "steps", 0) or 0),
+            "seconds": time.perf_counter() - start, "message": str(sol.message)}
+
+
+def map_runs(executor, fn, items) -> list:
+    """``fn`` over ``items`` in order: in this process without an executor,
+    else through ``executor.map`` (any :class:`concurrent.futures.Executor`)."""
+    if executor is None:
+        return [fn(item) for item in items]
+    return list(executor.map(fn, items))
+
+
+def fixed_channel(channel, theta: float, bounds: dict, depth_given: bool):
+    """The channel at ``theta`` with its depth and graded layer fixed at the
+    deepest flowing-depth estimate over the corners of ``bounds`` (name ->
+    (low, high) of the fitted parameters; module docstring)."""
+    corners = itertools.product(*[bounds.get(k, (getattr(channel, k),) * 2)
+                                  for k in ("mu_s", "mu_w")])
+    zc = max(flowing_depth_estimate(theta, channel.width, mu_s, mu_w) for mu_s, mu_w in corners)
+    changes = {}
+    if not depth_given:
+        changes["depth"] = max(default_depth(theta, channel.width, mu_s, mu_w)
+                               for mu_s, mu_w in itertools.product(
+                                   *[bounds.get(k, (getattr(channel, k),) * 2)
+                                     for k in ("mu_s", "mu_w")]))
+    fixed = channel.with_(**changes)
+    if fixed.graded and fixed.layer is None:
+        fixed = fixed.with_(layer=flowing_layer_depth(zc, fixed.H))
+    return fixed
+
+
+class FitModel:
+    """The model values at the data's points for a parameter vector ``x``
+    (in the order of ``names``), with every run remembered by (group, x,
+    tolerances, refinement): a point is never run twice, and a log
+    replayed (:meth:`load_log`) answers the runs it holds without running
+    them.  ``groups``: per data group its checked configuration (channel
+    fixed, :func:`fixed_channel`), its output times and, per data point of
+    the group, (point index, observable, time index)."""
+
+    def __init__(self, data, names, groups, rtol: float, atol: float, executor=None,
+                 log_path: Path | None = None) -> None:
+        self.data, self.names, self.groups = data, tuple(names), groups
+        self.rtol, self.atol = rtol, atol
+        self.executor = executor
+        self.log_path = log_path
+        self.cache: dict = {}
+        self.runs = 0               # runs made by this process
+        self.replayed = 0           # runs answered from a replayed log
+
+    # ------------------------------------------------------------- runs
+    def _key(self, group: int, x, rtol, atol, refine) -> str:
+        return json.dumps([group, [float(v) for v in x], rtol, atol, refine])
+
+    def _task(self, group: int, x, rtol, atol, refine):
+        config, times, _ = self.groups[group]
+        channel = config.channel.with_(**dict(zip(self.names, map(float, x))))
+        if refine != 1:
+            channel = channel.refined(refine)
+        run = dataclasses.replace(config.with_channel(channel),
+                                  numerics=dataclasses.replace(config.numerics, rtol=rtol,
+                                                               atol=atol))
+        return run, times
+
+    def runs_at(self, xs, rtol=None, atol=None, refine=1.0, kind="model") -> list[list[dict]]:
+        """Every group's run at each vector of ``xs``, all of them not yet
+        known in one batch through the executor: ``[x][group] -> run``."""
+        rtol = self.rtol if rtol is None else rtol
+        atol = self.atol if atol is None else atol
+        wanted = [(g, tuple(map(float, x))) for x in xs for g in range(len(self.groups))]
+        missing = []
+        for g, x in wanted:
+            key = self._key(g, x, rtol, atol, refine)
+            if key not in self.cache and key not in [k for k, *_ in missing]:
+                missing.append((key, g, x))
+        if missing:
+            outs = map_runs(self.executor, evaluate_run,
+                            [self._task(g, x, rtol, atol, refine) for _, g, x in missing])
+            for (key, g, x), out in zip(missing, outs):
+                self.runs += 1
+                self.cache[key] = out
+                self._log(kind, g, x, rtol, atol, refine, out)
+            failed = [(g, x, out) for (_, g, x), out in zip(missing, outs)
+                      if not out["success"]]
+            if failed:
+                g, x, out = failed[0]
+                theta, _ = self.data.groups()[g]
+                raise FitRunFailed(f"the run at theta = {theta:g} deg failed ({out['message']}; "
+                                   f"{dict(zip(self.names, x))})")
+        n = len(self.groups)
+        flat = [self.cache[self._key(g, x, rtol, atol, refine)] for g, x in wanted]
+        return [flat[i * n:(i + 1) * n] for i in range(len(xs))]
+
+    def values(self, runs) -> np.ndarray:
+        """The model at every data point from one vector's runs (model units)."""
+        out = np.empty(len(self.data.points))
+        for g, (_, _, where) in enumerate(self.groups):
+            for index, observable, j in where:
+                out[index] = runs[g][observable][j]
+        return out
+
+    def predict(self, xs, **kw) -> list[np.ndarray]:
+        return [self.values(r) for r in self.runs_at(xs, **kw)]
+
+    # -------------------------------------------------------------- log
+    def _log(self, kind, group, x, rtol, atol, refine, out) -> None:
+        if self.log_path is None:
+            return
+        theta, width = self.data.groups()[group]
+        record = {"kind": kind, "group": group, "theta": theta, "W": width,
+                  "x": dict(zip(self.names, x)), "rtol": rtol, "atol": atol, "refine": refine,
+                  **{k: out[k] for k in ("verdict", "success", "steps", "Vs", "Q")},
+                  "seconds": round(out["seconds"], 4)}
+        with open(self.log_path, "a") as fh:
+            fh.write(json.dumps(record) + "\n")
+
+    def load_log(self, path: Path) -> int:
+        """Remember the runs of an earlier fit's log (same data and options,
+        checked by the caller); returns how many."""
+        count = 0
+        for line in Path(path).read_text().splitlines():
+            try:
+                r = json.loads(line)
+            except ValueError:      # a line cut short by the interruption
+                continue
+            x = tuple(float(r["x"][k]) for k in self.names)
+            key = self._key(r["group"], x, r["rtol"], r["atol"], r["refine"])
+            self.cache[key] = {**r, "message": "", "seconds": r.get("seconds", 0.0)}
+            count += 1
+        self.replayed = count
+        return count
+
+    # ---------------------------------------------------- solver error
+    def solver_error(self, x) -> dict:
+        """The solver's error at every data point for the vector ``x``, by
+        the run error estimate's own rule (:func:`.error_model.estimate`):
+        the time part from a rerun at LOOSENING times rtol (its upper end,
+        ``|f - f_loose|``: the error at the looser tolerance, so an upper
+        bound at the run's own), the space part from the grid coarsened by
+        COARSENING (how far the discrete model is from the PDE; the fit is
+        of the discrete model).  Absolute values in model units per point;
+        NaN where a part could not be run."""
+        base = self.runs_at([x])[0]
+        loose = self.runs_at([x], rtol=self.rtol * LOOSENING, atol=loose_atol(self.atol),
+                             kind="error-time")[0]
+        try:
+            coarse = self.runs_at([x], refine=1 / COARSENING, kind="error-space")[0]
+        except (ValueError, FitRunFailed):      # a grid too small to coarsen
+            coarse = None
+        time_err = np.full(len(self.data.points), np.nan)
+        space_err = np.full(len(self.data.points), np.nan)
+        for g, (_, times, where) in enumerate(self.groups):
+            # the estimate is relative and nan at t = 0; t = 0 is the state at rest: no error
+            est = estimate({k: np.asarray(base[g][k]) for k in ("Vs", "Q")},
+                           None if coarse is None else {k: np.asarray(coarse[g][k])
+                                                        for k in ("Vs", "Q")},
+                           {k: np.asarray(loose[g][k]) for k in ("Vs", "Q")}, times)
+            for index, observable, j in where:
+                f = abs(base[g][observable][j])
+                e = est[observable]
+                time_err[index] = np.nan_to_num(e["time_high"][j]) * f
+                space_err[index] = e["space_high"][j] * f if coarse is not None else np.nan
+        return {"time": time_err, "space": space_err}
+
+    def tighten(self, factor: float = 10.0) -> None:
+        """rtol (and atol, by the error model's rule) ``factor`` times tighter."""
+        self.rtol /= factor
+        self.atol = min(self.atol, atol_of(self.rtol))
+
+
+class FitRunFailed(RuntimeError):
+    """A run of the fit did not reach its end time."""
+
+
+def relative_steps(time_error, values, low: float = 1e-6, high: float = 1e-2) -> float:
+    """The finite-difference step relative to each parameter (docs/fit.md
+    "The Jacobian"): ``2 sqrt(e)``, ``e`` the largest relative solver error
+    over the data points, within [``low``, ``high``].  For a forward
+    difference the error of a derivative is about ``h |f''| / 2 + 2 e |f| /
+    h``; with curvature on the scale of the parameter itself (``|f''| ~ |f|
+    / x^2``) it is smallest at ``h = 2 sqrt(e) x``, where the change of f
+    (``~ 2 sqrt(e) f``) is ``2 / sqrt(e)`` times the solver's error and the
+    derivative is good to about ``2 sqrt(e)`` relative."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.abs(np.asarray(time_error, float)) / np.abs(np.asarray(values, float))
+    rel = rel[np.isfinite(rel)]
+    e = float(np.max(rel)) if rel.size else 0.0
+    return float(min(max(2.0 * math.sqrt(e), low), high))
