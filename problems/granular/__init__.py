@@ -1,11 +1,13 @@
 """Onset of a granular surface flow in a narrow inclined channel (docs/model.md).
 
 ``problems.granular.run(...)`` runs the model once from Python, as
-``granular-flow run`` does (:func:`problems.granular.app.api.run`)."""
+``granular-flow run`` does (:func:`problems.granular.app.api.run`);
+``problems.granular.fit(...)`` fits the friction coefficients to measured
+flow rates, as ``granular-flow fit`` does (:func:`problems.granular.studies.fit.fit`)."""
 from .. import __version__  # noqa: F401  (the distribution's version)
 from .errors import InputError
 
-__all__ = ["run", "RunResult", "RunConfig", "InputError", "GranularChannel",
+__all__ = ["run", "fit", "RunResult", "RunConfig", "InputError", "GranularChannel",
            "GranularChannelDAE", "ChannelParams", "ParameterError"]
 
 
@@ -18,6 +20,9 @@ def __getattr__(name):
     if name == "run":
         from .app.api import run
         return run
+    if name == "fit":
+        from .studies.fit import fit
+        return fit
     if name == "RunResult":
         from .app.runner import RunResult
         return RunResult

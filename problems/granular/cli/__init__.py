@@ -1,6 +1,6 @@
 """The ``granular-flow`` command line: one module per subcommand (``run``,
 ``sweep``, ``reference``, ``study``, ``budget``, ``reproduce``, ``stress``,
-``scenes``), the parser in :mod:`.arguments`.  The top layer of the
+``fit``, ``scenes``), the parser in :mod:`.arguments`.  The top layer of the
 application: it calls the run path (:mod:`..app`) and the studies
 (:mod:`..studies`), and neither imports it.  ``python -m
 problems.granular.cli`` is the ``granular-flow`` program
@@ -56,6 +56,8 @@ def _handler(command: str):
         from .reproduce import reproduce_command as handler
     elif command == "stress":
         from .stress import stress_command as handler
+    elif command == "fit":
+        from .fit import fit_command as handler
     else:
         from .scenes import scenes_command as handler
     return handler

@@ -361,6 +361,39 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--jobs", type=int, default=1,
                     help="parallel processes (default 1, so the times do not compete)")
     st.add_argument("--quiet", action="store_true", help="no progress lines")
+    fit = sub.add_parser("fit", help="fit mu_w (and mu_s, mu_2, I0) to measured flow rates "
+                                     "or time series, with uncertainties")
+    fit.add_argument("scene", nargs="?", default=None,
+                     help="a scene file (TOML) or a shipped scene's name: the runs' settings "
+                          "and the parameters not fitted")
+    fit.add_argument("--data", required=True, metavar="FILE",
+                     help="CSV: theta,Q[,sigma][,W] (steady flow rates) or "
+                          "theta,t,Vs,Q[,sigma][,sigma_Vs][,sigma_Q][,W] (time series)")
+    fit.add_argument("--units", choices=("model", "si"), default="model",
+                     help="the data's units: model (t in sqrt(d/g), Vs in sqrt(g d), Q in "
+                          "d sqrt(g d), W in d; the default) or si (s, m/s, m^2/s, m)")
+    fit.add_argument("--params", nargs="+", default=["mu_w"], metavar="NAME",
+                     help="parameters to fit: mu_w (default) and any of mu_s mu_2 I0")
+    fit.add_argument("--bounds", nargs="+", default=None, metavar="NAME=LOW:HIGH",
+                     help="bounds per parameter (default start/2 to 2 start)")
+    fit.add_argument("--start", nargs="+", default=None, metavar="NAME=VALUE",
+                     help="start value per parameter (default the scene's)")
+    fit.add_argument("--jobs", type=int, default=1,
+                     help="processes for the runs of an iteration (default 1: in this process)")
+    fit.add_argument("--max-evaluations", type=int, default=60, metavar="N",
+                     help="most residual evaluations of the optimiser (default 60)")
+    fit.add_argument("--resume", action="store_true",
+                     help="continue the interrupted fit in --out DIR (same data and options)")
+    _add_out_args(fit, "a new folder fit here")
+    fit.add_argument("--quiet", action="store_true", help="no progress lines")
+    fit.add_argument("--backend", default=None,
+                     help=f"integrator of the runs: {', '.join(mol.METHODS)} "
+                          f"(default {DEFAULT_BACKEND})")
+    fit.add_argument("--rtol", type=float, default=None,
+                     help="the runs' starting relative tolerance (tightened until the "
+                          "solver's error is below sigma / 10)")
+    fit.add_argument("--atol", type=float, default=None, help="the runs' absolute tolerance")
+    _add_scene_args(fit)
     sc = sub.add_parser("scenes", help="list the shipped scenes, or print one")
     sc.add_argument("name", nargs="?", default=None, help="print this scene's file")
     for p in sub.choices.values():

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .fit_data import read_data, check_against_model
+from .fit_data import STEADY, check_against_model, read_data
 from .fit_model import (EVALUATIONS_NAME, FITTABLE, FitModel, FitRunFailed, fixed_channel,
                         relative_steps)
 
@@ -43,7 +43,9 @@ IDENTIFIABLE_CONDITION = 1e8
 #: Default bounds: the start value divided and multiplied by this.
 DEFAULT_BOUND_FACTOR = 2.0
 DEFAULT_MAX_EVALUATIONS = 60
-FIT_RECORD = "fit.json"
+#: Steady data: the runs also output at this fraction of t_end, so that their
+#: verdict (steady or still evolving) compares the last fifth of the run.
+STEADY_CHECK = 0.8
 
 
 @dataclasses.dataclass
@@ -156,7 +158,11 @@ def prepare(data, names, *, scene=None, bounds=None, start=None, units="model",
     for theta, width in data.groups():
         where = [(i, p.observable, p.t) for i, p in enumerate(data.points)
                  if (p.theta, p.width) == (theta, width)]
-        times = sorted({t_end if t is None else t for _, _, t in where})
+        times = {t_end if t is None else t for _, _, t in where}
+        if data.layout == STEADY:
+            # an output at 0.8 t_end too: the run's verdict compares the last fifth
+            times.add(STEADY_CHECK * t_end)
+        times = sorted(times)
         if times[-1] > t_end:
             raise InputError(f"--data {data.path}: a time {times[-1]:g} after t-end "
                              f"({t_end:g}): allowed --t-end >= the data's last time")
@@ -205,7 +211,8 @@ def choose_tolerance(model: FitModel, x0, sigmas, say=None) -> dict:
 
 def fit(data, params=("mu_w",), *, scene=None, bounds=None, start=None, units="model",
         out=None, overwrite=False, resume=False, executor=None, progress=False,
-        max_evaluations=DEFAULT_MAX_EVALUATIONS, command=None, **overrides) -> FitResult:
+        max_evaluations=DEFAULT_MAX_EVALUATIONS, command=None, default_out=None,
+        **overrides) -> FitResult:
     """Fit the model's parameters ``params`` (any of mu_w, mu_s, mu_2, I0) to
     the data file ``data`` (:mod:`.fit_data`: steady ``theta,Q[,sigma]`` or
     time series ``theta,t,Vs,Q[,sigma]``, in ``units`` "model" or "si").
@@ -220,6 +227,11 @@ def fit(data, params=("mu_w",), *, scene=None, bounds=None, start=None, units="m
     (``None``: nothing written); ``resume``: continue the interrupted fit in
     ``out`` (same data and options, checked).  Returns a :class:`FitResult`;
     raises :class:`InputError` on bad input, before anything is written.
+    ``command``: how ``fit.json`` names the call that reruns the fit;
+    ``default_out``: without ``out``, a new folder of this name (``-2``,
+    ``-3``, ... if it exists), as the command line's default.  Interrupted
+    (Ctrl-C, a signal), the iterations so far are in ``out`` and the
+    exception carries the folder as ``fit_out``.
     """
     from .fit_report import FitFolder
 
@@ -228,14 +240,20 @@ def fit(data, params=("mu_w",), *, scene=None, bounds=None, start=None, units="m
                                             start=start, units=units, executor=executor,
                                             **overrides)
     inputs = _inputs_record(data, model, x0, lower, upper, overrides, scene, max_evaluations)
-    folder = FitFolder.open(out, overwrite=overwrite, resume=resume, inputs=inputs,
-                            command=command) if out is not None else None
+    folder = None
+    if out is not None or default_out is not None or resume:
+        folder = FitFolder.open(out, overwrite=overwrite, resume=resume, inputs=inputs,
+                                command=command, default=default_out)
     try:
         if folder is not None:
             model.log_path = folder.path / EVALUATIONS_NAME
             if resume:
                 model.load_log(folder.path / EVALUATIONS_NAME)
         return _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluations)
+    except BaseException as exc:
+        if folder is not None:
+            exc.fit_out = folder.path
+        raise
     finally:
         if folder is not None:
             folder.release()

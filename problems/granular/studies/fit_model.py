@@ -50,9 +50,9 @@ def evaluate_run(task):
                 "seconds": time.perf_counter() - start, "message": ""}
     t = np.asarray(sol.t, float)
     values = {k: np.interp(times, t, np.asarray(sol[k], float)).tolist() for k in ("Vs", "Q")}
-    return {**values, "verdict": result.verdict, "success": bool(sol.success) and
-            t[-1] >= times[-1] - 1e-9 * max(1.0, times[-1]),
-            "steps": int(getattr(sol.stats, "steps", 0) or 0),
+    reached = bool(sol.success) and bool(t[-1] >= times[-1] - 1e-9 * max(1.0, times[-1]))
+    return {**values, "verdict": result.verdict, "success": reached,
+            "steps": int(getattr(sol.stats, "n_steps", 0) or 0),
             "seconds": time.perf_counter() - start, "message": str(sol.message)}
 
 

@@ -166,7 +166,8 @@ class FitFolder:
         self.previous = previous            # the interrupted fit's record when resumed
 
     @classmethod
-    def open(cls, out, *, overwrite: bool, resume: bool, inputs: dict, command) -> "FitFolder":
+    def open(cls, out, *, overwrite: bool, resume: bool, inputs: dict, command,
+             default=None) -> "FitFolder":
         from ..app.output_folder import OutputFolder, claim_out, resolve_text
 
         if resume:
@@ -179,7 +180,7 @@ class FitFolder:
             folder.resumed_by = list(command)
             return folder
         held = claim_out(None if out is None else resolve_text(out, "--out"),
-                         overwrite=overwrite, default="fit", names=FIT_FILES,
+                         overwrite=overwrite, default=default or "fit", names=FIT_FILES,
                          record=FIT_RECORD)
         try:
             held.clear_known()
@@ -211,8 +212,7 @@ class FitFolder:
         shown = ", ".join(f"{n} = {v['value']:.5g} +- {v['std_error']:.2g}"
                           for n, v in fitted.parameters.items())
         draw(data, fitted.model_values, self.path / FIT_FIGURE, shown)
-        rec = self._record(**fitted.record)
-        rec["command"] = self.command
+        rec = self._record(**{k: v for k, v in fitted.record.items() if k != "inputs"})
         write_text_atomically(self.path / FIT_RECORD,
                               json.dumps(rec, indent=2, default=float) + "\n")
 
