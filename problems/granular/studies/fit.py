@@ -304,7 +304,7 @@ def _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluation
     try:
         result = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper),
                                method="trf", x_scale=np.abs(x0), max_nfev=max_evaluations,
-                               ftol=1e-8, xtol=1e-6, gtol=1e-8)
+                               ftol=1e-8, xtol=1e-5, gtol=1e-8)
     except BaseException:
         if folder is not None:
             folder.write_progress(iterations, solver, status="interrupted")

@@ -97,6 +97,9 @@ def summarise(result, model, data, model_values, inputs, solver, iterations, ver
         "jacobian_evaluations": int(result.njev or 0), "runs": model.runs,
         "runs_replayed": model.replayed, "history": iterations,
         "solver": solver, "verdicts_at_optimum": verdicts,
+        "not_steady_at_optimum": ([theta for (theta, _), v in zip(data.groups(), verdicts)
+                                   if v.startswith("still evolving")]
+                                  if data.layout == "steady" else []),
         "inputs": inputs, "versions": {**provenance(), "scipy": scipy.__version__,
                                        "numpy": np.__version__},
     }
@@ -244,8 +247,10 @@ def _resumable(out: Path, inputs: dict) -> dict:
     return previous
 
 
-def say_result(fitted, out=None, stream=sys.stdout) -> None:
-    """The printed result: one line per parameter, chi2, what cannot be told apart."""
+def say_result(fitted, out=None, stream=None) -> None:
+    """The printed result (on ``stream``, default stdout): one line per
+    parameter, chi2, what cannot be told apart, the runs not steady."""
+    stream = sys.stdout if stream is None else stream
     rec = fitted.record
     for n, v in fitted.parameters.items():
         print(f"{n} = {v['value']:.6g} +- {v['std_error']:.2g}", file=stream)
@@ -258,5 +263,9 @@ def say_result(fitted, out=None, stream=sys.stdout) -> None:
     if ident["near_singular"] and not ident["correlated_pairs"]:
         print(f"not told apart by the data: J^T J is near singular (condition "
               f"{ident['jtj_condition']:.2g})", file=stream)
+    if rec.get("not_steady_at_optimum"):
+        print(f"not steady at t_end: {', '.join(f'{a:g}' for a in rec['not_steady_at_optimum'])} "
+              f"deg (Q there is the value at t_end; a longer --t-end reaches the steady state)",
+              file=stream)
     if out is not None:
         print(f"outputs in {out}", file=stream)

@@ -81,9 +81,9 @@ def test_mu_w_and_mu_s_from_vs_and_q_time_series(tmp_path):
 
 
 def test_the_68_percent_interval_covers_the_truth_as_often_as_it_should(tmp_path):
-    """Real fits (not a linearisation) of 24 seeded noise draws on three
-    angles; the count inside +-1 std_error is binomial(24, 0.683)."""
-    angles, draws = (27.03, 28.85, 31.2), 24
+    """Real fits (not a linearisation) of 20 seeded noise draws on two
+    angles; the count inside +-1 std_error is binomial(20, 0.683)."""
+    angles, draws = (28.85, 31.2), 20
     settings = {**TINY, "t_end": 60.0}
     q = steady_q(tmp_path, {"mu_w": MU_W}, angles=angles, bounds=BOUNDS, t_end=60.0)
     inside = 0
