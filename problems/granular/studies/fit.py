@@ -15,19 +15,16 @@ Q in d sqrt(g d) (data in SI are converted on reading, :mod:`.fit_data`).
 """
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
 from .fit_data import STEADY, check_against_model, read_data
-from .fit_model import (EVALUATIONS_NAME, FITTABLE, FitModel, FitRunFailed, fixed_channel,
-                        relative_steps)
+from .fit_report import FitResult
+from .fit_model import EVALUATIONS_NAME, FITTABLE, FitModel, fixed_channel, relative_steps
 
 #: The solver's error must be at most this fraction of every point's sigma
 #: (the time part; docs/fit.md "Solver accuracy"); rtol is tightened by 10
@@ -36,40 +33,12 @@ SOLVER_FRACTION = 0.1
 RTOL_MIN = 1e-10
 #: Without sigma, the accuracy the solver is held to is this fraction of each value.
 UNWEIGHTED_SIGMA = 1e-2
-#: Parameters whose |correlation| exceeds this, or a J^T J whose condition
-#: number exceeds IDENTIFIABLE_CONDITION, are reported as not told apart.
-CORRELATION_LIMIT = 0.95
-IDENTIFIABLE_CONDITION = 1e8
 #: Default bounds: the start value divided and multiplied by this.
 DEFAULT_BOUND_FACTOR = 2.0
 DEFAULT_MAX_EVALUATIONS = 60
 #: Steady data: the runs also output at this fraction of t_end, so that their
 #: verdict (steady or still evolving) compares the last fifth of the run.
 STEADY_CHECK = 0.8
-
-
-@dataclasses.dataclass
-class FitResult:
-    """A fit's outcome: ``parameters`` {name: {"value", "std_error"}}, the
-    covariance and correlation (in the order of ``names``), chi2, dof, the
-    iterations, the fit's record (what ``fit.json`` holds) and the folder."""
-
-    names: tuple
-    x: np.ndarray
-    std_error: np.ndarray
-    covariance: np.ndarray
-    correlation: np.ndarray
-    chi2: float
-    dof: int
-    iterations: int
-    record: dict
-    model_values: np.ndarray
-    out: Path | None = None
-
-    @property
-    def parameters(self) -> dict:
-        return {n: {"value": float(v), "std_error": float(s)}
-                for n, v, s in zip(self.names, self.x, self.std_error)}
 
 
 def parse_pairs(items, flag: str, convert) -> dict:

@@ -8,6 +8,7 @@ sqrt(g d), Q in d sqrt(g d)); residuals are normalised by sigma."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -19,6 +20,10 @@ import numpy as np
 from ..atomic import replace_atomically, write_text_atomically
 from ..errors import InputError
 
+#: Parameters whose |correlation| exceeds this, or a J^T J whose condition
+#: number exceeds IDENTIFIABLE_CONDITION, are reported as not told apart.
+CORRELATION_LIMIT = 0.95
+IDENTIFIABLE_CONDITION = 1e8
 FIT_RECORD = "fit.json"
 FIT_FIGURE = "fit.png"
 RESIDUALS = "residuals.csv"
@@ -26,6 +31,30 @@ RESIDUALS = "residuals.csv"
 #: may replace these and only these), with their temporary names.
 FIT_FILES = (FIT_RECORD, RESIDUALS, FIT_FIGURE, "evaluations.jsonl",
              f".{FIT_RECORD}.tmp", f".{RESIDUALS}.tmp", f".{FIT_FIGURE}.tmp")
+
+
+@dataclasses.dataclass
+class FitResult:
+    """A fit's outcome: ``parameters`` {name: {"value", "std_error"}}, the
+    covariance and correlation (in the order of ``names``), chi2, dof, the
+    iterations, the fit's record (what ``fit.json`` holds) and the folder."""
+
+    names: tuple
+    x: np.ndarray
+    std_error: np.ndarray
+    covariance: np.ndarray
+    correlation: np.ndarray
+    chi2: float
+    dof: int
+    iterations: int
+    record: dict
+    model_values: np.ndarray
+    out: Path | None = None
+
+    @property
+    def parameters(self) -> dict:
+        return {n: {"value": float(v), "std_error": float(s)}
+                for n, v, s in zip(self.names, self.x, self.std_error)}
 
 
 def covariance(jac: np.ndarray, chi2: float, dof: int, weighted: bool):
@@ -69,8 +98,6 @@ def identifiability(names, corr: np.ndarray, singular: np.ndarray, vt: np.ndarra
 def summarise(result, model, data, model_values, inputs, solver, iterations, verdicts):
     """The :class:`.fit.FitResult` of a finished ``least_squares``."""
     from ..app.provenance import provenance
-    from .fit import CORRELATION_LIMIT, IDENTIFIABLE_CONDITION, FitResult
-
     import scipy
 
     names = model.names
