@@ -46,7 +46,8 @@ from problems.granular.studies import converged as pde
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ("README.md", "docs/cli.md")
-SUBCOMMANDS = ("run", "sweep", "scenes", "reference", "study", "budget", "reproduce", "stress")
+SUBCOMMANDS = ("run", "sweep", "scenes", "reference", "study", "budget", "reproduce", "stress",
+               "fit")
 #: Languages of fenced blocks that hold shell commands (the Python and TOML
 #: blocks are not commands).
 SHELL_FENCES = ("", "sh", "bash", "console", "shell")

@@ -107,3 +107,42 @@ def test_collinear_columns_are_reported_as_not_told_apart():
     assert found["near_singular"] and not found["identifiable"]
     combo = found["least_determined_combination"]
     assert abs(combo["I0"]) < 1e-3 and abs(abs(combo["mu_s"]) - abs(combo["mu_2"])) < 1e-3
+
+
+def test_steady_q_alone_does_not_tell_mu_2_and_i0_apart(tmp_path):
+    """The Jacobian of steady Q at six angles (26.1 to 31.2 deg) in (mu_s,
+    mu_2, I0), sigma 1 % of Q: mu_2 and I0 are reported as not told apart."""
+    from problems.granular.studies.fit import prepare
+
+    angles = PAPER_ANGLES[:-1]
+    (tmp_path / "t.csv").write_text("theta,Q,sigma\n" + "".join(f"{a},1,1\n" for a in angles))
+    names = ("mu_s", "mu_2", "I0")
+    bounds = {"mu_s": (0.35, 0.40), "mu_2": (0.62, 0.70), "I0": (0.2, 0.35)}
+    _, model, x0, _, _ = prepare(tmp_path / "t.csv", names, bounds=bounds, **TINY)
+    h = 1e-3
+    f0, *fs = model.predict([x0] + [x0 + np.eye(3)[j] * h * x0[j] for j in range(3)])
+    jac = np.column_stack([(f - f0) / (h * x0[j]) for j, f in enumerate(fs)]) / (0.01 * f0)[:, None]
+    cov, s, vt = covariance(jac, 1.0, len(f0) - 3, weighted=True)
+    std = np.sqrt(np.diag(cov))
+    found = identifiability(names, cov / np.outer(std, std), s, vt, 0.95, 1e8)
+    assert [p["params"] for p in found["correlated_pairs"]] == [["mu_2", "I0"]], found
+    assert not found["identifiable"]
+    # mu_s itself is well determined by where the flow rate rises
+    assert std[0] < 0.01 * x0[0]
+
+
+def test_runs_through_a_process_pool_give_the_serial_fit(tmp_path):
+    """Any concurrent.futures.Executor evaluates the runs (here a spawned
+    process pool, as --jobs builds it): the same fit as in this process."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    angles = (28.85, 31.2)
+    q = steady_q(tmp_path, {"mu_w": MU_W}, angles=angles, bounds=BOUNDS, t_end=60.0)
+    data = write_steady(tmp_path / "d.csv", angles, q, rng=np.random.default_rng(5))
+    settings = {**TINY, "t_end": 60.0}
+    serial = fit(data, ["mu_w"], bounds=BOUNDS, **settings)
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pooled = fit(data, ["mu_w"], bounds=BOUNDS, executor=pool, **settings)
+    assert pooled.parameters == serial.parameters
+    assert pooled.iterations == serial.iterations
