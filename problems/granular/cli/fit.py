@@ -31,8 +31,6 @@ def fit_command(args, command: list[str]) -> int:
         if dest == "depth" and value == AUTO:
             continue
         overrides[dest] = value
-    if getattr(args, "option", None):
-        overrides["option"] = dict(args.option)
     bounds = parse_pairs(args.bounds, "--bounds", _interval)
     start = parse_pairs(args.start, "--start", _float)
     executor = None

@@ -58,7 +58,11 @@ def evaluate_run(task):
 
 def map_runs(executor, fn, items) -> list:
     """``fn`` over ``items`` in order: in this process without an executor,
-    else through ``executor.map`` (any :class:`concurrent.futures.Executor`)."""
+    else through ``executor.map`` (any :class:`concurrent.futures.Executor`:
+    a process pool, dask's or mpi4py.futures'; ``fn`` is a module-level
+    function, so that each can pickle it).  The application's executor
+    interface (``run_all(executor, fn, items)``) replaces this body with one
+    call once it is there."""
     if executor is None:
         return [fn(item) for item in items]
     return list(executor.map(fn, items))
