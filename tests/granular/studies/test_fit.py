@@ -93,6 +93,7 @@ def test_the_68_percent_interval_covers_the_truth_as_often_as_it_should(tmp_path
         result = fit(data, ["mu_w"], bounds=BOUNDS, **settings)
         inside += abs(result.x[0] - MU_W) <= result.std_error[0]
     low, high = binom.interval(0.99, draws, 0.6827)
+    print(f"coverage: {inside} of {draws} inside +-1 std_error (99 % range {low:g} to {high:g})")
     assert low <= inside <= high, f"{inside} of {draws} inside"
 
 
