@@ -3,11 +3,13 @@
 ``problems.granular.run(...)`` runs the model once from Python, as
 ``granular-flow run`` does (:func:`problems.granular.app.api.run`);
 ``problems.granular.ensemble(...)`` runs many, as ``granular-flow ensemble``
-does (:func:`problems.granular.app.ensemble_run.ensemble`)."""
+does (:func:`problems.granular.app.ensemble_run.ensemble`);
+``problems.granular.fit(...)`` fits the friction coefficients to measured
+flow rates, as ``granular-flow fit`` does (:func:`problems.granular.studies.fit.fit`)."""
 from .. import __version__  # noqa: F401  (the distribution's version)
 from .errors import InputError
 
-__all__ = ["run", "ensemble", "RunResult", "RunConfig", "InputError", "GranularChannel",
+__all__ = ["run", "ensemble", "fit", "RunResult", "RunConfig", "InputError", "GranularChannel",
            "GranularChannelDAE", "ChannelParams", "ParameterError"]
 
 
@@ -23,6 +25,9 @@ def __getattr__(name):
     if name == "ensemble":
         from .app.ensemble_run import ensemble
         return ensemble
+    if name == "fit":
+        from .studies.fit import fit
+        return fit
     if name == "RunResult":
         from .app.runner import RunResult
         return RunResult
