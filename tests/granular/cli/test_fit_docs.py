@@ -38,7 +38,8 @@ def test_the_documented_example_prints_what_the_document_shows(tmp_path):
     got_value, got_std = map(float, NUMBER.findall(got[0].split("=", 1)[1]))
     assert printed[0].split("=")[0] == got[0].split("=")[0]
     assert abs(got_value - value) <= 1e-5 and abs(got_std - std) <= 0.05 * std, got
-    chi2, dof, iterations, runs = map(float, NUMBER.findall(printed[1]))
-    g_chi2, g_dof, g_iterations, g_runs = map(float, NUMBER.findall(got[1]))
+    # "chi2 = X for N degrees of freedom; K iterations, R runs": the numbers after "="
+    chi2, dof, iterations, runs = map(float, NUMBER.findall(printed[1].split("=", 1)[1]))
+    g_chi2, g_dof, g_iterations, g_runs = map(float, NUMBER.findall(got[1].split("=", 1)[1]))
     assert g_dof == dof and abs(g_chi2 - chi2) <= 0.02 * chi2, got
     assert abs(g_iterations - iterations) <= 1 and abs(g_runs - runs) <= 14, got
