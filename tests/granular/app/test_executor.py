@@ -81,7 +81,10 @@ def test_run_all_answers_in_input_order():
 def test_a_lost_worker_is_retried_once_then_reported_while_the_others_finish(tmp_path):
     """Two workers: the run that always kills its worker fails after two
     attempts; a run that shared the pool when it broke is retried and
-    answers; a run's own exception is its answer, not retried."""
+    answers.  A run that raises gives its exception as its answer (whether
+    it was also out when the pool broke depends on the timing, so its
+    attempts are 1 or 2; that it is not retried for its own exception is
+    the next test's)."""
     items = [(0, "ok", tmp_path), (1, "die", tmp_path), (2, "ok", tmp_path),
              (3, "ok", tmp_path), (4, "raise", tmp_path), (5, "ok", tmp_path)]
     seen = []
@@ -94,8 +97,19 @@ def test_a_lost_worker_is_retried_once_then_reported_while_the_others_finish(tmp
     died = outcomes[1]
     assert died.attempts == 2 and "lost 2 time(s)" in died.reason \
         and "BrokenProcessPool" in died.reason
-    assert outcomes[4].attempts == 1 and outcomes[4].reason == "ValueError: no answer for 4"
+    assert outcomes[4].attempts in (1, 2) and outcomes[4].reason == "ValueError: no answer for 4"
     assert sorted(seen) == list(range(6))                # every item reported once
+
+
+def test_a_run_that_raises_is_answered_by_its_exception_and_not_retried(tmp_path):
+    """One worker and no death, so that nothing but its own exception can
+    end the run: one attempt, whatever ``retries`` allows."""
+    with open_executor("local:1") as pool:
+        outcomes = run_all(pool, executor_tasks.ends_as_told,
+                           [(0, "raise", tmp_path), (1, "ok", tmp_path)], retries=3)
+    assert [o.status for o in outcomes] == ["failed", "done"]
+    assert outcomes[0].attempts == 1 and outcomes[0].reason == "ValueError: no answer for 0"
+    assert outcomes[1].value == 10
 
 
 def test_a_run_whose_worker_dies_once_answers_on_its_retry(tmp_path):
