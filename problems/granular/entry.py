@@ -33,6 +33,20 @@ _SIGTERM_RECEIVED = []
 _UNWOUND = []
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C outside a run's own handling.  A subclass, not KeyboardInterrupt
+    itself: CPython remembers a bare KeyboardInterrupt that leaves code run by
+    ``exec`` (dataclasses build their methods that way, so any import can be
+    inside one) and then ends ``python -m`` with SIGINT instead of the exit
+    status the program chose, even when the program caught it."""
+
+    signum = signal.SIGINT
+
+
+def _interrupted(signum, frame) -> None:
+    raise Interrupted()
+
+
 def _terminated(signum, frame) -> None:
     _SIGTERM_RECEIVED.append(signum)
     raise _Terminated(signum)
@@ -73,19 +87,28 @@ def _entry(argv=None) -> int:
 
         print(f"granular-flow {__version__}")
         return 0
-    import mol
-
-    from .cli import main
-    from .model.params import ParameterError
-
-    debug = "--debug" in argv
     if threading.current_thread() is threading.main_thread():
         # SIGTERM (and SIGHUP, ...) ends every command as Ctrl-C does, so that its folder's lock
         # and staging are cleaned up on the way out (run and sweep install
         # their own handlers, which stop at the next output time instead)
         for s in _TERMINATING:
             signal.signal(s, _terminated)
-    from .app.ranks import RanksStopped
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            signal.signal(signal.SIGINT, _interrupted)
+    try:
+        import mol
+
+        from .app.ranks import RanksStopped
+        from .cli import main
+        from .model.params import ParameterError
+    except _Terminated as exc:              # during the imports: nothing started yet
+        print(_terminated_words(exc.signum), file=sys.stderr)
+        return 128 + int(exc.signum)
+    except KeyboardInterrupt:
+        print("granular-flow: interrupted", file=sys.stderr)
+        return 130
+
+    debug = "--debug" in argv
 
     try:
         return main(argv)

@@ -146,3 +146,19 @@ def test_a_ctrl_c_after_a_few_outputs_draws_its_figures_without_warnings(tmp_pat
     assert run.returncode == 130, err
     assert "Warning" not in err and "Traceback" not in err
     assert _state(out) == "interrupted" and _leftovers(out) == []
+
+
+def test_a_ctrl_c_inside_exec_ends_with_the_programs_status_not_the_signal(tmp_path):
+    """Ctrl-C while an import builds a dataclass (code run by ``exec``):
+    caught, the program answers 130; under ``python -m`` the interpreter
+    must not then end by SIGINT instead (returncode -2)."""
+    import os
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[3]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-m", "tests.granular.app.interrupt_in_exec"], cwd=root,
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 130, (done.returncode, done.stderr)
+    assert "interrupted" in done.stderr and "Traceback" not in done.stderr
