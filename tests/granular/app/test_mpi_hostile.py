@@ -152,13 +152,18 @@ def test_sigkill_to_one_rank_ends_the_run_with_a_record_that_says_so_and_no_lock
 def test_a_rank_signalled_as_the_command_starts_does_not_leave_the_other_waiting(tmp_path):
     """Rank 1 ends on SIGTERM before rank 0 enters PETSc's start, a collective
     call rank 1 never makes: without a bound rank 0 waits there for ever.
-    Rank 1 waits for the others a bounded time, then aborts every rank."""
+    Rank 1 waits for the others a bounded time, then aborts every rank.  If
+    rank 0 meets rank 1's wait first (its input checkpoint is the same
+    collective call), rank 0 hears of the failure there and stops instead:
+    which of the two comes first depends on the machine's load."""
     driver = Path(__file__).with_name("mpi_signalled_rank.py")
     started = time.monotonic()
     done = subprocess.run([*_launch(2), sys.executable, str(driver), *RUN[2:], "--out", "r"],
                           cwd=tmp_path, env=_env(), capture_output=True, text=True,
                           timeout=120)
     assert done.returncode != 0, done.stderr
-    assert "did not end within" in done.stderr and "aborting every rank" in done.stderr
+    aborted = "did not end within" in done.stderr and "aborting every rank" in done.stderr
+    heard = "rank 1 of 2 failed: terminated (SIGTERM)" in done.stderr
+    assert aborted or heard, done.stderr
     assert time.monotonic() - started < 100
     assert not (tmp_path / "r" / ".granular-flow.lock").exists()
