@@ -424,6 +424,30 @@ def test_performance_ida_linear_solvers_steps_and_answers():
         assert f"{sol['Vs'][-1]:.6f}" == row[11] and f"{sol['Q'][-1]:.5f}" == row[12], solver
 
 
+# ------------------------------------ docs/performance.md: per step, against the floor
+def test_performance_step_floor_counts():
+    """docs/performance.md "Per step, against the floor": the steps, right-hand
+    sides and Jacobians per step of IDA and CVODE on the default grid and on
+    the floor problem, as `benchmarks/step_floor.py` solves them (the times
+    are the machine's)."""
+    from benchmarks import step_floor
+    from problems.granular.app.config import RunConfig
+    from problems.granular.app.runner import build_system, output_times_of
+    from problems.granular.model.params import ChannelParams
+
+    params = ChannelParams(angle_deg=28.0)
+    times = output_times_of(RunConfig.of(params))
+    rows = table("docs/performance.md", "| method | problem | rtol, atol | steps |")
+    assert {(r[0], r[1]) for r in rows} == {(m, p) for m in ("ida", "cvode")
+                                            for p in ("channel", "floor")}
+    for method, problem, _, steps, rhs_per_step, jac_per_step, *_ in rows:
+        system = build_system(params, "ode") if problem == "channel" else step_floor.floor_system()
+        got = step_floor._measure(system, times, method)
+        assert got["steps"] == int(steps), (method, problem)
+        assert f"{got['n_rhs'] / got['steps']:.2f}" == rhs_per_step, (method, problem)
+        assert f"{got['n_jac'] / got['steps']:.3f}" == jac_per_step, (method, problem)
+
+
 # ------------------------------------ docs/numerics.md's CVODE through the onset
 def test_cvode_onset_table_rows_near_the_threshold():
     """docs/numerics.md "CVODE through the onset": the steps of CVODE and IDA
