@@ -164,32 +164,16 @@ def run_ensemble(checked: CheckedEnsemble, out_arg, overwrite: bool, command: li
     return 0, folder.path
 
 
-def _reason_of(folder: Path, lost: str | None) -> tuple[str, str]:
-    """``(status, reason)`` of a member from its ``run.json`` (or the
-    executor's word when its worker was lost)."""
-    try:
-        info = json.loads((folder / "run.json").read_text())
-    except (OSError, ValueError):
-        info = None
-    if lost is not None:
-        return "failed", lost
-    if info is None:
-        return "not run", ""
-    state = str(info.get("state", ""))
-    return state, (str(info.get("message", "")) if state in ("failed", "crashed") else "")
-
-
 def write_ensemble_outputs(out: Path, checked: CheckedEnsemble, names, lost: dict) -> list:
     """``ensemble.csv`` and ``sensitivity.csv``; the rows as dicts."""
     from .outputs import write_csv
     from .sweep_outputs import SUMMARY_COLUMNS, summary_row
 
-    observed = list(SUMMARY_COLUMNS[2:])            # t_reached ... folder
+    observed = list(SUMMARY_COLUMNS[3:])            # t_reached ... folder
     header = ["member", *checked.design.names, "status", "reason", *observed]
     table, rows = [header], []
     for i, (name, point) in enumerate(zip(names, checked.points)):
-        status, reason = _reason_of(out / name, lost.get(i))
-        values = summary_row(0.0, out / name)[2:]
+        _, status, reason, *values = summary_row(0.0, out / name, lost.get(i))
         cells = [str(i), *(repr(float(v)) for v in point), status, reason, *values]
         table.append(cells)
         rows.append(dict(zip(header, cells)))

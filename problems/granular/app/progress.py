@@ -19,9 +19,13 @@ def announce(command: str, estimate: Estimate) -> None:
 
 
 
-def sweep_estimate(config, params_list, jobs: int):
+def sweep_estimate(config, params_list, workers: int | None, where: str = "local"):
     """``granular-flow sweep``: one run per angle, each in a fresh process,
-    ``jobs`` at a time; the estimate and each angle's seconds."""
+    ``workers`` at a time (the executor's workers: a local pool's
+    processes, a dask cluster's worker threads, the MPI pool's ranks;
+    ``None``: unknown, and then the line says so and the estimate is that
+    of one worker, an upper bound).  ``where``: the executor, as
+    ``--executor`` names it.  The estimate and each angle's seconds."""
     from . import cost_model as cm
 
     n, t_end = config.numerics, config.output.t_end
@@ -31,10 +35,17 @@ def sweep_estimate(config, params_list, jobs: int):
         step = {"dt": n.dt} if n.dt is not None and n.backend in mol.FIXED_STEP_METHODS else \
             {"rtol": n.rtol or 1e-4}
         rows.append(cm.process_seconds() + cm.solve_seconds(n.backend, k, t_end, **step))
-    total = sum(rows) / max(1, min(jobs, len(rows)))
     largest = max(unknowns(p, reduce=n.reduce) for p in params_list)
-    return Estimate(total, len(rows), largest, t_end,
-                    f"{jobs} process{'es' if jobs > 1 else ''} at a time"), rows
+    if workers is None:
+        return Estimate(sum(rows), len(rows), largest, t_end,
+                        f"the number of workers of {where} is unknown: the time of one "
+                        f"worker"), rows
+    total = sum(rows) / max(1, min(workers, len(rows)))
+    if where.startswith("local"):
+        said = f"{workers} process{'es' if workers > 1 else ''} at a time"
+    else:
+        said = f"{workers} worker{'s' if workers > 1 else ''} of {where} at a time"
+    return Estimate(total, len(rows), largest, t_end, said), rows
 
 
 class Progress:

@@ -2,8 +2,12 @@
 own files once they have ended (so it says exactly what they say).
 
 ``summary.csv``
-    One row per angle, in increasing angle: ``angle_deg, state, t_reached,
-    t_steady, Vs, Q, h, steps, wall_time_s, folder``.  ``Vs, Q, h`` are the
+    One row per angle, in increasing angle: ``angle_deg, state, reason,
+    t_reached, t_steady, Vs, Q, h, steps, wall_time_s, folder``.  ``reason``
+    says why a run failed (empty otherwise); an angle whose worker was lost
+    for good (:func:`~.executor.run_all`) is ``failed`` with the executor's
+    reason, whatever its ``run.json`` still says (``running``: its process
+    ended before writing its end).  ``Vs, Q, h`` are the
     values at the run's last output time (the steady state when the run
     stopped there; ``run.json`` ``"final"``), ``t_steady`` is empty when no
     steady state was reached, ``steps`` and ``wall_time_s`` are empty for
@@ -43,7 +47,7 @@ from .outputs import (CONVENTIONS, REFERENCES, VARIABLES, _now, cf_attrs,
 from .provenance import git_commit, package_version
 
 #: The columns of ``summary.csv``.
-SUMMARY_COLUMNS = ("angle_deg", "state", "t_reached", "t_steady", "Vs", "Q", "h", "steps",
+SUMMARY_COLUMNS = ("angle_deg", "state", "reason", "t_reached", "t_steady", "Vs", "Q", "h", "steps",
                    "wall_time_s", "folder")
 #: (model units, SI scale, SI units, long name) of the summary's columns
 #: that are not in :data:`~problems.granular.app.outputs.VARIABLES`.
@@ -51,6 +55,7 @@ _SUMMARY_UNITS = {
     "angle_deg": ("degree", 1.0, "degree", "inclination of the channel"),
     "state": ("", "", "", "how the run ended (finished, failed, interrupted, not integrated, "
                           "not run)"),
+    "reason": ("", "", "", "why the run failed (empty: it did not)"),
     "t_reached": VARIABLES["t"][:3] + ("last output time reached",),
     "t_steady": VARIABLES["t"][:3] + ("time at which the steady state was detected "
                                       "(empty: not reached)",),
@@ -80,36 +85,62 @@ def _number(value):
     return f"{float(value):.10g}"
 
 
-def summary_row(angle: float, folder: Path) -> list[str]:
-    record = _read_json(folder / "run.json")
+#: The reason of a run whose ``run.json`` still says ``running`` after its
+#: sweep ended without a word from the executor.
+UNFINISHED = "its process ended before the run wrote its end (run.json says running)"
+
+
+def run_state(record: dict | None, lost: str | None = None) -> tuple[str, str]:
+    """``(state, reason)`` of a run from its ``run.json`` record (``None``:
+    absent) once its sweep or ensemble has ended; ``lost``: the executor's
+    reason when the run's worker was lost for good, which wins."""
+    if lost is not None:
+        return "failed", lost
     if record is None:
-        return [repr(float(angle)), "not run"] + [""] * 7 + [folder.name]
+        return "not run", ""
+    state = str(record.get("state", ""))
+    if state == "running":
+        return "failed", UNFINISHED
+    return state, (str(record.get("message", "")) if state in ("failed", "crashed") else "")
+
+
+def summary_row(angle: float, folder: Path, lost: str | None = None) -> list[str]:
+    """The ``summary.csv`` row of the run in ``folder`` (``lost``: see
+    :func:`run_state`)."""
+    record = _read_json(folder / "run.json")
+    state, reason = run_state(record, lost)
+    if record is None:
+        return [repr(float(angle)), state, reason] + [""] * 7 + [folder.name]
     final = record.get("final") or {}
     stats = record.get("stats") or {}
-    return [repr(float(angle)), str(record.get("state", "")), _number(record.get("t_reached")),
+    return [repr(float(angle)), state, reason, _number(record.get("t_reached")),
             _number(record.get("t_steady")), _number(final.get("Vs")), _number(final.get("Q")),
             _number(final.get("h")), _number(stats.get("n_steps")),
             _number(record.get("wall_time_s")), folder.name]
 
 
-def write_sweep_outputs(out: Path, runs, command: list[str]) -> None:
+def write_sweep_outputs(out: Path, runs, command: list[str], lost: dict | None = None) -> None:
     """``summary.csv``, its ``units.csv`` and (when the runs wrote
     ``run.nc``) ``sweep.nc`` into ``out``, from ``runs``: ``(angle, folder)``
-    of every angle of the sweep."""
+    of every angle of the sweep.  ``lost``: angle (degrees) -> the
+    executor's reason, for the angles whose worker was lost for good."""
+    lost = {float(a): why for a, why in (lost or {}).items()}
     runs = sorted(((float(a), Path(f)) for a, f in runs), key=lambda r: r[0])
-    write_csv(out / "summary.csv", [list(SUMMARY_COLUMNS)] + [summary_row(a, f) for a, f in runs])
+    write_csv(out / "summary.csv", [list(SUMMARY_COLUMNS)]
+              + [summary_row(a, f, lost.get(a)) for a, f in runs])
     units = [["file", "column", "model_units", "si_scale", "si_units", "long_name"]]
     for name in SUMMARY_COLUMNS:
         model, si, si_units, long_name = summary_units(name)
         units.append(["summary.csv", name, model, repr(float(si)) if si != "" else "",
                       si_units, long_name])
     write_csv(out / "units.csv", units)
-    write_sweep_netcdf(out / "sweep.nc", runs, command)
+    write_sweep_netcdf(out / "sweep.nc", runs, command, lost)
 
 
-def write_sweep_netcdf(path: Path, runs, command: list[str]) -> bool:
-    """``sweep.nc`` (see the module docstring); ``False`` (nothing written)
-    when no run wrote a ``run.nc``."""
+def write_sweep_netcdf(path: Path, runs, command: list[str], lost: dict | None = None) -> bool:
+    """``sweep.nc`` (see the module docstring; ``lost`` as for
+    :func:`write_sweep_outputs`); ``False`` (nothing written) when no run
+    wrote a ``run.nc``."""
     import xarray as xr
 
     angles = np.array([a for a, _ in runs])
@@ -169,7 +200,9 @@ def write_sweep_netcdf(path: Path, runs, command: list[str]) -> bool:
                          else float(r[key]) for r in records])
 
     data = {name: (dims, values, attrs[name]) for name, (dims, values) in series.items()}
-    data["state"] = (("angle",), np.array([r.get("state", "not run") for r in records], object),
+    lost = lost or {}
+    states = [run_state(r or None, lost.get(a))[0] for (a, _), r in zip(runs, records)]
+    data["state"] = (("angle",), np.array(states, object),
                      {"long_name": "how the run ended"})
     time_attrs = {k: v for k, v in present[0]["time"].attrs.items() if k != "_FillValue"}
     scale = {k: v for k, v in time_attrs.items() if k in ("units", "scale_factor", "comment")}

@@ -166,10 +166,11 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
         _write_sweep_record(out, command, sweep_written(checked.config.output),
                             [path.name for _, path in runs])
         # once every folder is claimed (a refused one is an input error, said alone)
-        estimate, row_seconds = sweep_estimate(checked.config, checked.params, jobs)
+        estimate, row_seconds = sweep_estimate(checked.config, checked.params,
+                                               getattr(pool, "workers", None), spec.describe())
         announce("sweep", estimate)
         lines = Progress(row_seconds, quiet=quiet or progress, what="angle")
-        series, failures, stopped, logged = {}, [], [], []
+        series, failures, stopped, logged, lost = {}, [], [], [], {}
         with SolverLog(out, petsc=[checked.config.numerics.petsc], say=False) as log, \
                 tqdm(total=len(runs), desc="angles", disable=not progress,
                      file=sys.stderr) as bar:
@@ -184,6 +185,7 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
                     print(f"theta = {angle:g} deg: failed: {done.reason}")
                     lines.step(f"{angle:g} deg: failed")
                     failures.append(angle)
+                    lost[angle] = done.reason
                     return
                 if outcome is None:         # not run, or taken after the interruption
                     return
@@ -208,7 +210,7 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
         # sweep's own files are what keeps their results together
         with _SweepSignals(None) as ending:
             write_sweep_outputs(where, [(p.angle_deg, Path(os.path.abspath(path)))
-                                        for p, path in runs], command)
+                                        for p, path in runs], command, lost)
             if checked.config.output.plots and series:
                 plot_sweep(series, where, log_time=checked.config.output.log_time,
                            fmt=checked.config.output.plot_format)
@@ -224,7 +226,8 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
                   f"outputs reached are kept in {out}", file=sys.stderr)
             return EXIT_OF_SIGNAL.get(signum, 130)
         if failures:
-            print(f"granular-flow: integration failed at "
-                  f"{', '.join(f'{a:g}' for a in failures)} deg", file=sys.stderr)
+            print(f"granular-flow: the run failed at "
+                  f"{', '.join(f'{a:g}' for a in sorted(failures))} deg (summary.csv says why)",
+                  file=sys.stderr)
             return 1
         return 0

@@ -23,3 +23,30 @@ def ends_as_told(item: tuple):
     if how == "raise":
         raise ValueError(f"no answer for {value}")
     return value * 10
+
+
+#: The run folder (its name) whose worker :func:`loses_its_worker_in`
+#: kills, from the environment (the workers inherit it).
+LOSE_IN = "GRANULAR_TEST_LOSE_WORKER_IN"
+
+
+def loses_its_worker_in(item):
+    """A sweep's or an ensemble's run (``(config, folder, command)``, as
+    :func:`~problems.granular.app.sweep_run._run_item` takes it) that, in
+    the folder named by ``$GRANULAR_TEST_LOSE_WORKER_IN``, kills its own
+    process as soon as the run has begun (its ``run.json`` says
+    ``running``), every time; elsewhere the real run."""
+    import threading
+    import time
+
+    from problems.granular.app import sweep_run
+
+    folder = Path(item[1])
+    if folder.name == os.environ.get(LOSE_IN):
+        def watch():
+            while not (folder / "run.json").exists():
+                time.sleep(0.005)
+            os._exit(9)
+
+        threading.Thread(target=watch, daemon=True).start()
+    return sweep_run._run_logged(*item)
