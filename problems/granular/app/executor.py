@@ -170,8 +170,13 @@ def open_executor(spec: str | ExecutorSpec | None = None, jobs: int = 1, *,
         executor = _mpi_executor()
     try:
         yield executor
-    finally:
+    except BaseException:
+        # interrupted or failed: the runs not yet started are not started
+        executor.shutdown(wait=True, cancel_futures=True)
+        raise
+    else:
         executor.shutdown(wait=True)
+    finally:
         if parsed.kind == "dask":
             client.close()
 
@@ -212,7 +217,7 @@ class Outcome:
     """What became of one item of :func:`run_all`: ``status`` ``"done"``
     (``value`` is what the function returned), ``"failed"`` (``reason``
     says why: the function's exception, or the worker lost ``attempts``
-    times) or ``"not run"`` (stopped first)."""
+    times, and then ``lost`` is true) or ``"not run"`` (stopped first)."""
 
     index: int
     item: Any
@@ -220,6 +225,7 @@ class Outcome:
     value: Any = None
     reason: str = ""
     attempts: int = 0
+    lost: bool = False
 
     @property
     def ok(self) -> bool:
@@ -231,9 +237,13 @@ def is_lost_worker(exc: BaseException) -> bool:
     return any(cls.__name__ in LOST_WORKER for cls in type(exc).__mro__)
 
 
-def _reason(exc: BaseException) -> str:
+def describe_exception(exc: BaseException) -> str:
+    """``exc`` as an outcome's reason: its class and its message's first line."""
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+_reason = describe_exception
 
 
 def run_all(executor: cf.Executor, fn: Callable, items: Iterable, retries: int = 1,
@@ -313,6 +323,7 @@ def run_all(executor: cf.Executor, fn: Callable, items: Iterable, retries: int =
                 if outcomes[index].attempts <= retries and not stopped:
                     suspects.append(index)
                 else:
+                    outcomes[index].lost = True
                     finish(index, "failed", reason=f"the worker running it was lost "
                                                    f"{outcomes[index].attempts} time(s) "
                                                    f"({_reason(exc)})")

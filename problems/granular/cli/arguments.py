@@ -418,6 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="start value per parameter (default the scene's)")
     fit.add_argument("--jobs", type=int, default=1,
                      help="processes for the runs of an iteration (default 1: in this process)")
+    add_executor_arg(fit)
     fit.add_argument("--max-evaluations", type=int, default=60, metavar="N",
                      help="most residual evaluations of the optimiser (default 60)")
     fit.add_argument("--resume", action="store_true",

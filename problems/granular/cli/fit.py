@@ -33,35 +33,40 @@ def fit_command(args, command: list[str]) -> int:
         overrides[dest] = value
     bounds = parse_pairs(args.bounds, "--bounds", _interval)
     start = parse_pairs(args.start, "--start", _float)
-    executor = None
-    if args.jobs > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+    from contextlib import nullcontext
 
-        from ..app.sweep_run import _idle_worker_ignores_signals
+    from ..app.executor import open_executor, parse_executor
+    from ..app.sweep_run import _idle_worker_ignores_signals
 
-        # spawn, as a sweep's pool (a fork of a process holding BLAS locks can
-        # deadlock); the workers ignore Ctrl-C: the fit's own process handles it
-        executor = ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn"),
-                                       initializer=_idle_worker_ignores_signals)
-    try:
-        result = fit(args.data, args.params, scene=args.scene, bounds=bounds, start=start,
-                     units=args.units, out=args.out, overwrite=args.overwrite,
-                     resume=args.resume, executor=executor,
-                     progress=not args.quiet, max_evaluations=args.max_evaluations,
-                     command=command, default_out="fit", **overrides)
-    except KeyboardInterrupt as exc:
-        out = getattr(exc, "fit_out", None)
-        kept = (f"the iterations so far are kept in {out} (fit.json, evaluations.jsonl); "
-                f"granular-flow fit ... --out {out} --resume continues" if out is not None
-                else "nothing was written")
-        print(f"granular-flow: interrupted; {kept}", file=sys.stderr)
-        return 130
-    except FitRunFailed as exc:
-        print(f"granular-flow: fit stopped: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        if executor is not None:
-            executor.shutdown(wait=True, cancel_futures=True)
+    # without --executor and with --jobs 1 the runs are made in this process;
+    # else on the executor (a bad spec, or a cluster that does not answer, is
+    # refused here, before anything is written); a local pool's processes are
+    # spawned and ignore Ctrl-C between runs: the fit's own process handles it
+    spec = parse_executor(args.executor, args.jobs) \
+        if args.executor is not None or args.jobs > 1 else None
+    where = nullcontext() if spec is None else open_executor(
+        spec, initializer=_idle_worker_ignores_signals)
+    with where as executor:
+        try:
+            result = fit(args.data, args.params, scene=args.scene, bounds=bounds, start=start,
+                         units=args.units, out=args.out, overwrite=args.overwrite,
+                         resume=args.resume, executor=executor,
+                         progress=not args.quiet, max_evaluations=args.max_evaluations,
+                         command=command, default_out="fit", **overrides)
+        except KeyboardInterrupt as exc:
+            print(f"granular-flow: interrupted; {_kept(exc)}", file=sys.stderr)
+            return 130
+        except FitRunFailed as exc:
+            print(f"granular-flow: fit stopped: {exc}; {_kept(exc)}", file=sys.stderr)
+            return 1
     say_result(result, result.out)
     return 0
+
+
+def _kept(exc) -> str:
+    """What a stopped fit kept, and how to continue it."""
+    out = getattr(exc, "fit_out", None)
+    if out is None:
+        return "nothing was written"
+    return (f"the iterations so far are kept in {out} (fit.json, evaluations.jsonl); "
+            f"granular-flow fit ... --out {out} --resume continues")

@@ -234,15 +234,33 @@ def _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluation
     from ..app.cost_model import duration
     from .fit_report import summarise
 
+    from .fit_model import FitRunFailed
+
     started = time.perf_counter()
     say = (lambda text: print(text, file=sys.stderr, flush=True)) if progress else None
     values, sigmas = data.values, data.sigmas
     accuracy = sigmas if data.weighted else UNWEIGHTED_SIGMA * np.maximum(np.abs(values), 1e-12)
-    solver, err = choose_tolerance(model, x0, accuracy, say)
-    base_values = model.predict([x0])[0]
+    iterations, signal = [], []
+    solver = None
+
+    def kept(exc) -> None:
+        """The iterations so far in fit.json: ``interrupted``, or ``failed``
+        with the reason when a run failed (a --resume continues either)."""
+        if folder is None:
+            return
+        if isinstance(exc, FitRunFailed):
+            folder.write_progress(iterations, solver, status="failed", reason=str(exc))
+        else:
+            folder.write_progress(iterations, solver, status="interrupted")
+
+    try:
+        solver, err = choose_tolerance(model, x0, accuracy, say)
+        base_values = model.predict([x0])[0]
+    except BaseException as exc:
+        kept(exc)
+        raise
     h_rel = relative_steps(err["time"], base_values)
     solver["fd_relative_step"] = h_rel
-    iterations, signal = [], []
 
     def residuals(x):
         return (model.predict([x])[0] - values) / sigmas
@@ -274,9 +292,8 @@ def _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluation
         result = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper),
                                method="trf", x_scale=np.abs(x0), max_nfev=max_evaluations,
                                ftol=1e-8, xtol=1e-5, gtol=1e-8)
-    except BaseException:
-        if folder is not None:
-            folder.write_progress(iterations, solver, status="interrupted")
+    except BaseException as exc:
+        kept(exc)
         raise
     solver["fd_step_change_over_solver_error_min"] = min(signal) if signal else None
     model_values = model.predict([result.x])[0]

@@ -57,15 +57,26 @@ def evaluate_run(task):
 
 
 def map_runs(executor, fn, items) -> list:
-    """``fn`` over ``items`` in order: in this process without an executor,
-    else through ``executor.map`` (any :class:`concurrent.futures.Executor`:
-    a process pool, dask's or mpi4py.futures'; ``fn`` is a module-level
-    function, so that each can pickle it).  The application's executor
-    interface (``run_all(executor, fn, items)``) replaces this body with one
-    call once it is there."""
-    if executor is None:
-        return [fn(item) for item in items]
-    return list(executor.map(fn, items))
+    """``fn`` over ``items``: one :class:`~..app.executor.Outcome` per item,
+    in order.  Without an executor in this process, one after the other (an
+    exception of ``fn`` is that run's ``failed`` outcome); else through
+    :func:`~..app.executor.run_all` (any :class:`concurrent.futures.Executor`:
+    the local pool, dask's or mpi4py.futures'; ``fn`` is a module-level
+    function, so that each can pickle it), where a run whose worker was lost
+    is tried once more, alone, before it is ``failed``."""
+    from ..app.executor import Outcome, describe_exception, run_all
+
+    if executor is not None:
+        return run_all(executor, fn, items)
+    outcomes = []
+    for index, item in enumerate(items):
+        outcome = Outcome(index, item, attempts=1)
+        try:
+            outcome.value, outcome.status = fn(item), "done"
+        except Exception as exc:        # noqa: BLE001 - the run's own answer, as on a pool
+            outcome.status, outcome.reason = "failed", describe_exception(exc)
+        outcomes.append(outcome)
+    return outcomes
 
 
 def fixed_channel(channel, theta: float, bounds: dict, depth_given: bool):
@@ -132,22 +143,38 @@ class FitModel:
             if key not in self.cache and key not in [k for k, *_ in missing]:
                 missing.append((key, g, x))
         if missing:
-            outs = map_runs(self.executor, evaluate_run,
-                            [self._task(g, x, rtol, atol, refine) for _, g, x in missing])
-            for (key, g, x), out in zip(missing, outs):
+            outcomes = map_runs(self.executor, evaluate_run,
+                                [self._task(g, x, rtol, atol, refine) for _, g, x in missing])
+            failed = []
+            # every run that answered is remembered and logged before a failure is
+            # raised: a --resume replays them
+            for (key, g, x), outcome in zip(missing, outcomes):
+                if not outcome.ok:
+                    failed.append((g, x, outcome.reason,
+                                   FitRunLost if outcome.lost else FitRunFailed))
+                    continue
+                out = outcome.value
                 self.runs += 1
                 self.cache[key] = out
                 self._log(kind, g, x, rtol, atol, refine, out)
-            failed = [(g, x, out) for (_, g, x), out in zip(missing, outs)
-                      if not out["success"]]
+                if not out["success"]:
+                    failed.append((g, x, f"it did not reach t_end: {out['message']}",
+                                   FitRunFailed))
             if failed:
-                g, x, out = failed[0]
-                theta, _ = self.data.groups()[g]
-                raise FitRunFailed(f"the run at theta = {theta:g} deg failed ({out['message']}; "
-                                   f"{dict(zip(self.names, x))})")
+                g, x, reason, kind_of = failed[0]
+                raise kind_of(f"{self.describe_run(g, x)} failed: {reason}")
         n = len(self.groups)
         flat = [self.cache[self._key(g, x, rtol, atol, refine)] for g, x in wanted]
         return [flat[i * n:(i + 1) * n] for i in range(len(xs))]
+
+    def describe_run(self, group: int, x) -> str:
+        """The run of data group ``group`` at the vector ``x`` in words: its
+        angle (degrees), its width (d) when the data give one, and the
+        fitted parameters."""
+        theta, width = self.data.groups()[group]
+        where = f"theta = {theta:g} deg" + ("" if width is None else f", W = {width:g} d")
+        shown = ", ".join(f"{n} = {float(v):.6g}" for n, v in zip(self.names, x))
+        return f"the run at {where} with {shown}"
 
     def values(self, runs) -> np.ndarray:
         """The model at every data point from one vector's runs (model units)."""
@@ -203,6 +230,8 @@ class FitModel:
                              kind="error-time")[0]
         try:
             coarse = self.runs_at([x], refine=1 / COARSENING, kind="error-space")[0]
+        except FitRunLost:
+            raise
         except (ValueError, FitRunFailed):      # a grid too small to coarsen
             coarse = None
         time_err = np.full(len(self.data.points), np.nan)
@@ -227,7 +256,13 @@ class FitModel:
 
 
 class FitRunFailed(RuntimeError):
-    """A run of the fit did not reach its end time."""
+    """A run of the fit did not reach its end time, or raised; the message
+    names the run (:meth:`FitModel.describe_run`) and the reason."""
+
+
+class FitRunLost(FitRunFailed):
+    """A run of the fit whose worker was lost on each of its attempts
+    (:func:`~..app.executor.run_all`: once, then once more alone)."""
 
 
 def relative_steps(time_error, values, low: float = 1e-6, high: float = 1e-2) -> float:

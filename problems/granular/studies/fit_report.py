@@ -232,9 +232,12 @@ class FitFolder:
             rec["resumed_by"] = self.resumed_by
         return rec
 
-    def write_progress(self, iterations, solver, status: str) -> None:
-        text = json.dumps(self._record(status=status, history=iterations, solver=solver),
-                          indent=2, default=float)
+    def write_progress(self, iterations, solver, status: str, reason: str | None = None) -> None:
+        """``fit.json`` with the iterations so far: ``status`` running,
+        interrupted or failed (then ``reason`` says why)."""
+        extra = {} if reason is None else {"reason": reason}
+        text = json.dumps(self._record(status=status, history=iterations, solver=solver,
+                                       **extra), indent=2, default=float)
         write_text_atomically(self.path / FIT_RECORD, text + "\n")
 
     def write_final(self, fitted, data) -> None:
