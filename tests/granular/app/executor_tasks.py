@@ -13,12 +13,14 @@ def square(x: float) -> float:
 def ends_as_told(item: tuple):
     """``(value, how, folder)``: ``"ok"`` returns ``value * 10``; ``"die"``
     ends the worker process at once, every time; ``"die once"`` ends it the
-    first time (a marker file in ``folder`` remembers) and returns the next;
+    first time (a marker file in ``folder`` remembers: one line per death)
+    and returns the next;
     ``"raise"`` raises ValueError (the function's own failure)."""
     value, how, folder = item
     marker = Path(folder) / f"died_{value}"
     if how == "die" or (how == "die once" and not marker.exists()):
-        marker.touch()
+        with open(marker, "a") as deaths:       # one line per death
+            deaths.write("died\n")
         os._exit(7)
     if how == "raise":
         raise ValueError(f"no answer for {value}")
