@@ -12,7 +12,8 @@ sweep's run path (:func:`.sweep_run._run_item`); then the ensemble's files:
     sqrt(g d), h in d, times in sqrt(d/g)), ``steps, wall_time_s, folder``.
 ``sensitivity.csv``
     First-order sensitivity of Vs and Q to each varied parameter over the
-    members that ended with a value: Pearson's and Spearman's correlation,
+    members that ended with an answer (``finished`` or ``not integrated``;
+    not an interrupted or failed member's value where it stopped): Pearson's and Spearman's correlation,
     and the standardised coefficient of a linear regression on every
     varied parameter at once (with its R^2).
 ``ensemble.json``
@@ -37,6 +38,9 @@ ENSEMBLE_RECORD = "ensemble.json"
 ENSEMBLE_FILES = (ENSEMBLE_RECORD, "ensemble.csv", "sensitivity.csv", "solver.log")
 #: The observables whose sensitivity is reported.
 RESPONSES = ("Vs", "Q")
+#: The members' statuses whose values are their answer (the sensitivities'
+#: members): run to the end, or answered at rest below the threshold.
+ANSWERED = ("finished", "not integrated")
 
 
 def member_names(count: int) -> list[str]:
@@ -141,21 +145,28 @@ def run_ensemble(checked: CheckedEnsemble, out_arg, overwrite: bool, command: li
 
             with _SweepSignals(pool, stopped_event) as signals:
                 outcomes = run_all(pool, _run_item, items, progress=ended, stop=signals.stop)
-        rows = write_ensemble_outputs(out, checked, names, lost)
-        for member, row in zip(record["members"], rows):
-            member["status"], member["reason"] = row["status"], row["reason"]
-        record.update(finished=_now(), attempts=[o.attempts for o in outcomes],
-                      sensitivity=sensitivity(checked, rows))
-        _write_record(out, record)
+        # a signal now is noted, not obeyed: the members are over, and the
+        # ensemble's own files are what keeps their results together
+        with _SweepSignals(None) as ending:
+            rows = write_ensemble_outputs(out, checked, names, lost)
+            for member, row in zip(record["members"], rows):
+                member["status"], member["reason"] = row["status"], row["reason"]
+            record.update(finished=_now(), attempts=[o.attempts for o in outcomes],
+                          sensitivity=sensitivity(checked, rows))
+            _write_record(out, record)
+        signals.received = signals.received or ending.received
     states = [row["status"] for row in rows]
-    print(f"{len(rows)} members: " + ", ".join(f"{states.count(s)} {s}" for s in
-                                               dict.fromkeys(states)))
+    counts = ", ".join(f"{states.count(s)} {s}" for s in dict.fromkeys(states))
+    print(f"{len(rows)} members: {counts}")
     print(f"outputs in {folder.path}")
     if signals.received is not None or "interrupted" in states:
         signum = signals.received or next(
             (o.value.signum for o in outcomes if o.value is not None and o.value.signum), 2)
-        print(f"granular-flow: interrupted ({SIGNAL_WORDS.get(signum, 'a signal')}); the "
-              f"members that ended are kept in {folder.path}", file=sys.stderr)
+        print(f"granular-flow: interrupted ({SIGNAL_WORDS.get(signum, 'a signal')}); kept in "
+              f"{folder.path}: the {states.count('finished')} finished member(s) of "
+              f"{len(rows)} with their folders, and ensemble.csv with every member's status "
+              f"({counts}); sensitivity.csv is over the members that ended with an answer",
+              file=sys.stderr)
         return EXIT_OF_SIGNAL.get(signum, 130), folder.path
     if "failed" in states:
         print(f"granular-flow: {states.count('failed')} member(s) failed (ensemble.csv says "
@@ -205,7 +216,9 @@ def sensitivity(checked: CheckedEnsemble, rows: list) -> list[dict]:
     names = checked.design.names
     found = []
     for response in RESPONSES:
-        y = np.array([float(r[response]) if r[response] else np.nan for r in rows])
+        # an interrupted or failed member's value is where it stopped, not its answer
+        y = np.array([float(r[response]) if r[response] and r["status"] in ANSWERED
+                      else np.nan for r in rows])
         keep = np.isfinite(y)
         x = checked.points[keep]
         yk = y[keep]
