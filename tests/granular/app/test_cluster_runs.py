@@ -2,7 +2,8 @@
 ``dask.distributed`` cluster of two worker processes (``LocalCluster``, the
 same scheduler and workers as on many hosts) and an MPI pool under
 ``mpiexec -n 3 python -m mpi4py.futures``.  (The retry of a lost worker is
-tested on the local pool, tests/granular/app/test_executor.py.)
+tested on the local pool, tests/granular/app/test_executor.py and
+test_lost_runs.py, and on dask, test_dask_lost_worker.py.)
 
 Tiny grids and t_end = 5 so that each command takes seconds; every value
 of the tables is compared, the wall times excepted."""

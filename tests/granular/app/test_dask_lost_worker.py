@@ -5,9 +5,9 @@ What dask does (distributed 2026.11, measured by these tests): the nanny
 restarts a worker whose process ended, within a few seconds; the
 scheduler gives the killed run to a worker again by itself, and only when
 ``distributed.scheduler.allowed-failures`` + 1 workers (3 + 1 by default)
-died running it does its future raise ``KilledWorker``.  So a run that
+died holding it does its future raise ``KilledWorker``.  So a run that
 kills its worker once answers on dask's own retry (``run_all`` sees one
-attempt), and a run that always kills it costs 4 deaths, then
+attempt), and a run that always kills it costs up to 4 deaths, then
 :func:`~problems.granular.app.executor.run_all` tries it once more alone
 (4 more) and reports it failed; every other run finishes."""
 from __future__ import annotations
@@ -87,9 +87,12 @@ def test_a_run_that_kills_its_dask_worker_is_retried_and_the_others_finish(clust
     assert killer.lost and killer.attempts == 2
     assert "the worker running it was lost 2 time(s)" in killer.reason
     assert "KilledWorker" in killer.reason
-    # dask's own rescheduling: allowed-failures + 1 deaths per submission, two submissions
+    # dask's own rescheduling: KilledWorker once allowed-failures + 1 workers died
+    # while it held the run; on run_all's retry (alone) each was the run's own
+    # death; on the first submission one may have been another run's (a worker
+    # that died holding it queued)
     deaths = (tmp_path / "died_1").read_text().splitlines()
-    assert len(deaths) == 2 * (allowed + 1)
+    assert allowed + 1 + 1 <= len(deaths) <= 2 * (allowed + 1)
     # the run that died once answered on the scheduler's own retry: one submission
     once = outcomes[3]
     assert once.attempts == 1 and not once.lost

@@ -45,7 +45,7 @@ def test_an_interrupted_ensemble_keeps_its_finished_members(tmp_path, signum, to
     env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "MPLBACKEND": "Agg"}
     proc = subprocess.Popen([sys.executable, "-m", "problems.granular.cli", *ENSEMBLE],
                             cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, process_group=0)
     out = tmp_path / "e"
     deadline = time.monotonic() + 300
     while not finished_members(out) and time.monotonic() < deadline:
