@@ -89,3 +89,25 @@ def test_an_ensemble_member_whose_worker_is_lost_for_good_is_failed_with_the_rea
     assert [r["status"] for r in table] == ["finished", "failed", "finished"]
     assert "the worker running it was lost 2 time(s)" in table[1]["reason"]
     assert "1 member(s) failed (ensemble.csv says why)" in done.stderr
+
+
+def test_a_run_record_left_running_is_failed_in_the_summary(tmp_path):
+    """Without a word from the executor, a ``run.json`` that still says
+    ``running`` once the sweep has ended is a run whose process ended first:
+    failed, saying so; the executor's reason wins where there is one."""
+    import json
+
+    from problems.granular.app.sweep_outputs import UNFINISHED, write_sweep_outputs
+
+    for name in ("theta_27", "theta_28", "theta_29"):
+        (tmp_path / name).mkdir()
+    (tmp_path / "theta_27" / "run.json").write_text(json.dumps({"state": "running"}))
+    (tmp_path / "theta_28" / "run.json").write_text(json.dumps({"state": "running"}))
+    write_sweep_outputs(tmp_path, [(27, tmp_path / "theta_27"), (28, tmp_path / "theta_28"),
+                                   (29, tmp_path / "theta_29")], ["granular-flow", "sweep"],
+                        lost={28.0: "the worker running it was lost 2 time(s) (X)"})
+    summary = rows(tmp_path / "summary.csv")
+    assert [(r["state"], r["reason"]) for r in summary] == [
+        ("failed", UNFINISHED), ("failed", "the worker running it was lost 2 time(s) (X)"),
+        ("not run", "")]
+    assert "run.json says running" in UNFINISHED
