@@ -105,6 +105,17 @@ class Text:
         return value
 
 
+class Boolean:
+    """``True`` or ``False`` (not 0 or 1)."""
+
+    allowed = "True or False"
+
+    def __call__(self, value):
+        if not isinstance(value, bool):
+            raise ValueError(self.allowed)
+        return value
+
+
 class Communicator:
     """An MPI communicator (mpi4py's or petsc4py's), or ``None``."""
 

@@ -76,6 +76,18 @@ class Solution:
     observable_dims : dict of name -> tuple of str
         The dimension names the system declares for its array observables
         (its ``observable_dims``; ``{}`` if it declares none).
+    parameter_names : tuple of str
+        The parameters of the sensitivities (the system's ``parameter_names``;
+        ``()`` without sensitivities).
+    sensitivities : ndarray, shape ``(m, n, p)``, or None
+        ``du/dp`` at each output time ``t`` (a backend's forward
+        sensitivities, ``sensitivities=True`` on ``petsc``; :mod:`mol.sensitivity`):
+        ``sensitivities[i, k, j]`` in units of ``u_k`` per unit of parameter
+        ``j``.  ``None`` when not asked for.
+    observable_sensitivities : dict of name -> ndarray, shape ``(m, p, ...)``
+        The total derivative of each observable in each parameter at ``t``,
+        in units of the observable per unit of the parameter
+        (:func:`mol.sensitivity.solution_sensitivities`).
     """
 
     t: np.ndarray
@@ -93,6 +105,9 @@ class Solution:
     u_final: np.ndarray | None = None
     grid: object = None
     observable_dims: dict = field(default_factory=dict)
+    parameter_names: tuple = ()
+    sensitivities: np.ndarray | None = None
+    observable_sensitivities: dict = field(default_factory=dict)
 
     def to_xarray(self, *, final_state: bool = False, grid=None, attrs: dict | None = None):
         """The solution as an :class:`xarray.Dataset`.

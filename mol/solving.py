@@ -290,6 +290,7 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
                         wall_time=wall, rhs_time=counted.rhs_time, jac_time=counted.jac_time,
                         observables_time=recorder.observables_time)
     stats.not_reported = unreported_counters(stats, method)
+    raw_sensitivities = outcome.extra.pop("sensitivities", None)
     info = {**outcome.extra, **counted.jacobian_note()}
     meaning = getattr(module, "tolerance_meaning", None)
     if meaning is not None:
@@ -307,6 +308,11 @@ def solve(system, times, method: str = "cvode", rtol: float = 1e-6, atol=1e-10, 
                    t_fail=outcome.t_fail, last_step=outcome.last_step, u_final=recorder.last,
                    info=info, grid=system_attribute(system, "grid"),
                    observable_dims=dict(getattr(system, "observable_dims", {}) or {}))
+    if raw_sensitivities is not None:
+        from .sensitivity import solution_sensitivities
+
+        (sol.parameter_names, sol.sensitivities,
+         sol.observable_sensitivities) = solution_sensitivities(system, raw_sensitivities, sol.t)
     if throw and not sol.success:
         raise SolverFailure(sol)
     return sol
@@ -394,7 +400,18 @@ def _joined(parts, keep_fields: bool) -> Solution:
                     method=last.method,
                     options=last.options, t_fail=last.t_fail, last_step=last.last_step,
                     u_final=last.u_final, info={**last.info, "segments": len(parts), **_restarts(parts)},
-                    grid=last.grid, observable_dims=last.observable_dims)
+                    grid=last.grid, observable_dims=last.observable_dims,
+                    **_joined_sensitivities(parts))
+
+
+def _joined_sensitivities(parts) -> dict:
+    """One segment's sensitivities as they are; over several segments none
+    (each segment's would start from zero at its restart)."""
+    if len(parts) != 1 or parts[0].sensitivities is None:
+        return {}
+    p = parts[0]
+    return {"parameter_names": p.parameter_names, "sensitivities": p.sensitivities,
+            "observable_sensitivities": p.observable_sensitivities}
 
 
 def _joined_message(parts) -> str:

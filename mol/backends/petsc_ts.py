@@ -43,8 +43,8 @@ import sys
 import numpy as np
 
 from ..distributed import comm_size
-from ..option_specs import Choice, Communicator, Integer, Ownership, Real, Text
-from . import petsc_newton, petsc_tolerances
+from ..option_specs import Boolean, Choice, Communicator, Integer, Ownership, Real, Text
+from . import petsc_newton, petsc_sensitivity, petsc_tolerances
 from .petsc_tolerances import array_rtol, tolerance_meaning  # noqa: F401  (the backend's)
 from .base import BackendOutcome, BackendUnavailableError
 from .petsc_counters import SetupCounter, outcome as counted_outcome, reason_name as _reason_name
@@ -61,6 +61,7 @@ OPTIONS = {
     "comm": None,            # an MPI communicator: one solve over its ranks (mol.distributed)
     "ownership": None,       # over several ranks: (cells per rank along y, along z)
     "tolerance_map": "ida",  # "ida": TS tolerances chosen so that rtol means IDA's; "none": as given
+    "sensitivities": False,  # True: du/dp alongside u (mol.backends.petsc_sensitivity)
 }
 
 #: Options that keep the Jacobian and its LU for 5 Newton iterations across
@@ -85,6 +86,7 @@ OPTION_SPECS = {
     "comm": Communicator(),
     "ownership": Ownership(),
     "tolerance_map": Choice(*petsc_tolerances.MAPS),
+    "sensitivities": Boolean(),
 }
 
 
@@ -285,6 +287,13 @@ def validate(options: dict) -> None:
     chosen method.  What PETSc prints meanwhile (monitors) is discarded.
     """
     pairs = effective_options(options.get("petsc", ""))
+    if options.get("sensitivities"):
+        if comm_size(options.get("comm")) > 1:
+            raise PetscOptionError("sensitivities=True runs in one process (comm of one rank)")
+        try:
+            pairs = petsc_sensitivity.sensitivity_pairs(parse_options(options.get("petsc", "")))
+        except ValueError as exc:
+            raise PetscOptionError(str(exc)) from None
     resolve_form(options.get("form", "auto"), pairs)
     ts_type = dict(pairs).get("ts_type")
     if ts_type in CRASHING_TYPES:
@@ -341,6 +350,8 @@ def validate(options: dict) -> None:
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     PETSc = _petsc()
     pairs = effective_options(options["petsc"])
+    if options["sensitivities"]:
+        pairs = petsc_sensitivity.sensitivity_pairs(parse_options(options["petsc"]))
     log = "log_view" in {n for n, _ in pairs}
     if log:
         PETSc.Log.begin()
@@ -368,14 +379,20 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     with OptionScope(PETSc, pairs) as scope:
         ts, u, cb, J, form = build_ts(PETSc, system, pairs, options["form"], rtol, atol, t0,
                                       scope, events)
+    sens = None
     try:
+        if options["sensitivities"]:
+            sens = petsc_sensitivity.ForwardSensitivities(PETSc, ts, system, cb, form)
+            sens.keep(t0, u0)
         u.setArray(u0)
         ts.setMaxTime(t_end)
         ts.setMaxSteps(int(options["max_steps"]))
         if not {n for n, _ in pairs} & STEP_OPTIONS:
             ts.setTimeStep(float(options["first_step"]) or
                            _first_step(system.uncounted, t0, u0, rtol, atol, t_end - t0))
-        outcome = _drive(PETSc, ts, u, cb, times, recorder)
+        outcome = _drive(PETSc, ts, u, cb, times, recorder, sens)
+        if sens is not None:
+            outcome.extra["sensitivities"] = sens.result()
         outcome.extra.update(form=form, ts_type=ts.getType(), tolerance_scale=tol_scale,
                              petsc_options=" ".join(
                                  "-" + n + ("" if v is None else " " + v) for n, v in pairs),
@@ -384,6 +401,8 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
             PETSc.Log.view()
         return outcome
     finally:
+        if sens is not None:
+            sens.destroy()
         ts.destroy()
         J.destroy()
         u.destroy()
@@ -400,11 +419,13 @@ def _first_step(system, t0, u0, rtol, atol, span) -> float:
     return float(np.clip(h, 1e-12 * span, 1e-3 * span))
 
 
-def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
+def _drive(PETSc, ts, u, cb, times, recorder, sens=None) -> BackendOutcome:
     """Run TSSolve once to the final time; after each accepted step
     (TSPostStep) each output time that the step passed is interpolated
     (TSInterpolate), or, for methods without interpolation, the run goes
-    output time to output time."""
+    output time to output time.  With forward sensitivities (``sens``, which
+    TS does not interpolate) it always goes output time to output time, and
+    ``sens`` keeps them at each."""
     work = u.duplicate()
     state = {"k": 1, "stopped": False, "t_prev": float(times[0]), "t": float(times[0])}
     end = float(times[-1])
@@ -441,7 +462,8 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
     def finish(status, message):
         return counted_outcome(PETSc, ts, status, message, state, setups)
 
-    segments = [end] if _interpolates(PETSc, ts, u, work) else [float(t) for t in times[1:]]
+    segments = ([end] if _interpolates(PETSc, ts, u, work) and sens is None
+                else [float(t) for t in times[1:]])
     reason = None
     for seg_end in segments:
         ts.setMaxTime(seg_end)
@@ -457,6 +479,8 @@ def _drive(PETSc, ts, u, cb, times, recorder) -> BackendOutcome:
             return finish(-90, f"PETSc TS raised an error after t = {state['t']:.6g} "
                           f"(last step {state['t'] - state['t_prev']:.3g}): {petsc_reason(exc)}")
         reason = ts.getConvergedReason()
+        if sens is not None and abs(ts.getTime() - seg_end) <= 1e-12 * scale:
+            sens.keep(seg_end, u.getArray(readonly=True))
         if state["stopped"]:
             return finish(1, f"stopped by an observer at t = {times[state['k'] - 1]:.6g}")
         if reason < 0 or ts.getTime() < seg_end - 1e-12 * scale:
