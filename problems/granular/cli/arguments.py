@@ -420,6 +420,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="processes for the runs of an iteration (default 1: in this process)")
     fit.add_argument("--max-evaluations", type=int, default=60, metavar="N",
                      help="most residual evaluations of the optimiser (default 60)")
+    fit.add_argument("--jacobian", default="differences", metavar="KIND",
+                     help="the residuals' Jacobian: differences (forward differences of "
+                          "whole runs, the default) or sensitivities (PETSc's forward "
+                          "sensitivities; --backend petsc)")
     fit.add_argument("--resume", action="store_true",
                      help="continue the interrupted fit in --out DIR (same data and options)")
     _add_out_args(fit, "a new folder fit here")

@@ -49,7 +49,8 @@ def fit_command(args, command: list[str]) -> int:
                      units=args.units, out=args.out, overwrite=args.overwrite,
                      resume=args.resume, executor=executor,
                      progress=not args.quiet, max_evaluations=args.max_evaluations,
-                     command=command, default_out="fit", **overrides)
+                     command=command, default_out="fit", jacobian=args.jacobian,
+                     **overrides)
     except KeyboardInterrupt as exc:
         out = getattr(exc, "fit_out", None)
         kept = (f"the iterations so far are kept in {out} (fit.json, evaluations.jsonl); "

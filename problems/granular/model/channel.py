@@ -35,12 +35,13 @@ from mol.distributed import Patch, restrict_rows
 from .inclined import FRONT_SHEAR_RATE, InclinedFlow, front_depth  # noqa: F401 (re-exported)
 from .observables import OBSERVABLE_NAMES
 from .channel_operators import ChannelOperators, restrict, whole_channel
+from .channel_parameters import ParameterDerivatives
 from .params import ChannelParams, channel_grid
 from . import kernels
 from .rheology import shear_stress, wall_face_velocity
 
 
-class GranularChannel(InclinedFlow):
+class GranularChannel(ParameterDerivatives, InclinedFlow):
     """The semi-discrete channel model ``dV/dt = f(t, V)``.
 
     Parameters

@@ -8,7 +8,9 @@ trust-region method ('trf'), ``x_scale`` the start values (parameters of
 order one, each measured on its own scale).  The Jacobian of the residuals
 is a forward finite difference (:func:`.fit_model.relative_steps`: step
 ``2 sqrt(e) x``, ``e`` the solver's largest relative error at the data's
-points), its perturbed runs evaluated together through the executor.
+points), its perturbed runs evaluated together through the executor, or
+with ``jacobian="sensitivities"`` (petsc backend only) PETSc's forward
+sensitivities, one run per (theta, W) (:mod:`.fit_sensitivity`).
 
 Units: angles in degrees, lengths in d, times in sqrt(d/g), Vs in sqrt(g d),
 Q in d sqrt(g d) (data in SI are converted on reading, :mod:`.fit_data`).
@@ -25,6 +27,7 @@ from ..errors import InputError
 from .fit_data import STEADY, check_against_model, read_data
 from .fit_report import FitResult
 from .fit_model import EVALUATIONS_NAME, FITTABLE, FitModel, fixed_channel, relative_steps
+from .fit_sensitivity import JACOBIANS
 
 #: The solver's error must be at most this fraction of every point's sigma
 #: (the time part; docs/fit.md "Solver accuracy"); rtol is tightened by 10
@@ -74,8 +77,18 @@ def _interval(text, where) -> tuple:
     return lo, hi
 
 
+def check_jacobian(jacobian: str, backend: str) -> None:
+    """``--jacobian``: one of :data:`JACOBIANS`; ``sensitivities`` only on
+    the petsc backend (the one whose TS integrates them)."""
+    if jacobian not in JACOBIANS:
+        raise InputError(f"--jacobian {jacobian!r} is invalid: allowed {', '.join(JACOBIANS)}")
+    if jacobian == "sensitivities" and backend != "petsc":
+        raise InputError(f"--jacobian sensitivities needs the PETSc TS backend's forward "
+                         f"sensitivities: allowed with --backend petsc (got --backend {backend})")
+
+
 def prepare(data, names, *, scene=None, bounds=None, start=None, units="model",
-            executor=None, log_path=None, **overrides):
+            executor=None, log_path=None, jacobian="differences", **overrides):
     """Everything a fit needs, checked before anything is written: the data,
     the parameters' start values and bounds, and the model (one checked
     configuration per (theta, W) group, on a grid fixed for the fit).
@@ -103,6 +116,7 @@ def prepare(data, names, *, scene=None, bounds=None, start=None, units="model",
     base = configure(scene, **{**overrides, "angle": data.points[0].theta})
     base = base.replace(stop_steady=None, observables=("Vs", "Q"), fields="none", plots=False)
     scene_channel = check_run(base).params[0]
+    check_jacobian(jacobian, base.numerics.backend)
     x0 = np.array([float((start or {}).get(n, getattr(scene_channel, n))) for n in names])
     lower = np.array([(bounds or {}).get(n, (x / DEFAULT_BOUND_FACTOR, 0))[0]
                       for n, x in zip(names, x0)])
@@ -181,7 +195,7 @@ def choose_tolerance(model: FitModel, x0, sigmas, say=None) -> dict:
 def fit(data, params=("mu_w",), *, scene=None, bounds=None, start=None, units="model",
         out=None, overwrite=False, resume=False, executor=None, progress=False,
         max_evaluations=DEFAULT_MAX_EVALUATIONS, command=None, default_out=None,
-        **overrides) -> FitResult:
+        jacobian="differences", **overrides) -> FitResult:
     """Fit the model's parameters ``params`` (any of mu_w, mu_s, mu_2, I0) to
     the data file ``data`` (:mod:`.fit_data`: steady ``theta,Q[,sigma]`` or
     time series ``theta,t,Vs,Q[,sigma]``, in ``units`` "model" or "si").
@@ -200,15 +214,21 @@ def fit(data, params=("mu_w",), *, scene=None, bounds=None, start=None, units="m
     ``default_out``: without ``out``, a new folder of this name (``-2``,
     ``-3``, ... if it exists), as the command line's default.  Interrupted
     (Ctrl-C, a signal), the iterations so far are in ``out`` and the
-    exception carries the folder as ``fit_out``.
+    exception carries the folder as ``fit_out``.  ``jacobian``:
+    ``"differences"`` (forward differences of whole runs, the default) or
+    ``"sensitivities"`` (PETSc's forward sensitivities; ``backend="petsc"``).
     """
     from .fit_report import FitFolder
 
-    command = command or _api_command(data, params, bounds, start, units, out, overrides)
+    command = command or _api_command(data, params, bounds, start, units, out,
+                                      {**overrides, **({"jacobian": jacobian}
+                                                       if jacobian != "differences" else {})})
     data, model, x0, lower, upper = prepare(data, params, scene=scene, bounds=bounds,
                                             start=start, units=units, executor=executor,
-                                            **overrides)
+                                            jacobian=jacobian, **overrides)
     inputs = _inputs_record(data, model, x0, lower, upper, overrides, scene, max_evaluations)
+    if jacobian != "differences":        # a fit of the default Jacobian records what it did
+        inputs["jacobian"] = jacobian
     folder = None
     if out is not None or default_out is not None or resume:
         folder = FitFolder.open(out, overwrite=overwrite, resume=resume, inputs=inputs,
@@ -218,7 +238,8 @@ def fit(data, params=("mu_w",), *, scene=None, bounds=None, start=None, units="m
             model.log_path = folder.path / EVALUATIONS_NAME
             if resume:
                 model.load_log(folder.path / EVALUATIONS_NAME)
-        return _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluations)
+        return _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluations,
+                    jacobian)
     except BaseException as exc:
         if folder is not None:
             exc.fit_out = folder.path
@@ -228,7 +249,8 @@ def fit(data, params=("mu_w",), *, scene=None, bounds=None, start=None, units="m
             folder.release()
 
 
-def _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluations):
+def _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluations,
+         jacobian_kind="differences"):
     from scipy.optimize import least_squares
 
     from ..app.cost_model import duration
@@ -241,22 +263,22 @@ def _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluation
     solver, err = choose_tolerance(model, x0, accuracy, say)
     base_values = model.predict([x0])[0]
     h_rel = relative_steps(err["time"], base_values)
-    solver["fd_relative_step"] = h_rel
+    if jacobian_kind == "sensitivities":
+        solver["jacobian"] = ("forward sensitivities, PETSc TS cn with -ts_adapt_type basic "
+                              "at the fit's rtol and atol (BDF has none)")
+    else:
+        solver["fd_relative_step"] = h_rel
     iterations, signal = [], []
 
     def residuals(x):
         return (model.predict([x])[0] - values) / sigmas
 
     def jacobian(x):
-        steps = np.array([h_rel * max(abs(v), 1e-12) for v in x])
-        # forward, or backward where the forward step leaves the bounds
-        steps = np.where(x + steps <= upper, steps, -steps)
-        shifted = [x + np.eye(len(x))[j] * steps[j] for j in range(len(x))]
-        f0, *fs = model.predict([x, *shifted])
-        jac = np.column_stack([(f - f0) / s for f, s in zip(fs, steps)]) / sigmas[:, None]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratios = [float(np.nanmax(np.abs(f - f0) / err["time"])) for f in fs]
-        signal.append(min(ratios))
+        if jacobian_kind == "sensitivities":
+            f0 = model.predict([x])[0]
+            jac = model.derivatives(x) / sigmas[:, None]
+        else:
+            f0, jac = differences(x)
         r = (f0 - values) / sigmas
         iterations.append({"iteration": len(iterations) + 1,
                            **{n: float(v) for n, v in zip(model.names, x)},
@@ -270,6 +292,18 @@ def _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluation
             folder.write_progress(iterations, solver, status="running")
         return jac
 
+    def differences(x):
+        steps = np.array([h_rel * max(abs(v), 1e-12) for v in x])
+        # forward, or backward where the forward step leaves the bounds
+        steps = np.where(x + steps <= upper, steps, -steps)
+        shifted = [x + np.eye(len(x))[j] * steps[j] for j in range(len(x))]
+        f0, *fs = model.predict([x, *shifted])
+        jac = np.column_stack([(f - f0) / s for f, s in zip(fs, steps)]) / sigmas[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios = [float(np.nanmax(np.abs(f - f0) / err["time"])) for f in fs]
+        signal.append(min(ratios))
+        return f0, jac
+
     try:
         result = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper),
                                method="trf", x_scale=np.abs(x0), max_nfev=max_evaluations,
@@ -278,7 +312,8 @@ def _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluation
         if folder is not None:
             folder.write_progress(iterations, solver, status="interrupted")
         raise
-    solver["fd_step_change_over_solver_error_min"] = min(signal) if signal else None
+    if jacobian_kind != "sensitivities":
+        solver["fd_step_change_over_solver_error_min"] = min(signal) if signal else None
     model_values = model.predict([result.x])[0]
     verdicts = [r["verdict"] for r in model.runs_at([result.x])[0]]
     fitted = summarise(result, model, data, model_values, inputs, solver, iterations, verdicts)

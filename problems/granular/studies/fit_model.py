@@ -30,6 +30,9 @@ from ..model.params import default_depth, flowing_depth_estimate, flowing_layer_
 FITTABLE = ("mu_w", "mu_s", "mu_2", "I0")
 #: Evaluations log, one JSON object per run (the fit's ``--resume`` replays it).
 EVALUATIONS_NAME = "evaluations.jsonl"
+#: The ``refine`` of a sensitivity run in the cache and the log (its runs are
+#: on the fit's grid; the word keeps them apart from the model's runs).
+SENSITIVITY_KEY = "sensitivities"
 
 
 def evaluate_run(task):
@@ -160,6 +163,38 @@ class FitModel:
     def predict(self, xs, **kw) -> list[np.ndarray]:
         return [self.values(r) for r in self.runs_at(xs, **kw)]
 
+    def derivatives(self, x) -> np.ndarray:
+        """d(model)/dp at every data point for the vector ``x``, shape
+        ``(points, parameters)`` (model units per unit of each parameter),
+        from one sensitivity run per group (:mod:`.fit_sensitivity`), all of
+        them not yet known in one batch through the executor."""
+        from .fit_sensitivity import evaluate_sensitivity_run
+
+        x = tuple(map(float, x))
+        keys = [self._key(g, x, self.rtol, self.atol, SENSITIVITY_KEY)
+                for g in range(len(self.groups))]
+        missing = [g for g, k in enumerate(keys) if k not in self.cache]
+        if missing:
+            tasks = []
+            for g in missing:
+                config, times = self._task(g, x, self.rtol, self.atol, 1.0)
+                tasks.append((config, times, self.names))
+            outs = map_runs(self.executor, evaluate_sensitivity_run, tasks)
+            for g, out in zip(missing, outs):
+                self.runs += 1
+                self.cache[keys[g]] = out
+                self._log("sensitivity", g, x, self.rtol, self.atol, SENSITIVITY_KEY, out)
+                if not out["success"]:
+                    theta, _ = self.data.groups()[g]
+                    raise FitRunFailed(f"the sensitivity run at theta = {theta:g} deg failed "
+                                       f"({out['message']}; {dict(zip(self.names, x))})")
+        jac = np.empty((len(self.data.points), len(self.names)))
+        for g, (_, _, where) in enumerate(self.groups):
+            run = self.cache[keys[g]]
+            for index, observable, j in where:
+                jac[index] = run["d" + observable][j]
+        return jac
+
     # -------------------------------------------------------------- log
     def _log(self, kind, group, x, rtol, atol, refine, out) -> None:
         if self.log_path is None:
@@ -167,7 +202,8 @@ class FitModel:
         theta, width = self.data.groups()[group]
         record = {"kind": kind, "group": group, "theta": theta, "W": width,
                   "x": dict(zip(self.names, x)), "rtol": rtol, "atol": atol, "refine": refine,
-                  **{k: out[k] for k in ("verdict", "success", "steps", "Vs", "Q")},
+                  **{k: out[k] for k in ("verdict", "success", "steps", "Vs", "Q", "dVs", "dQ")
+                     if k in out},
                   "seconds": round(out["seconds"], 4)}
         with open(self.log_path, "a") as fh:
             fh.write(json.dumps(record) + "\n")

@@ -58,6 +58,12 @@ def test_the_threshold_names_the_angle_and_the_allowed_range(tmp_path, capsys):
     (["--bounds", "mu_w=0.1:0.5", "--start", "mu_w=0.9"], "outside --bounds"),
     (["--bounds", "mu_s=0.3:0.4"], "not fitted"),
     (["--units", "cgs"], "invalid choice"),
+    (["--jacobian", "adjoint"], "--jacobian 'adjoint' is invalid: allowed differences, "
+                                "sensitivities"),
+    (["--jacobian", "sensitivities"], "--jacobian sensitivities needs the PETSc TS backend's "
+                                      "forward sensitivities: allowed with --backend petsc "
+                                      "(got --backend ida)"),
+    (["--jacobian", "sensitivities", "--backend", "cvode"], "(got --backend cvode)"),
 ])
 def test_bad_options_exit_2(tmp_path, capsys, args, words):
     data = tmp_path / "data.csv"
