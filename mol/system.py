@@ -54,11 +54,22 @@ value a system that does not set one is taken to have):
 9. ``stencil_width`` (int, default 1) is the reach of the stencil in cells,
    the width of the DMDA's box stencil.
 
+For forward sensitivities (``method="petsc", sensitivities=True``;
+:mod:`mol.sensitivity`):
+
+10. ``parameter_names`` (a tuple of ``p`` names) and
+    ``rhs_parameter_jacobian(t, u)``, ``d rhs / dp`` as a dense array of
+    shape ``(n, p)`` (units of ``du/dt`` per unit of each parameter); and,
+    optional, ``observable_sensitivities(t, u, S)``, each observable's total
+    derivative given ``S = du/dp``.
+
 What a backend reads
 --------------------
 A backend receives the system wrapped in :class:`CountingSystem` and reads
 exactly ``n``, ``pattern``, the optional attributes above, ``rhs`` and
-``jacobian`` from it, nothing else.  :func:`mol.solve` itself calls
+``jacobian`` from it, nothing else; a sensitivity run reads item 10 from the
+wrapped system (``uncounted``), and :func:`mol.solve` its observables'
+sensitivities.  :func:`mol.solve` itself calls
 ``initial_state`` (without ``u0``) and ``observables`` (through its
 :class:`~mol.solving.Recorder`, where a system has them).
 """
