@@ -4,6 +4,8 @@ finite differences of whole runs at 28 deg, and the fit it gives.  Tiny
 grid (4 x 12 cells), t_end 100 (docs/fit.md "Forward sensitivities")."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -66,8 +68,17 @@ def test_a_sensitivity_fit_recovers_mu_w_as_the_differences_fit(tmp_path):
     got = {}
     for kind in ("differences", "sensitivities"):
         got[kind] = fit(path, ("mu_w",), bounds=bounds, start={"mu_w": 0.23}, backend="petsc",
-                        jacobian=kind, **TINY)
+                        jacobian=kind, out=tmp_path / kind, **TINY)
     for kind, result in got.items():
         value, err = (result.parameters["mu_w"][k] for k in ("value", "std_error"))
         assert abs(value - 0.25) <= 0.1 * err, (kind, value, err)
     assert got["sensitivities"].record["solver"]["jacobian"].startswith("forward sensitivities")
+    # the log holds the sensitivity runs: a replayed log answers them without running
+    log = tmp_path / "sensitivities" / "evaluations.jsonl"
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    last = [r for r in records if r["kind"] == "sensitivity"][-1]
+    _, again, *_ = prepare(path, ["mu_w"], bounds=bounds, backend="petsc", **TINY)
+    again.rtol, again.atol = last["rtol"], last["atol"]
+    again.load_log(log)
+    jac = again.derivatives(np.array([last["x"]["mu_w"]]))
+    assert again.runs == 0 and np.all(np.isfinite(jac)) and np.all(jac < 0)
