@@ -77,14 +77,18 @@ def _interval(text, where) -> tuple:
     return lo, hi
 
 
-def check_jacobian(jacobian: str, backend: str) -> None:
+def check_jacobian(jacobian: str, backend: str, form: str = "ode") -> None:
     """``--jacobian``: one of :data:`JACOBIANS`; ``sensitivities`` only on
-    the petsc backend (the one whose TS integrates them)."""
+    the petsc backend (the one whose TS integrates them), in the ODE form
+    (the channel whose parameter derivatives are given)."""
     if jacobian not in JACOBIANS:
         raise InputError(f"--jacobian {jacobian!r} is invalid: allowed {', '.join(JACOBIANS)}")
     if jacobian == "sensitivities" and backend != "petsc":
         raise InputError(f"--jacobian sensitivities needs the PETSc TS backend's forward "
                          f"sensitivities: allowed with --backend petsc (got --backend {backend})")
+    if jacobian == "sensitivities" and form != "ode":
+        raise InputError(f"--jacobian sensitivities is for the ODE form: allowed --form ode "
+                         f"(got --form {form})")
 
 
 def prepare(data, names, *, scene=None, bounds=None, start=None, units="model",
@@ -116,7 +120,7 @@ def prepare(data, names, *, scene=None, bounds=None, start=None, units="model",
     base = configure(scene, **{**overrides, "angle": data.points[0].theta})
     base = base.replace(stop_steady=None, observables=("Vs", "Q"), fields="none", plots=False)
     scene_channel = check_run(base).params[0]
-    check_jacobian(jacobian, base.numerics.backend)
+    check_jacobian(jacobian, base.numerics.backend, base.numerics.solve_form)
     x0 = np.array([float((start or {}).get(n, getattr(scene_channel, n))) for n in names])
     lower = np.array([(bounds or {}).get(n, (x / DEFAULT_BOUND_FACTOR, 0))[0]
                       for n, x in zip(names, x0)])

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from problems.granular import fit
+from problems.granular.errors import InputError
 from problems.granular.studies.fit import prepare
 
 from .fit_synthetic import TINY, steady_q, write_steady
@@ -82,3 +83,12 @@ def test_a_sensitivity_fit_recovers_mu_w_as_the_differences_fit(tmp_path):
     again.load_log(log)
     jac = again.derivatives(np.array([last["x"]["mu_w"]]))
     assert again.runs == 0 and np.all(np.isfinite(jac)) and np.all(jac < 0)
+
+
+def test_sensitivities_are_refused_in_the_dae_form(tmp_path):
+    """The channel's parameter derivatives are the ODE form's: the DAE form
+    is refused before anything runs, naming the allowed form."""
+    path = tmp_path / "q.csv"
+    path.write_text("theta,Q,sigma\n28,9.1,0.1\n")
+    with pytest.raises(InputError, match=r"allowed --form ode \(got --form dae\)"):
+        prepare(path, ["mu_w"], backend="petsc", form="dae", jacobian="sensitivities", **TINY)
