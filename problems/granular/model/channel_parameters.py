@@ -5,6 +5,11 @@ Units: ``mu_w``, ``mu_s``, ``mu_2`` and ``I0`` are dimensionless; ``d rhs / dp``
 is in ``sqrt(g d) / sqrt(d/g)`` per unit of the parameter, ``dVs/dp`` in
 ``sqrt(g d)``, ``dQ/dp`` in ``d sqrt(g d)``.
 
+The derivatives are of the model on this channel's grid, held fixed: a
+channel whose depth or graded layer is left automatic (``depth=None``,
+``layer=None``) would move them with mu_s and mu_w, which these derivatives
+do not follow (the fit fixes both, :func:`..studies.fit_model.fixed_channel`).
+
 Both derivatives are central finite differences in the parameter, not
 analytic: ``d rhs / dp_j`` is ``(rhs(u; p_j + h) - rhs(u; p_j - h)) / 2h``
 column by column, with ``h = STEP |p_j|``.  The right-hand side is smooth in
@@ -52,8 +57,9 @@ class ParameterDerivatives:
 
     def _with(self, name: str, value: float):
         """This channel with one coefficient changed: the same operators,
-        grid and pressures (none depends on the friction coefficients), the
-        stress and wall closure at the new value."""
+        grid and pressures (on a fixed grid none depends on the friction
+        coefficients; module docstring), the stress and wall closure at the
+        new value."""
         key = (name, value)
         shifted = self._shifted.get(key)
         if shifted is None:
