@@ -52,7 +52,8 @@ def fit_command(args, command: list[str]) -> int:
                          units=args.units, out=args.out, overwrite=args.overwrite,
                          resume=args.resume, executor=executor,
                          progress=not args.quiet, max_evaluations=args.max_evaluations,
-                         command=command, default_out="fit", **overrides)
+                         command=command, default_out="fit", jacobian=args.jacobian,
+                         **overrides)
         except KeyboardInterrupt as exc:
             print(f"granular-flow: interrupted; {_kept(exc)}", file=sys.stderr)
             return 130
