@@ -206,15 +206,25 @@ class FitModel:
             for g in missing:
                 config, times = self._task(g, x, self.rtol, self.atol, 1.0)
                 tasks.append((config, times, self.names))
-            outs = map_runs(self.executor, evaluate_sensitivity_run, tasks)
-            for g, out in zip(missing, outs):
+            outcomes = map_runs(self.executor, evaluate_sensitivity_run, tasks)
+            failed = []
+            # as in runs_at: every run that answered is remembered and logged first
+            for g, outcome in zip(missing, outcomes):
+                if not outcome.ok:
+                    failed.append((g, outcome.reason, FitRunLost if outcome.lost
+                                   else FitRunFailed))
+                    continue
+                out = outcome.value
                 self.runs += 1
                 self.cache[keys[g]] = out
                 self._log("sensitivity", g, x, self.rtol, self.atol, SENSITIVITY_KEY, out)
                 if not out["success"]:
-                    theta, _ = self.data.groups()[g]
-                    raise FitRunFailed(f"the sensitivity run at theta = {theta:g} deg failed "
-                                       f"({out['message']}; {dict(zip(self.names, x))})")
+                    failed.append((g, f"it did not reach t_end: {out['message']}",
+                                   FitRunFailed))
+            if failed:
+                g, reason, kind_of = failed[0]
+                raise kind_of(f"the sensitivity {self.describe_run(g, x).removeprefix('the ')} "
+                              f"failed: {reason}")
         jac = np.empty((len(self.data.points), len(self.names)))
         for g, (_, _, where) in enumerate(self.groups):
             run = self.cache[keys[g]]
