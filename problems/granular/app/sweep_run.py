@@ -174,7 +174,12 @@ def run_sweep(checked, out_arg, overwrite: bool, jobs: int, command: list[str],
         with SolverLog(out, petsc=[checked.config.numerics.petsc], say=False) as log, \
                 tqdm(total=len(runs), desc="angles", disable=not progress,
                      file=sys.stderr) as bar:
-            items = [(checked.config.at_angle(p.angle_deg), Path(os.path.abspath(path)), command)
+            # each angle's own figures only with --plots all: the sweep's
+            # figures are its summary (seven summary.png were about a third
+            # of a seven-angle sweep's CPU time)
+            per_angle = checked.config if checked.config.output.figures == "all" \
+                else checked.config.replace(plots=False)
+            items = [(per_angle.at_angle(p.angle_deg), Path(os.path.abspath(path)), command)
                      for p, path in runs]
 
             def ended(done) -> None:

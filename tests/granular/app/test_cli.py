@@ -115,6 +115,19 @@ def test_sweep_runs_angles_in_parallel_and_plots_them(tmp_path):
     assert code == 0
     assert {"sweep_Vs.png", "sweep_Q.png", "sweep_h.png", "theta_20", "theta_28"} <= {
         p.name for p in out.iterdir()}
+    # the sweep's figures are its summary: no angle draws its own by default
+    for angle in ("theta_20", "theta_28"):
+        assert not list((out / angle).glob("*.png"))
+        record = json.loads((out / angle / "run.json").read_text())
+        assert not any(f.endswith(".png") for f in record["files"])
+
+
+def test_a_sweep_with_all_plots_draws_each_angles_figures_too(tmp_path):
+    out = tmp_path / "s"
+    assert main(["sweep", "--angles", "28", "--plots", "all", "--out", str(out)] + SMALL) == 0
+    assert {"sweep_Vs.png", "sweep_Q.png", "sweep_h.png"} <= {p.name for p in out.iterdir()}
+    assert {"summary.png", "Vs.png", "Q.png", "h.png", "wall_profiles.png"} <= {
+        p.name for p in (out / "theta_28").glob("*.png")}
 
 
 def test_fixed_step_run_records_its_step_and_an_unstable_one_fails(tmp_path, capsys):
