@@ -188,11 +188,16 @@ def choose_tolerance(model: FitModel, x0, sigmas, say=None) -> dict:
               "space_error_over_sigma_max": (float(np.nanmax(space))
                                              if np.any(np.isfinite(space)) else None),
               "met": ratio <= SOLVER_FRACTION}
+    space_max = choice["space_error_over_sigma_max"]
+    choice["grid_within_sigma"] = None if space_max is None else bool(space_max <= 1.0)
     if say is not None:
         say(f"solver: rtol {model.rtol:g}, atol {model.atol:g}; time error <= "
-            f"{ratio:.2g} sigma" + (f", the grid's distance to the PDE ~ "
-                                    f"{choice['space_error_over_sigma_max']:.2g} sigma"
-                                    if choice["space_error_over_sigma_max"] is not None else ""))
+            f"{ratio:.2g} sigma" + (f", the grid's distance to the PDE ~ {space_max:.2g} sigma"
+                                    if space_max is not None else ""))
+        if space_max is not None and space_max > 1.0:
+            say(f"warning: the grid is ~ {space_max:.2g} sigma from the PDE at some point: the "
+                f"fitted values are those of this grid's discrete model, not of the PDE "
+                f"(a finer grid, --refine or --grid, brings it below sigma)")
     return choice, err
 
 

@@ -40,6 +40,20 @@ def test_noise_free_steady_q_recovers_mu_w_to_the_solver_error(seven):
     assert solver["met"] and solver["time_error_over_sigma_max"] <= 0.1
     # the finite-difference step changed Q far above the solver's error
     assert solver["fd_step_change_over_solver_error_min"] > 10
+    # the tiny grid is far from the PDE, and the record says so
+    assert solver["space_error_over_sigma_max"] > 1 and solver["grid_within_sigma"] is False
+
+
+def test_a_grid_far_from_the_pde_is_said_before_the_first_iteration(seven, capsys):
+    tmp, q = seven
+    data = write_steady(tmp / "exact.csv", PAPER_ANGLES, q)
+    result = fit(data, ["mu_w"], bounds=BOUNDS, start={"mu_w": 0.23}, progress=True, **TINY)
+    said = capsys.readouterr().err.splitlines()
+    space = result.record["solver"]["space_error_over_sigma_max"]
+    warning = [k for k, line in enumerate(said) if line.startswith("warning: the grid is")]
+    first = next(k for k, line in enumerate(said) if "iteration 1:" in line)
+    assert len(warning) == 1 and warning[0] < first, said
+    assert f"~ {space:.2g} sigma from the PDE" in said[warning[0]]
 
 
 def test_noisy_steady_q_recovers_mu_w_within_three_std_errors(seven):
