@@ -2,7 +2,10 @@
 direct linear solver (band LU or SuperLU_MT, chosen as for CVODE) and the
 analytic Jacobian; or (``linear_solver=band-gmres``) GMRES preconditioned by
 LAPACK's band LU of the iteration matrix, in compact band storage up to
-``band_max_bytes`` (:func:`.sundials.band_preconditioned`).
+``band_max_bytes`` (:func:`.sundials.band_preconditioned`); or
+(``linear_solver=sparse-gmres``) GMRES preconditioned by SuperLU's LU of the
+iteration matrix in a fill-reducing ordering computed once, its factors up to
+``lu_max_bytes`` (:func:`.sundials.sparse_preconditioned`).
 
 The system ``M y' = f(t, y)`` (``M`` the identity with zeros on the system's
 ``algebraic_mask``; an ODE system has no zeros) becomes the residual
@@ -44,9 +47,10 @@ OPTIONS = {
     "max_steps": 500_000,
     "nthreads": 1,
     "calc_ic": "auto",       # "auto", "always" or "never"
-    "linear_solver": "auto",  # "auto", "band", "sparse" (as for CVODE) or "band-gmres"
+    "linear_solver": "auto",  # "auto", "band", "sparse" (as for CVODE), "band-gmres" or "sparse-gmres"
     "band_max_unknowns": sundials.BAND_MAX_UNKNOWNS,
     "band_max_bytes": sundials.BAND_MAX_BYTES,  # band: its dense template; band-gmres: its band LU
+    "lu_max_bytes": sundials.LU_MAX_BYTES,  # sparse-gmres: its LU factors
 }
 CALC_IC = ("auto", "always", "never")
 #: Allowed values of every option (:mod:`mol.option_specs`), as for CVODE;
@@ -80,6 +84,10 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     if kind == "band-gmres":
         solver_args, described, setups = sundials.band_preconditioned(sun, system, mass,
                                                                      lower, upper)
+        jacobian = {}
+    elif kind == "sparse-gmres":
+        solver_args, described, setups = sundials.sparse_preconditioned(sun, system, mass,
+                                                                       options)
         jacobian = {}
     else:
         solver_args, fill = sundials.linear_solver_args(pattern, kind, lower, upper,

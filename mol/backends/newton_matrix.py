@@ -8,7 +8,11 @@ unknowns, as for SUNDIALS' band solver in :mod:`.sundials`), else SuperLU
 (``splu``, ``MMD_AT_PLUS_A`` ordering, the fastest of its orderings
 measured).  On a 3,040-unknown graded grid of bandwidths 21 and 20 one
 band factorisation takes 3 ms against 10 to 15 ms for SuperLU, with
-about the same solve time (``benchmarks/fixed_step_cost.py``).  The Jacobian and
+about the same solve time (``benchmarks/fixed_step_cost.py``).
+``factorisation="fixed-order"`` takes :class:`.fixed_order_lu.FixedOrderLU`
+instead (SuperLU with its ordering computed once for the pattern, at any
+width), ``"superlu"`` SuperLU with its ordering redone per factorisation and
+``"band"`` LAPACK's band LU at any width.  The Jacobian and
 its factorisation are kept across steps; ``hg`` changing (BDF2 after its
 Euler start) refactorises the stored Jacobian without evaluating a new one.
 """
@@ -23,11 +27,25 @@ class NewtonMatrix:
     ``n_factor`` counts factorisations; the Jacobian evaluations are counted
     by the system wrapper around it."""
 
-    def __init__(self, system) -> None:
+    #: The factorisations by name (``factorisation``; None: band where narrow,
+    #: else superlu).
+    FACTORISATIONS = ("band", "superlu", "fixed-order")
+
+    def __init__(self, system, factorisation: str | None = None) -> None:
         pattern = system.pattern
         self.system, self.pattern, self.n = system, pattern, system.n
         lower, upper = pattern.bandwidths()
-        self.band = lower + upper + 1 <= max(self.n // 4, 3)
+        if factorisation is None:
+            factorisation = "band" if lower + upper + 1 <= max(self.n // 4, 3) else "superlu"
+        if factorisation not in self.FACTORISATIONS:
+            raise ValueError(f"factorisation = {factorisation!r} is invalid: allowed "
+                             f"{', '.join(self.FACTORISATIONS)} or None")
+        self.band = factorisation == "band"
+        self.fixed = None
+        if factorisation == "fixed-order":
+            from .fixed_order_lu import FixedOrderLU
+
+            self.fixed = FixedOrderLU(pattern)
         self.lower, self.upper = lower, upper
         self.jac = self.hg = self.lu = None
         self.n_factor, self.stale = 0, False
@@ -40,7 +58,8 @@ class NewtonMatrix:
             # at every factorisation and every solve.
             self.slot_rows = lower + upper + pattern.indices.astype(np.int64) - pattern.cols
             self.ab = np.zeros((2 * lower + upper + 1, self.n), order="F")
-        self.kind = "band LU (LAPACK dgbtrf)" if self.band else "SuperLU (splu)"
+        self.kind = ("band LU (LAPACK dgbtrf)" if self.band else
+                     self.fixed.kind if self.fixed is not None else "SuperLU (splu)")
 
     def new_jacobian(self, t, u) -> None:
         self.jac = np.asarray(self.system.jacobian(t, u), dtype=float)
@@ -49,7 +68,10 @@ class NewtonMatrix:
     def factor(self, hg: float, diagonal=None) -> None:
         """Factorise ``I - hg J`` at the stored Jacobian (``D - hg J`` with
         ``diagonal`` ``D``: a DAE's mass matrix, zeros on algebraic rows)."""
-        if self.band:
+        if self.fixed is not None:
+            self.fixed.factor(self.jac, hg, diagonal)
+            self.lu = self.fixed
+        elif self.band:
             from scipy.linalg import lapack
 
             ab = self.ab
@@ -80,6 +102,8 @@ class NewtonMatrix:
             self.factor(hg)
 
     def solve(self, b) -> np.ndarray:
+        if self.fixed is not None:
+            return self.fixed.solve(b)
         if self.band:
             from scipy.linalg import lapack
 

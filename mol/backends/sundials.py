@@ -40,7 +40,7 @@ from .base import BackendOutcome, UnknownOptionError
 
 LINEAR_SOLVERS = ("auto", "band", "sparse")
 #: IDA's choices: those and GMRES on the band LU (:func:`band_preconditioned`).
-IDA_LINEAR_SOLVERS = (*LINEAR_SOLVERS, "band-gmres")
+IDA_LINEAR_SOLVERS = (*LINEAR_SOLVERS, "band-gmres", "sparse-gmres")
 #: Most unknowns for which ``auto`` takes the direct band LU (both
 #: libraries' default ``band_max_unknowns``): scikit-sundae hands its band
 #: Jacobian over as a dense ``n x n`` array, 288 MB at this size.
@@ -49,6 +49,8 @@ BAND_MAX_UNKNOWNS = 6000
 #: template of the direct band solver (11,585 unknowns at this bound), the
 #: compact band storage of IDA's band-gmres.
 BAND_MAX_BYTES = 2 ** 30
+#: Default bound (bytes) on the LU factors of ``sparse-gmres``.
+LU_MAX_BYTES = 2 ** 30
 #: SUNDIALS flags after which a restart from the last accepted step is tried:
 #: the error test (-3) or the corrector (-4) failed repeatedly in one step.
 RESTARTABLE = (-3, -4)
@@ -88,6 +90,7 @@ def option_specs(library: str) -> dict:
         "linear_solver": Choice(*LINEAR_SOLVERS),
         "band_max_unknowns": Integer(1),
         "band_max_bytes": Integer(1),
+        "lu_max_bytes": Integer(1, note="the LU factors of sparse-gmres"),
         "max_restarts": Integer(0, note="0: no restart after a failed step"),
     }
 
@@ -156,24 +159,56 @@ def band_bytes(n: int, lower: int, upper: int) -> int:
 
 
 def band_preconditioned(sun, system, mass, lower: int, upper: int):
-    """scikit-sundae's arguments for IDA's band path: GMRES, preconditioned
-    by the LU of the iteration matrix ``P = c_j M - J`` at each linear set-up
-    (``J`` the system's analytic Jacobian, ``M`` the diagonal ``mass``),
-    factorised as ``M - J / c_j`` by LAPACK's band LU
-    (:class:`~.newton_matrix.NewtonMatrix`), and Jacobian-vector
-    products ``(c_j M - J) v`` with that same ``J``.  With the exact matrix
-    as its preconditioner GMRES converges in one iteration (two when
-    ``c_j`` has changed since the set-up).  No dense ``n x n`` array is
-    made.  Returns the arguments, the solver in words and the set-up
-    counter.
+    """:func:`lu_preconditioned` on LAPACK's band LU (``band-gmres``)."""
+    from .newton_matrix import NewtonMatrix
+
+    # band where narrow; a wide pattern (within band_max_bytes) gets SuperLU
+    args, words, setups = lu_preconditioned(sun, system, mass, NewtonMatrix(system))
+    return args, f"band-gmres (bandwidths {lower}, {upper}): {words}", setups
+
+
+def sparse_preconditioned(sun, system, mass, options):
+    """:func:`lu_preconditioned` on SuperLU with its ordering computed once
+    (:class:`~.fixed_order_lu.FixedOrderLU`, ``sparse-gmres``); refused
+    with the bytes it needs when its LU factors would pass ``lu_max_bytes``
+    (their fill is that of one factorisation with the ordering, at the
+    start)."""
+    from .newton_matrix import NewtonMatrix
+
+    matrix = NewtonMatrix(system, "fixed-order")
+    check_lu_bytes(matrix.fixed, options)
+    args, words, setups = lu_preconditioned(sun, system, mass, matrix)
+    return args, f"sparse-gmres (fill {matrix.fixed.fill / system.pattern.nnz:.3g}): {words}", setups
+
+
+def check_lu_bytes(fixed, options) -> None:
+    """Refuse ``sparse-gmres`` when the LU factors of ``fixed`` (a
+    :class:`~.fixed_order_lu.FixedOrderLU`) take more than ``lu_max_bytes``."""
+    limit = int(options["lu_max_bytes"])
+    if fixed.bytes > limit:
+        raise UnknownOptionError(
+            f"linear_solver = sparse-gmres needs {fixed.bytes / 1e6:.4g} MB for its LU factors "
+            f"({fixed.n} unknowns, {fixed.fill} entries), above lu_max_bytes = {limit}: "
+            f"allowed linear_solver = sparse (or auto), or a larger lu_max_bytes")
+
+
+def lu_preconditioned(sun, system, mass, matrix):
+    """scikit-sundae's arguments for IDA's Krylov path on an exact LU:
+    GMRES, preconditioned by the LU of the iteration matrix
+    ``P = c_j M - J`` at each linear set-up (``J`` the system's analytic
+    Jacobian, ``M`` the diagonal ``mass``), factorised as ``M - J / c_j`` by
+    ``matrix`` (a :class:`~.newton_matrix.NewtonMatrix`: LAPACK's band LU
+    for ``band-gmres``, SuperLU in an ordering computed once for
+    ``sparse-gmres``), and Jacobian-vector products ``(c_j M - J) v`` with
+    that same ``J``.  With the exact matrix as its preconditioner GMRES
+    converges in one iteration (two when ``c_j`` has changed since the
+    set-up).  No dense ``n x n`` array is made.  Returns the arguments, the
+    solver in words and the set-up counter.
 
     GMRES applies the preconditioner to each product ``(c_j M - J) v`` it
     has just asked for; while ``c_j`` is that of the set-up, the product is
     ``P v`` and its solve is ``v`` itself, returned without a
     back-substitution (half of them: measured on the default grid)."""
-    from .newton_matrix import NewtonMatrix
-
-    matrix = NewtonMatrix(system)
     pattern = system.pattern
     setups = [0]
     # J in CSR for the products, its values taken from the pattern's order
@@ -204,9 +239,7 @@ def band_preconditioned(sun, system, mass, lower: int, upper: int):
     args = {"linsolver": "gmres", "krylov_dim": 5,
             "precond": sun.ida.IDAPrecond(psetup, psolve),
             "jactimes": sun.ida.IDAJacTimes(None, jtimes)}
-    words = (f"band-gmres (bandwidths {lower}, {upper}): GMRES preconditioned by the "
-             f"{matrix.kind} of c_j M - J")
-    return args, words, setups
+    return args, f"GMRES preconditioned by the {matrix.kind} of c_j M - J", setups
 
 
 def linear_solver_args(pattern, kind: str, lower: int, upper: int,
