@@ -11,7 +11,10 @@ Option ``jacobian`` says which Jacobian CVODE's Newton iteration uses:
     iterate and ``gamma`` (band LU from LAPACK where the pattern is narrow,
     else SuperLU; :class:`.newton_matrix.NewtonMatrix`), so that one GMRES
     iteration solves the Newton system.  Cost: one Jacobian and one
-    factorisation per Newton iteration.
+    factorisation per Newton iteration.  ``linear_solver=sparse-gmres``
+    takes SuperLU in a fill-reducing ordering computed once for the pattern
+    (:class:`.fixed_order_lu.FixedOrderLU`, its factors up to
+    ``lu_max_bytes``) instead of the band LU.
 ``"saved"``
     CVODE's own direct solver (band LU or SuperLU_MT, option
     ``linear_solver``) with the Jacobian CVODE saves and reuses for up to 50
@@ -54,9 +57,10 @@ OPTIONS = {
     "min_step": 0.0,
     "max_steps": 500_000,    # total internal steps before giving up
     "nthreads": 1,           # SuperLU_MT threads
-    "linear_solver": "auto",  # "auto", "band" or "sparse" (see mol.backends.sundials)
+    "linear_solver": "auto",  # "auto", "band", "sparse" (see mol.backends.sundials) or "sparse-gmres"
     "band_max_unknowns": sundials.BAND_MAX_UNKNOWNS,
     "band_max_bytes": sundials.BAND_MAX_BYTES,  # the direct band's dense template (saved Jacobian)
+    "lu_max_bytes": sundials.LU_MAX_BYTES,  # sparse-gmres: the LU factors of the preconditioner
     "max_restarts": 10,      # restarts from the last accepted step after a failed step (sundials.drive)
     "jacobian": "current",   # "current" (at each Newton iterate) or "saved" (CVODE's own reuse)
     "krylov_dim": 5,         # GMRES basis size for "current" (one iteration is the rule)
@@ -65,13 +69,22 @@ JACOBIANS = ("current", "saved")
 #: Allowed values of every option (:mod:`mol.option_specs`); times in the
 #: system's time unit.
 OPTION_SPECS = {**sundials.option_specs("CVODE"), "jacobian": Choice(*JACOBIANS),
-                "krylov_dim": Integer(1, 500)}
+                "krylov_dim": Integer(1, 500),
+                "linear_solver": Choice(*sundials.LINEAR_SOLVERS, "sparse-gmres")}
 
 
 tolerance_meaning = sundials.tolerance_meaning
 
 
-validate = sundials.validate
+def validate(options) -> None:
+    """The step controls (:func:`.sundials.validate`), and ``sparse-gmres``
+    only with ``jacobian = current`` (it is that path's preconditioner)."""
+    sundials.validate(options)
+    if options.get("linear_solver") == "sparse-gmres" and options.get("jacobian") == "saved":
+        raise sundials.UnknownOptionError(
+            "linear_solver = sparse-gmres is invalid with jacobian = saved: allowed "
+            "linear_solver = auto, band or sparse (CVODE's direct solvers), or "
+            "jacobian = current")
 
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
@@ -119,12 +132,16 @@ def _current_jacobian(sun, system, options):
     matrix = NewtonMatrix(system)
     pattern = system.pattern
     # the preconditioner's LU is LAPACK's band LU where the pattern is narrow
-    # (NewtonMatrix), at any size: its band storage is (2 l + u + 1) x n, not
+    # (NewtonMatrix), at any size, unless linear_solver names another: its band storage is (2 l + u + 1) x n, not
     # the dense n x n through which scikit-sundae hands CVODE a band matrix,
     # so band_max_unknowns does not apply; linear_solver = "sparse" asks for
     # SuperLU
     if options["linear_solver"] == "sparse" and matrix.band:
         matrix.band, matrix.kind = False, "SuperLU (splu)"
+    elif options["linear_solver"] == "sparse-gmres":
+        # SuperLU in the fill-reducing ordering computed once (FixedOrderLU)
+        matrix = NewtonMatrix(system, "fixed-order")
+        sundials.check_lu_bytes(matrix.fixed, options)
     setups = [0]
     current = {"y": None, "J": None}
     factored = {"y": None, "gamma": None}
