@@ -25,6 +25,12 @@ ORDERING = "MMD_AT_PLUS_A"
 #: SuperLU's ``diag_pivot_thresh``: the diagonal is the pivot unless it is
 #: below this share of its column's largest entry (threshold partial pivoting).
 PIVOT_THRESHOLD = 0.1
+#: SuperLU's panel size (columns factorised together).  1 factorised the
+#: channel's iteration matrices in 0.7 of the time of scipy's default (10)
+#: at 3,040, 5,320 and 21,280 unknowns (medians of 6 to 40, 2026-12-17,
+#: 2-core x86_64, shared): 3.7 against 5.4 ms, 9.5 against 12.4 ms and 55
+#: against 77 ms; 2, 4 and 6 lay between.
+PANEL_SIZE = 1
 #: Bytes per entry of the LU factors: a double and an ``int32`` row index.
 ENTRY_BYTES = 12
 
@@ -100,7 +106,7 @@ class FixedOrderLU:
         values[self.diag_slots] += 1.0 if diagonal is None else diagonal
         self.ordered.data = values[self.gather]
         self.lu = splu(self.ordered, permc_spec="NATURAL", diag_pivot_thresh=PIVOT_THRESHOLD,
-                       options=dict(SymmetricMode=True))
+                       panel_size=PANEL_SIZE, options=dict(SymmetricMode=True))
         self.n_factor += 1
 
     def solve(self, b) -> np.ndarray:
