@@ -34,7 +34,7 @@ import numpy as np
 
 from ..option_specs import Choice, Integer
 from . import sundials
-from .base import BackendOutcome
+from .base import BackendOutcome, UnknownOptionError
 
 OPTIONS = {
     "max_order": 5,          # BDF order limit, 1..5
@@ -80,16 +80,21 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     def resfn(t, y, yp, res):
         res[:] = mass * yp - system.rhs(t, y)
 
-    kind, lower, upper = sundials.linear_solver(pattern, options)
+    kind, lower, upper = sundials.linear_solver(pattern, options, krylov=True)
+    if kind == "sparse-gmres":
+        try:
+            solver_args, described, setups = sundials.sparse_preconditioned(sun, system, mass,
+                                                                           options)
+            jacobian = {}
+        except UnknownOptionError:
+            if options["linear_solver"] != "auto":
+                raise
+            kind = "sparse"                # auto: past lu_max_bytes, SuperLU_MT
     if kind == "band-gmres":
         solver_args, described, setups = sundials.band_preconditioned(sun, system, mass,
                                                                      lower, upper)
         jacobian = {}
-    elif kind == "sparse-gmres":
-        solver_args, described, setups = sundials.sparse_preconditioned(sun, system, mass,
-                                                                       options)
-        jacobian = {}
-    else:
+    elif kind != "sparse-gmres":
         solver_args, fill = sundials.linear_solver_args(pattern, kind, lower, upper,
                                                         int(options["nthreads"]))
         described = f"{kind} (bandwidths {lower}, {upper})"

@@ -117,16 +117,22 @@ def check_step_bounds(options) -> None:
                                  f"estimates it)")
 
 
-def linear_solver(pattern, options) -> tuple[str, int, int]:
-    """``(kind, lower, upper)``: the direct solver for ``pattern`` under the
-    ``linear_solver`` option, with the pattern's bandwidths."""
+def linear_solver(pattern, options, krylov: bool = False) -> tuple[str, int, int]:
+    """``(kind, lower, upper)``: the linear solver for ``pattern`` under the
+    ``linear_solver`` option, with the pattern's bandwidths.  ``auto`` takes
+    the direct band LU where the pattern is narrow, has at most
+    ``band_max_unknowns`` unknowns and its dense template fits
+    ``band_max_bytes``; else ``sparse-gmres`` when ``krylov`` (IDA: the
+    caller falls back to ``sparse`` if its factors pass ``lu_max_bytes``),
+    ``sparse`` otherwise."""
     choice = options["linear_solver"]          # one of LINEAR_SOLVERS (option_specs)
     lower, upper = pattern.bandwidths()
     limit = options["band_max_bytes"]
     if choice == "auto":
         narrow = lower + upper + 1 <= max(pattern.n // 4, 3)
         choice = ("band" if narrow and pattern.n <= options["band_max_unknowns"]
-                  and dense_template_bytes(pattern.n) <= limit else "sparse")
+                  and dense_template_bytes(pattern.n) <= limit else
+                  "sparse-gmres" if krylov else "sparse")
     elif choice == "band":
         size = dense_template_bytes(pattern.n)
         if size > limit:

@@ -159,3 +159,21 @@ def test_refused_options_name_the_parameter_and_what_is_allowed():
     with pytest.raises(mol.UnknownOptionError,
                        match=r"sparse-gmres is invalid with jacobian = saved.*jacobian = current"):
         mol.check_options("cvode", {"linear_solver": "sparse-gmres", "jacobian": "saved"})
+
+
+def test_auto_takes_the_band_lu_up_to_its_limit_and_sparse_gmres_above():
+    """IDA's ``auto``: the direct band LU within ``band_max_unknowns``,
+    sparse-gmres above it, and SuperLU_MT when sparse-gmres's factors would
+    pass ``lu_max_bytes`` (auto is never refused)."""
+    short = TIMES[:3]
+    within = mol.solve(ReactionDiffusion(), short, method="ida")
+    assert within.info["linear_solver"].startswith("band (")
+    above = mol.solve(ReactionDiffusion(), short, method="ida", band_max_unknowns=100)
+    assert above.info["linear_solver"].startswith("sparse-gmres")
+    capped = mol.solve(ReactionDiffusion(), short, method="ida", band_max_unknowns=100,
+                       lu_max_bytes=1000)
+    assert capped.success and capped.info["linear_solver"].startswith("sparse (")
+    # CVODE's direct solvers (its saved Jacobian) keep SuperLU_MT above the limit
+    saved = mol.solve(ReactionDiffusion(), short, method="cvode", jacobian="saved",
+                      band_max_unknowns=100)
+    assert saved.info["linear_solver"].startswith("sparse (")

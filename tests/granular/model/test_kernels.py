@@ -39,12 +39,14 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
         np.testing.assert_allclose(runs["band"][key], runs["sparse"][key], rtol=2e-6, atol=1e-10)
     small = mol.solve(GranularChannel(params), times[:20], method=method,
                       linear_solver="auto", band_max_unknowns=100, **saved)
-    assert small.info["linear_solver"].startswith("sparse")          # 180 > 100 unknowns
+    # 180 > 100 unknowns: IDA's GMRES on the sparse LU, CVODE's SuperLU_MT
+    above = "sparse-gmres" if method == "ida" else "sparse ("
+    assert small.info["linear_solver"].startswith(above)
     # the direct band's dense template, 8 x 180^2 = 259,200 bytes, against a
     # byte bound: auto falls back to sparse, band by name is refused with the size
     capped = mol.solve(GranularChannel(params), times[:20], method=method,
                        linear_solver="auto", band_max_bytes=250_000, **saved)
-    assert capped.info["linear_solver"].startswith("sparse")
+    assert capped.info["linear_solver"].startswith(above)
     with pytest.raises(mol.UnknownOptionError, match=r"band needs 0.2592 MB.*band_max_bytes = 250000"):
         mol.solve(GranularChannel(params), times[:20], method=method,
                   linear_solver="band", band_max_bytes=250_000, **saved)
@@ -63,7 +65,7 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
                       linear_solver="band-gmres", band_max_bytes=30_000)
     if method == "ida":                                              # wall unknowns last: wide
         dae = mol.solve(GranularChannelDAE(params), times[:20], method="ida")
-        assert dae.info["linear_solver"].startswith("sparse")
+        assert dae.info["linear_solver"].startswith("sparse-gmres")
     with pytest.raises(mol.UnknownOptionError, match="linear_solver"):
         mol.check_options(method, {"linear_solver": "lapack"})
 
