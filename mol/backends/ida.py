@@ -5,7 +5,10 @@ LAPACK's band LU of the iteration matrix, in compact band storage up to
 ``band_max_bytes`` (:func:`.sundials.band_preconditioned`); or
 (``linear_solver=sparse-gmres``) GMRES preconditioned by SuperLU's LU of the
 iteration matrix in a fill-reducing ordering computed once, its factors up to
-``lu_max_bytes`` (:func:`.sundials.sparse_preconditioned`).
+``lu_max_bytes`` (:func:`.sundials.sparse_preconditioned`).  ``auto``
+takes the direct band LU up to ``band_max_unknowns`` and sparse-gmres above
+(:func:`.sundials.linear_solver`; SuperLU_MT if sparse-gmres's factors
+would pass ``lu_max_bytes``).
 
 The system ``M y' = f(t, y)`` (``M`` the identity with zeros on the system's
 ``algebraic_mask``; an ODE system has no zeros) becomes the residual

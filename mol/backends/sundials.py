@@ -5,20 +5,28 @@ take, and the driver that steps either solver to the output times.
 The linear solver (option ``linear_solver``): ``band`` (SUNDIALS' band LU) or
 ``sparse`` (SuperLU_MT).  ``auto`` takes band when the pattern is narrow
 (bandwidth at most a quarter of the unknowns) and there are at most
-``band_max_unknowns`` unknowns, else sparse.  Band is measured faster per run
-on the grids of docs/performance.md ("Speed", with the figures and their
-dates): SuperLU_MT redoes its column ordering at every factorisation.
-scikit-sundae hands a band Jacobian over as a dense ``n x n`` array, so band
-costs ``8 n^2`` bytes (288 MB at the default limit of 6,000 unknowns); hence
-the limit, and a byte bound ``band_max_bytes`` on that array, also when
-``band`` is asked for by name (1 GiB by default: 11,585 unknowns).  IDA has
-a third choice without that array, ``band-gmres``:
-SUNDIALS' GMRES preconditioned by LAPACK's band LU of the iteration matrix
-itself (:func:`band_preconditioned`), in compact band storage, so that one or
-two Krylov iterations solve it; its only limit is a byte bound on that
-storage (``band_max_bytes``, :func:`band_bytes`).  It is not the default, being
-measured slower than the direct band LU on the default grid
-(docs/performance.md, "IDA's linear algebra").
+``band_max_unknowns`` unknowns, else sparse (IDA: sparse-gmres, below).
+Band is measured faster per run on the grids of docs/performance.md
+("Speed", with the figures and their dates): SuperLU_MT redoes its column
+ordering at every factorisation.  scikit-sundae hands a band Jacobian over
+as a dense ``n x n`` array, so band costs ``8 n^2`` bytes (288 MB at the
+default limit of 6,000 unknowns); hence the limit, and a byte bound
+``band_max_bytes`` on that array, also when ``band`` is asked for by name
+(1 GiB by default: 11,585 unknowns).
+
+IDA has two choices without that array, SUNDIALS' GMRES preconditioned by an
+exact LU of the iteration matrix itself, so that one or two Krylov
+iterations solve it (:func:`lu_preconditioned`): ``band-gmres``, LAPACK's
+band LU in compact band storage (:func:`band_preconditioned`, a byte bound
+``band_max_bytes`` on that storage, :func:`band_bytes`), and
+``sparse-gmres``, SuperLU in a fill-reducing ordering computed once for the
+pattern (:func:`sparse_preconditioned`,
+:class:`~.fixed_order_lu.FixedOrderLU`, a byte bound ``lu_max_bytes`` on its
+factors).  Neither has a limit on unknowns.  On the default grid both are
+slower than the direct band LU; above ``band_max_unknowns`` sparse-gmres is
+measured the fastest of the four, and IDA's ``auto`` takes it there
+(docs/performance.md, "IDA's linear algebra").  CVODE's own preconditioner
+(:mod:`.cvode`) takes sparse-gmres's LU by the same name.
 
 The driver (:func:`drive`) takes one internal step at a time (``onestep``)
 so that steps are counted and observers see them; each output time is then
