@@ -406,8 +406,8 @@ def assert_percent3(measured: float, shown: str, what: str) -> None:
 def test_performance_ida_linear_solvers_steps_and_answers():
     """docs/performance.md's table of `benchmarks/ida_step_profile.py`: the
     steps and Vs(200), Q(200) of IDA on the default grid with the direct band
-    LU and with GMRES on the band LU (its last columns; the times are the
-    machine's)."""
+    LU, with GMRES on the band LU and with GMRES on the sparse LU in its one
+    ordering (its last columns; the times are the machine's)."""
     import mol
     from problems.granular.app.config import RunConfig
     from problems.granular.app.runner import build_system, output_times_of
@@ -415,7 +415,7 @@ def test_performance_ida_linear_solvers_steps_and_answers():
 
     params = ChannelParams(angle_deg=28.0)
     times = output_times_of(RunConfig.of(params))
-    for solver in ("band", "band-gmres"):
+    for solver in ("band", "band-gmres", "sparse-gmres"):
         rows = table_rows("docs/performance.md", re.escape(solver))
         row = next(r for r in rows if len(r) == 13)
         sol = mol.solve(build_system(params, "ode"), times, method="ida", rtol=1e-4,
