@@ -14,7 +14,8 @@ Option ``jacobian`` says which Jacobian CVODE's Newton iteration uses:
     factorisation per Newton iteration.  ``linear_solver=sparse-gmres``
     takes SuperLU in a fill-reducing ordering computed once for the pattern
     (:class:`.fixed_order_lu.FixedOrderLU`, its factors up to
-    ``lu_max_bytes``) instead of the band LU.
+    ``lu_max_bytes``) instead of the band LU; ``auto`` takes it above
+    ``band_max_unknowns`` (:func:`_preconditioner_matrix`).
 ``"saved"``
     CVODE's own direct solver (band LU or SuperLU_MT, option
     ``linear_solver``) with the Jacobian CVODE saves and reuses for up to 50
@@ -121,27 +122,47 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     return outcome
 
 
+def _preconditioner_matrix(system, options):
+    """The :class:`~.newton_matrix.NewtonMatrix` of ``I - gamma J`` for the
+    ``linear_solver`` option: ``band``, LAPACK's band LU where the pattern
+    is narrow, at any size (its band storage is (2 l + u + 1) x n, not the
+    dense n x n through which scikit-sundae hands CVODE a band matrix);
+    ``sparse``, SuperLU with its ordering redone per factorisation;
+    ``sparse-gmres``, SuperLU in the ordering computed once (refused past
+    ``lu_max_bytes``); ``auto``, the band LU up to ``band_max_unknowns``
+    where narrow and sparse-gmres's LU above (the band LU if that would pass
+    ``lu_max_bytes``).  Above the limit the band LU's time jumped: at
+    rtol 1e-6 on the channel (28 deg, t = 0..20) the band LU took 0.86 of
+    sparse-gmres's time at 9,984 unknowns, 7.0 times it at 15,040 and 4.2
+    times at 29,880 (docs/performance.md, "CVODE's preconditioner against
+    the grid")."""
+    from .newton_matrix import NewtonMatrix
+
+    choice = options["linear_solver"]
+    lower, upper = system.pattern.bandwidths()
+    narrow = lower + upper + 1 <= max(system.n // 4, 3)
+    if choice == "sparse":
+        return NewtonMatrix(system, "superlu")
+    if choice == "sparse-gmres" or (choice == "auto" and system.n > options["band_max_unknowns"]):
+        matrix = NewtonMatrix(system, "fixed-order")
+        try:
+            sundials.check_lu_bytes(matrix.fixed, options)
+        except sundials.UnknownOptionError:
+            if choice != "auto":
+                raise
+        else:
+            return matrix
+    return NewtonMatrix(system, "band" if narrow else "superlu")
+
+
 def _current_jacobian(sun, system, options):
     """scikit-sundae's arguments for Newton on the Jacobian at the current
     iterate (module docstring): GMRES, a preconditioner that factors
     ``I - gamma J`` at every Newton iterate and gamma, exact Jacobian-vector
     products.  Returns the arguments, the solver in words and the counter of
     factorisations (the run's linear set-ups)."""
-    from .newton_matrix import NewtonMatrix
-
-    matrix = NewtonMatrix(system)
     pattern = system.pattern
-    # the preconditioner's LU is LAPACK's band LU where the pattern is narrow
-    # (NewtonMatrix), at any size, unless linear_solver names another: its band storage is (2 l + u + 1) x n, not
-    # the dense n x n through which scikit-sundae hands CVODE a band matrix,
-    # so band_max_unknowns does not apply; linear_solver = "sparse" asks for
-    # SuperLU
-    if options["linear_solver"] == "sparse" and matrix.band:
-        matrix.band, matrix.kind = False, "SuperLU (splu)"
-    elif options["linear_solver"] == "sparse-gmres":
-        # SuperLU in the fill-reducing ordering computed once (FixedOrderLU)
-        matrix = NewtonMatrix(system, "fixed-order")
-        sundials.check_lu_bytes(matrix.fixed, options)
+    matrix = _preconditioner_matrix(system, options)
     setups = [0]
     current = {"y": None, "J": None}
     factored = {"y": None, "gamma": None}

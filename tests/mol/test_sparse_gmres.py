@@ -173,6 +173,12 @@ def test_auto_takes_the_band_lu_up_to_its_limit_and_sparse_gmres_above():
     capped = mol.solve(ReactionDiffusion(), short, method="ida", band_max_unknowns=100,
                        lu_max_bytes=1000)
     assert capped.success and capped.info["linear_solver"].startswith("sparse (")
+    # CVODE's preconditioner (jacobian = current): the band LU within the
+    # limit, the sparse LU in its one ordering above
+    cvode = {k: mol.solve(ReactionDiffusion(), short, method="cvode", band_max_unknowns=k)
+             for k in (6000, 100)}
+    assert "band LU" in cvode[6000].info["linear_solver"]
+    assert "sparse LU" in cvode[100].info["linear_solver"]
     # CVODE's direct solvers (its saved Jacobian) keep SuperLU_MT above the limit
     saved = mol.solve(ReactionDiffusion(), short, method="cvode", jacobian="saved",
                       band_max_unknowns=100)
