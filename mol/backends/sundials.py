@@ -26,7 +26,8 @@ factors).  Neither has a limit on unknowns.  On the default grid both are
 slower than the direct band LU; above ``band_max_unknowns`` sparse-gmres is
 measured the fastest of the four, and IDA's ``auto`` takes it there
 (docs/performance.md, "IDA's linear algebra").  CVODE's own preconditioner
-(:mod:`.cvode`) takes sparse-gmres's LU by the same name.
+(:mod:`.cvode`) takes sparse-gmres's LU by the same name, and under
+``auto`` above ``band_max_unknowns``.
 
 The driver (:func:`drive`) takes one internal step at a time (``onestep``)
 so that steps are counted and observers see them; each output time is then
