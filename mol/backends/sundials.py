@@ -52,7 +52,10 @@ LINEAR_SOLVERS = ("auto", "band", "sparse")
 IDA_LINEAR_SOLVERS = (*LINEAR_SOLVERS, "band-gmres", "sparse-gmres")
 #: Most unknowns for which ``auto`` takes the direct band LU (both
 #: libraries' default ``band_max_unknowns``): scikit-sundae hands its band
-#: Jacobian over as a dense ``n x n`` array, 288 MB at this size.
+#: Jacobian over as a dense ``n x n`` array, 288 MB at this size.  Above it
+#: IDA's ``auto`` takes sparse-gmres (no dense array, no unknown limit),
+#: measured faster from 10,000 unknowns on and slower at 5,960 (1.7 times
+#: band's CPU; docs/performance.md "IDA's linear solvers against the grid").
 BAND_MAX_UNKNOWNS = 6000
 #: Default bound (bytes) on what a band LU allocates: the dense n x n
 #: template of the direct band solver (11,585 unknowns at this bound), the
