@@ -117,6 +117,19 @@ def test_sparse_gmres_gives_the_band_solution(method):
     np.testing.assert_allclose(u_gmres, u_band, rtol=1e-6, atol=1e-8)
 
 
+def test_sparse_gmres_takes_band_gmres_steps():
+    """Both precondition IDA's GMRES by an exact LU of the same matrix, so
+    every Newton system is solved alike: the same steps and set-ups, and
+    solutions equal to round-off (an inexact LU would change the steps)."""
+    tol = dict(rtol=1e-8, atol=1e-10)
+    band = mol.solve(ReactionDiffusion(), TIMES, method="ida", linear_solver="band-gmres", **tol)
+    sparse = mol.solve(ReactionDiffusion(), TIMES, method="ida", linear_solver="sparse-gmres",
+                       **tol)
+    assert (sparse.stats.n_steps, sparse.stats.n_lin_setups) == (band.stats.n_steps,
+                                                                 band.stats.n_lin_setups)
+    np.testing.assert_allclose(sparse["u"], band["u"], rtol=0, atol=1e-9)
+
+
 def test_the_ordering_is_computed_once_per_run(monkeypatch):
     """Spies on the ordering and on SuperLU: one ordering for the run, and
     every factorisation of the run's set-ups in the natural order of the
