@@ -26,10 +26,10 @@ ORDERING = "MMD_AT_PLUS_A"
 #: below this share of its column's largest entry (threshold partial pivoting).
 PIVOT_THRESHOLD = 0.1
 #: SuperLU's panel size (columns factorised together).  1 factorised the
-#: channel's iteration matrices in 0.7 of the time of scipy's default (10)
-#: at 3,040, 5,320 and 21,280 unknowns (medians of 6 to 40, 2026-12-17,
-#: 2-core x86_64, shared): 3.7 against 5.4 ms, 9.5 against 12.4 ms and 55
-#: against 77 ms; 2, 4 and 6 lay between.
+#: channel's Newton matrices in 0.7 of the time of scipy's default (10):
+#: 15.3 against 20.8 ms at 9,984 unknowns and 24.5 against 33.8 ms at 15,040
+#: (medians of 15; 4 was as fast, 2 between; 2026-12-17, 2-core x86_64,
+#: shared: ``OPENBLAS_NUM_THREADS=1 benchmarks/lu_factor_cost.py --rounds 15``).
 PANEL_SIZE = 1
 #: Bytes per entry of the LU factors: a double and an ``int32`` row index.
 ENTRY_BYTES = 12
