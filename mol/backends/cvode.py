@@ -11,7 +11,11 @@ Option ``jacobian`` says which Jacobian CVODE's Newton iteration uses:
     iterate and ``gamma`` (band LU from LAPACK where the pattern is narrow,
     else SuperLU; :class:`.newton_matrix.NewtonMatrix`), so that one GMRES
     iteration solves the Newton system.  Cost: one Jacobian and one
-    factorisation per Newton iteration.
+    factorisation per Newton iteration.  ``linear_solver=sparse-gmres``
+    takes SuperLU in a fill-reducing ordering computed once for the pattern
+    (:class:`.fixed_order_lu.FixedOrderLU`, its factors up to
+    ``lu_max_bytes``) instead of the band LU; ``auto`` takes it above
+    ``band_max_unknowns`` (:func:`_preconditioner_matrix`).
 ``"saved"``
     CVODE's own direct solver (band LU or SuperLU_MT, option
     ``linear_solver``) with the Jacobian CVODE saves and reuses for up to 50
@@ -54,9 +58,10 @@ OPTIONS = {
     "min_step": 0.0,
     "max_steps": 500_000,    # total internal steps before giving up
     "nthreads": 1,           # SuperLU_MT threads
-    "linear_solver": "auto",  # "auto", "band" or "sparse" (see mol.backends.sundials)
+    "linear_solver": "auto",  # "auto", "band", "sparse" (see mol.backends.sundials) or "sparse-gmres"
     "band_max_unknowns": sundials.BAND_MAX_UNKNOWNS,
     "band_max_bytes": sundials.BAND_MAX_BYTES,  # the direct band's dense template (saved Jacobian)
+    "lu_max_bytes": sundials.LU_MAX_BYTES,  # sparse-gmres: the LU factors of the preconditioner
     "max_restarts": 10,      # restarts from the last accepted step after a failed step (sundials.drive)
     "jacobian": "current",   # "current" (at each Newton iterate) or "saved" (CVODE's own reuse)
     "krylov_dim": 5,         # GMRES basis size for "current" (one iteration is the rule)
@@ -65,13 +70,22 @@ JACOBIANS = ("current", "saved")
 #: Allowed values of every option (:mod:`mol.option_specs`); times in the
 #: system's time unit.
 OPTION_SPECS = {**sundials.option_specs("CVODE"), "jacobian": Choice(*JACOBIANS),
-                "krylov_dim": Integer(1, 500)}
+                "krylov_dim": Integer(1, 500),
+                "linear_solver": Choice(*sundials.LINEAR_SOLVERS, "sparse-gmres")}
 
 
 tolerance_meaning = sundials.tolerance_meaning
 
 
-validate = sundials.validate
+def validate(options) -> None:
+    """The step controls (:func:`.sundials.validate`), and ``sparse-gmres``
+    only with ``jacobian = current`` (it is that path's preconditioner)."""
+    sundials.validate(options)
+    if options.get("linear_solver") == "sparse-gmres" and options.get("jacobian") == "saved":
+        raise sundials.UnknownOptionError(
+            "linear_solver = sparse-gmres is invalid with jacobian = saved: allowed "
+            "linear_solver = auto, band or sparse (CVODE's direct solvers), or "
+            "jacobian = current")
 
 
 def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
@@ -108,23 +122,47 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     return outcome
 
 
+def _preconditioner_matrix(system, options):
+    """The :class:`~.newton_matrix.NewtonMatrix` of ``I - gamma J`` for the
+    ``linear_solver`` option: ``band``, LAPACK's band LU where the pattern
+    is narrow, at any size (its band storage is (2 l + u + 1) x n, not the
+    dense n x n through which scikit-sundae hands CVODE a band matrix);
+    ``sparse``, SuperLU with its ordering redone per factorisation;
+    ``sparse-gmres``, SuperLU in the ordering computed once (refused past
+    ``lu_max_bytes``); ``auto``, the band LU up to ``band_max_unknowns``
+    where narrow and sparse-gmres's LU above (the band LU if that would pass
+    ``lu_max_bytes``).  Above the limit the band LU's time jumped: at
+    rtol 1e-6 on the channel (28 deg, t = 0..20) the band LU took 0.86 of
+    sparse-gmres's time at 9,984 unknowns, 7.0 times it at 15,040 and 4.2
+    times at 29,880 (docs/performance.md, "CVODE's preconditioner against
+    the grid")."""
+    from .newton_matrix import NewtonMatrix
+
+    choice = options["linear_solver"]
+    lower, upper = system.pattern.bandwidths()
+    narrow = lower + upper + 1 <= max(system.n // 4, 3)
+    if choice == "sparse":
+        return NewtonMatrix(system, "superlu")
+    if choice == "sparse-gmres" or (choice == "auto" and system.n > options["band_max_unknowns"]):
+        matrix = NewtonMatrix(system, "fixed-order")
+        try:
+            sundials.check_lu_bytes(matrix.fixed, options)
+        except sundials.UnknownOptionError:
+            if choice != "auto":
+                raise
+        else:
+            return matrix
+    return NewtonMatrix(system, "band" if narrow else "superlu")
+
+
 def _current_jacobian(sun, system, options):
     """scikit-sundae's arguments for Newton on the Jacobian at the current
     iterate (module docstring): GMRES, a preconditioner that factors
     ``I - gamma J`` at every Newton iterate and gamma, exact Jacobian-vector
     products.  Returns the arguments, the solver in words and the counter of
     factorisations (the run's linear set-ups)."""
-    from .newton_matrix import NewtonMatrix
-
-    matrix = NewtonMatrix(system)
     pattern = system.pattern
-    # the preconditioner's LU is LAPACK's band LU where the pattern is narrow
-    # (NewtonMatrix), at any size: its band storage is (2 l + u + 1) x n, not
-    # the dense n x n through which scikit-sundae hands CVODE a band matrix,
-    # so band_max_unknowns does not apply; linear_solver = "sparse" asks for
-    # SuperLU
-    if options["linear_solver"] == "sparse" and matrix.band:
-        matrix.band, matrix.kind = False, "SuperLU (splu)"
+    matrix = _preconditioner_matrix(system, options)
     setups = [0]
     current = {"y": None, "J": None}
     factored = {"y": None, "gamma": None}

@@ -2,7 +2,13 @@
 direct linear solver (band LU or SuperLU_MT, chosen as for CVODE) and the
 analytic Jacobian; or (``linear_solver=band-gmres``) GMRES preconditioned by
 LAPACK's band LU of the iteration matrix, in compact band storage up to
-``band_max_bytes`` (:func:`.sundials.band_preconditioned`).
+``band_max_bytes`` (:func:`.sundials.band_preconditioned`); or
+(``linear_solver=sparse-gmres``) GMRES preconditioned by SuperLU's LU of the
+iteration matrix in a fill-reducing ordering computed once, its factors up to
+``lu_max_bytes`` (:func:`.sundials.sparse_preconditioned`).  ``auto``
+takes the direct band LU up to ``band_max_unknowns`` and sparse-gmres above
+(:func:`.sundials.linear_solver`; SuperLU_MT if sparse-gmres's factors
+would pass ``lu_max_bytes``).
 
 The system ``M y' = f(t, y)`` (``M`` the identity with zeros on the system's
 ``algebraic_mask``; an ODE system has no zeros) becomes the residual
@@ -31,7 +37,7 @@ import numpy as np
 
 from ..option_specs import Choice, Integer
 from . import sundials
-from .base import BackendOutcome
+from .base import BackendOutcome, UnknownOptionError
 
 OPTIONS = {
     "max_order": 5,          # BDF order limit, 1..5
@@ -44,9 +50,10 @@ OPTIONS = {
     "max_steps": 500_000,
     "nthreads": 1,
     "calc_ic": "auto",       # "auto", "always" or "never"
-    "linear_solver": "auto",  # "auto", "band", "sparse" (as for CVODE) or "band-gmres"
+    "linear_solver": "auto",  # "auto", "band", "sparse" (as for CVODE), "band-gmres" or "sparse-gmres"
     "band_max_unknowns": sundials.BAND_MAX_UNKNOWNS,
     "band_max_bytes": sundials.BAND_MAX_BYTES,  # band: its dense template; band-gmres: its band LU
+    "lu_max_bytes": sundials.LU_MAX_BYTES,  # sparse-gmres: its LU factors
 }
 CALC_IC = ("auto", "always", "never")
 #: Allowed values of every option (:mod:`mol.option_specs`), as for CVODE;
@@ -76,12 +83,21 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     def resfn(t, y, yp, res):
         res[:] = mass * yp - system.rhs(t, y)
 
-    kind, lower, upper = sundials.linear_solver(pattern, options)
+    kind, lower, upper = sundials.linear_solver(pattern, options, krylov=True)
+    if kind == "sparse-gmres":
+        try:
+            solver_args, described, setups = sundials.sparse_preconditioned(sun, system, mass,
+                                                                           options)
+            jacobian = {}
+        except UnknownOptionError:
+            if options["linear_solver"] != "auto":
+                raise
+            kind = "sparse"                # auto: past lu_max_bytes, SuperLU_MT
     if kind == "band-gmres":
         solver_args, described, setups = sundials.band_preconditioned(sun, system, mass,
                                                                      lower, upper)
         jacobian = {}
-    else:
+    elif kind != "sparse-gmres":
         solver_args, fill = sundials.linear_solver_args(pattern, kind, lower, upper,
                                                         int(options["nthreads"]))
         described = f"{kind} (bandwidths {lower}, {upper})"

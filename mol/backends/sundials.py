@@ -5,20 +5,29 @@ take, and the driver that steps either solver to the output times.
 The linear solver (option ``linear_solver``): ``band`` (SUNDIALS' band LU) or
 ``sparse`` (SuperLU_MT).  ``auto`` takes band when the pattern is narrow
 (bandwidth at most a quarter of the unknowns) and there are at most
-``band_max_unknowns`` unknowns, else sparse.  Band is measured faster per run
-on the grids of docs/performance.md ("Speed", with the figures and their
-dates): SuperLU_MT redoes its column ordering at every factorisation.
-scikit-sundae hands a band Jacobian over as a dense ``n x n`` array, so band
-costs ``8 n^2`` bytes (288 MB at the default limit of 6,000 unknowns); hence
-the limit, and a byte bound ``band_max_bytes`` on that array, also when
-``band`` is asked for by name (1 GiB by default: 11,585 unknowns).  IDA has
-a third choice without that array, ``band-gmres``:
-SUNDIALS' GMRES preconditioned by LAPACK's band LU of the iteration matrix
-itself (:func:`band_preconditioned`), in compact band storage, so that one or
-two Krylov iterations solve it; its only limit is a byte bound on that
-storage (``band_max_bytes``, :func:`band_bytes`).  It is not the default, being
-measured slower than the direct band LU on the default grid
-(docs/performance.md, "IDA's linear algebra").
+``band_max_unknowns`` unknowns, else sparse (IDA: sparse-gmres, below).
+Band is measured faster per run on the grids of docs/performance.md
+("Speed", with the figures and their dates): SuperLU_MT redoes its column
+ordering at every factorisation.  scikit-sundae hands a band Jacobian over
+as a dense ``n x n`` array, so band costs ``8 n^2`` bytes (288 MB at the
+default limit of 6,000 unknowns); hence the limit, and a byte bound
+``band_max_bytes`` on that array, also when ``band`` is asked for by name
+(1 GiB by default: 11,585 unknowns).
+
+IDA has two choices without that array, SUNDIALS' GMRES preconditioned by an
+exact LU of the iteration matrix itself, so that one or two Krylov
+iterations solve it (:func:`lu_preconditioned`): ``band-gmres``, LAPACK's
+band LU in compact band storage (:func:`band_preconditioned`, a byte bound
+``band_max_bytes`` on that storage, :func:`band_bytes`), and
+``sparse-gmres``, SuperLU in a fill-reducing ordering computed once for the
+pattern (:func:`sparse_preconditioned`,
+:class:`~.fixed_order_lu.FixedOrderLU`, a byte bound ``lu_max_bytes`` on its
+factors).  Neither has a limit on unknowns.  On the default grid both are
+slower than the direct band LU; above ``band_max_unknowns`` sparse-gmres is
+measured the fastest of the four, and IDA's ``auto`` takes it there
+(docs/performance.md, "IDA's linear algebra").  CVODE's own preconditioner
+(:mod:`.cvode`) takes sparse-gmres's LU by the same name, and under
+``auto`` above ``band_max_unknowns``.
 
 The driver (:func:`drive`) takes one internal step at a time (``onestep``)
 so that steps are counted and observers see them; each output time is then
@@ -40,15 +49,20 @@ from .base import BackendOutcome, UnknownOptionError
 
 LINEAR_SOLVERS = ("auto", "band", "sparse")
 #: IDA's choices: those and GMRES on the band LU (:func:`band_preconditioned`).
-IDA_LINEAR_SOLVERS = (*LINEAR_SOLVERS, "band-gmres")
+IDA_LINEAR_SOLVERS = (*LINEAR_SOLVERS, "band-gmres", "sparse-gmres")
 #: Most unknowns for which ``auto`` takes the direct band LU (both
 #: libraries' default ``band_max_unknowns``): scikit-sundae hands its band
-#: Jacobian over as a dense ``n x n`` array, 288 MB at this size.
+#: Jacobian over as a dense ``n x n`` array, 288 MB at this size.  Above it
+#: IDA's ``auto`` takes sparse-gmres (no dense array, no unknown limit),
+#: measured faster from 10,000 unknowns on and slower at 5,960 (1.7 times
+#: band's CPU; docs/performance.md "IDA's linear solvers against the grid").
 BAND_MAX_UNKNOWNS = 6000
 #: Default bound (bytes) on what a band LU allocates: the dense n x n
 #: template of the direct band solver (11,585 unknowns at this bound), the
 #: compact band storage of IDA's band-gmres.
 BAND_MAX_BYTES = 2 ** 30
+#: Default bound (bytes) on the LU factors of ``sparse-gmres``.
+LU_MAX_BYTES = 2 ** 30
 #: SUNDIALS flags after which a restart from the last accepted step is tried:
 #: the error test (-3) or the corrector (-4) failed repeatedly in one step.
 RESTARTABLE = (-3, -4)
@@ -88,6 +102,7 @@ def option_specs(library: str) -> dict:
         "linear_solver": Choice(*LINEAR_SOLVERS),
         "band_max_unknowns": Integer(1),
         "band_max_bytes": Integer(1),
+        "lu_max_bytes": Integer(1, note="the LU factors of sparse-gmres"),
         "max_restarts": Integer(0, note="0: no restart after a failed step"),
     }
 
@@ -114,16 +129,22 @@ def check_step_bounds(options) -> None:
                                  f"estimates it)")
 
 
-def linear_solver(pattern, options) -> tuple[str, int, int]:
-    """``(kind, lower, upper)``: the direct solver for ``pattern`` under the
-    ``linear_solver`` option, with the pattern's bandwidths."""
+def linear_solver(pattern, options, krylov: bool = False) -> tuple[str, int, int]:
+    """``(kind, lower, upper)``: the linear solver for ``pattern`` under the
+    ``linear_solver`` option, with the pattern's bandwidths.  ``auto`` takes
+    the direct band LU where the pattern is narrow, has at most
+    ``band_max_unknowns`` unknowns and its dense template fits
+    ``band_max_bytes``; else ``sparse-gmres`` when ``krylov`` (IDA: the
+    caller falls back to ``sparse`` if its factors pass ``lu_max_bytes``),
+    ``sparse`` otherwise."""
     choice = options["linear_solver"]          # one of LINEAR_SOLVERS (option_specs)
     lower, upper = pattern.bandwidths()
     limit = options["band_max_bytes"]
     if choice == "auto":
         narrow = lower + upper + 1 <= max(pattern.n // 4, 3)
         choice = ("band" if narrow and pattern.n <= options["band_max_unknowns"]
-                  and dense_template_bytes(pattern.n) <= limit else "sparse")
+                  and dense_template_bytes(pattern.n) <= limit else
+                  "sparse-gmres" if krylov else "sparse")
     elif choice == "band":
         size = dense_template_bytes(pattern.n)
         if size > limit:
@@ -156,24 +177,56 @@ def band_bytes(n: int, lower: int, upper: int) -> int:
 
 
 def band_preconditioned(sun, system, mass, lower: int, upper: int):
-    """scikit-sundae's arguments for IDA's band path: GMRES, preconditioned
-    by the LU of the iteration matrix ``P = c_j M - J`` at each linear set-up
-    (``J`` the system's analytic Jacobian, ``M`` the diagonal ``mass``),
-    factorised as ``M - J / c_j`` by LAPACK's band LU
-    (:class:`~.newton_matrix.NewtonMatrix`), and Jacobian-vector
-    products ``(c_j M - J) v`` with that same ``J``.  With the exact matrix
-    as its preconditioner GMRES converges in one iteration (two when
-    ``c_j`` has changed since the set-up).  No dense ``n x n`` array is
-    made.  Returns the arguments, the solver in words and the set-up
-    counter.
+    """:func:`lu_preconditioned` on LAPACK's band LU (``band-gmres``)."""
+    from .newton_matrix import NewtonMatrix
+
+    # band where narrow; a wide pattern (within band_max_bytes) gets SuperLU
+    args, words, setups = lu_preconditioned(sun, system, mass, NewtonMatrix(system))
+    return args, f"band-gmres (bandwidths {lower}, {upper}): {words}", setups
+
+
+def sparse_preconditioned(sun, system, mass, options):
+    """:func:`lu_preconditioned` on SuperLU with its ordering computed once
+    (:class:`~.fixed_order_lu.FixedOrderLU`, ``sparse-gmres``); refused
+    with the bytes it needs when its LU factors would pass ``lu_max_bytes``
+    (their fill is that of one factorisation with the ordering, at the
+    start)."""
+    from .newton_matrix import NewtonMatrix
+
+    matrix = NewtonMatrix(system, "fixed-order")
+    check_lu_bytes(matrix.fixed, options)
+    args, words, setups = lu_preconditioned(sun, system, mass, matrix)
+    return args, f"sparse-gmres (fill {matrix.fixed.fill / system.pattern.nnz:.3g}): {words}", setups
+
+
+def check_lu_bytes(fixed, options) -> None:
+    """Refuse ``sparse-gmres`` when the LU factors of ``fixed`` (a
+    :class:`~.fixed_order_lu.FixedOrderLU`) take more than ``lu_max_bytes``."""
+    limit = int(options["lu_max_bytes"])
+    if fixed.bytes > limit:
+        raise UnknownOptionError(
+            f"linear_solver = sparse-gmres needs {fixed.bytes / 1e6:.4g} MB for its LU factors "
+            f"({fixed.n} unknowns, {fixed.fill} entries), above lu_max_bytes = {limit}: "
+            f"allowed linear_solver = sparse (or auto), or a larger lu_max_bytes")
+
+
+def lu_preconditioned(sun, system, mass, matrix):
+    """scikit-sundae's arguments for IDA's Krylov path on an exact LU:
+    GMRES, preconditioned by the LU of the iteration matrix
+    ``P = c_j M - J`` at each linear set-up (``J`` the system's analytic
+    Jacobian, ``M`` the diagonal ``mass``), factorised as ``M - J / c_j`` by
+    ``matrix`` (a :class:`~.newton_matrix.NewtonMatrix`: LAPACK's band LU
+    for ``band-gmres``, SuperLU in an ordering computed once for
+    ``sparse-gmres``), and Jacobian-vector products ``(c_j M - J) v`` with
+    that same ``J``.  With the exact matrix as its preconditioner GMRES
+    converges in one iteration (two when ``c_j`` has changed since the
+    set-up).  No dense ``n x n`` array is made.  Returns the arguments, the
+    solver in words and the set-up counter.
 
     GMRES applies the preconditioner to each product ``(c_j M - J) v`` it
     has just asked for; while ``c_j`` is that of the set-up, the product is
     ``P v`` and its solve is ``v`` itself, returned without a
     back-substitution (half of them: measured on the default grid)."""
-    from .newton_matrix import NewtonMatrix
-
-    matrix = NewtonMatrix(system)
     pattern = system.pattern
     setups = [0]
     # J in CSR for the products, its values taken from the pattern's order
@@ -204,9 +257,7 @@ def band_preconditioned(sun, system, mass, lower: int, upper: int):
     args = {"linsolver": "gmres", "krylov_dim": 5,
             "precond": sun.ida.IDAPrecond(psetup, psolve),
             "jactimes": sun.ida.IDAJacTimes(None, jtimes)}
-    words = (f"band-gmres (bandwidths {lower}, {upper}): GMRES preconditioned by the "
-             f"{matrix.kind} of c_j M - J")
-    return args, words, setups
+    return args, f"GMRES preconditioned by the {matrix.kind} of c_j M - J", setups
 
 
 def linear_solver_args(pattern, kind: str, lower: int, upper: int,
