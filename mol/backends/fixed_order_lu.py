@@ -28,7 +28,7 @@ PIVOT_THRESHOLD = 0.1
 #: SuperLU's panel size (columns factorised together).  1 factorised the
 #: channel's Newton matrices in 0.7 of the time of scipy's default (10):
 #: 15.3 against 20.8 ms at 9,984 unknowns and 24.5 against 33.8 ms at 15,040
-#: (medians of 15; 4 was as fast, 2 between; 2026-12-17, 2-core x86_64,
+#: (medians of 15; 4 was as fast, 2 between; 2026-12-18, 2-core x86_64,
 #: shared: ``OPENBLAS_NUM_THREADS=1 benchmarks/lu_factor_cost.py --rounds 15``).
 PANEL_SIZE = 1
 #: Bytes per entry of the LU factors: a double and an ``int32`` row index.
