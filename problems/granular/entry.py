@@ -56,9 +56,22 @@ def _terminated_words(signum: int) -> str:
     return f"granular-flow: terminated ({signal.Signals(signum).name})"
 
 
+#: BLAS threads of the program (and of its sweep, fit and ensemble workers,
+#: which inherit the environment), unless the caller's environment sets
+#: OPENBLAS_NUM_THREADS.  A run is one process on one core; OpenBLAS's
+#: threads only compete with it and with the other runs: LAPACK's band LU
+#: of 15,040 unknowns (bandwidth 66) took 38 ms of CPU and 23 ms of wall
+#: time on its threads against 17 and 17 ms on one (docs/performance.md).
+BLAS_THREADS = "1"
+
+
 def entry(argv=None) -> int:
     """:func:`_entry`; under ``mpiexec -n N`` the ranks then agree on the
     exit status (:mod:`.app.ranks`), and only rank 0 speaks."""
+    import os
+
+    # before numpy is imported, which reads it once
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)
     from .app import ranks
 
     ranks.quiet_other_ranks()

@@ -14,11 +14,22 @@ from __future__ import annotations
 import sys
 
 from ..errors import InputError
-from .arguments import PAPER_ANGLES, build_parser
 from ..app.ranks import mpi_launch, refusal
-from .run import check_inputs
 
 __all__ = ["PAPER_ANGLES", "InputError", "build_parser", "check_inputs", "main", "mpi_launch"]
+
+
+def __getattr__(name):
+    # the parser imports mol and numpy: loaded when first used, so that
+    # ``python -m problems.granular.cli`` reaches the program's entry
+    # (which sets the environment numpy reads on import) before them
+    if name in ("PAPER_ANGLES", "build_parser"):
+        from . import arguments
+        return getattr(arguments, name)
+    if name == "check_inputs":
+        from .run import check_inputs
+        return check_inputs
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _refuse_many_ranks(why: str) -> int:
@@ -66,6 +77,8 @@ def _handler(command: str):
 
 
 def main(argv=None) -> int:
+    from .arguments import build_parser
+
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args, unknown = parser.parse_known_args(_attach_petsc_value(argv))

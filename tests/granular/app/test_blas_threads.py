@@ -1,0 +1,41 @@
+"""The program runs on one BLAS thread unless its caller's environment
+says otherwise (problems.granular.entry.BLAS_THREADS), and sets it before
+numpy, which reads it once, is imported, on both ways of starting it."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[3]
+
+
+def _env(**extra):
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    return {**env, **extra}
+
+
+def _report(env) -> str:
+    done = subprocess.run([sys.executable, "-m", "tests.granular.app.blas_threads"], cwd=ROOT,
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+def test_one_blas_thread_by_default_set_before_numpy_is_imported():
+    assert _report(_env()) == "OPENBLAS_NUM_THREADS=1 numpy_before_entry=False"
+
+
+def test_the_callers_own_setting_is_kept():
+    assert _report(_env(OPENBLAS_NUM_THREADS="2")).startswith("OPENBLAS_NUM_THREADS=2 ")
+
+
+def test_python_m_reaches_the_entry_point_before_numpy():
+    """``python -m problems.granular.cli`` imports the command-line package
+    first: it must not import numpy on its own."""
+    done = subprocess.run([sys.executable, "-c", "import sys, problems.granular.cli; "
+                           "print('numpy' in sys.modules)"], cwd=ROOT, env=_env(),
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "False", done.stderr
