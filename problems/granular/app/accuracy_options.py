@@ -25,6 +25,22 @@ MEASURED_AT = {"width": "--width", "depth": "--depth", "delta": "--delta", "eps"
 T_END_MAX = 200.0
 
 
+def scene_difference(config, skip=()) -> str | None:
+    """The first input of :data:`MEASURED_AT` (but those in ``skip``) whose
+    value in ``config`` is not the default scene's, or ``None``."""
+    for dest in MEASURED_AT:
+        if dest in skip:
+            continue
+        default = {"walls": True, "full_channel": False, "angle_step": (), "angle_ramp": (),
+                   "form": None}.get(dest, getattr(ChannelParams, dest, None))
+        value = config.get(dest)
+        if dest == "form" and value == "ode":
+            continue
+        if value not in (default, None) or (dest in ("angle_step", "angle_ramp") and value):
+            return dest
+    return None
+
+
 def choose_for_target(config, name) -> error_model.Choice:
     """Check that ``--target-error`` can apply to ``config`` (a
     :class:`~.config.RunConfig`: the inputs it chooses are not given, the
@@ -45,16 +61,13 @@ def choose_for_target(config, name) -> error_model.Choice:
     if backend != "ida":
         raise InputError(f"{flag}: the error model is IDA's: allowed {name('backend', '--backend')} "
                          f"ida (the default), got {backend}")
-    for dest, other in MEASURED_AT.items():
-        default = {"walls": True, "full_channel": False, "angle_step": (), "angle_ramp": (),
-                   "form": None}.get(dest, getattr(ChannelParams, dest, None))
+    dest = scene_difference(config)
+    if dest is not None:
         value = config.get(dest)
-        if dest == "form" and value == "ode":
-            continue
-        if value not in (default, None) or (dest in ("angle_step", "angle_ramp") and value):
-            shown = [list(v) for v in value] if isinstance(value, tuple) else value
-            raise InputError(f"{flag}: the error model is measured on the default scene; "
-                             f"allowed only with the default {name(dest, other)} (got {shown!r})")
+        shown = [list(v) for v in value] if isinstance(value, tuple) else value
+        raise InputError(f"{flag}: the error model is measured on the default scene; "
+                         f"allowed only with the default {name(dest, MEASURED_AT[dest])} "
+                         f"(got {shown!r})")
     t_end, angle = config.output.t_end, config.inclination.angle
     if not t_end <= T_END_MAX:
         raise InputError(f"{flag}: the error model covers t <= {T_END_MAX:g}: allowed "

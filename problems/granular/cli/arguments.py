@@ -400,7 +400,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="parallel processes (default 1, so the times do not compete)")
     st.add_argument("--quiet", action="store_true", help="no progress lines")
     fit = sub.add_parser("fit", help="fit mu_w (and mu_s, mu_2, I0) to measured flow rates "
-                                     "or time series, with uncertainties")
+                                     "or time series, with uncertainties",
+                         description="Fit the model's friction coefficients to measured flow "
+                                     "rates or time series. Without --grid, --refine or a "
+                                     "spacing, the grid is chosen from the data's sigma: the "
+                                     "cheapest refinement of the default grid predicted within "
+                                     "0.2 sigma of the PDE (docs/fit.md, 'Solver accuracy').")
     fit.add_argument("scene", nargs="?", default=None,
                      help="a scene file (TOML) or a shipped scene's name: the runs' settings "
                           "and the parameters not fitted")

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import InputError
 from .fit_data import STEADY, check_against_model, read_data
+from .fit_grid import choose_grid, describe as describe_grid
 from .fit_report import FitResult
 from .fit_model import EVALUATIONS_NAME, FITTABLE, FitModel, fixed_channel, relative_steps
 from .fit_sensitivity import JACOBIANS
@@ -118,6 +119,10 @@ def prepare(data, names, *, scene=None, bounds=None, start=None, units="model",
             raise InputError(f"{key.replace('_', '-')} is not for a fit: its runs go to t-end "
                              f"from rest, at the tolerance the fit chooses")
     base = configure(scene, **{**overrides, "angle": data.points[0].theta})
+    grid_choice = choose_grid(base, data, accuracy_of(data), names)
+    if grid_choice["refine"] not in (None, 1.0):
+        base = configure(scene, **{**overrides, "angle": data.points[0].theta,
+                                   "refine": grid_choice["refine"]})
     base = base.replace(stop_steady=None, observables=("Vs", "Q"), fields="none", plots=False)
     scene_channel = check_run(base).params[0]
     check_jacobian(jacobian, base.numerics.backend, base.numerics.solve_form)
@@ -164,7 +169,16 @@ def prepare(data, names, *, scene=None, bounds=None, start=None, units="model",
                        [(i, obs, index[t_end if t is None else t]) for i, obs, t in where]))
     n = groups[0][0].numerics
     model = FitModel(data, names, groups, n.rtol, n.atol, executor, log_path)
+    model.grid_choice = grid_choice
     return data, model, x0, lower, upper
+
+
+def accuracy_of(data) -> np.ndarray:
+    """Per point, the accuracy the solver is held to (model units): its
+    sigma, or without sigma UNWEIGHTED_SIGMA of its value."""
+    if data.weighted:
+        return data.sigmas
+    return UNWEIGHTED_SIGMA * np.maximum(np.abs(data.values), 1e-12)
 
 
 def choose_tolerance(model: FitModel, x0, sigmas, say=None) -> dict:
@@ -270,7 +284,7 @@ def _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluation
     started = time.perf_counter()
     say = (lambda text: print(text, file=sys.stderr, flush=True)) if progress else None
     values, sigmas = data.values, data.sigmas
-    accuracy = sigmas if data.weighted else UNWEIGHTED_SIGMA * np.maximum(np.abs(values), 1e-12)
+    accuracy = accuracy_of(data)
     iterations, signal = [], []
     solver = None
 
@@ -285,7 +299,11 @@ def _fit(data, model, x0, lower, upper, inputs, folder, progress, max_evaluation
             folder.write_progress(iterations, solver, status="interrupted")
 
     try:
+        first = model.groups[0][0].channel
+        if say is not None:
+            say(describe_grid(model.grid_choice, (first.cells_y, first.cells_z)))
         solver, err = choose_tolerance(model, x0, accuracy, say)
+        solver["grid"] = model.grid_choice
         base_values = model.predict([x0])[0]
     except BaseException as exc:
         kept(exc)

@@ -117,6 +117,7 @@ class FitModel:
         self.executor = executor
         self.log_path = log_path
         self.cache: dict = {}
+        self.grid_choice: dict | None = None     # how the grid was chosen (fit_grid)
         self.runs = 0               # runs made by this process
         self.replayed = 0           # runs answered from a replayed log
 
