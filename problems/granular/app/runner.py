@@ -272,20 +272,23 @@ _BACKEND_LIBRARY = {"ida": "sksundae", "cvode": "sksundae"}
 
 
 def _load_before_solve(backend: str) -> None:
-    """The backend's library imported, and the compiled face-stress kernel
-    loaded from numba's cache (0.2 s at its first call), before the solve:
-    the solve's ``wall_time`` in ``run.json`` is then the integration's own,
-    as in a process that has solved before.  (The wall kernel is loaded
-    already: the initial output's observables call it.)"""
+    """The backend's library imported, and the three compiled kernels
+    loaded from numba's cache (each at its first call: 0.2 s for the first,
+    20-30 ms for each other), before the solve: the solve's ``wall_time``
+    in ``run.json`` is then the integration's own, as in a process that has
+    solved before.  The calls are the solve's own functions with its
+    argument types (a kernel is loaded per type signature)."""
     import importlib
 
-    from ..model import kernels
+    from ..model import kernels, rheology
 
     if backend in _BACKEND_LIBRARY:
         importlib.import_module(_BACKEND_LIBRARY[backend])
     if kernels.AVAILABLE:
         one = np.ones(1)
         kernels.face_stress(one, one, one, 0.5, 0.6, 0.3, 1e-3)
+        rheology.shear_stress(one, one, one, 0.5, 0.6, 0.3, 1e-3)
+        rheology.wall_face_velocity(one, one, one, one, 0.25, 1e-3, 0.0, (0.5, 0.6, 0.3, 1e-3))
 
 
 def _answer_no_flow(params: ChannelParams, system, times, observers) -> RunResult:
