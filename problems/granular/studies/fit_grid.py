@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..app import error_model
+from ..app.converged_table import ERROR_FROM
 from ..app.accuracy_options import CHOSEN, MEASURED_AT, T_END_MAX, scene_difference
 
 #: The predicted distance to the PDE (space error + the converged solution's
@@ -94,9 +95,12 @@ def choose_grid(config, data, accuracy, names) -> dict:
              for f in error_model.FACTORS}
     met = [f for f in error_model.FACTORS if worst[f] <= SPACE_FRACTION]
     factor = met[0] if met else min(worst, key=worst.get)
+    early = sum(1 for p in data.points if p.t is not None and 0 < p.t < ERROR_FROM)
     return {"refine": factor, "rule": rule, "met": bool(met),
             "predicted_space_over_sigma_max": worst[factor], "why_not": None,
-            "predicted_by_refinement": {f"{f:g}": worst[f] for f in error_model.FACTORS}}
+            "predicted_by_refinement": {f"{f:g}": worst[f] for f in error_model.FACTORS},
+            # the model's errors are from t = 1: earlier points are predicted as if later
+            "points_before_t1": early}
 
 
 def describe(choice: dict, cells) -> str:
@@ -106,6 +110,9 @@ def describe(choice: dict, cells) -> str:
     if choice["refine"] is None:
         return f"grid: {grid}, not chosen ({choice['why_not']})"
     ratio = choice["predicted_space_over_sigma_max"]
+    if choice.get("points_before_t1"):
+        grid += (f"; {choice['points_before_t1']} point(s) before t = {ERROR_FROM:g}, where the "
+                 f"error model has no errors, predicted as at t = {ERROR_FROM:g}")
     if choice["met"]:
         return (f"grid: the default refined by {choice['refine']:g} ({grid}), chosen: its "
                 f"predicted distance to the PDE <= {ratio:.2g} sigma at every point")
