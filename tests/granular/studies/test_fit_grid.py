@@ -111,5 +111,5 @@ def test_a_fit_says_and_records_its_grid(tmp_path, capsys):
 def test_time_series_points_before_t1_are_counted(tmp_path):
     rows = [(28.0, 0.5, 0.1, 0.2, 0.05), (28.0, 5.0, 1.5, 4.0, 0.05)]
     _, model, *_ = prepare(_data(tmp_path, rows, "theta,t,Vs,Q,sigma"), ("mu_w",), t_end=5.0)
-    assert model.grid_choice["points_before_t1"] == 1
+    assert model.grid_choice["points_before_t1"] == 2      # Vs and Q of the row at t = 0.5
     assert model.grid_choice["refine"] is not None
