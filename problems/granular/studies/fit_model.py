@@ -148,27 +148,34 @@ class FitModel:
         if missing:
             outcomes = map_runs(self.executor, evaluate_run,
                                 [self._task(g, x, rtol, atol, refine) for _, g, x in missing])
-            failed = []
-            # every run that answered is remembered and logged before a failure is
-            # raised: a --resume replays them
-            for (key, g, x), outcome in zip(missing, outcomes):
-                if not outcome.ok:
-                    failed.append((g, x, outcome.reason,
-                                   FitRunLost if outcome.lost else FitRunFailed))
-                    continue
-                out = outcome.value
-                self.runs += 1
-                self.cache[key] = out
-                self._log(kind, g, x, rtol, atol, refine, out)
-                if not out["success"]:
-                    failed.append((g, x, f"it did not reach t_end: {out['message']}",
-                                   FitRunFailed))
-            if failed:
-                g, x, reason, kind_of = failed[0]
-                raise kind_of(f"{self.describe_run(g, x)} failed: {reason}")
+            self._remember(kind, missing, outcomes, rtol, atol, refine)
         n = len(self.groups)
         flat = [self.cache[self._key(g, x, rtol, atol, refine)] for g, x in wanted]
         return [flat[i * n:(i + 1) * n] for i in range(len(xs))]
+
+    def _remember(self, kind, missing, outcomes, rtol, atol, refine, describe=None) -> None:
+        """Every run of ``missing`` (``(key, group, x)`` each, with its
+        executor outcome in ``outcomes``) that answered is remembered and
+        logged, then the first failure is raised (:class:`FitRunLost` for a
+        worker lost, :class:`FitRunFailed` for a run's own failure or one
+        short of ``t_end``), named by ``describe(group, x)`` (default
+        :meth:`describe_run`): a ``--resume`` replays what answered."""
+        failed = []
+        for (key, g, x), outcome in zip(missing, outcomes):
+            if not outcome.ok:
+                failed.append((g, x, outcome.reason,
+                               FitRunLost if outcome.lost else FitRunFailed))
+                continue
+            out = outcome.value
+            self.runs += 1
+            self.cache[key] = out
+            self._log(kind, g, x, rtol, atol, refine, out)
+            if not out["success"]:
+                failed.append((g, x, f"it did not reach t_end: {out['message']}",
+                               FitRunFailed))
+        if failed:
+            g, x, reason, kind_of = failed[0]
+            raise kind_of(f"{(describe or self.describe_run)(g, x)} failed: {reason}")
 
     def describe_run(self, group: int, x) -> str:
         """The run of data group ``group`` at the vector ``x`` in words: its
@@ -207,24 +214,10 @@ class FitModel:
                 config, times = self._task(g, x, self.rtol, self.atol, 1.0)
                 tasks.append((config, times, self.names))
             outcomes = map_runs(self.executor, evaluate_sensitivity_run, tasks)
-            failed = []
-            # as in runs_at: every run that answered is remembered and logged first
-            for g, outcome in zip(missing, outcomes):
-                if not outcome.ok:
-                    failed.append((g, outcome.reason, FitRunLost if outcome.lost
-                                   else FitRunFailed))
-                    continue
-                out = outcome.value
-                self.runs += 1
-                self.cache[keys[g]] = out
-                self._log("sensitivity", g, x, self.rtol, self.atol, SENSITIVITY_KEY, out)
-                if not out["success"]:
-                    failed.append((g, f"it did not reach t_end: {out['message']}",
-                                   FitRunFailed))
-            if failed:
-                g, reason, kind_of = failed[0]
-                raise kind_of(f"the sensitivity {self.describe_run(g, x).removeprefix('the ')} "
-                              f"failed: {reason}")
+            self._remember("sensitivity", [(keys[g], g, x) for g in missing], outcomes,
+                           self.rtol, self.atol, SENSITIVITY_KEY,
+                           describe=lambda g, x: "the sensitivity "
+                           + self.describe_run(g, x).removeprefix("the "))
         jac = np.empty((len(self.data.points), len(self.names)))
         for g, (_, _, where) in enumerate(self.groups):
             run = self.cache[keys[g]]
