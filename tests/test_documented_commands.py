@@ -489,6 +489,25 @@ def ensemble_as_shown(done: Done, folder: str = "e") -> None:
     assert [m["status"] for m in record["members"]] == ["finished"] * 4
 
 
+ENSEMBLE_EXAMPLE = ("granular-flow ensemble --vary mu_w=0.2:0.3 --vary I0=0.25:0.3 --samples 4 "
+                    "--angle 28 --grid 4x20 --t-end 10 --jobs 2 --out e")
+
+
+def ensemble_resumed(done: Done) -> None:
+    """``--resume`` after the example: every member kept, the table as shown;
+    then, with member 3 marked interrupted, the same command runs it alone
+    again and the table is still the one shown."""
+    assert "resuming e: 4 member(s) kept, 0 to run" in done.stdout, str(done)
+    ensemble_as_shown(done)
+    path = done.folder / "e" / "member_0003" / "run.json"
+    record = json.loads(path.read_text())
+    path.write_text(json.dumps({**record, "state": "interrupted"}))
+    again = execute(done.command, done.folder)
+    assert again.returncode == 0, str(again)
+    assert "resuming e: 3 member(s) kept, 1 to run" in again.stdout, str(again)
+    ensemble_as_shown(again)
+
+
 def manual_built(done: Done) -> None:
     """The reference manual's pages, written where the command says."""
     out = done.folder / "build" / "manual"
@@ -564,8 +583,8 @@ RULES: dict[str, Rule] = {
         before=("granular-flow run --angle 28 --t-end 20 --no-plots --out DIR",)),
     # run from the repository root, as the README says: its docs/ linked into the folder
     "python -m sphinx -W -b html docs/manual build/manual": Rule(manual_built, tree=("docs",)),
-    "granular-flow ensemble --vary mu_w=0.2:0.3 --vary I0=0.25:0.3 --samples 4 --angle 28 "
-    "--grid 4x20 --t-end 10 --jobs 2 --out e": Rule(ensemble_as_shown),
+    ENSEMBLE_EXAMPLE: Rule(ensemble_as_shown),
+    ENSEMBLE_EXAMPLE + " --resume": Rule(ensemble_resumed, before=(ENSEMBLE_EXAMPLE,)),
 }
 #: Shown lines that are not commands of the product to run here, with why.
 NOT_RUN = {

@@ -17,9 +17,20 @@ sweep's run path (:func:`.sweep_run._run_item`); then the ensemble's files:
     and the standardised coefficient of a linear regression on every
     varied parameter at once (with its R^2).
 ``ensemble.json``
-    The command, the design and its seed, every member's parameters,
-    status and reason, the versions, and the files written (what a later
-    ``--overwrite`` may replace).
+    The command, the design and its seed, the settings (the first
+    member's scene), every member's parameters, status and reason, the
+    versions, and the files written (what a later ``--overwrite`` may
+    replace); after a ``--resume``, each resumption under ``"resumed"``.
+
+``--resume`` (:func:`resumable`) continues the ensemble of a folder with
+the same design and settings: a member whose ``run.json`` says finished or
+not integrated is kept as it is, and so is one whose run failed by itself
+(``run.json`` says failed or crashed: the run's own answer) unless
+``--rerun-failed``; every other member (interrupted, not run, or failed
+because its worker was lost: ``run.json`` absent or still ``running``) is
+run again in its folder, whose files its ``run.json`` lists (written with
+this ensemble's command); then the ensemble's files are written over every
+member.
 """
 from __future__ import annotations
 
@@ -81,9 +92,13 @@ def _write_record(out: Path, record: dict) -> None:
 
 def run_ensemble(checked: CheckedEnsemble, out_arg, overwrite: bool, command: list[str], *,
                  executor=None, jobs: int = 1, progress: bool = False,
-                 quiet: bool = False) -> tuple[int, Path]:
+                 quiet: bool = False, resume: bool = False,
+                 rerun_failed: bool = False) -> tuple[int, Path]:
     """Every member of ``checked`` on ``executor`` (an ``--executor`` spec;
     ``None``: a local pool of ``jobs``), then the ensemble's files.
+    ``resume``: only the members of the ensemble in ``out_arg`` that have
+    no answer yet (:func:`resumable`; ``rerun_failed``: those whose run
+    failed by itself too).
     Returns ``(exit status, folder)``: 0 every member ended with an answer,
     1 some failed, 128 + N a signal N stopped it (what finished is kept).
     Raises :class:`InputError` before anything runs on a folder that
@@ -101,8 +116,19 @@ def run_ensemble(checked: CheckedEnsemble, out_arg, overwrite: bool, command: li
     from .sweep_run import _idle_worker_ignores_signals, _run_item, _SweepSignals
 
     spec = parse_executor(executor, jobs)
+    words = list(command)
     names = member_names(len(checked.members))
     fmt = checked.config.output.plot_format
+    if rerun_failed and not resume:
+        raise InputError("--rerun-failed goes with --resume: allowed only when an ensemble "
+                         "is continued")
+    if resume:
+        if overwrite:
+            raise InputError("--resume and --overwrite: allowed one of them (--resume keeps "
+                             "the finished members, --overwrite runs the ensemble again whole)")
+        if out_arg is None:
+            raise InputError("--resume continues the ensemble in --out DIR: allowed with --out")
+        resumable(Path(out_arg), checked, rerun_failed)     # refused before anything is held
     context = multiprocessing.get_context("spawn")
     stopped_event = context.Event() if spec.kind == "local" else None
     with ExitStack() as held:
@@ -110,23 +136,51 @@ def run_ensemble(checked: CheckedEnsemble, out_arg, overwrite: bool, command: li
         pool = held.enter_context(open_executor(spec, initializer=_idle_worker_ignores_signals,
                                                 initargs=(stopped_event,) if stopped_event
                                                 else ()))
-        folder = held.enter_context(claim_out(out_arg, overwrite=overwrite, default="ensemble",
-                                              names=_files(), record=ENSEMBLE_RECORD))
-        out = Path(os.path.abspath(folder.path))
-        subs = [held.enter_context(OutputFolder(out / name, overwrite=overwrite,
-                                                names=run_files(fmt), record=RUN_RECORD).claim())
-                for name in names]
-        for held_folder in (folder, *subs):     # every folder checked before a file goes
-            held_folder.clear_known()
-        record = {"command": list(command), "files": list(ENSEMBLE_FILES), "started": _now(),
-                  "executor": spec.describe(), "versions": _versions(spec.kind),
-                  "design": checked.design.describe(), "parameters": list(checked.design.names),
-                  "members": [{"folder": name, "parameters": dict(zip(
-                      checked.design.names, map(float, row))), "status": "not run",
-                      "reason": ""} for name, row in zip(names, checked.points)]}
+        if resume:
+            # the ensemble's own files are replaced one by one, atomically: its
+            # record stays readable for a later --resume whatever stops this one
+            folder = held.enter_context(OutputFolder(out_arg, overwrite=True, names=_files(),
+                                                     record=ENSEMBLE_RECORD,
+                                                     allowed_by="--resume").claim())
+            out = Path(os.path.abspath(folder.path))
+            record, todo = resumable(out, checked, rerun_failed)    # again, under the lock
+        else:
+            folder = held.enter_context(claim_out(out_arg, overwrite=overwrite,
+                                                  default="ensemble", names=_files(),
+                                                  record=ENSEMBLE_RECORD))
+            out = Path(os.path.abspath(folder.path))
+            todo = list(range(len(names)))
+        subs = [held.enter_context(OutputFolder(
+            out / names[i], overwrite=overwrite or resume, names=run_files(fmt),
+            record=RUN_RECORD, allowed_by="--resume" if resume else "--overwrite").claim())
+            for i in todo]
+        for held_folder in ((*subs,) if resume else (folder, *subs)):
+            held_folder.clear_known()   # every folder checked before a file goes
+        if resume:
+            # the members run with the ensemble's first command: their run.json
+            # says which ensemble wrote them (what a later --resume checks)
+            command = list(record["command"])
+            for i in todo:
+                record["members"][i].update(status="not run", reason="")
+            record.pop("finished", None)
+            record.setdefault("resumed", []).append({
+                "command": list(words), "started": _now(), "executor": spec.describe(),
+                "versions": _versions(spec.kind), "run_again": [names[i] for i in todo]})
+            kept = len(names) - len(todo)
+            if not quiet:
+                print(f"resuming {folder.path}: {kept} member(s) kept, {len(todo)} to run")
+        else:
+            record = {"command": list(command), "files": list(ENSEMBLE_FILES),
+                      "started": _now(), "executor": spec.describe(),
+                      "versions": _versions(spec.kind), "design": checked.design.describe(),
+                      "settings": _settings(checked),
+                      "parameters": list(checked.design.names),
+                      "members": [{"folder": name, "parameters": dict(zip(
+                          checked.design.names, map(float, row))), "status": "not run",
+                          "reason": ""} for name, row in zip(names, checked.points)]}
         _write_record(out, record)
-        items = [(config.replace(plots=False), out / name, command)
-                 for (config, _), name in zip(checked.members, names)]
+        items = [(checked.members[i][0].replace(plots=False), out / names[i], command)
+                 for i in todo]
         lost: dict = {}
         # the local pool's processes start with the first run, inside the log:
         # what they print outside a run goes to the ensemble's solver.log
@@ -136,22 +190,27 @@ def run_ensemble(checked: CheckedEnsemble, out_arg, overwrite: bool, command: li
 
             def ended(done) -> None:
                 bar.update(1)
+                member = todo[done.index]
                 if done.status == "failed":
-                    lost[done.index] = done.reason
+                    lost[member] = done.reason
                 if not (quiet or progress):
                     state = done.value.state if done.value is not None else done.status
-                    print(f"{names[done.index]}: {state}"
+                    print(f"{names[member]}: {state}"
                           + (f" ({done.reason})" if done.reason else ""))
 
             with _SweepSignals(pool, stopped_event) as signals:
-                outcomes = run_all(pool, _run_item, items, progress=ended, stop=signals.stop)
+                outcomes = (run_all(pool, _run_item, items, progress=ended, stop=signals.stop)
+                            if items else [])
         # a signal now is noted, not obeyed: the members are over, and the
         # ensemble's own files are what keeps their results together
         with _SweepSignals(None) as ending:
             rows = write_ensemble_outputs(out, checked, names, lost)
             for member, row in zip(record["members"], rows):
                 member["status"], member["reason"] = row["status"], row["reason"]
-            record.update(finished=_now(), attempts=[o.attempts for o in outcomes],
+            attempts = list(record.get("attempts") or [0] * len(names))
+            for i, o in zip(todo, outcomes):
+                attempts[i] = o.attempts
+            record.update(finished=_now(), attempts=attempts,
                           sensitivity=sensitivity(checked, rows))
             _write_record(out, record)
         signals.received = signals.received or ending.received
@@ -173,6 +232,97 @@ def run_ensemble(checked: CheckedEnsemble, out_arg, overwrite: bool, command: li
               f"why)", file=sys.stderr)
         return 1, folder.path
     return 0, folder.path
+
+
+def _settings(checked: CheckedEnsemble) -> dict:
+    """What every member shares beside the varied values, as a resumed
+    ensemble compares it: the first member's scene as it runs (every key of
+    ``scene.toml``), as JSON reads it back."""
+    config, params = checked.members[0]
+    return json.loads(json.dumps(config.replace(plots=False).to_scene(params)))
+
+
+def _flat(d, prefix: str = "") -> dict:
+    out = {}
+    for key, value in d.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+#: How each entry of a design is set on the command line.
+_DESIGN_FLAGS = {"method": "--design", "seed": "--seed", "samples": "--samples",
+                 "levels": "--levels", "bounds": "--vary"}
+
+
+def resumable(out: Path, checked: CheckedEnsemble, rerun_failed: bool = False):
+    """``(record, to_run)`` of the ensemble in ``out`` that ``--resume``
+    continues: its ``ensemble.json``, checked against ``checked`` (the same
+    design, members and settings: the first difference is refused, naming
+    it), and the indices of the members to run again (see the module's
+    docstring).  Every member's ``run.json`` present must carry the
+    ensemble's command (it wrote them).  Raises :class:`InputError`; reads
+    only."""
+    from .sweep_outputs import _read_json
+
+    path = out / ENSEMBLE_RECORD
+    refuse = (f"--resume: {path} is not an ensemble's record: allowed --out the folder "
+              f"of an ensemble (its {ENSEMBLE_RECORD})")
+    if not out.is_dir() or out.is_symlink():
+        raise InputError(f"--resume: --out {out} is not a folder of an ensemble: allowed "
+                         f"the folder of an ensemble (its {ENSEMBLE_RECORD})")
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        raise InputError(refuse) from None
+    if not (isinstance(record, dict) and isinstance(record.get("command"), list)
+            and isinstance(record.get("design"), dict)
+            and isinstance(record.get("members"), list)
+            and ENSEMBLE_RECORD in (record.get("files") or ())):
+        raise InputError(refuse)
+
+    def differs(what: str, there, now):
+        return InputError(f"--resume: {what} differs from the ensemble's in {out} ({there!r} "
+                          f"there, {now!r} now): allowed the same design and settings (a "
+                          f"new ensemble: another --out)")
+
+    design = json.loads(json.dumps(checked.design.describe()))
+    for key in design:
+        if record["design"].get(key) != design[key]:
+            raise differs(_DESIGN_FLAGS.get(key, key), record["design"].get(key), design[key])
+    names = member_names(len(checked.members))
+    if len(record["members"]) != len(names):
+        raise differs("the number of members", len(record["members"]), len(names))
+    for i, (member, row) in enumerate(zip(record["members"], checked.points)):
+        now = dict(zip(checked.design.names, map(float, row)))
+        if not isinstance(member, dict) or member.get("folder") != names[i]:
+            raise InputError(refuse)
+        for name, value in now.items():
+            if (member.get("parameters") or {}).get(name) != value:
+                raise differs(f"member {i}'s {name}", (member.get("parameters") or {}).get(
+                    name), value)
+    if not isinstance(record.get("settings"), dict):
+        raise InputError(f"--resume: {path} records no settings (an ensemble of an earlier "
+                         f"version of granular-flow): allowed --overwrite, which runs it again "
+                         f"whole")
+    there, now = _flat(record["settings"]), _flat(_settings(checked))
+    for key in [*now, *(k for k in there if k not in now)]:
+        if there.get(key) != now.get(key):
+            raise differs(f"the setting {key}", there.get(key), now.get(key))
+    todo = []
+    for i, name in enumerate(names):
+        run = _read_json(out / name / "run.json")
+        if run is not None and run.get("command") != record["command"]:
+            raise InputError(f"--resume: {out / name / 'run.json'} was not written by the "
+                             f"ensemble in {out} (its command differs): allowed a folder "
+                             f"whose members the ensemble wrote")
+        state = None if run is None else run.get("state")
+        if state in ANSWERED or (state in ("failed", "crashed") and not rerun_failed):
+            continue
+        todo.append(i)
+    return record, todo
 
 
 def write_ensemble_outputs(out: Path, checked: CheckedEnsemble, names, lost: dict) -> list:
@@ -244,7 +394,8 @@ def sensitivity(checked: CheckedEnsemble, rows: list) -> list[dict]:
 
 def ensemble(vary, scene=None, *, design: str = "lhs", samples: int = 16, levels: int = 3,
              seed: int = 0, out=None, overwrite: bool = False, executor: str | None = None,
-             jobs: int = 1, progress: bool = False, **settings) -> dict:
+             jobs: int = 1, progress: bool = False, resume: bool = False,
+             rerun_failed: bool = False, **settings) -> dict:
     """An ensemble from Python, as ``granular-flow ensemble`` runs it.
 
     ``vary``: ``{name: (low, high)}`` (or ``"NAME=LOW:HIGH"`` texts) with
@@ -255,7 +406,10 @@ def ensemble(vary, scene=None, *, design: str = "lhs", samples: int = 16, levels
     other settings, as for :func:`problems.granular.run` (e.g. ``angle=28``,
     ``t_end=50``, ``grid=(4, 20)``); ``out``: the new folder (default
     ``ensemble``, ``ensemble-2``, ...); ``executor``: an ``--executor`` spec
-    (default a local pool of ``jobs``).
+    (default a local pool of ``jobs``); ``resume``: continue the ensemble
+    in ``out`` (the same design and settings), running again only its
+    members without an answer (and, with ``rerun_failed``, those whose run
+    failed by itself), as ``--resume`` does.
 
     Returns a dict: ``status`` (the command's exit status), ``out`` (the
     folder), ``members`` (the rows of ``ensemble.csv`` as dicts of text)
@@ -279,7 +433,8 @@ def ensemble(vary, scene=None, *, design: str = "lhs", samples: int = 16, levels
         ("design", design), ("samples", samples), ("levels", levels), ("seed", seed),
         *settings.items())]
     status, folder = run_ensemble(checked, out, overwrite, words, executor=executor,
-                                  jobs=jobs, progress=progress, quiet=True)
+                                  jobs=jobs, progress=progress, quiet=True, resume=resume,
+                                  rerun_failed=rerun_failed)
     record = json.loads((folder / ENSEMBLE_RECORD).read_text())
     import csv
 

@@ -245,10 +245,13 @@ class OutputFolder:
     command writes there (what ``--overwrite`` may replace)."""
 
     def __init__(self, path, *, flag: str = "--out", overwrite: bool = False,
-                 names=RUN_FILES, made=(), record: str | None = None) -> None:
+                 names=RUN_FILES, made=(), record: str | None = None,
+                 allowed_by: str = "--overwrite") -> None:
         self.path = Path(path)
         self.flag = flag
         self.overwrite = overwrite
+        # the flag that lets the command replace its own files (said in refusals)
+        self.allowed_by = allowed_by
         self.names = tuple(names)
         # the file whose "files" says which of ``names`` an earlier run wrote
         # (None: a command without one, whose known names are its own)
@@ -264,7 +267,7 @@ class OutputFolder:
         if self.overwrite:
             here = Path.cwd().resolve()
             if self.path.exists() and here.is_relative_to(self.path.resolve()):
-                raise InputError(f"{self.flag} {self.path} with --overwrite: the current "
+                raise InputError(f"{self.flag} {self.path} with {self.allowed_by}: the current "
                                  f"directory or one of its parents is never overwritten; "
                                  f"allowed a folder below it")
         if not self._made:
@@ -345,8 +348,9 @@ class OutputFolder:
                 why = (f"{self.record} there does not list it" if owned
                        else f"no {self.record} written by granular-flow lists it")
                 raise InputError(
-                    f"{self.flag} {self.path} with --overwrite: {self.path / foreign[0]} is not "
-                    f"a file that granular-flow wrote ({why}), and --overwrite replaces only "
+                    f"{self.flag} {self.path} with {self.allowed_by}: {self.path / foreign[0]} is "
+                    f"not a file that granular-flow wrote ({why}), and {self.allowed_by} "
+                    f"replaces only "
                     f"those: allowed a folder without it (move it away first)"
                     + (f"; also {', '.join(foreign[1:])}" if foreign[1:] else ""))
 

@@ -285,6 +285,13 @@ def _add_ensemble_parser(sub) -> None:
     ens.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
     add_executor_arg(ens)
     _add_out_args(ens, "a new folder ensemble here")
+    ens.add_argument("--resume", action="store_true",
+                     help="continue the ensemble in --out DIR (the same design and "
+                          "settings): its finished members are kept, the interrupted, not "
+                          "run and lost ones run again, then its table is written anew")
+    ens.add_argument("--rerun-failed", action="store_true",
+                     help="with --resume: run again the members whose run failed by itself "
+                          "too (kept failed otherwise)")
     _add_model_args(ens)
 
 

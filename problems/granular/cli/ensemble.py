@@ -26,5 +26,6 @@ def ensemble_command(args, command: list[str]) -> int:
     checked = check_ensemble(config_of(args), design)
     status, _ = run_ensemble(checked, args.out, args.overwrite, command, executor=args.executor,
                              jobs=args.jobs, progress=not args.quiet and sys.stderr.isatty(),
-                             quiet=args.quiet)
+                             quiet=args.quiet, resume=args.resume,
+                             rerun_failed=args.rerun_failed)
     return status
