@@ -128,8 +128,10 @@ class _Forwarding(cf.Executor):
     """A cluster's executor as the same interface: ``kind``, ``workers``
     (how many runs it takes at once, ``None``: unknown) and submit."""
 
-    def __init__(self, kind: str, inner, workers: int | None, wrap=None) -> None:
+    def __init__(self, kind: str, inner, workers: int | None, wrap=None,
+                 spec: str | None = None) -> None:
         self.kind, self.workers, self._inner, self._wrap = kind, workers, inner, wrap
+        self.spec = spec or kind            # as --executor names it (describe_executor)
 
     def submit(self, fn, /, *args, **kwargs) -> cf.Future:
         if self._wrap is not None:
@@ -195,7 +197,8 @@ def _dask_executor(address: str):
                          f"({exc}); allowed the address of a running scheduler "
                          f"(dask scheduler prints it)") from None
     workers = sum(client.nthreads().values()) or None
-    return _Forwarding("dask", client.get_executor(pure=False), workers), client
+    return _Forwarding("dask", client.get_executor(pure=False), workers,
+                       spec=f"dask:{address}"), client
 
 
 def _mpi_executor():
@@ -210,6 +213,24 @@ def _mpi_executor():
         raise InputError("--executor mpi has no workers: allowed under mpiexec -n N (N >= 2) "
                          "python -m mpi4py.futures -m problems.granular.cli ...")
     return _Forwarding("mpi", MPIPoolExecutor(), size - 1, wrap=_alone_on_its_rank)
+
+
+def describe_executor(executor) -> str:
+    """Where an executor's runs go, in words a record keeps: the
+    ``--executor`` spec of one that :func:`open_executor` opened
+    (``local:N``, ``dask:ADDRESS``, ``mpi``), ``in-process`` for ``None``
+    (the runs one after the other in the calling process), else the
+    executor's class (and a dask executor's scheduler address)."""
+    if executor is None:
+        return "in-process"
+    if isinstance(executor, LocalPool):
+        return f"local:{executor.workers}"
+    if isinstance(executor, _Forwarding):
+        return executor.spec
+    name = f"{type(executor).__module__}.{type(executor).__qualname__}"
+    client = getattr(executor, "_client", None)
+    address = getattr(getattr(client, "scheduler", None), "address", None)
+    return f"{name} (dask:{address})" if isinstance(address, str) else name
 
 
 @dataclass

@@ -240,8 +240,12 @@ def fit(data, params=("mu_w",), *, scene=None, bounds=None, start=None, units="m
         inputs["jacobian"] = jacobian
     folder = None
     if out is not None or default_out is not None or resume:
+        from ..app.executor import describe_executor
+
+        # where this invocation's runs go (a resumed fit may use another executor)
         folder = FitFolder.open(out, overwrite=overwrite, resume=resume, inputs=inputs,
-                                command=command, default=default_out)
+                                command=command, default=default_out,
+                                executor=describe_executor(executor))
     try:
         if folder is not None:
             model.log_path = folder.path / EVALUATIONS_NAME

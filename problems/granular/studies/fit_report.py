@@ -194,10 +194,11 @@ class FitFolder:
         self.held, self.path = held, held.path
         self.command, self.inputs = list(command), inputs
         self.previous = previous            # the interrupted fit's record when resumed
+        self.executor = None                # where this invocation's runs go, in words
 
     @classmethod
     def open(cls, out, *, overwrite: bool, resume: bool, inputs: dict, command,
-             default=None) -> "FitFolder":
+             default=None, executor: str | None = None) -> "FitFolder":
         from ..app.output_folder import OutputFolder, claim_out, resolve_text
 
         if resume:
@@ -207,7 +208,7 @@ class FitFolder:
             previous = _resumable(out, inputs)
             held = OutputFolder(out, overwrite=True, names=FIT_FILES, record=FIT_RECORD).claim()
             folder = cls(held, previous.get("command", command), inputs, previous)
-            folder.resumed_by = list(command)
+            folder.resumed_by, folder.executor = list(command), executor
             return folder
         held = claim_out(None if out is None else resolve_text(out, "--out"),
                          overwrite=overwrite, default=default or "fit", names=FIT_FILES,
@@ -215,7 +216,7 @@ class FitFolder:
         try:
             held.clear_known()
             folder = cls(held, command, inputs)
-            folder.resumed_by = None
+            folder.resumed_by, folder.executor = None, executor
             folder.write_progress([], None, status="running")
         except BaseException:
             held.release()
@@ -230,6 +231,8 @@ class FitFolder:
         rec = record_of(self.command, files, inputs=self.inputs, written=_now(), **extra)
         if self.resumed_by:
             rec["resumed_by"] = self.resumed_by
+        if self.executor is not None:
+            rec["executor"] = self.executor
         return rec
 
     def write_progress(self, iterations, solver, status: str, reason: str | None = None) -> None:
