@@ -105,18 +105,19 @@ def test_interrupted_fit_resumes_to_the_uninterrupted_result(tmp_path):
     assert whole.returncode == 0, whole.stderr
     expected = json.loads((tmp_path / "whole" / "fit.json").read_text())
 
-    # The signal goes as "iteration 2:" is read; the fit has about a second
-    # of work left then, which a loaded machine can let it finish before
-    # the signal lands (exit 0, fit.json "done"): then the cut is tried
-    # again in a new folder, up to three times.  A Ctrl-C that were lost
-    # would finish every attempt.
+    # The signal goes as "iteration 1:" is read (the fit has most of its
+    # work left then: at "iteration 2:" about a second was left, which a
+    # loaded machine let it finish before the signal landed); should it
+    # finish anyway (exit 0, fit.json "done"), the cut is tried again in a
+    # new folder, up to three times.  A Ctrl-C that were lost would finish
+    # every attempt.
     for attempt in range(3):
         cut = tmp_path / f"cut{attempt}"
         proc = subprocess.Popen(_command(data, cut), env=env, stderr=subprocess.PIPE, text=True)
         seen = []
         for line in proc.stderr:
             seen.append(line)
-            if "iteration 2:" in line:
+            if "iteration 1:" in line:
                 proc.send_signal(signal.SIGINT)
                 break
         rest = proc.stderr.read()
@@ -127,7 +128,7 @@ def test_interrupted_fit_resumes_to_the_uninterrupted_result(tmp_path):
     assert status == 130, "".join(seen) + rest
     assert "--resume continues" in rest and "Traceback" not in rest, rest
     kept = json.loads((cut / "fit.json").read_text())
-    assert kept["status"] == "interrupted" and len(kept["history"]) >= 2
+    assert kept["status"] == "interrupted" and len(kept["history"]) >= 1
     assert (cut / "evaluations.jsonl").stat().st_size > 0
     assert not (cut / "residuals.csv").exists()
 
