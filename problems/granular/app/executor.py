@@ -209,7 +209,24 @@ def _mpi_executor():
     if size < 2:
         raise InputError("--executor mpi has no workers: allowed under mpiexec -n N (N >= 2) "
                          "python -m mpi4py.futures -m problems.granular.cli ...")
-    return _Forwarding("mpi", MPIPoolExecutor(), size - 1, wrap=_alone_on_its_rank)
+    return _Forwarding("mpi", MPIPoolExecutor(env=_worker_environment()), size - 1,
+                       wrap=_alone_on_its_rank)
+
+
+#: The variables of this process's environment that an MPI pool's workers
+#: are given.  They are started by ``mpiexec`` with the launching shell's
+#: environment, not this process's: without them, a worker's OpenBLAS would
+#: run on as many threads as cores while a local pool's workers, which
+#: inherit the program's setting (one, :data:`~..entry.BLAS_THREADS`), run
+#: on one.  mpi4py sets them in each worker before it imports anything of
+#: the program (numpy reads the setting once, when it is loaded).
+WORKER_ENVIRONMENT = ("OPENBLAS_NUM_THREADS",)
+
+
+def _worker_environment() -> dict:
+    import os
+
+    return {k: os.environ[k] for k in WORKER_ENVIRONMENT if k in os.environ}
 
 
 @dataclass

@@ -52,3 +52,8 @@ def loses_its_worker_in(item):
 
         threading.Thread(target=watch, daemon=True).start()
     return sweep_run._run_logged(*item)
+
+
+def blas_setting(_) -> str:
+    """The BLAS thread setting of the worker process that runs it."""
+    return f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}"

@@ -1,9 +1,12 @@
 """The program runs on one BLAS thread unless its caller's environment
 says otherwise (problems.granular.entry.BLAS_THREADS), and sets it before
-numpy, which reads it once, is imported, on both ways of starting it."""
+numpy, which reads it once, is imported, on both ways of starting it; an
+MPI pool's workers, which mpiexec starts with the launching shell's
+environment, are given the program's setting."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -39,3 +42,14 @@ def test_python_m_reaches_the_entry_point_before_numpy():
                            "print('numpy' in sys.modules)"], cwd=ROOT, env=_env(),
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.strip() == "False", done.stderr
+
+
+def test_an_mpi_pools_workers_run_on_the_programs_setting():
+    """Launched from an environment without the variable: the first rank's
+    program sets it, and its two workers run under the same."""
+    assert shutil.which("mpiexec"), "mpiexec is missing: scripts/install-petsc installs mpich"
+    done = subprocess.run([shutil.which("mpiexec"), "-n", "3", sys.executable, "-m",
+                           "mpi4py.futures", "-m", "tests.granular.app.mpi_blas_threads"],
+                          cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split() == ["OPENBLAS_NUM_THREADS=1"] * 2, done.stdout
