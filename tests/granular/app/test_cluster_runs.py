@@ -5,8 +5,8 @@ same scheduler and workers as on many hosts) and an MPI pool under
 tested on the local pool, tests/granular/app/test_executor.py and
 test_lost_runs.py, and on dask, test_dask_lost_worker.py.)
 
-Tiny grids and t_end = 5 so that each command takes seconds; every value
-of the tables is compared, the wall times excepted."""
+Tiny grids and t_end = 5 so that each command takes seconds; every cell
+of the tables is compared as text, bit for bit, the wall times excepted."""
 from __future__ import annotations
 
 import csv
@@ -46,18 +46,13 @@ def table(path: Path) -> list[dict]:
 
 
 def assert_same_numbers(a: list[dict], b: list[dict]) -> None:
-    """Every cell equal, numbers to round-off (1e-12 relative)."""
+    """Every cell equal, bit for bit: the CSV text of every cell but the
+    wall times is the same."""
     assert len(a) == len(b) > 0
     for row_a, row_b in zip(a, b):
         assert row_a.keys() == row_b.keys()
         for key in row_a.keys() - TIMED:
-            x, y = row_a[key], row_b[key]
-            try:
-                fx, fy = float(x), float(y)
-            except ValueError:
-                assert x == y, (key, x, y)
-                continue
-            assert fx == pytest.approx(fy, rel=1e-12, abs=0), (key, x, y)
+            assert row_a[key] == row_b[key], (key, row_a[key], row_b[key])
 
 
 @pytest.fixture(scope="module")
