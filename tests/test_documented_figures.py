@@ -464,3 +464,52 @@ def test_cvode_onset_table_rows_near_the_threshold():
         assert got[0][0] == int(cvode.replace(",", "")), (angle, got[0][0], cvode)
         assert got[1][0] == int(ida.split()[0].replace(",", "")), (angle, got[1][0], ida)
         assert round(got[0][0] / got[1][0], 2) == float(ratio)
+
+
+# ------------------------------ docs/ensembles.md: the executors side by side
+def test_executor_tables_are_the_ones_the_benchmark_prints():
+    """docs/ensembles.md "Throughput and overhead": its three tables have the
+    header rows `benchmarks/executors.py` prints, the measured one its
+    executors in its order, the run_all one its widths, the projection its
+    executors; and the projection's figures follow from the measured ones by
+    the benchmark's own :func:`project` (the times are the machine's)."""
+    from benchmarks import executors as ex
+
+    def header(columns) -> str:
+        return ex.markdown(columns, [])[0]
+
+    measured = table("docs/ensembles.md", header(ex.COLUMNS))
+    assert [r[0] for r in measured] == list(ex.EXECUTORS)
+    assert all(len(r) == len(ex.COLUMNS) for r in measured)
+    widths = table("docs/ensembles.md", header(ex.RUN_ALL_COLUMNS))
+    assert [int(r[0]) for r in widths] == list(ex.WIDTHS)
+    projected = table("docs/ensembles.md", header(ex.PROJECTION_COLUMNS))
+    figures = {name: {"workers": 2, "runs": 1, "wall_s": 1.0, "runs_per_s": 1.0,
+                      "solve_s": 0.5, "overhead_s": 0.1, "no_op_per_s": 1e3, "no_op_s": 1e-3}
+               for name in ex.EXECUTORS}
+    printed = ex.projection_rows(figures, 1e-3)
+    assert [r[0] for r in projected] == [r[0] for r in printed]
+    assert [r[2] for r in projected] == [r[2] for r in printed]
+    assert all(len(r) == len(ex.PROJECTION_COLUMNS) for r in projected)
+    client = float(next(r for r in widths if r[0] == "1024")[1]) * 1e-6
+    by_name = {r[0]: r for r in measured}
+    for row, name in zip(projected, ("local:2", "dask", "mpi")):
+        m = by_name[name]
+        solve, overhead, task = float(m[5]), float(m[6]), float(row[1]) * 1e-3
+        for shown, got in ((row[3], ex.project(64, solve, overhead, task)),
+                           (row[4], ex.project(1024, solve, overhead, task)),
+                           (row[5], ex.project(1024, solve, overhead, task, client))):
+            assert float(shown) == pytest.approx(got, rel=5e-3), (name, shown, got)
+
+
+def test_executor_projection_arithmetic():
+    """benchmarks/executors.py's projection: the workers' rate, capped by
+    the per-task cost of the process that hands the tasks out and, when
+    given, by run_all's own cost per run."""
+    from benchmarks.executors import project
+
+    assert project(2, 0.2, 0.05, 0.5e-3) == pytest.approx(8.0)            # the workers
+    assert project(64, 0.5, 0.5, 1e-3) == pytest.approx(64.0)
+    assert project(1024, 0.5, 0.5, 1e-3) == pytest.approx(1000.0)         # the scheduler
+    assert project(1024, 0.9, 0.1, 1e-3, client_s=1.25e-3) == pytest.approx(800.0)
+    assert project(1024, 2.0, 0.0, 1e-3, client_s=1.25e-3) == pytest.approx(512.0)
