@@ -2,9 +2,12 @@
 workers and an ensemble on them; the same ensemble under ``mpiexec -n 3
 python -m mpi4py.futures``.  Each ensemble's table must be the one
 docs/cli.md shows for the same ensemble on the local pool (checked by
-:func:`tests.test_documented_commands.ensemble_as_shown`)."""
+:func:`tests.test_documented_commands.ensemble_as_shown`), and the same
+ensemble's on ``local:2``: every cell's text but the wall time, and every
+member's profiles.npz bit for bit."""
 from __future__ import annotations
 
+import csv
 import os
 import shlex
 import shutil
@@ -14,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.granular.app.test_cluster_runs import assert_same_profiles
 from tests.test_documented_commands import Done, ensemble_as_shown
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,6 +29,8 @@ ON_DASK = ("granular-flow ensemble --vary mu_w=0.2:0.3 --vary I0=0.25:0.3 --samp
 ON_MPI = ("mpiexec -n 3 python -m mpi4py.futures -m problems.granular.cli ensemble --vary "
           "mu_w=0.2:0.3 --vary I0=0.25:0.3 --samples 4 --angle 28 --grid 4x20 --t-end 10 "
           "--executor mpi --out e")
+#: The same ensemble on the local pool of two processes.
+ON_LOCAL = ON_DASK.replace("--executor dask:tcp://127.0.0.1:8786", "--executor local:2")
 
 
 def shown_shell_lines() -> list[str]:
@@ -68,11 +74,31 @@ def run(text: str, folder: Path) -> Done:
     return result
 
 
+def cells(folder: Path) -> list[dict]:
+    """The rows of ``folder/e/ensemble.csv`` as text, without the wall times."""
+    with open(folder / "e" / "ensemble.csv", newline="") as f:
+        return [{k: v for k, v in row.items() if k != "wall_time_s"}
+                for row in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="module")
+def on_the_local_pool(tmp_path_factory) -> Path:
+    """The shown ensemble on ``local:2`` (its folder): what a cluster's must equal."""
+    folder = tmp_path_factory.mktemp("local")
+    ensemble_as_shown(run(ON_LOCAL, folder))
+    return folder
+
+
+def assert_the_local_pools(folder: Path, local: Path) -> None:
+    assert cells(folder) == cells(local)
+    assert_same_profiles(folder / "e", local / "e")
+
+
 def test_the_document_shows_these_commands_and_no_other():
     assert shown_shell_lines() == [SCHEDULER, WORKERS, ON_DASK, ON_MPI]
 
 
-def test_an_ensemble_on_a_dask_cluster_as_shown(tmp_path):
+def test_an_ensemble_on_a_dask_cluster_as_shown(on_the_local_pool, tmp_path):
     import distributed
     started = []
     try:
@@ -83,6 +109,7 @@ def test_an_ensemble_on_a_dask_cluster_as_shown(tmp_path):
         with distributed.Client("tcp://127.0.0.1:8786", timeout=300) as client:
             client.wait_for_workers(2, timeout=600)
         ensemble_as_shown(run(ON_DASK, tmp_path))
+        assert_the_local_pools(tmp_path, on_the_local_pool)
     finally:
         for process in reversed(started):       # the workers first, then the scheduler
             process.terminate()
@@ -93,7 +120,8 @@ def test_an_ensemble_on_a_dask_cluster_as_shown(tmp_path):
                 process.wait()
 
 
-def test_an_ensemble_under_mpiexec_as_shown(tmp_path):
+def test_an_ensemble_under_mpiexec_as_shown(on_the_local_pool, tmp_path):
     # mpi4py and MPICH come with the petsc extra's set-up: fail, never skip, without them
     assert shutil.which("mpiexec"), "mpiexec is missing: scripts/install-petsc installs mpich"
     ensemble_as_shown(run(ON_MPI, tmp_path))
+    assert_the_local_pools(tmp_path, on_the_local_pool)

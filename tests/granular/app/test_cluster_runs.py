@@ -6,7 +6,8 @@ tested on the local pool, tests/granular/app/test_executor.py and
 test_lost_runs.py, and on dask, test_dask_lost_worker.py.)
 
 Tiny grids and t_end = 5 so that each command takes seconds; every cell
-of the tables is compared as text, bit for bit, the wall times excepted."""
+of the tables is compared as text, the wall times excepted, and every
+run's profiles.npz bit for bit."""
 from __future__ import annotations
 
 import csv
@@ -46,13 +47,26 @@ def table(path: Path) -> list[dict]:
 
 
 def assert_same_numbers(a: list[dict], b: list[dict]) -> None:
-    """Every cell equal, bit for bit: the CSV text of every cell but the
-    wall times is the same."""
+    """Every cell equal: the CSV text of every cell but the wall times is
+    the same (the digits the table writes)."""
     assert len(a) == len(b) > 0
     for row_a, row_b in zip(a, b):
         assert row_a.keys() == row_b.keys()
         for key in row_a.keys() - TIMED:
             assert row_a[key] == row_b[key], (key, row_a[key], row_b[key])
+
+
+def assert_same_profiles(a: Path, b: Path) -> None:
+    """Every run's ``profiles.npz`` under ``a`` and ``b``: the same arrays,
+    bit for bit (the doubles' bytes)."""
+    names = sorted(p.relative_to(a) for p in a.glob("*/profiles.npz"))
+    assert names and names == sorted(p.relative_to(b) for p in b.glob("*/profiles.npz"))
+    for name in names:
+        with np.load(a / name) as x, np.load(b / name) as y:
+            assert sorted(x.files) == sorted(y.files), name
+            for key in x.files:
+                assert x[key].dtype == y[key].dtype and x[key].shape == y[key].shape
+                assert x[key].tobytes() == y[key].tobytes(), (str(name), key)
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +79,7 @@ def local(tmp_path_factory):
     assert [r["status"] for r in ensemble] == ["finished"] * 3
     vs = [float(r["Vs"]) for r in sweep]
     assert [r["state"] for r in sweep] == ["finished"] * 2 and 0 < vs[0] < vs[1]
-    return ensemble, sweep
+    return ensemble, sweep, folder
 
 
 @pytest.fixture(scope="module")
@@ -88,6 +102,8 @@ def test_dask_gives_the_local_pool_numbers(local, dask_cluster, tmp_path):
     cli(SWEEP + ["--executor", address, "--out", "s"], tmp_path)
     assert_same_numbers(table(tmp_path / "e" / "ensemble.csv"), local[0])
     assert_same_numbers(table(tmp_path / "s" / "summary.csv"), local[1])
+    for out in ("e", "s"):
+        assert_same_profiles(tmp_path / out, local[2] / out)
     record = json.loads((tmp_path / "e" / "ensemble.json").read_text())
     assert record["executor"] == address and "distributed" in record["versions"]
     assert [m["status"] for m in record["members"]] == ["finished"] * 3
@@ -102,6 +118,8 @@ def test_mpi_pool_gives_the_local_pool_numbers(local, tmp_path):
     cli(SWEEP + ["--executor", "mpi", "--out", "s"], tmp_path, launch)
     assert_same_numbers(table(tmp_path / "e" / "ensemble.csv"), local[0])
     assert_same_numbers(table(tmp_path / "s" / "summary.csv"), local[1])
+    for out in ("e", "s"):
+        assert_same_profiles(tmp_path / out, local[2] / out)
     record = json.loads((tmp_path / "e" / "ensemble.json").read_text())
     assert record["executor"] == "mpi" and "mpi4py" in record["versions"]
     run = json.loads((tmp_path / "e" / "member_0000" / "run.json").read_text())
