@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
+import queue as queue_module
 import re
 import threading
 from contextlib import contextmanager
@@ -318,14 +319,32 @@ def run_all(executor: cf.Executor, fn: Callable, items: Iterable, retries: int =
         if progress is not None:
             progress(outcome)
 
+    # each future puts itself here as it ends: a wait costs the same with
+    # 1024 runs out as with 2 (cf.wait looks at every future it is given)
+    ended: queue_module.SimpleQueue = queue_module.SimpleQueue()
+
     def hand_out(index: int) -> bool:
         outcomes[index].attempts += 1
         try:
-            running[executor.submit(fn, items[index])] = index
+            fut = executor.submit(fn, items[index])
         except Exception as exc:       # noqa: BLE001 - a broken executor takes no more runs
             finish(index, "failed", reason=f"the executor took no more runs: {_reason(exc)}")
             return False
+        running[fut] = index
+        fut.add_done_callback(ended.put)
         return True
+
+    def wait_for_ended() -> list[cf.Future]:
+        """The futures that ended since the last call (at least one, unless
+        ``stop`` is given and POLL_S passed first), of those still out."""
+        got = []
+        try:
+            got.append(ended.get(timeout=POLL_S if stop is not None else None))
+            while True:
+                got.append(ended.get_nowait())
+        except queue_module.Empty:
+            pass
+        return [fut for fut in got if fut in running]
 
     while queue or suspects or running:
         if not stopped and stop is not None and stop():
@@ -346,9 +365,7 @@ def run_all(executor: cf.Executor, fn: Callable, items: Iterable, retries: int =
             if stopped or not (queue or suspects):
                 break
             continue
-        done, _ = cf.wait(list(running), timeout=POLL_S if stop is not None else None,
-                          return_when=cf.FIRST_COMPLETED)
-        for fut in done:
+        for fut in wait_for_ended():
             index = running.pop(fut)
             if index == alone:
                 alone = None
