@@ -94,6 +94,33 @@ def run_figures(observables, fmt: str = "png", figures: str = SUMMARY) -> list[s
     return names + ([f"wall_profiles.{fmt}"] if "V_wall" in observables else [])
 
 
+def _summary_figure(t, sol, keys, angle: float, t_steady, log_time: bool):
+    """The summary figure of :func:`plot_run` (``keys``: the observables
+    drawn, in panel order), not yet saved."""
+    from .outputs import VARIABLES
+
+    labels = _LABELS
+    si_units = {"Vs": "m/s", "Q": "mm²/s", "h": "mm", "lambda": "mm"}
+    si_extra = {"Q": 1e6, "h": 1e3, "lambda": 1e3}      # m^2/s -> mm^2/s, m -> mm
+    fig, axes = _figure((9, 6.5), 2, 2, sharex=True)
+    for ax, key in zip(axes.flat, keys):
+        ax.plot(t, sol[key], "-", color="C0")
+        ax.set_ylabel(labels[key])
+        _si_twin(ax, VARIABLES[key][1] * si_extra.get(key, 1.0), si_units[key])
+        if t_steady is not None:
+            ax.axvline(t_steady, color="grey", ls="--", lw=0.8)
+        ax.grid(alpha=0.3)
+        _time_axis(ax, t, log_time)
+    for ax in list(axes.flat)[len(keys):]:
+        ax.set_visible(False)
+    steady = f"; steady at t = {t_steady:.4g}" if t_steady is not None else ""
+    fig.suptitle(f"θ = {angle:g}°: surface velocity, flow rate, mean flowing "
+                 f"depth and tail length{steady}", fontsize=10)
+    fig.subplots_adjust(left=0.09, right=0.9, bottom=0.09, top=0.92, wspace=0.42,
+                        hspace=0.12)
+    return fig
+
+
 def plot_run(sol, z: np.ndarray, out: Path, angle: float, t_steady: float | None = None,
              log_time: bool = True, fmt: str = "png", stop=None,
              written: list | None = None, figures: str = SUMMARY) -> list[str]:
@@ -124,22 +151,7 @@ def plot_run(sol, z: np.ndarray, out: Path, angle: float, t_steady: float | None
     else:
         if stop():
             return notes
-        fig, axes = _figure((9, 6.5), 2, 2, sharex=True)
-        for ax, key in zip(axes.flat, keys):
-            ax.plot(t, sol[key], "-", color="C0")
-            ax.set_ylabel(labels[key])
-            _si_twin(ax, VARIABLES[key][1] * si_extra.get(key, 1.0), si_units[key])
-            if t_steady is not None:
-                ax.axvline(t_steady, color="grey", ls="--", lw=0.8)
-            ax.grid(alpha=0.3)
-            _time_axis(ax, t, log_time)
-        for ax in list(axes.flat)[len(keys):]:
-            ax.set_visible(False)
-        steady = f"; steady at t = {t_steady:.4g}" if t_steady is not None else ""
-        fig.suptitle(f"θ = {angle:g}°: surface velocity, flow rate, mean flowing "
-                     f"depth and tail length{steady}", fontsize=10)
-        fig.subplots_adjust(left=0.09, right=0.9, bottom=0.09, top=0.92, wspace=0.42,
-                            hspace=0.12)
+        fig = _summary_figure(t, sol, keys, angle, t_steady, log_time)
         _save(fig, out, f"summary.{fmt}", fmt, written)
         for key in keys if figures == ALL else ():
             if key == "lambda":
