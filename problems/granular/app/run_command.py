@@ -147,7 +147,28 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
     choice, or ``None``), streaming its outputs into ``out`` (a folder
     claimed by the caller).  ``on_result(result, writer)``, if given, is
     called with the :class:`~.runner.RunResult` and the writer once the end
-    files are written."""
+    files are written.
+
+    A run that draws figures in a single process starts the figure process
+    (:mod:`.figure_process`) first, before the solver's imports, and hands
+    it the series at the end; it is stopped on every way out of the run."""
+    aside = None
+    if (config.output.plots and "csv" in config.output.formats and out is not None
+            and (comm is None or comm.Get_size() == 1)):
+        from .figure_process import FigureProcess
+
+        aside = FigureProcess.start()
+    try:
+        return _run_one(config, accuracy, out, command, progress, on_result, comm, aside)
+    finally:
+        if aside is not None:
+            aside.close()
+
+
+def _run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
+             progress: bool, on_result, comm, aside) -> Outcome:
+    """:func:`run_one`; ``aside``: the figure process, or ``None`` (the
+    figures are drawn here)."""
     from .config import to_toml
     from .initial import initial_record
     from .output_folder import run_written
@@ -238,15 +259,22 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
             if on_result is not None:
                 on_result(result, writer)
             if draw and signals.end_signal is None:
-                from .plots import plot_run
+                from .figure_process import FiguresLost
 
                 try:
-                    skipped = plot_run(sol, result.system.grid.z_centres, out,
-                                       result.params.angle_deg, t_steady=result.t_steady,
-                                       log_time=config.output.log_time,
-                                       fmt=config.output.plot_format,
-                                       stop=lambda: signals.end_signal is not None,
-                                       written=figures, figures=config.output.figures)
+                    skipped = _draw(aside, sol, result.system.grid.z_centres, out,
+                                    result.params.angle_deg, t_steady=result.t_steady,
+                                    log_time=config.output.log_time,
+                                    fmt=config.output.plot_format,
+                                    stop=lambda: signals.end_signal is not None,
+                                    written=figures, figures=config.output.figures,
+                                    planned=planned)
+                except FiguresLost as exc:
+                    # the data files are whole: the run's status is the solve's
+                    lost = [n for n in planned if n not in figures]
+                    print(f"granular-flow: {exc}; not drawn: {', '.join(lost)}",
+                          file=sys.stderr)
+                    skipped = []
                 except OSError as exc:
                     from .outputs import disk_words
 
@@ -280,6 +308,18 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
                        tuple(notes),
                        _summary(series, result.t_steady, config.numerics.backend,
                                 sol.stats.n_steps, sol.stats.wall_time))
+
+
+def _draw(aside, sol, z, out: Path, angle: float, *, planned, **kw) -> list[str]:
+    """:func:`.plots.plot_run` in the figure process ``aside``, or here if
+    there is none or it cannot draw; its notes of what was not drawn."""
+    if aside is not None:
+        notes = aside.draw(sol, z, out, angle, planned=planned, **kw)
+        if notes is not None:
+            return notes
+    from .plots import plot_run
+
+    return plot_run(sol, z, out, angle, **kw)
 
 
 def _received_on_any_rank(received: int | None, comm) -> int | None:

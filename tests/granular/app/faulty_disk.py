@@ -13,6 +13,7 @@ import builtins
 import errno
 import io
 import os
+import signal
 import sys
 
 NAME = os.environ.get("FAULT_FILE", "")
@@ -105,6 +106,13 @@ if NAME:
         netCDF4.Dataset = _nc_dataset
 
 if __name__ == "__main__":
+    from problems.granular.app import figure_process
+
+    if sys.argv[1:] == ["--figure-process"]:    # the run's figure process: the same disk
+        for _s in figure_process._LEFT_TO_THE_RUN:
+            signal.signal(_s, signal.SIG_IGN)
+        sys.exit(figure_process.main())
+    figure_process.COMMAND = [sys.executable, __file__, "--figure-process"]
     from problems.granular.entry import entry
 
     sys.exit(entry(sys.argv[1:]))
