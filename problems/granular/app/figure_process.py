@@ -8,8 +8,8 @@ a single process.  It imports matplotlib and :mod:`.plots` at once, then
 waits on its standard input for the run's series; the run hands them over
 (:meth:`FigureProcess.draw`) where it drew the figures itself before, and
 :func:`.plots.plot_run` draws the same figures here.  It answers on its
-standard output, one JSON line at a time: ``{"written": NAME}`` once a
-figure is whole, then ``{"done": NOTES}`` (what was not drawn),
+standard output, one JSON line at a time: ``{"drawing": true}`` once it
+has the series, ``{"written": NAME}`` once a figure is whole, then ``{"done": NOTES}`` (what was not drawn),
 ``{"oserror": [ERRNO, WORDS, FILE]}`` (a file that could not be written:
 the run raises it as an :class:`OSError`, as when it drew the figure
 itself), ``{"error": WORDS}``, or ``{"unavailable": WORDS}`` when matplotlib
@@ -18,8 +18,9 @@ cannot be imported here (the run then draws in its own process).
 Signals: this process ignores the signals a run handles
 (:data:`.run_command.HANDLED`; a Ctrl-C reaches both processes): the run
 decides, and stops this process when a signal means no further figure.
-While it draws, SIGTERM ends it at once, with no partial figure and no
-temporary file.  The end of its standard input before the series came (the
+While it draws (once it has said so), SIGTERM ends it at once, with no
+partial figure and no temporary file; before that, the run kills it (and
+removes a figure's temporary file, should there be one).  The end of its standard input before the series came (the
 run ended, or was killed) ends it quietly.
 
 ``GRANULAR_FLOW_FIGURE_PROCESS=0`` in the environment: the run draws its
@@ -82,6 +83,7 @@ class FigureProcess:
     def __init__(self, proc: subprocess.Popen) -> None:
         self.proc = proc
         self.handed = False         # the series went over: the process may be drawing
+        self.drawing = False        # it said it draws: SIGTERM stops it cleanly
         self.done = False           # its last answer came
         self.planned: tuple = ()
         self.out: Path | None = None
@@ -146,28 +148,38 @@ class FigureProcess:
         """The process's answers up to its last one (``{}``: it ended
         without one); ``None`` if ``stop()`` came true first (the process
         is then stopped)."""
-        fd = self.proc.stdout.fileno()
-        pending = b""
+        self._pending = b""
         while True:
             if stop():
+                self._read(written, 0.0)        # what it said by now: drawing, figures
                 self.close()
                 self._complete(written)
                 return None
-            ready, _, _ = select.select([fd], [], [], 0.05)
-            if not ready:
-                continue
-            chunk = os.read(fd, 65536)
-            if not chunk:
-                self.close()
-                return {}
-            pending += chunk
-            *lines, pending = pending.split(b"\n")
-            for line in lines:
-                answer = json.loads(line)
-                if "written" in answer:
-                    written.append(answer["written"])
-                else:
-                    return answer
+            answer = self._read(written, 0.05)
+            if answer is not None:
+                return answer
+
+    def _read(self, written: list, timeout: float) -> dict | None:
+        """What the process says within ``timeout`` seconds: its last
+        answer, ``{}`` if it ended without one, else ``None``."""
+        fd = self.proc.stdout.fileno()
+        ready, _, _ = select.select([fd], [], [], timeout)
+        if not ready:
+            return None
+        chunk = os.read(fd, 65536)
+        if not chunk:
+            self.close()
+            return {}
+        *lines, self._pending = (self._pending + chunk).split(b"\n")
+        for line in lines:
+            answer = json.loads(line)
+            if "written" in answer:
+                written.append(answer["written"])
+            elif "drawing" in answer:
+                self.drawing = True
+            else:
+                return answer
+        return None
 
     def _complete(self, written: list) -> None:
         """After the process ended early: a planned figure that is there but
@@ -188,12 +200,10 @@ class FigureProcess:
             except OSError:
                 pass
         if proc.poll() is None:
-            if not self.handed or self.done:
-                # waiting for the series (nothing is being written) or answered
-                if not self.done:
-                    proc.kill()
-            else:
+            if self.drawing and not self.done:
                 proc.terminate()        # it stops drawing at once, leaving no partial file
+            elif not self.done:
+                proc.kill()             # not yet drawing: a temporary file is removed below
             try:
                 proc.wait(STOP_WAIT)
             except subprocess.TimeoutExpired:
@@ -203,7 +213,7 @@ class FigureProcess:
             proc.stdout.close()
         except OSError:
             pass
-        if self.out is not None and proc.returncode == -signal.SIGKILL:
+        if self.out is not None and proc.returncode != 0:
             for name in self.planned:           # a figure killed half way
                 try:
                     os.unlink(self.out / f".{name}.tmp")
@@ -279,6 +289,7 @@ def main() -> int:
         except (EOFError, OSError, pickle.UnpicklingError):
             return 0            # the run ended (or was killed) without handing anything over
         signal.signal(signal.SIGTERM, _stopped)
+        say({"drawing": True})
         try:
             notes = plots.plot_run(
                 _Series(request["t"], request["observables"]), request["z"],

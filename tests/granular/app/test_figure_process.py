@@ -68,6 +68,23 @@ def _figure_process_of(proc) -> int:
     raise AssertionError(f"no figure process was seen: {proc.communicate()}")
 
 
+def _ignoring_ctrl_c(pid: int) -> None:
+    """Wait until the process ``pid`` ignores SIGINT (the figure process,
+    once past its first lines)."""
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            status = Path(f"/proc/{pid}/status").read_text()
+        except OSError:
+            break
+        ignored = int(next(line.split()[1] for line in status.splitlines()
+                           if line.startswith("SigIgn:")), 16)
+        if ignored >> (signal.SIGINT - 1) & 1:
+            return
+        time.sleep(0.002)
+    raise AssertionError(f"the process {pid} did not come to ignore Ctrl-C")
+
+
 def _alive(pid: int) -> bool:
     """Whether ``pid`` is a process still running (not ended, not a zombie)."""
     try:
@@ -155,20 +172,20 @@ def test_a_ctrl_c_to_the_terminal_during_the_end_files_leaves_no_process_and_no_
                    "--plots", "all", "--out", "r"], tmp_path, wait=False)
     out = tmp_path / "r"
     child = _figure_process_of(run)
+    _ignoring_ctrl_c(child)
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and run.poll() is None:
-        try:
-            if json.loads((out / "run.json").read_text())["state"] != "running":
-                break           # the figures are being drawn
-        except (OSError, ValueError, KeyError):
-            pass
-        time.sleep(0.005)
+        if (out / "summary.png").exists():
+            break           # the first figure is drawn, the next ones are being drawn
+        time.sleep(0.002)
     os.killpg(run.pid, signal.SIGINT)       # both processes, as a terminal does
     _, err = run.communicate(timeout=180)
-    assert run.returncode in (0, 130), err
+    assert run.returncode == 130, err
     assert not _alive(child)
     assert _leftovers(out) == [] and "Traceback" not in err
     record = json.loads((out / "run.json").read_text())
+    assert record["state"] == "interrupted" and record["interrupted_during"] == "end files"
+    assert "wall_profiles.png" in record["end_files_not_written"]       # no further figure
     for name in ("summary.png", "Vs.png", "Q.png", "h.png", "wall_profiles.png"):
         assert (out / name).exists() == (name in record["files"]), (name, record["files"])
 
@@ -177,6 +194,7 @@ def test_a_ctrl_c_as_the_run_imports_its_solver_leaves_no_figure_process(tmp_pat
     run = _launch(["run", "--angle", "28", "--grid", "4x20", "--t-end", "3", "--quiet",
                    "--out", "r"], tmp_path, wait=False)
     child = _figure_process_of(run)         # started before the solver's imports
+    _ignoring_ctrl_c(child)                 # it leaves the signal to the run
     os.killpg(run.pid, signal.SIGINT)       # both processes, as a terminal does
     _, err = run.communicate(timeout=180)
     # (the status of a Ctrl-C that lands in an import is test_run_signals' matter)
