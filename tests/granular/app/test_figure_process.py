@@ -216,3 +216,16 @@ def test_a_figure_process_that_cannot_draw_leaves_the_figures_to_the_run(how, tm
     _launch(args + ["--out", "itself"], tmp_path, figure_process=False)
     assert _figures(out) == _figures(tmp_path / "itself")
     assert _record(out) == _record(tmp_path / "itself")
+
+
+def test_a_run_killed_outright_leaves_its_figure_process_to_end_by_itself(tmp_path):
+    run = _launch(LONG[:-1] + ["--out", "r"], tmp_path, wait=False)     # plots on
+    child = _figure_process_of(run)
+    _ignoring_ctrl_c(child)
+    _started(run, tmp_path / "r", rows=1)
+    run.kill()                              # SIGKILL: the run can stop nothing
+    run.communicate(timeout=60)
+    deadline = time.monotonic() + 120       # the end of its input: it ends
+    while _alive(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(child), "the figure process outlived the run killed outright"
