@@ -6,10 +6,11 @@ place on the other core while the run imports its solver and solves.
 problems.granular.app.figure_process``) when the run will draw figures in
 a single process.  It imports matplotlib and :mod:`.plots` at once, then
 waits on its standard input for the run's series; the run hands them over
-(:meth:`FigureProcess.draw`) where it drew the figures itself before, and
+(:meth:`FigureProcess.draw`) where it would draw the figures itself, and
 :func:`.plots.plot_run` draws the same figures here.  It answers on its
 standard output, one JSON line at a time: ``{"drawing": true}`` once it
-has the series, ``{"written": NAME}`` once a figure is whole, then ``{"done": NOTES}`` (what was not drawn),
+has the series, ``{"written": NAME}`` once a figure is whole, then
+``{"done": NOTES}`` (what was not drawn),
 ``{"oserror": [ERRNO, WORDS, FILE]}`` (a file that could not be written:
 the run raises it as an :class:`OSError`, as when it drew the figure
 itself), ``{"error": WORDS}``, or ``{"unavailable": WORDS}`` when matplotlib
@@ -20,8 +21,9 @@ Signals: this process ignores the signals a run handles
 decides, and stops this process when a signal means no further figure.
 While it draws (once it has said so), SIGTERM ends it at once, with no
 partial figure and no temporary file; before that, the run kills it (and
-removes a figure's temporary file, should there be one).  The end of its standard input before the series came (the
-run ended, or was killed) ends it quietly.
+removes a figure's temporary file, should there be one).  The end of its
+standard input before the series came (the run ended, or was killed) ends
+it quietly.
 
 ``GRANULAR_FLOW_FIGURE_PROCESS=0`` in the environment: the run draws its
 figures in its own process, as it does when this process cannot be

@@ -27,16 +27,17 @@ VARYING = ("started", "finished", "stats", "command", "provenance", "host", "pid
 
 def _launch(args, cwd: Path, figure_process: bool = True, driver: str | None = None,
             wait: bool = True):
-    """``granular-flow ARGS`` in a subprocess of a session of its own (its
-    process group, as a terminal's, gets a Ctrl-C with :func:`os.killpg`)."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    """``granular-flow ARGS`` in a subprocess leading a process group of its
+    own (the group, as a terminal's, gets a Ctrl-C with :func:`os.killpg`)."""
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    env = {**os.environ, "PYTHONPATH": path,
            "GRANULAR_FLOW_FIGURE_PROCESS": "1" if figure_process else "0"}
     cmd = [sys.executable, "-m", "problems.granular.cli", *args]
     if driver is not None:
         env["FIGURE_PROCESS"] = driver
         cmd = [sys.executable, str(DRIVER), *args]
     proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, process_group=0)
     if wait:
         out, err = proc.communicate(timeout=300)
         return proc.returncode, out, err
