@@ -25,9 +25,11 @@ removes a figure's temporary file, should there be one).  The end of its
 standard input before the series came (the run ended, or was killed) ends
 it quietly.
 
-``GRANULAR_FLOW_FIGURE_PROCESS=0`` in the environment: the run draws its
-figures in its own process, as it does when this process cannot be
-started."""
+By default the run starts it when a core is free for it (:func:`enabled`:
+the one-minute load average at most the cores less one);
+``GRANULAR_FLOW_FIGURE_PROCESS=1`` in the environment starts it always,
+``0`` never: the run then draws its figures in its own process, as it does
+when this process cannot be started."""
 import signal
 
 #: The signals of a run (:data:`.run_command.HANDLED`), left to the run.
@@ -72,9 +74,24 @@ class _Series:
         return self.observables[name]
 
 
-def enabled() -> bool:
-    """Whether a run may draw its figures in a process of their own."""
-    return os.environ.get(ENVIRONMENT, "1").strip() != "0"
+def enabled(cores: int | None = None, load: float | None = None) -> bool:
+    """Whether a run draws its figures in a process of their own:
+    ``GRANULAR_FLOW_FIGURE_PROCESS`` ``1`` always, ``0`` never; unset, when
+    a core is free for it (the one-minute load average at most the cores
+    less one).  On a machine whose cores are busy the second interpreter
+    only adds its CPU (measured in docs/performance.md: 1.2 times the wall
+    time there, 0.8 times with a core free).  ``cores`` and ``load``: the
+    machine's (``os.cpu_count()``, ``os.getloadavg()[0]``) unless given."""
+    said = os.environ.get(ENVIRONMENT, "").strip()
+    if said in ("0", "1"):
+        return said == "1"
+    cores = (os.cpu_count() or 1) if cores is None else cores
+    if load is None:
+        try:
+            load = os.getloadavg()[0]
+        except OSError:                 # no load average on this system: no free core known
+            return False
+    return cores >= 2 and load <= cores - 1
 
 
 class FigureProcess:

@@ -230,3 +230,15 @@ def test_a_run_killed_outright_leaves_its_figure_process_to_end_by_itself(tmp_pa
     while _alive(child) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not _alive(child), "the figure process outlived the run killed outright"
+
+
+def test_by_default_the_figure_process_is_started_only_with_a_core_free(monkeypatch):
+    from problems.granular.app import figure_process as fp
+
+    monkeypatch.delenv(fp.ENVIRONMENT, raising=False)
+    assert fp.enabled(cores=2, load=0.4) and fp.enabled(cores=8, load=6.9)
+    assert not fp.enabled(cores=2, load=1.2) and not fp.enabled(cores=1, load=0.0)
+    monkeypatch.setenv(fp.ENVIRONMENT, "1")
+    assert fp.enabled(cores=2, load=5.0)
+    monkeypatch.setenv(fp.ENVIRONMENT, "0")
+    assert not fp.enabled(cores=8, load=0.0)
