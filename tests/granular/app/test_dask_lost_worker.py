@@ -93,9 +93,11 @@ def test_a_run_that_kills_its_dask_worker_is_retried_and_the_others_finish(clust
     # that died holding it queued)
     deaths = (tmp_path / "died_1").read_text().splitlines()
     assert allowed + 1 + 1 <= len(deaths) <= 2 * (allowed + 1)
-    # the run that died once answered on the scheduler's own retry: one submission
+    # the run that died once answered: on the scheduler's own retry (one
+    # submission), or, when deaths of the killer's worker counted against it
+    # too while it was queued there (KilledWorker), on run_all's retry
     once = outcomes[3]
-    assert once.attempts == 1 and not once.lost
+    assert once.status == "done" and once.attempts in (1, 2) and not once.lost
     assert len((tmp_path / "died_3").read_text().splitlines()) == 1
     # and the nannies restarted the workers that died
     assert workers_back(cluster.scheduler_address, 2) == 2

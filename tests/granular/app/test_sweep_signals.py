@@ -13,6 +13,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[3]
+#: Twelve angles of about half a second each: a signal that lands a few
+#: seconds after the first angle's line (a loaded machine) still finds
+#: angles not handed out.
+ANGLES = tuple(f"{26 + 0.5 * k:g}" for k in range(12))
 
 
 def test_sigterm_with_an_idle_run_process_ends_the_sweep_and_keeps_its_files(tmp_path):
@@ -21,13 +25,13 @@ def test_sigterm_with_an_idle_run_process_ends_the_sweep_and_keeps_its_files(tmp
     err_path = tmp_path / "err.txt"
     with open(err_path, "w") as err:
         proc = subprocess.Popen([sys.executable, "-m", "problems.granular.cli", "sweep",
-                                 "--angles", "26", "27", "28", "29", "30", "31", "--grid",
+                                 "--angles", *ANGLES, "--grid",
                                  "8x40", "--t-end", "2000", "--jobs", "2", "--no-plots",
                                  "--out", "s"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                                 stderr=err, text=True)
         # wait for the first angle to finish: its process is then between angles
         deadline = time.monotonic() + 600
-        while "angle 1/6" not in err_path.read_text() and time.monotonic() < deadline:
+        while f"angle 1/{len(ANGLES)}" not in err_path.read_text() and time.monotonic() < deadline:
             assert proc.poll() is None, err_path.read_text()
             time.sleep(0.2)
         proc.send_signal(signal.SIGTERM)
@@ -41,10 +45,10 @@ def test_sigterm_with_an_idle_run_process_ends_the_sweep_and_keeps_its_files(tmp
     states = [r["state"] for r in rows]
     # the angle reported first as done is whichever finished first (not
     # necessarily the first listed): that one is finished in the summary
-    first = re.search(r"angle 1/6 ([0-9.]+) deg: (\w+)", err_path.read_text())
+    first = re.search(rf"angle 1/{len(ANGLES)} ([0-9.]+) deg: (\w+)", err_path.read_text())
     assert first and first.group(2) == "finished", err_path.read_text()
     by_angle = {float(r["angle_deg"]): r["state"] for r in rows}
-    assert len(rows) == 6 and by_angle[float(first.group(1))] == "finished", states
+    assert len(rows) == len(ANGLES) and by_angle[float(first.group(1))] == "finished", states
     # the angles handed out after the signal were not run
     assert "not run" in states, states
     assert set(states) <= {"finished", "interrupted", "not run"}, states
