@@ -20,6 +20,21 @@ def _strict_floats():
         yield
 
 
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """A dask ``LocalCluster`` of two worker processes of one thread each (a
+    run redirects its process's output into its solver.log), closed at the
+    end of the module."""
+    import distributed
+
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
 def fit_order(h, err) -> float:
     """Least-squares slope of log(err) against log(h)."""
     return float(np.polyfit(np.log(h), np.log(err), 1)[0])

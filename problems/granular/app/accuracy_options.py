@@ -25,6 +25,18 @@ MEASURED_AT = {"width": "--width", "depth": "--depth", "delta": "--delta", "eps"
 T_END_MAX = 200.0
 
 
+def first_chosen_given(config, skip=()) -> str | None:
+    """The first input of :data:`CHOSEN` (but those in ``skip``) that
+    ``config`` was given, or ``None``.  A scene's grid = "auto" is the
+    default grid, the one the error model chooses from: not given."""
+    for dest in CHOSEN:
+        if dest in skip:
+            continue
+        if dest in config.given and not (dest == "grid" and config.numerics.grid is None):
+            return dest
+    return None
+
+
 def scene_difference(config, skip=()) -> str | None:
     """The first input of :data:`MEASURED_AT` (but those in ``skip``) whose
     value in ``config`` is not the default scene's, or ``None``."""
@@ -52,11 +64,10 @@ def choose_for_target(config, name) -> error_model.Choice:
     flag = name("target_error", "--target-error")
     if not (isinstance(target, (int, float)) and math.isfinite(target) and 0 < target < 1):
         raise InputError(f"{flag} = {target!r} is invalid: allowed 0 < E < 1 (a relative error)")
-    for dest, other in CHOSEN.items():
-        # a scene's grid = "auto" is the default grid: the one the model chooses from
-        if dest in config.given and not (dest == "grid" and config.numerics.grid is None):
-            raise InputError(f"{flag} chooses the grid and the tolerances itself: allowed "
-                             f"without {name(dest, other)}")
+    dest = first_chosen_given(config)
+    if dest is not None:
+        raise InputError(f"{flag} chooses the grid and the tolerances itself: allowed "
+                         f"without {name(dest, CHOSEN[dest])}")
     backend = config.numerics.backend
     if backend != "ida":
         raise InputError(f"{flag}: the error model is IDA's: allowed {name('backend', '--backend')} "

@@ -25,7 +25,8 @@ import numpy as np
 
 from ..app import error_model
 from ..app.converged_table import ERROR_FROM
-from ..app.accuracy_options import CHOSEN, MEASURED_AT, T_END_MAX, scene_difference
+from ..app.accuracy_options import (CHOSEN, MEASURED_AT, T_END_MAX, first_chosen_given,
+                                      scene_difference)
 
 #: The predicted distance to the PDE (space error + the converged solution's
 #: uncertainty) must be at most this fraction of every point's sigma; with
@@ -39,11 +40,9 @@ def not_covered(config, data, names) -> str | None:
     ``config``: the fit's base :class:`~..app.config.RunConfig` (before the
     grid is chosen); ``names``: the fitted parameters (free to differ from
     the scene's defaults)."""
-    for dest, flag in CHOSEN.items():
-        if dest in ("rtol", "atol"):
-            continue
-        if dest in config.given and not (dest == "grid" and config.numerics.grid is None):
-            return f"the grid is given ({flag})"
+    dest = first_chosen_given(config, skip=("rtol", "atol"))   # the fit chooses its rtol
+    if dest is not None:
+        return f"the grid is given ({CHOSEN[dest]})"
     dest = scene_difference(config, skip=set(names))
     if dest is not None:
         return (f"the error model is measured on the default scene; {MEASURED_AT[dest]} "

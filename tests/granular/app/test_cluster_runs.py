@@ -82,20 +82,6 @@ def local(tmp_path_factory):
     return ensemble, sweep, folder
 
 
-@pytest.fixture(scope="module")
-def dask_cluster():
-    """Two worker processes of one thread (a run redirects its process's
-    output into its solver.log)."""
-    import distributed
-
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
-    try:
-        yield cluster
-    finally:
-        cluster.close()
-
-
 def test_dask_gives_the_local_pool_numbers(local, dask_cluster, tmp_path):
     address = f"dask:{dask_cluster.scheduler_address}"
     cli(ENSEMBLE + ["--executor", address, "--out", "e"], tmp_path)

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 
+from .ensemble_folders import finished_members
+
 ROOT = Path(__file__).resolve().parents[3]
 #: Four members of a second or two each (20 x 100 cells to t = 3000), one at a time.
 SLOW = ["--vary", "mu_w=0.2:0.3", "--samples", "4", "--angle", "28", "--grid", "20x100",
@@ -46,17 +48,6 @@ def contents(folder: Path) -> dict:
     """Every file below ``folder``, by its relative path, with its bytes."""
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
             if p.is_file()}
-
-
-def finished_members(out: Path) -> list[str]:
-    found = []
-    for record in sorted(out.glob("member_*/run.json")):
-        try:
-            if json.loads(record.read_text()).get("state") == "finished":
-                found.append(record.parent.name)
-        except ValueError:          # being replaced
-            pass
-    return found
 
 
 def set_state(run_json: Path, state: str, message: str = "") -> None:

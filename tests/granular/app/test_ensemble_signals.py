@@ -18,23 +18,14 @@ from pathlib import Path
 
 import pytest
 
+from .ensemble_folders import finished_members
+
 ROOT = Path(__file__).resolve().parents[3]
 #: Six members of some seconds each (a 30 x 150 grid to t = 3000 or the steady
 #: state), two at a time.
 ENSEMBLE = ["ensemble", "--vary", "mu_w=0.2:0.3", "--samples", "6", "--angle", "28",
             "--grid", "30x150", "--t-end", "3000", "--jobs", "2",
             "--out", "e"]
-
-
-def finished_members(out: Path) -> list[str]:
-    found = []
-    for record in sorted(out.glob("member_*/run.json")):
-        try:
-            if json.loads(record.read_text()).get("state") == "finished":
-                found.append(record.parent.name)
-        except ValueError:          # being replaced
-            pass
-    return found
 
 
 @pytest.mark.parametrize("signum, to_group, status, words", [

@@ -9,8 +9,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from problems.granular.model import kernels
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -30,8 +28,8 @@ print(json.dumps({"before": before, "after": count()}))
 """
 
 
-@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 def test_a_run_loads_no_kernel_after_the_loading_step():
+    assert kernels.AVAILABLE, "numba is a dependency: the kernels are compiled by it"
     done = subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, capture_output=True,
                           text=True, timeout=300, env={"PYTHONPATH": str(ROOT),
                                                        "PATH": "/usr/bin:/bin",

@@ -37,20 +37,6 @@ def data(tmp_path_factory) -> Path:
     return path
 
 
-@pytest.fixture(scope="module")
-def dask_cluster():
-    """Two worker processes of one thread each (a run redirects its process's
-    output into its solver.log), closed at the end."""
-    import distributed
-
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
-    try:
-        yield cluster
-    finally:
-        cluster.close()
-
-
 def test_a_fit_on_a_dask_cluster_equals_the_local_pools_bit_for_bit(data, dask_cluster,
                                                                     tmp_path):
     local = fit(data, tmp_path / "local", "--executor", "local:2")
