@@ -14,7 +14,7 @@ __all__ = ["run", "ensemble", "fit", "RunResult", "RunConfig", "InputError", "Gr
 
 
 def __getattr__(name):
-    # The systems import numba and scipy (0.4 s); loaded when first used, so
+    # The systems import scipy (0.3 s); loaded when first used, so
     # that the command line answers a bad input without waiting for them.
     if name in ("ChannelParams", "ParameterError"):
         from .model import params

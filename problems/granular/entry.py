@@ -26,8 +26,8 @@ _TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP", "SI
                      if hasattr(signal, name))
 
 
-#: Set once SIGTERM came: an exception raised inside compiled code (numba)
-#: reaches Python as a SystemError wrapping it, which still means "terminated".
+#: Set once SIGTERM came: an exception raised inside compiled code (the solver
+#: library calling back into Python) reaches Python as a SystemError wrapping it, which still means "terminated".
 _SIGTERM_RECEIVED = []
 #: Set once a signal unwound the command outside a run's own handling.
 _UNWOUND = []

@@ -232,7 +232,7 @@ def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=
     times = np.unique(np.concatenate([times, stops,
                                       stop_outputs(params, inc, theta, float(times[-1]))]))
     bar = Progress(float(times[-1]), f"theta={params.angle_deg:g}", progress)
-    _load_before_solve(n.backend)
+    _import_backend_library(n.backend)
     stopper = mol.SteadyStop(("Vs", "Q"), o.stop_steady, o.steady_window) \
         if o.stop_steady is not None else None
     try:
@@ -271,24 +271,15 @@ def run(config: RunConfig | ChannelParams, *, progress: bool = False, observers=
 _BACKEND_LIBRARY = {"ida": "sksundae", "cvode": "sksundae"}
 
 
-def _load_before_solve(backend: str) -> None:
-    """The backend's library imported, and the three compiled kernels
-    loaded from numba's cache (each at its first call: 0.2 s for the first,
-    20-30 ms for each other), before the solve: the solve's ``wall_time``
-    in ``run.json`` is then the integration's own, as in a process that has
-    solved before.  The calls are the solve's own functions with its
-    argument types (a kernel is loaded per type signature)."""
+def _import_backend_library(backend: str) -> None:
+    """The backend's library imported before the solve, so that the solve's
+    ``wall_time`` in ``run.json`` is the integration's own, as in a process
+    that has solved before.  (The model's kernels are compiled at install
+    time and came with the model's import.)"""
     import importlib
-
-    from ..model import kernels, rheology
 
     if backend in _BACKEND_LIBRARY:
         importlib.import_module(_BACKEND_LIBRARY[backend])
-    if kernels.AVAILABLE:
-        one = np.ones(1)
-        kernels.face_stress(one, one, one, 0.5, 0.6, 0.3, 1e-3)
-        rheology.shear_stress(one, one, one, 0.5, 0.6, 0.3, 1e-3)
-        rheology.wall_face_velocity(one, one, one, one, 0.25, 1e-3, 0.0, (0.5, 0.6, 0.3, 1e-3))
 
 
 def _answer_no_flow(params: ChannelParams, system, times, observers) -> RunResult:

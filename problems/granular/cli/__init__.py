@@ -51,7 +51,7 @@ def _attach_petsc_value(argv: list[str]) -> list[str]:
 
 def _handler(command: str):
     """The subcommand's function ``(args, command) -> exit status``, imported
-    when it runs (the studies load numba and scipy, which a bad input need
+    when it runs (the studies load scipy and the solver library, which a bad input need
     not wait for)."""
     if command == "run":
         from .run import run_command as handler

@@ -1,4 +1,4 @@
-"""The compiled kernels: numba present, the linear solvers of a run, the frontier depth
+"""The compiled kernels against a Python reading, the linear solvers of a run, the frontier depth
 (the rheology and the wall Newton themselves: test_rheology.py)."""
 from __future__ import annotations
 
@@ -7,12 +7,6 @@ import pytest
 
 from problems.granular.model import kernels
 from problems.granular.model.params import ChannelParams
-
-
-def test_numba_is_installed_so_the_compiled_kernels_run():
-    """numba is a dependency: without it the kernels would silently fall back
-    to plain Python and every run would be slow.  Fail, never skip."""
-    assert kernels.AVAILABLE, "numba is not importable: install the project's dependencies"
 
 
 # ------------------------------------------------ band and sparse LU
