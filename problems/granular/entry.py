@@ -65,6 +65,32 @@ def _terminated_words(signum: int) -> str:
 BLAS_THREADS = "1"
 
 
+def program() -> None:
+    """The ``granular-flow`` command (and ``python -m problems.granular.cli``):
+    :func:`entry`, then the process ends with its status.
+
+    Every file of the command is closed by then, so the interpreter's
+    teardown of its modules (numpy, scipy, xarray: 0.1-0.3 s on a 2-core
+    machine, longer than some commands' own work) is skipped: the exit
+    handlers run and the standard streams are flushed, then the process
+    ends.  Under MPI (mpi4py finalises MPI in that teardown) or with another
+    thread still alive (the teardown would wait for it) the interpreter ends
+    as usual."""
+    import atexit
+    import os
+
+    status = entry()
+    if "mpi4py" in sys.modules or threading.active_count() > 1:
+        sys.exit(status)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):       # a closed pipe: nothing more can be said
+            pass
+    os._exit(status if isinstance(status, int) else 1)
+
+
 def entry(argv=None) -> int:
     """:func:`_entry`; under ``mpiexec -n N`` the ranks then agree on the
     exit status (:mod:`.app.ranks`), and only rank 0 speaks."""
@@ -108,6 +134,21 @@ def _entry(argv=None) -> int:
             signal.signal(s, _terminated)
         if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
             signal.signal(signal.SIGINT, _interrupted)
+    from .app.figure_process import ahead
+    from .app.ranks import mpi_launch
+
+    # started before the program's imports, which matplotlib's then overlaps
+    figure_process = ahead(argv, mpi_launch()[1])
+    try:
+        return _commands(argv, figure_process)
+    finally:
+        if figure_process is not None:
+            figure_process.close()
+
+
+def _commands(argv: list[str], figure_process) -> int:
+    """:func:`_entry` once its signals are set and the figure process is
+    started (or ``None``)."""
     try:
         import mol
 
@@ -124,7 +165,7 @@ def _entry(argv=None) -> int:
     debug = "--debug" in argv
 
     try:
-        return main(argv)
+        return main(argv, figure_process=figure_process)
     except RanksStopped:
         raise
     except _Terminated as exc:

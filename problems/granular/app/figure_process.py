@@ -94,6 +94,24 @@ def enabled(cores: int | None = None, load: float | None = None) -> bool:
     return cores >= 2 and load <= cores - 1
 
 
+def ahead(argv: list[str], launched_ranks: int) -> "FigureProcess | None":
+    """The figure process started before the command line is parsed (the
+    parser's import takes the solver's toolkit with it, 0.3-0.4 s on a
+    2-core machine, which matplotlib's import then overlaps), when its words
+    ``argv`` are those of ``run`` and leave figures likely: no
+    ``--no-plots``, no ``--formats`` (which may leave out csv), no help, one
+    process (``launched_ranks``).  Only a guess: the run uses it if its
+    checked configuration draws figures in a single process (a scene file
+    may still turn them off), and stops it otherwise; a command that ends
+    before its run (a bad input, ``--help``) stops it too."""
+    if not argv or argv[0] != "run" or launched_ranks > 1:
+        return None
+    if any(w == "--no-plots" or w.startswith("--formats") or w in ("-h", "--help")
+           for w in argv[1:]):
+        return None
+    return FigureProcess.start()
+
+
 class FigureProcess:
     """The run's side of the figure process: started as the run starts,
     handed the series once the solve has ended, and stopped on every way
