@@ -134,21 +134,29 @@ def _entry(argv=None) -> int:
             signal.signal(s, _terminated)
         if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
             signal.signal(signal.SIGINT, _interrupted)
-    from .app.figure_process import ahead
-    from .app.ranks import mpi_launch
-
-    # started before the program's imports, which matplotlib's then overlaps
-    figure_process = ahead(argv, mpi_launch()[1])
     try:
-        return _commands(argv, figure_process)
+        from .app.figure_process import ahead, take_ahead
+        from .app.ranks import mpi_launch
+
+        # started before the program's imports, which matplotlib's then overlaps
+        figure_process = ahead(argv, mpi_launch()[1])
+    except _Terminated as exc:              # nothing started yet (a process started just
+        print(_terminated_words(exc.signum), file=sys.stderr)   # before ends at its input's end)
+        return 128 + int(exc.signum)
+    except KeyboardInterrupt:
+        print("granular-flow: interrupted", file=sys.stderr)
+        return 130
+    try:
+        return _commands(argv)
     finally:
-        if figure_process is not None:
+        if figure_process is not None:          # stopped however the command ended
+            take_ahead()
             figure_process.close()
 
 
-def _commands(argv: list[str], figure_process) -> int:
-    """:func:`_entry` once its signals are set and the figure process is
-    started (or ``None``)."""
+def _commands(argv: list[str]) -> int:
+    """:func:`_entry` once its signals are set and the figure process, if
+    any, is started."""
     try:
         import mol
 
@@ -165,7 +173,7 @@ def _commands(argv: list[str], figure_process) -> int:
     debug = "--debug" in argv
 
     try:
-        return main(argv, figure_process=figure_process)
+        return main(argv)
     except RanksStopped:
         raise
     except _Terminated as exc:

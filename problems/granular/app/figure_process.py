@@ -103,13 +103,27 @@ def ahead(argv: list[str], launched_ranks: int) -> "FigureProcess | None":
     process (``launched_ranks``).  Only a guess: the run uses it if its
     checked configuration draws figures in a single process (a scene file
     may still turn them off), and stops it otherwise; a command that ends
-    before its run (a bad input, ``--help``) stops it too."""
+    before its run (a bad input, ``--help``) stops it too.  The first run
+    of the program takes it (:func:`take_ahead`)."""
     if not argv or argv[0] != "run" or launched_ranks > 1:
         return None
     if any(w == "--no-plots" or w.startswith("--formats") or w in ("-h", "--help")
            for w in argv[1:]):
         return None
-    return FigureProcess.start()
+    started = FigureProcess.start()
+    if started is not None:
+        _AHEAD.append(started)
+    return started
+
+
+#: The process :func:`ahead` started, until a run takes it.
+_AHEAD: list = []
+
+
+def take_ahead() -> "FigureProcess | None":
+    """The process started ahead of the program's imports, for the first
+    run that asks (``None`` for any other, and when none was started)."""
+    return _AHEAD.pop() if _AHEAD else None
 
 
 class FigureProcess:

@@ -142,7 +142,7 @@ class Outcome:
 
 
 def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
-            progress: bool, on_result=None, comm=None, figure_process=None) -> Outcome:
+            progress: bool, on_result=None, comm=None) -> Outcome:
     """Run one checked configuration (``accuracy``: the --target-error
     choice, or ``None``), streaming its outputs into ``out`` (a folder
     claimed by the caller).  ``on_result(result, writer)``, if given, is
@@ -152,14 +152,15 @@ def run_one(config: RunConfig, accuracy, out: Path | None, command: list[str],
     A run that draws figures in a single process starts the figure process
     (:mod:`.figure_process`) first, before the solver's imports, and hands
     it the series at the end; it is stopped on every way out of the run.
-    ``figure_process``: one the caller started earlier (:func:`.figure_process.ahead`),
-    used if this run draws figures in a single process, else stopped."""
-    aside = figure_process
+    The program may have started it before its own imports
+    (:func:`.figure_process.ahead`): the run then takes that one, or stops
+    it if the run draws no figures in a single process."""
+    from .figure_process import FigureProcess, take_ahead
+
+    aside = take_ahead()
     if (config.output.plots and "csv" in config.output.formats and out is not None
             and (comm is None or comm.Get_size() == 1)):
         if aside is None:
-            from .figure_process import FigureProcess
-
             aside = FigureProcess.start()
     elif aside is not None:
         aside.close()

@@ -76,10 +76,7 @@ def _handler(command: str):
     return handler
 
 
-def main(argv=None, figure_process=None) -> int:
-    """The program's commands; ``figure_process``: one started before the
-    program's imports (:func:`..app.figure_process.ahead`), which ``run``
-    finds as ``args.figure_process`` (the caller stops it)."""
+def main(argv=None) -> int:
     from .arguments import build_parser
 
     parser = build_parser()
@@ -95,7 +92,6 @@ def main(argv=None, figure_process=None) -> int:
         from ..app.ranks import run_alone
 
         run_alone()
-    args.figure_process = figure_process
     why = refusal(args.command)
     if why is not None:
         return _refuse_many_ranks(why)

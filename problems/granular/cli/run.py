@@ -64,8 +64,7 @@ def run_command(args, command: list[str]) -> int:
             with SolverLog(folder.path, petsc=[config.numerics.petsc]):
                 outcome = run_one(config, checked.accuracy, folder.path, command,
                                   progress=not args.quiet and sys.stderr.isatty(),
-                                  comm=ranks.world(),
-                                  figure_process=getattr(args, "figure_process", None))
+                                  comm=ranks.world())
         except KeyboardInterrupt as exc:
             aborted = exc
     if aborted is not None:
