@@ -29,12 +29,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def timed(tree: Path, args: list[str], env: dict) -> tuple[float, float]:
-    """Wall and CPU seconds of the command run from ``tree``."""
+def timed(tree: Path, args: list[str], env: dict, cwd: Path) -> tuple[float, float]:
+    """Wall and CPU seconds of the command run from ``tree``, in ``cwd`` (not
+    a source tree: ``python -m`` puts its working directory first on the path)."""
     env = {**os.environ, **env, "PYTHONPATH": str(tree)}
     start = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "problems.granular.cli", *args], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                            cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - start
     err = proc.stderr.read().decode()
@@ -65,7 +66,8 @@ def main() -> None:
             order = labels[r % len(labels):] + labels[:r % len(labels)]
             for k in order:
                 out = Path(tmp) / f"{k}-{r}"
-                wall, cpu = timed(Path(trees[k]), command + ["--out", str(out)], env)
+                wall, cpu = timed(Path(trees[k]).resolve(), command + ["--out", str(out)], env,
+                                  Path(tmp))
                 times[k].append((wall, cpu))
                 print(f"repeat {r}: load {load:.2f} {k}: wall {wall:.3f} s, CPU {cpu:.3f} s",
                       flush=True)

@@ -1,0 +1,76 @@
+"""The command ends without the interpreter's teardown of its modules
+(problems.granular.entry.program), and loses nothing by it: its exit status,
+what it printed (buffered, not yet flushed), what the exit handlers write;
+with another thread still working it waits for it as the interpreter would;
+a run's files are all there and whole."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+DRIVER = """
+import atexit, sys, threading, time
+from pathlib import Path
+import problems.granular.entry as entry_module
+out = Path(sys.argv[1])
+def command():
+    sys.stdout.write("said, not flushed")      # a pipe: block-buffered
+    atexit.register(lambda: (out / "at_exit").write_text("ran"))
+    if sys.argv[2] == "thread":
+        def late():
+            time.sleep(0.5)
+            (out / "thread").write_text("finished")
+        threading.Thread(target=late).start()
+    return 3
+entry_module.entry = command
+entry_module.program()
+"""
+
+
+def _drive(tmp_path, mode):
+    return subprocess.run([sys.executable, "-c", DRIVER, str(tmp_path), mode], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_the_status_the_output_and_the_exit_handlers_survive_the_quick_end(tmp_path):
+    done = _drive(tmp_path, "alone")
+    assert done.returncode == 3, done.stderr
+    assert done.stdout == "said, not flushed"
+    assert (tmp_path / "at_exit").read_text() == "ran"
+
+
+def test_a_thread_still_working_is_waited_for(tmp_path):
+    done = _drive(tmp_path, "thread")
+    assert done.returncode == 3, done.stderr
+    assert (tmp_path / "thread").read_text() == "finished"
+    assert (tmp_path / "at_exit").read_text() == "ran"
+
+
+def test_a_run_ended_this_way_has_every_file_whole(tmp_path):
+    out = tmp_path / "run"
+    done = subprocess.run([sys.executable, "-m", "problems.granular.cli", "run", "--angle",
+                           "28", "--t-end", "2", "--quiet", "--out", str(out)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin",
+                               "MPLBACKEND": "Agg", "GRANULAR_FLOW_FIGURE_PROCESS": "1"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    record = json.loads((out / "run.json").read_text())
+    assert record["state"] == "finished"
+    for name in ("run.json", "scene.toml", "timeseries.csv", "profiles.csv", "profiles.npz",
+                 "units.csv", "summary.png", "run.nc"):
+        assert name in record["files"] and (out / name).stat().st_size > 0, name
+    import numpy as np
+    import netCDF4
+
+    with np.load(out / "profiles.npz") as npz:
+        t = npz["t"]
+    assert t[-1] == 2.0
+    with netCDF4.Dataset(out / "run.nc") as ds:          # time in seconds there
+        assert ds["time"].size == t.size
+    assert (out / "summary.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = (out / "timeseries.csv").read_text().splitlines()
+    assert float(rows[-1].split(",")[0]) == 2.0
