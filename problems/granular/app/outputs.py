@@ -91,6 +91,7 @@ class RunWriter:
         self.stopped_at: float | None = None
         self._files: list = []
         self._series = self._profiles = None
+        self._depth_rows: list[str] | None = None
         #: The end files written so far (names in the folder), as :meth:`close` goes.
         self.end_written: list[str] = []
         #: Files the caller writes after the final ``run.json`` (the figures):
@@ -149,15 +150,19 @@ class RunWriter:
             self._series[0].rows([[_fmt(t)] + [_fmt(obs[k]) for k in SCALARS
                                                if k in self.names]])
         if self._profiles is not None:
-            cols = [obs[k] for k in PROFILES if k in self.names]
-            z = self.system.grid.z_centres
+            cols = [np.asarray(obs[k], dtype=float) for k in PROFILES if k in self.names]
+            if self._depth_rows is None:
+                # each row's depth part, formatted once: only the profiles
+                # change from one output to the next
+                fields = ",".join(["%.10g"] * len(cols))
+                self._depth_rows = [f",{_fmt(z)},{fields}\r\n"
+                                    for z in self.system.grid.z_centres]
             # one row per depth, as _fmt formats, in ONE printf for the
             # whole block (these rows are most of a run's CSV cost; one
             # format per row took 2.3 times as long)
-            block = np.column_stack([np.full(z.size, float(t)), z,
-                                     *(np.asarray(c, dtype=float) for c in cols)])
-            line = ",".join(["%.10g"] * block.shape[1]) + "\r\n"
-            self._profiles[0].text((line * block.shape[0]) % tuple(block.ravel().tolist()))
+            stamp = _fmt(t)
+            block = "".join([stamp + row for row in self._depth_rows])
+            self._profiles[0].text(block % tuple(np.column_stack(cols).ravel().tolist()))
         if self.wants_state(t) and u.size == self.system.grid.n:
             g = self.system.grid
             self.field_t.append(float(t))

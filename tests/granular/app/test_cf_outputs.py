@@ -160,3 +160,22 @@ def test_no_commit_is_named_without_git_or_outside_a_checkout(monkeypatch, tmp_p
     finally:
         monkeypatch.undo()
         provenance.git_commit.cache_clear()
+
+
+def test_profiles_csv_holds_the_profiles_of_profiles_npz_row_by_row(one_run):
+    """One row per output time and depth, time outer, depth inner, each value
+    to 10 significant digits of the npz's (the depth part of the rows is
+    formatted once, the profiles at each output)."""
+    import numpy as np
+
+    with np.load(one_run / "profiles.npz") as npz:
+        t, z, wall, centre = (npz[k] for k in ("t", "z", "V_wall", "V_centre"))
+    with open(one_run / "profiles.csv", newline="") as fh:
+        reader = csv.reader(fh)
+        assert next(reader) == ["t", "z", "V_wall", "V_centre"]
+        table = np.array([[float(x) for x in row] for row in reader])
+    assert table.shape == (t.size * z.size, 4)
+    expected = np.column_stack([np.repeat(t, z.size), np.tile(z, t.size), wall.ravel(),
+                                centre.ravel()])
+    np.testing.assert_allclose(table, expected, rtol=1e-9, atol=0)
+    assert open(one_run / "profiles.csv", newline="").read().count("\r\n") == table.shape[0] + 1
