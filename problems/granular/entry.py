@@ -73,22 +73,36 @@ def program() -> None:
     teardown of its modules (numpy, scipy, xarray: 0.1-0.3 s on a 2-core
     machine, longer than some commands' own work) is skipped: the exit
     handlers run and the standard streams are flushed, then the process
-    ends.  Under MPI (mpi4py finalises MPI in that teardown) or with another
+    ends (with status 2 if what it printed could not be written: a full disk).  Under MPI (mpi4py finalises MPI in that teardown) or with another
     thread still alive (the teardown would wait for it) the interpreter ends
     as usual."""
     import atexit
+    import errno
     import os
 
     status = entry()
     if "mpi4py" in sys.modules or threading.active_count() > 1:
         sys.exit(status)
+    status = status if isinstance(status, int) else 1
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
-        except (OSError, ValueError):       # a closed pipe: nothing more can be said
+        except ValueError:                  # closed: nothing more can be said
             pass
-    os._exit(status if isinstance(status, int) else 1)
+        except OSError as exc:
+            if exc.errno == errno.EPIPE:    # a closed pipe: nobody reads any more
+                continue
+            # what the command printed is lost (a full disk): not a success
+            # (exit status 2, as for any disk error)
+            try:
+                print(f"granular-flow: {exc.strerror or exc} (standard "
+                      f"{'output' if stream is sys.stdout else 'error'})", file=sys.stderr,
+                      flush=True)
+            except (OSError, ValueError):
+                pass
+            status = status or 2
+    os._exit(status)
 
 
 def entry(argv=None) -> int:

@@ -6,9 +6,12 @@ a run's files are all there and whole."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -25,7 +28,7 @@ def command():
             time.sleep(0.5)
             (out / "thread").write_text("finished")
         threading.Thread(target=late).start()
-    return 3
+    return 0 if sys.argv[2] == "zero" else 3
 entry_module.entry = command
 entry_module.program()
 """
@@ -74,3 +77,17 @@ def test_a_run_ended_this_way_has_every_file_whole(tmp_path):
     assert (out / "summary.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = (out / "timeseries.csv").read_text().splitlines()
     assert float(rows[-1].split(",")[0]) == 2.0
+
+
+FULL = "/dev/full"         # every write to it fails with ENOSPC
+
+
+@pytest.mark.skipif(not os.path.exists(FULL), reason="no full device to write to")
+def test_output_that_cannot_be_written_is_an_error_not_a_success(tmp_path):
+    with open(FULL, "w") as full:
+        done = subprocess.run([sys.executable, "-c", DRIVER, str(tmp_path), "zero"], cwd=ROOT,
+                              stdout=full, stderr=subprocess.PIPE, text=True, timeout=120,
+                              env={**os.environ, "PYTHONUNBUFFERED": ""})
+    assert done.returncode == 2, done.stderr
+    assert "granular-flow: " in done.stderr and "standard output" in done.stderr
+    assert "Traceback" not in done.stderr
