@@ -81,7 +81,10 @@ def program() -> None:
     import os
 
     status = entry()
-    if "mpi4py" in sys.modules or threading.active_count() > 1:
+    # a daemon thread (tqdm's monitor) is not waited for by the interpreter either
+    working = [t for t in threading.enumerate()
+               if t is not threading.main_thread() and not t.daemon and t.is_alive()]
+    if "mpi4py" in sys.modules or working:
         sys.exit(status)
     status = status if isinstance(status, int) else 1
     atexit._run_exitfuncs()

@@ -91,3 +91,22 @@ def test_output_that_cannot_be_written_is_an_error_not_a_success(tmp_path):
     assert done.returncode == 2, done.stderr
     assert "granular-flow: " in done.stderr and "standard output" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+DAEMON = """
+import sys, threading, time
+import problems.granular.entry as entry_module
+entry_module.entry = lambda: 0
+threading.Thread(target=time.sleep, args=(3600,), daemon=True).start()  # as tqdm's monitor
+try:
+    entry_module.program()
+except SystemExit:
+    print("ended by the interpreter")
+"""
+
+
+def test_a_daemon_thread_does_not_keep_the_quick_end_away():
+    done = subprocess.run([sys.executable, "-c", DAEMON], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == ""
