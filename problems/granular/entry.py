@@ -73,9 +73,10 @@ def program() -> None:
     teardown of its modules (numpy, scipy, xarray: 0.1-0.3 s on a 2-core
     machine, longer than some commands' own work) is skipped: the exit
     handlers run and the standard streams are flushed, then the process
-    ends (with status 2 if what it printed could not be written: a full disk).  Under MPI (mpi4py finalises MPI in that teardown) or with another
-    thread still alive (the teardown would wait for it) the interpreter ends
-    as usual."""
+    ends (with status 2 if what it printed could not be written: a full
+    disk).  Under MPI (mpi4py finalises MPI in that teardown) or with a
+    thread still working (the teardown would wait for it; a daemon thread,
+    such as tqdm's monitor, it would not) the interpreter ends as usual."""
     import atexit
     import errno
     import os
