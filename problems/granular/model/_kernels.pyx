@@ -15,6 +15,15 @@ import numpy as np
 from libc.math cimport sqrt, copysign, fabs
 
 
+def _same_length(Py_ssize_t n, names, *arrays):
+    """Every per-face array as long as the first (the loops read them
+    unchecked): a ValueError naming the first that is not."""
+    for name, a in zip(names, arrays):
+        if a.shape[0] != n:
+            raise ValueError(f"{name} has {a.shape[0]} faces: allowed {n}, as many as the "
+                             f"first per-face argument")
+
+
 cdef inline void _viscosity(double gn, double t2, double a, double mu_s, double mu_2,
                             double *gr, double *m, double *dm_dgr) noexcept nogil:
     """``|gdot|_r = sqrt(gn^2 + t2)``, ``m = mu(I) / |gdot|_r`` and
@@ -31,6 +40,7 @@ cdef inline void _viscosity(double gn, double t2, double a, double mu_s, double 
 def face_stress(const double[:] gn, const double[:] gt, const double[:] P,
                 double mu_s, double mu_2, double I0, double delta):
     cdef Py_ssize_t n = gn.shape[0], j
+    _same_length(n, ("gt", "P"), gt, P)
     tau_arr = np.empty(n)
     cdef double[::1] tau = tau_arr
     cdef double d2 = delta * delta, gr, m, dm
@@ -44,6 +54,7 @@ def face_stress(const double[:] gn, const double[:] gt, const double[:] P,
 def face_stress_derivatives(const double[:] gn, const double[:] gt, const double[:] P,
                             double mu_s, double mu_2, double I0, double delta):
     cdef Py_ssize_t n = gn.shape[0], j
+    _same_length(n, ("gt", "P"), gt, P)
     tau_arr, dtn_arr, dtt_arr = np.empty(n), np.empty(n), np.empty(n)
     cdef double[::1] tau = tau_arr, dtn = dtn_arr, dtt = dtt_arr
     cdef double d2 = delta * delta, g, p, gr, m, dm
@@ -175,6 +186,9 @@ def wall_newton(const double[:] a1, const double[:] gt, const double[:] P, const
                 double I0, double delta, const double[:] guess, bint use_guess,
                 int max_iters):
     cdef Py_ssize_t m = a1.shape[0]
+    _same_length(m, ("gt", "P", "c", "source"), gt, P, c, source)
+    if use_guess:
+        _same_length(m, ("guess",), guess)
     out = [np.empty(m) for _ in range(6)]
     cdef double[::1] w = out[0], flux = out[1], d_a1 = out[2], d_gt = out[3]
     cdef double[::1] dw_a1 = out[4], dw_gt = out[5]

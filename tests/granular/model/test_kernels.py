@@ -104,3 +104,23 @@ def test_cvode_current_jacobian_takes_the_linear_solver_choice():
     assert "SuperLU" in runs["sparse"].info["linear_solver"]
     for key in ("Vs", "Q"):
         np.testing.assert_allclose(runs["band"][key], runs["sparse"][key], rtol=1e-6)
+
+
+@pytest.mark.parametrize("call, name", [
+    (lambda o, t: kernels.face_stress(o, t, o, 0.5, 0.6, 0.3, 1e-3), "gt"),
+    (lambda o, t: kernels.face_stress_derivatives(o, o, t, 0.5, 0.6, 0.3, 1e-3), "P"),
+    (lambda o, t: kernels.wall_newton(o, o, o, t, o, 0.25, 1e-3, 0.5, 0.6, 0.3, 1e-3, o,
+                                      False, 100), "c"),
+    (lambda o, t: kernels.wall_newton(o, o, o, o, o, 0.25, 1e-3, 0.5, 0.6, 0.3, 1e-3,
+                                      t[:0], True, 100), "guess")])
+def test_a_per_face_argument_of_another_length_is_refused_not_read_past_its_end(call, name):
+    """The compiled loops read their arrays unchecked: a shorter (or longer)
+    one is refused by name before they run."""
+    with pytest.raises(ValueError, match=f"^{name} has "):
+        call(np.ones(4), np.ones(3))
+
+
+def test_an_unused_guess_may_be_empty():
+    one = np.ones(2)
+    assert kernels.wall_newton(one, one, one, one, one * 0, 0.25, 1e-3, 0.5, 0.6, 0.3, 1e-3,
+                               np.ones(0), False, 100)[-1] == -1
