@@ -95,7 +95,9 @@ def program() -> None:
         except ValueError:                  # closed: nothing more can be said
             pass
         except OSError as exc:
-            if exc.errno == errno.EPIPE:    # a closed pipe: nobody reads any more
+            if exc.errno == errno.EPIPE or status != 0:
+                # a closed pipe (nobody reads any more), or a command that
+                # failed already and said why (its output may be what failed)
                 continue
             # what the command printed is lost (a full disk): not a success
             # (exit status 2, as for any disk error)
@@ -105,7 +107,7 @@ def program() -> None:
                       flush=True)
             except (OSError, ValueError):
                 pass
-            status = status or 2
+            status = 2
     os._exit(status)
 
 
@@ -142,7 +144,11 @@ def _entry(argv=None) -> int:
         # scipy: 0.6 s), in the words of the parser's own --version
         from problems import __version__
 
-        print(f"granular-flow {__version__}")
+        try:
+            print(f"granular-flow {__version__}", flush=True)
+        except OSError as exc:              # standard output that cannot be written
+            print(f"granular-flow: {exc.strerror or exc} (standard output)", file=sys.stderr)
+            return 2
         return 0
     if threading.current_thread() is threading.main_thread():
         # SIGTERM (and SIGHUP, ...) ends every command as Ctrl-C does, so that its folder's lock

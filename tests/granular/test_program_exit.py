@@ -110,3 +110,13 @@ def test_a_daemon_thread_does_not_keep_the_quick_end_away():
                           text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout == ""
+
+
+@pytest.mark.parametrize("unbuffered", ["", "1"])
+def test_a_version_that_cannot_be_written_is_said_without_a_traceback(unbuffered):
+    with open(FULL, "w") as full:
+        done = subprocess.run([sys.executable, "-m", "problems.granular.cli", "--version"],
+                              cwd=ROOT, stdout=full, stderr=subprocess.PIPE, text=True,
+                              timeout=120, env={**os.environ, "PYTHONUNBUFFERED": unbuffered})
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip() == "granular-flow: No space left on device (standard output)"
