@@ -27,7 +27,8 @@ _TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP", "SI
 
 
 #: Set once SIGTERM came: an exception raised inside compiled code (the solver
-#: library calling back into Python) reaches Python as a SystemError wrapping it, which still means "terminated".
+#: library calling back into Python) reaches Python as a SystemError wrapping
+#: it, which still means "terminated".
 _SIGTERM_RECEIVED = []
 #: Set once a signal unwound the command outside a run's own handling.
 _UNWOUND = []
@@ -88,6 +89,9 @@ def program() -> None:
     if "mpi4py" in sys.modules or working:
         sys.exit(status)
     status = status if isinstance(status, int) else 1
+    for s in _TERMINATING + (signal.SIGINT,):
+        # the command has ended with its status: a signal now changes nothing
+        signal.signal(s, signal.SIG_IGN)
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         try:
@@ -164,8 +168,10 @@ def _entry(argv=None) -> int:
 
         # started before the program's imports, which matplotlib's then overlaps
         figure_process = ahead(argv, mpi_launch()[1])
-    except _Terminated as exc:              # nothing started yet (a process started just
-        print(_terminated_words(exc.signum), file=sys.stderr)   # before ends at its input's end)
+    except _Terminated as exc:
+        # nothing started yet (a figure process started just before ends at
+        # the end of its input, when this process has gone)
+        print(_terminated_words(exc.signum), file=sys.stderr)
         return 128 + int(exc.signum)
     except KeyboardInterrupt:
         print("granular-flow: interrupted", file=sys.stderr)

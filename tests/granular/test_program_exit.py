@@ -120,3 +120,24 @@ def test_a_version_that_cannot_be_written_is_said_without_a_traceback(unbuffered
                               timeout=120, env={**os.environ, "PYTHONUNBUFFERED": unbuffered})
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip() == "granular-flow: No space left on device (standard output)"
+
+
+LATE_SIGNAL = """
+import atexit, os, signal, sys, time
+import problems.granular.entry as entry_module
+def command():
+    signal.signal(signal.SIGINT, signal.default_int_handler)      # as a run leaves it
+    atexit.register(lambda: (os.kill(os.getpid(), signal.SIGINT), time.sleep(0.2)))
+    return 3
+entry_module.entry = command
+entry_module.program()
+"""
+
+
+def test_a_signal_once_the_command_has_ended_changes_nothing():
+    """A Ctrl-C in the last moments (here: while the exit handlers run) is
+    neither a traceback nor another status: the command has ended."""
+    done = subprocess.run([sys.executable, "-c", LATE_SIGNAL], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 3, done.stderr
+    assert "Traceback" not in done.stderr and "KeyboardInterrupt" not in done.stderr
