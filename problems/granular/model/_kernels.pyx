@@ -197,3 +197,59 @@ def wall_newton(const double[:] a1, const double[:] gt, const double[:] P, const
         failed = _wall_newton(a1, gt, P, c, source, mu_w, eps, mu_s, mu_2, I0, delta, guess,
                               use_guess, max_iters, w, flux, d_a1, d_gt, dw_a1, dw_gt)
     return (*out, failed)
+
+
+cdef inline void _csr_times(const int[:] ptr, const int[:] idx, const double[:] val,
+                            const double[:] x, double[::1] y) noexcept nogil:
+    """``y = A x`` for the CSR matrix ``(ptr, idx, val)``, each row summed
+    from 0.0 in its stored order (as scipy's CSR product does)."""
+    cdef Py_ssize_t i, jj
+    cdef double s
+    for i in range(ptr.shape[0] - 1):
+        s = 0.0
+        for jj in range(ptr[i], ptr[i + 1]):
+            s = s + val[jj] * x[idx[jj]]
+        y[i] = s
+
+
+def channel_rhs(const double[:] u, gn_csr, gt_csr, d_csr, const double[:] P,
+                Py_ssize_t n_interior, const double[:] c, const double[:] source,
+                double mu_w, double eps, double mu_s, double mu_2, double I0, double delta,
+                int max_iters, double gravity, const double[:] body, double[::1] out):
+    """The channel's right-hand side in one pass, the same arithmetic in the
+    same order as its numpy reading ``gravity + D @ flux + body``: the
+    face gradients ``g_n = Gn u``, ``g_t = Gt u``; the stress on the first
+    ``n_interior`` faces; the wall Newton on the others (their ``g_n`` the
+    cells' part ``a1``); then the divergence.  ``*_csr``: ``(indptr,
+    indices, data)`` with int32 indices.  Returns -1, or the first wall face
+    whose Newton failed (``out`` is then undefined)."""
+    cdef const int[:] gp = gn_csr[0], gi = gn_csr[1], tp = gt_csr[0], ti = gt_csr[1]
+    cdef const int[:] dp = d_csr[0], di = d_csr[1]
+    cdef const double[:] gv = gn_csr[2], tv = gt_csr[2], dv = d_csr[2]
+    cdef Py_ssize_t faces = gp.shape[0] - 1, m = faces - n_interior, j, i, jj
+    if tp.shape[0] - 1 != faces or P.shape[0] != faces or dp.shape[0] - 1 != out.shape[0]:
+        raise ValueError("channel_rhs: the operators' shapes do not match")
+    _same_length(m, ("c", "source"), c, source)
+    _same_length(out.shape[0], ("body",), body)
+    gn_arr, gt_arr, flux_arr, rest = np.empty(faces), np.empty(faces), np.empty(faces), \
+        np.empty((5, m))
+    cdef double[::1] gn = gn_arr, gt = gt_arr, flux = flux_arr
+    cdef double[:, ::1] r = rest
+    cdef double d2 = delta * delta, gr, mm, dm, s
+    cdef Py_ssize_t failed
+    with nogil:
+        _csr_times(gp, gi, gv, u, gn)
+        _csr_times(tp, ti, tv, u, gt)
+        for j in range(n_interior):
+            _viscosity(gn[j], gt[j] * gt[j] + d2, I0 * sqrt(P[j]), mu_s, mu_2, &gr, &mm, &dm)
+            flux[j] = P[j] * mm * gn[j]
+        failed = _wall_newton(gn[n_interior:], gt[n_interior:], P[n_interior:], c, source,
+                              mu_w, eps, mu_s, mu_2, I0, delta, gn[n_interior:], False,
+                              max_iters, r[0], flux[n_interior:], r[1], r[2], r[3], r[4])
+        if failed < 0:
+            for i in range(out.shape[0]):
+                s = 0.0
+                for jj in range(dp[i], dp[i + 1]):
+                    s = s + dv[jj] * flux[di[jj]]
+                out[i] = (gravity + s) + body[i]
+    return failed

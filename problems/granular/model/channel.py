@@ -38,7 +38,26 @@ from .channel_operators import ChannelOperators, restrict, whole_channel
 from .channel_parameters import ParameterDerivatives
 from .params import ChannelParams, channel_grid
 from . import kernels
-from .rheology import shear_stress, wall_face_velocity
+from .rheology import WALL_NEWTON_MAX_ITERS, shear_stress, wall_face_velocity
+
+
+def _one_pass_operators(Gn, Gt, D, interior: slice, wall: slice, body):
+    """The operators as the one-pass right-hand side takes them (CSR arrays
+    with int32 indices, the body force per cell), or ``None`` where it does
+    not apply: faces other than the interior ones then the wall ones, in
+    that order, or operators too large for int32 indices."""
+    faces = Gn.shape[0]
+    if interior.start not in (0, None) or interior.stop != wall.start or wall.stop != faces:
+        return None
+    csr = []
+    for A in (Gn, Gt, D):
+        A = sp.csr_matrix(A)
+        if A.nnz >= 2 ** 31 or max(A.shape) >= 2 ** 31:
+            return None
+        csr.append((A.indptr.astype(np.intc), A.indices.astype(np.intc),
+                    np.ascontiguousarray(A.data, dtype=float)))
+    body = np.broadcast_to(np.asarray(body, dtype=float), (D.shape[0],))
+    return (*csr, np.ascontiguousarray(body))
 
 
 class GranularChannel(ParameterDerivatives, InclinedFlow):
@@ -83,6 +102,8 @@ class GranularChannel(ParameterDerivatives, InclinedFlow):
         self._Gn_wall = self.Gn[self.sl_wall]
         self._Gt_wall = self.Gt[self.sl_wall]
         self._stress_args = (params.mu_s, params.mu_2, params.I0, params.delta)
+        self._one_pass = _one_pass_operators(self.Gn, self.Gt, self.D, self.sl_interior,
+                                             self.sl_wall, self.body)
         self.pattern = ops.pattern()
         self._flux_jacobian = None            # built at the first Jacobian (see _jac)
         self._incline(theta, ops.P_face)
@@ -112,10 +133,25 @@ class GranularChannel(ParameterDerivatives, InclinedFlow):
         return flux, w, np.concatenate([dtn, dfw_a]), np.concatenate([dtt, dfw_t])
 
     def rhs(self, t: float, u: np.ndarray) -> np.ndarray:
-        """``dV/dt`` in ``sqrt(g d) / sqrt(d/g)``, shape ``(n,)``."""
+        """``dV/dt`` in ``sqrt(g d) / sqrt(d/g)``, shape ``(n,)``: ``gravity +
+        D @ flux + body``, in one compiled pass where the operators allow it
+        (the same arithmetic in the same order: bit-equal)."""
         self.follow(t)
-        flux, _ = self._fluxes(np.asarray(u, dtype=float), False)
-        return self.gravity + self.D @ flux + self.body
+        u = np.asarray(u, dtype=float)
+        if self._one_pass is None:
+            flux, _ = self._fluxes(u, False)
+            return self.gravity + self.D @ flux + self.body
+        gn, gt, d, body = self._one_pass
+        p = self.params
+        out = np.empty(self.n)
+        failed = kernels.channel_rhs(u, gn, gt, d, self.P_face, self.sl_interior.stop,
+                                     self.wall_c, self.wall_src, p.mu_w, p.eps,
+                                     *self._stress_args, WALL_NEWTON_MAX_ITERS,
+                                     self.gravity, body, out)
+        if failed >= 0:
+            raise FloatingPointError(f"wall-face velocity: Newton did not converge at face "
+                                     f"{failed}")
+        return out
 
     def jacobian(self, t: float, u: np.ndarray) -> np.ndarray:
         """Exact ``d rhs / dV`` as CSC values in :attr:`pattern` order."""

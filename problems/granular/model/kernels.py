@@ -30,7 +30,7 @@ except ImportError as exc:  # pragma: no cover - a source tree that was not inst
         "the compiled kernels (problems/granular/model/_kernels.pyx) are not built: "
         "install the package (pip install -e .), which compiles them") from exc
 
-__all__ = ["face_stress", "face_stress_derivatives", "wall_newton"]
+__all__ = ["face_stress", "face_stress_derivatives", "wall_newton", "channel_rhs"]
 
 
 def face_stress(gn, gt, P, mu_s, mu_2, I0, delta):
@@ -66,3 +66,16 @@ def wall_newton(a1, gt, P, c, source, mu_w, eps, mu_s, mu_2, I0, delta, guess, u
     on are then undefined."""
     return _kernels.wall_newton(a1, gt, P, c, source, mu_w, eps, mu_s, mu_2, I0, delta,
                                 guess, use_guess, max_iters)
+
+
+def channel_rhs(u, gn_csr, gt_csr, d_csr, P, n_interior, c, source, mu_w, eps, mu_s, mu_2,
+                I0, delta, max_iters, gravity, body, out):
+    """The channel's right-hand side ``gravity + D @ flux + body`` in one
+    compiled pass into ``out`` (the same arithmetic in the same order as that
+    numpy reading, so bit-equal): ``g_n = Gn u`` and ``g_t = Gt u`` per face,
+    :func:`face_stress` on the first ``n_interior`` faces, :func:`wall_newton`
+    (no start) on the others, then the divergence ``D``.  ``*_csr``:
+    ``(indptr, indices, data)`` of CSR matrices with int32 indices.  Returns
+    -1, or the first wall face whose Newton did not converge."""
+    return _kernels.channel_rhs(u, gn_csr, gt_csr, d_csr, P, n_interior, c, source, mu_w, eps,
+                                mu_s, mu_2, I0, delta, max_iters, gravity, body, out)

@@ -124,3 +124,42 @@ def test_an_unused_guess_may_be_empty():
     one = np.ones(2)
     assert kernels.wall_newton(one, one, one, one, one * 0, 0.25, 1e-3, 0.5, 0.6, 0.3, 1e-3,
                                np.ones(0), False, 100)[-1] == -1
+
+
+def _numpy_rhs(system, t, u):
+    """The right-hand side as numpy reads it: ``gravity + D @ flux + body``."""
+    system.follow(t)
+    flux, _ = system._fluxes(np.asarray(u, dtype=float), False)
+    return system.gravity + system.D @ flux + system.body
+
+
+@pytest.mark.parametrize("angle, sources, theta", [
+    (28.0, False, None), (31.2, False, None), (28.0, True, None), (26.1, False, 29.0)],
+    ids=["default-grid-28", "default-grid-31.2", "manufactured-sources", "another-angle"])
+def test_the_one_pass_rhs_is_bit_equal_to_its_numpy_reading(angle, sources, theta):
+    """On the default graded grid, at states of a run and random ones; with
+    body and wall sources; at an inclination other than the parameters'."""
+    import mol
+    from problems.granular.model.channel import GranularChannel
+
+    params = ChannelParams(angle)
+    probe = GranularChannel(params)
+    rng = np.random.default_rng(11)
+    extra = ({"body_source": rng.normal(size=probe.n) * 0.01,
+              "wall_source": rng.normal(size=probe.n_wall) * 0.01} if sources else {})
+    system = GranularChannel(params, theta=theta, **extra)
+    assert system._one_pass is not None and system.n > 2000       # the default grids
+    sol = mol.solve(system, np.array([0.0, 0.5, 3.0]), method="ida", keep_fields=True)
+    states = list(sol.fields) + [rng.normal(size=system.n) * s for s in (1e-3, 0.3, 3.0)]
+    for t, u in zip([0.0, 0.5, 3.0, 1.0, 2.0, 7.0], states):
+        np.testing.assert_array_equal(system.rhs(t, u), _numpy_rhs(system, t, u))
+
+
+def test_the_one_pass_rhs_says_which_wall_face_failed_as_the_numpy_reading_does(monkeypatch):
+    from problems.granular.model import channel
+
+    system = channel.GranularChannel(ChannelParams(28.0, ny=4, nz=20))
+    u = np.random.default_rng(5).normal(size=system.n)
+    monkeypatch.setattr(channel, "WALL_NEWTON_MAX_ITERS", 0)
+    with pytest.raises(FloatingPointError, match="did not converge at face 0"):
+        system.rhs(0.0, u)
