@@ -82,8 +82,8 @@ def test_a_run_ended_this_way_has_every_file_whole(tmp_path):
 FULL = "/dev/full"         # every write to it fails with ENOSPC
 
 
-@pytest.mark.skipif(not os.path.exists(FULL), reason="no full device to write to")
 def test_output_that_cannot_be_written_is_an_error_not_a_success(tmp_path):
+    assert os.path.exists(FULL), "no full device (/dev/full) to write to"
     with open(FULL, "w") as full:
         done = subprocess.run([sys.executable, "-c", DRIVER, str(tmp_path), "zero"], cwd=ROOT,
                               stdout=full, stderr=subprocess.PIPE, text=True, timeout=120,

@@ -37,17 +37,25 @@ cdef inline void _viscosity(double gn, double t2, double a, double mu_s, double 
     dm_dgr[0] = (dmu - mm) / g
 
 
+cdef inline void _stress(const double[:] gn, const double[:] gt, const double[:] P,
+                         double mu_s, double mu_2, double I0, double delta,
+                         double[::1] tau) noexcept nogil:
+    """``tau_n`` on the first ``tau.shape[0]`` faces."""
+    cdef Py_ssize_t j
+    cdef double d2 = delta * delta, gr, m, dm
+    for j in range(tau.shape[0]):
+        _viscosity(gn[j], gt[j] * gt[j] + d2, I0 * sqrt(P[j]), mu_s, mu_2, &gr, &m, &dm)
+        tau[j] = P[j] * m * gn[j]
+
+
 def face_stress(const double[:] gn, const double[:] gt, const double[:] P,
                 double mu_s, double mu_2, double I0, double delta):
-    cdef Py_ssize_t n = gn.shape[0], j
+    cdef Py_ssize_t n = gn.shape[0]
     _same_length(n, ("gt", "P"), gt, P)
     tau_arr = np.empty(n)
     cdef double[::1] tau = tau_arr
-    cdef double d2 = delta * delta, gr, m, dm
     with nogil:
-        for j in range(n):
-            _viscosity(gn[j], gt[j] * gt[j] + d2, I0 * sqrt(P[j]), mu_s, mu_2, &gr, &m, &dm)
-            tau[j] = P[j] * m * gn[j]
+        _stress(gn, gt, P, mu_s, mu_2, I0, delta, tau)
     return tau_arr
 
 
@@ -226,7 +234,7 @@ def channel_rhs(const double[:] u, gn_csr, gt_csr, d_csr, const double[:] P,
     cdef const int[:] gp = gn_csr[0], gi = gn_csr[1], tp = gt_csr[0], ti = gt_csr[1]
     cdef const int[:] dp = d_csr[0], di = d_csr[1]
     cdef const double[:] gv = gn_csr[2], tv = gt_csr[2], dv = d_csr[2]
-    cdef Py_ssize_t faces = gp.shape[0] - 1, m = faces - n_interior, j, i, jj
+    cdef Py_ssize_t faces = gp.shape[0] - 1, m = faces - n_interior, i
     if tp.shape[0] - 1 != faces or P.shape[0] != faces or dp.shape[0] - 1 != out.shape[0]:
         raise ValueError("channel_rhs: the operators' shapes do not match")
     _same_length(m, ("c", "source"), c, source)
@@ -235,21 +243,16 @@ def channel_rhs(const double[:] u, gn_csr, gt_csr, d_csr, const double[:] P,
         np.empty((5, m))
     cdef double[::1] gn = gn_arr, gt = gt_arr, flux = flux_arr
     cdef double[:, ::1] r = rest
-    cdef double d2 = delta * delta, gr, mm, dm, s
     cdef Py_ssize_t failed
     with nogil:
         _csr_times(gp, gi, gv, u, gn)
         _csr_times(tp, ti, tv, u, gt)
-        for j in range(n_interior):
-            _viscosity(gn[j], gt[j] * gt[j] + d2, I0 * sqrt(P[j]), mu_s, mu_2, &gr, &mm, &dm)
-            flux[j] = P[j] * mm * gn[j]
+        _stress(gn, gt, P, mu_s, mu_2, I0, delta, flux[:n_interior])
         failed = _wall_newton(gn[n_interior:], gt[n_interior:], P[n_interior:], c, source,
                               mu_w, eps, mu_s, mu_2, I0, delta, gn[n_interior:], False,
                               max_iters, r[0], flux[n_interior:], r[1], r[2], r[3], r[4])
         if failed < 0:
+            _csr_times(dp, di, dv, flux, out)
             for i in range(out.shape[0]):
-                s = 0.0
-                for jj in range(dp[i], dp[i + 1]):
-                    s = s + dv[jj] * flux[di[jj]]
-                out[i] = (gravity + s) + body[i]
+                out[i] = (gravity + out[i]) + body[i]
     return failed
