@@ -11,8 +11,8 @@ observers, after one warm-up solve.  The parts are timed inside the process
 beside it):
 
 * rhs, Jacobian, observables: ``SolverStats``' own timers (wall);
-* linear set-up: the Jacobian's values written into scikit-sundae's dense
-  ``n x n`` band template (``band``), or the LU of ``c_j M - J``
+* linear set-up: the Jacobian's values written into the compact band the
+  library copies its band matrix from (``band``), or the LU of ``c_j M - J``
   (``NewtonMatrix.factor``: LAPACK's band LU for ``band-gmres``, SuperLU in
   its ordering computed once for ``sparse-gmres``); SuperLU_MT's
   factorisation happens inside the library (``sparse``) and counts there;
@@ -74,13 +74,13 @@ def main(argv=None) -> int:
     plain_args = sundials.linear_solver_args
 
     def linear_solver_args(*a, **kw):
-        solver_args, fill = plain_args(*a, **kw)
+        solver_args, fill, band = plain_args(*a, **kw)
 
         def timed_fill(jj, values):
             start = time.perf_counter()
             fill(jj, values)
             totals["setup"] += time.perf_counter() - start
-        return solver_args, timed_fill
+        return solver_args, timed_fill, band
     sundials.linear_solver_args = linear_solver_args
 
     # the solvers take turns in each round (round 0 the warm-up), so that a

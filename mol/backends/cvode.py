@@ -18,8 +18,9 @@ Option ``jacobian`` says which Jacobian CVODE's Newton iteration uses:
     ``band_max_unknowns`` (:func:`_preconditioner_matrix`).
 ``"saved"``
     CVODE's own direct solver (band LU or SuperLU_MT, option
-    ``linear_solver``) with the Jacobian CVODE saves and reuses for up to 50
-    steps.
+    ``linear_solver``; the band fed from compact storage,
+    :mod:`.band_template`) with the Jacobian CVODE saves and reuses for up
+    to 50 steps.
 
 Why ``"current"`` is the default: across the moving yield front of a start
 from rest a saved Jacobian is stale, and CVODE then fails or crawls at
@@ -60,7 +61,7 @@ OPTIONS = {
     "nthreads": 1,           # SuperLU_MT threads
     "linear_solver": "auto",  # "auto", "band", "sparse" (see mol.backends.sundials) or "sparse-gmres"
     "band_max_unknowns": sundials.BAND_MAX_UNKNOWNS,
-    "band_max_bytes": sundials.BAND_MAX_BYTES,  # the direct band's dense template (saved Jacobian)
+    "band_max_bytes": sundials.BAND_MAX_BYTES,  # the direct band and its LU (saved Jacobian)
     "lu_max_bytes": sundials.LU_MAX_BYTES,  # sparse-gmres: the LU factors of the preconditioner
     "max_restarts": 10,      # restarts from the last accepted step after a failed step (sundials.drive)
     "jacobian": "current",   # "current" (at each Newton iterate) or "saved" (CVODE's own reuse)
@@ -96,7 +97,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
 
     common = sundials.settings(options, rtol, atol)
     if options["jacobian"] == "saved":
-        solver_args, fill, described = sundials.direct_solver(system.pattern, options)
+        solver_args, fill, band, described = sundials.direct_solver(system.pattern, options)
 
         def jacfn(t, u, du, jj):
             fill(jj, system.jacobian(t, u))
@@ -107,8 +108,13 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
     else:
         solver_args, described, setups = _current_jacobian(sun, system, options)
         solver = sun.cvode.CVODE(rhsfn, method="BDF", **solver_args, **common)
-    outcome = sundials.drive(solver, times, lambda: solver.init_step(float(times[0]), u0), options,
-                    recorder, "CVODE", restart=solver.init_step)
+        band = None
+    from sksundae import _cy_cvode
+
+    # the library sets the solver up (allocating its Jacobian array) at each start
+    with sundials.band_handover(band, _cy_cvode):
+        outcome = sundials.drive(solver, times, lambda: solver.init_step(float(times[0]), u0),
+                                 options, recorder, "CVODE", restart=solver.init_step)
     outcome.extra["linear_solver"] = described
     outcome.not_reported = sundials.not_reported("CVode")
     if setups is None:
@@ -125,8 +131,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
 def _preconditioner_matrix(system, options):
     """The :class:`~.newton_matrix.NewtonMatrix` of ``I - gamma J`` for the
     ``linear_solver`` option: ``band``, LAPACK's band LU where the pattern
-    is narrow, at any size (its band storage is (2 l + u + 1) x n, not the
-    dense n x n through which scikit-sundae hands CVODE a band matrix);
+    is narrow, at any size (its band storage is (2 l + u + 1) x n);
     ``sparse``, SuperLU with its ordering redone per factorisation;
     ``sparse-gmres``, SuperLU in the ordering computed once (refused past
     ``lu_max_bytes``); ``auto``, the band LU up to ``band_max_unknowns``

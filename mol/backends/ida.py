@@ -1,6 +1,6 @@
 """SUNDIALS IDA (variable-order BDF for DAEs) through scikit-sundae, with a
-direct linear solver (band LU or SuperLU_MT, chosen as for CVODE) and the
-analytic Jacobian; or (``linear_solver=band-gmres``) GMRES preconditioned by
+direct linear solver (band LU or SuperLU_MT, chosen as for CVODE; the band
+fed from compact storage, :mod:`.band_template`) and the analytic Jacobian; or (``linear_solver=band-gmres``) GMRES preconditioned by
 LAPACK's band LU of the iteration matrix, in compact band storage up to
 ``band_max_bytes`` (:func:`.sundials.band_preconditioned`); or
 (``linear_solver=sparse-gmres``) GMRES preconditioned by SuperLU's LU of the
@@ -52,7 +52,7 @@ OPTIONS = {
     "calc_ic": "auto",       # "auto", "always" or "never"
     "linear_solver": "auto",  # "auto", "band", "sparse" (as for CVODE), "band-gmres" or "sparse-gmres"
     "band_max_unknowns": sundials.BAND_MAX_UNKNOWNS,
-    "band_max_bytes": sundials.BAND_MAX_BYTES,  # band: its dense template; band-gmres: its band LU
+    "band_max_bytes": sundials.BAND_MAX_BYTES,  # band: its band and LU; band-gmres: its band LU
     "lu_max_bytes": sundials.LU_MAX_BYTES,  # sparse-gmres: its LU factors
 }
 CALC_IC = ("auto", "always", "never")
@@ -93,13 +93,14 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
             if options["linear_solver"] != "auto":
                 raise
             kind = "sparse"                # auto: past lu_max_bytes, SuperLU_MT
+    band = None
     if kind == "band-gmres":
         solver_args, described, setups = sundials.band_preconditioned(sun, system, mass,
                                                                      lower, upper)
         jacobian = {}
     elif kind != "sparse-gmres":
-        solver_args, fill = sundials.linear_solver_args(pattern, kind, lower, upper,
-                                                        int(options["nthreads"]))
+        solver_args, fill, band = sundials.linear_solver_args(pattern, kind, lower, upper,
+                                                              int(options["nthreads"]))
         described = f"{kind} (bandwidths {lower}, {upper})"
         setups = [0]
 
@@ -143,7 +144,12 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
         y = np.asarray(y, dtype=float)
         return solver.init_step(float(t), y, np.where(algebraic, 0.0, system.rhs(float(t), y)))
 
-    outcome = sundials.drive(solver, times, start, options, recorder, "IDA", restart=restart)
+    from sksundae import _cy_ida
+
+    # the library sets the solver up (allocating its Jacobian array) at each start
+    with sundials.band_handover(band, _cy_ida):
+        outcome = sundials.drive(solver, times, start, options, recorder, "IDA",
+                                 restart=restart)
     outcome.extra.update(info)
     outcome.n_lin_setups = setups[0]
     outcome.not_reported = sundials.not_reported("IDA")

@@ -8,11 +8,12 @@ The linear solver (option ``linear_solver``): ``band`` (SUNDIALS' band LU) or
 ``band_max_unknowns`` unknowns, else sparse (IDA: sparse-gmres, below).
 Band is measured faster per run on the grids of docs/performance.md
 ("Speed", with the figures and their dates): SuperLU_MT redoes its column
-ordering at every factorisation.  scikit-sundae hands a band Jacobian over
-as a dense ``n x n`` array, so band costs ``8 n^2`` bytes (288 MB at the
-default limit of 6,000 unknowns); hence the limit, and a byte bound
-``band_max_bytes`` on that array, also when ``band`` is asked for by name
-(1 GiB by default: 11,585 unknowns).
+ordering at every factorisation.  The band solver's Jacobian goes to
+SUNDIALS through compact band storage (:mod:`.band_template`; scikit-sundae
+itself would allocate a dense ``n x n`` array for it), so band costs
+:func:`direct_band_bytes`, ``8 n (3 l + 2 u + 2)`` bytes for bandwidths
+``l`` and ``u``, bounded by ``band_max_bytes`` (1 GiB by default), and has
+no limit on unknowns when asked for by name.
 
 IDA has two choices without that array, SUNDIALS' GMRES preconditioned by an
 exact LU of the iteration matrix itself, so that one or two Krylov
@@ -51,15 +52,15 @@ LINEAR_SOLVERS = ("auto", "band", "sparse")
 #: IDA's choices: those and GMRES on the band LU (:func:`band_preconditioned`).
 IDA_LINEAR_SOLVERS = (*LINEAR_SOLVERS, "band-gmres", "sparse-gmres")
 #: Most unknowns for which ``auto`` takes the direct band LU (both
-#: libraries' default ``band_max_unknowns``): scikit-sundae hands its band
-#: Jacobian over as a dense ``n x n`` array, 288 MB at this size.  Above it
-#: IDA's ``auto`` takes sparse-gmres (no dense array, no unknown limit),
-#: measured faster from 10,000 unknowns on and slower at 5,960 (1.7 times
-#: band's CPU; docs/performance.md "IDA's linear solvers against the grid").
+#: libraries' default ``band_max_unknowns``), a choice of speed: the band
+#: LU's cost grows like ``n b^2`` (``b``, the bandwidth, grows with the cells
+#: across), and above this size IDA's ``auto`` takes sparse-gmres, measured
+#: faster from 10,000 unknowns on and slower at 5,960 (1.7 times band's CPU;
+#: docs/performance.md "IDA's linear solvers against the grid").
 BAND_MAX_UNKNOWNS = 6000
-#: Default bound (bytes) on what a band LU allocates: the dense n x n
-#: template of the direct band solver (11,585 unknowns at this bound), the
-#: compact band storage of IDA's band-gmres.
+#: Default bound (bytes) on what a band LU allocates: the direct band
+#: solver's band and its LU (:func:`direct_band_bytes`), the compact band
+#: storage of IDA's band-gmres (:func:`band_bytes`).
 BAND_MAX_BYTES = 2 ** 30
 #: Default bound (bytes) on the LU factors of ``sparse-gmres``.
 LU_MAX_BYTES = 2 ** 30
@@ -133,8 +134,8 @@ def linear_solver(pattern, options, krylov: bool = False) -> tuple[str, int, int
     """``(kind, lower, upper)``: the linear solver for ``pattern`` under the
     ``linear_solver`` option, with the pattern's bandwidths.  ``auto`` takes
     the direct band LU where the pattern is narrow, has at most
-    ``band_max_unknowns`` unknowns and its dense template fits
-    ``band_max_bytes``; else ``sparse-gmres`` when ``krylov`` (IDA: the
+    ``band_max_unknowns`` unknowns and its band and LU
+    (:func:`direct_band_bytes`) fit ``band_max_bytes``; else ``sparse-gmres`` when ``krylov`` (IDA: the
     caller falls back to ``sparse`` if its factors pass ``lu_max_bytes``),
     ``sparse`` otherwise."""
     choice = options["linear_solver"]          # one of LINEAR_SOLVERS (option_specs)
@@ -143,16 +144,16 @@ def linear_solver(pattern, options, krylov: bool = False) -> tuple[str, int, int
     if choice == "auto":
         narrow = lower + upper + 1 <= max(pattern.n // 4, 3)
         choice = ("band" if narrow and pattern.n <= options["band_max_unknowns"]
-                  and dense_template_bytes(pattern.n) <= limit else
+                  and direct_band_bytes(pattern.n, lower, upper) <= limit else
                   "sparse-gmres" if krylov else "sparse")
     elif choice == "band":
-        size = dense_template_bytes(pattern.n)
+        size = direct_band_bytes(pattern.n, lower, upper)
         if size > limit:
             raise UnknownOptionError(
-                f"linear_solver = band needs {size / 1e6:.4g} MB ({pattern.n} unknowns: "
-                f"scikit-sundae hands the band matrix over as a dense n x n array), above "
-                f"band_max_bytes = {limit}: allowed linear_solver = sparse (or auto; "
-                f"band-gmres with IDA), or a larger band_max_bytes")
+                f"linear_solver = band needs {size / 1e6:.4g} MB ({pattern.n} unknowns, "
+                f"bandwidths {lower} and {upper}: the band and its LU), above "
+                f"band_max_bytes = {limit}: allowed linear_solver = sparse (or auto), or a "
+                f"larger band_max_bytes")
     elif choice == "band-gmres":
         size = band_bytes(pattern.n, lower, upper)
         if size > options["band_max_bytes"]:
@@ -164,10 +165,12 @@ def linear_solver(pattern, options, krylov: bool = False) -> tuple[str, int, int
     return choice, lower, upper
 
 
-def dense_template_bytes(n: int) -> int:
-    """Bytes of the dense ``n x n`` array through which scikit-sundae hands
-    SUNDIALS' direct band solver its Jacobian."""
-    return 8 * n * n
+def direct_band_bytes(n: int, lower: int, upper: int) -> int:
+    """Bytes of SUNDIALS' direct band solver on an ``n x n`` matrix of
+    bandwidths ``lower`` and ``upper``: its band matrix with room for the
+    fill-in of pivoting (``2 l + u + 1`` values a column) and the compact
+    band it is copied from (``l + u + 1``, :class:`.band_template.CompactBand`)."""
+    return 8 * n * (3 * lower + 2 * upper + 2)
 
 
 def band_bytes(n: int, lower: int, upper: int) -> int:
@@ -261,30 +264,42 @@ def lu_preconditioned(sun, system, mass, matrix):
 
 
 def linear_solver_args(pattern, kind: str, lower: int, upper: int,
-                       nthreads: int) -> tuple[dict, object]:
-    """scikit-sundae's linear-solver arguments, and ``fill(JJ, values)``
-    writing CSC values in ``pattern`` order into the solver's Jacobian array
-    (dense ``n x n`` for band, the CSC value array for sparse)."""
+                       nthreads: int) -> tuple[dict, object, object]:
+    """scikit-sundae's linear-solver arguments, ``fill(JJ, values)`` writing
+    CSC values in ``pattern`` order into the solver's Jacobian array, and
+    for band the :class:`~.band_template.CompactBand` the array is a view of
+    (build the solver inside its ``handed_over``; None for sparse, whose
+    array is the CSC value array)."""
     if kind == "band":
-        rows, cols = pattern.indices, pattern.cols
+        from .band_template import CompactBand
 
-        def fill(JJ, values):
-            JJ[rows, cols] = values
-        return {"linsolver": "band", "lband": lower, "uband": upper}, fill
+        band = CompactBand(pattern, lower, upper)
+        return {"linsolver": "band", "lband": lower, "uband": upper}, band.fill, band
 
     def fill(jj, values):
         jj[:] = values
     return {"linsolver": "sparse", "sparsity": pattern.to_csc(np.ones(pattern.nnz)),
-            "nthreads": nthreads}, fill
+            "nthreads": nthreads}, fill, None
 
 
-def direct_solver(pattern, options) -> tuple[dict, object, str]:
+def band_handover(band, library):
+    """The context in which a solver fed from ``band`` (a
+    :class:`~.band_template.CompactBand`, or None: nothing to do) is built
+    and driven: ``band.handed_over(library)``, ``library`` scikit-sundae's
+    extension module."""
+    from contextlib import nullcontext
+
+    return nullcontext() if band is None else band.handed_over(library)
+
+
+def direct_solver(pattern, options) -> tuple[dict, object, object, str]:
     """:func:`linear_solver` and :func:`linear_solver_args` for ``pattern``:
-    the solver's arguments, ``fill`` and the choice in words (the run's
-    ``info["linear_solver"]``)."""
+    the solver's arguments, ``fill``, the compact band (or None) and the
+    choice in words (the run's ``info["linear_solver"]``)."""
     kind, lower, upper = linear_solver(pattern, options)
-    solver_args, fill = linear_solver_args(pattern, kind, lower, upper, int(options["nthreads"]))
-    return solver_args, fill, f"{kind} (bandwidths {lower}, {upper})"
+    solver_args, fill, band = linear_solver_args(pattern, kind, lower, upper,
+                                                 int(options["nthreads"]))
+    return solver_args, fill, band, f"{kind} (bandwidths {lower}, {upper})"
 
 
 def settings(options, rtol, atol) -> dict:

@@ -10,8 +10,9 @@ depth of 1e308 d gives an infinite count instead of an OverflowError.
 The memory estimate is an upper estimate of the linear solver's share: the
 LU factors of the iteration matrix in the natural ordering (y fastest) fill
 at most the band of half-width ``b`` (the cells across), ``n (2 b + 1)``
-entries of 8 bytes plus as many for indices; the dense ``n x n`` template of
-SUNDIALS' band solver below its ``band_max_unknowns`` (6,000); and some
+entries of 8 bytes plus as many for indices; the band and its LU of
+SUNDIALS' direct band solver below its ``band_max_unknowns`` (6,000),
+``8 n (3 b + 2 b + 2)`` bytes (its compact storage); and some
 40 vectors of length ``n`` (state, history, Jacobian values).  Measured for
 comparison (docs/performance.md "Scaling"): 641 MB peak for IDA at 128k unknowns, of
 which about 200 MB is the interpreter and libraries.
@@ -31,8 +32,8 @@ from ..model.params import GRID_SIZES, ChannelParams, flowing_depth_estimate, fl
 
 #: Share of the physical memory a run may plan to use by default.
 MEMORY_SHARE = 0.5
-#: Up to this many unknowns CVODE and IDA use the band solver (its dense
-#: template): the libraries' default, one number in mol.
+#: Up to this many unknowns CVODE and IDA use the direct band solver: the
+#: libraries' default, one number in mol.
 BAND_MAX_UNKNOWNS = sundials.BAND_MAX_UNKNOWNS
 #: Vectors of length n besides the LU factors.
 VECTORS = 40
@@ -103,8 +104,8 @@ def size_of(params: ChannelParams, angles=(), *, form: str = "ode", reduce: bool
         n, band = across * cz + (2.0 * cz if form == "dae" else 0.0), across
     n *= scale
     lu = 16.0 * n * (2.0 * band + 1.0)
-    dense = 8.0 * n * n if n <= BAND_MAX_UNKNOWNS else 0.0
-    return Size(n, cy, cz, depth, lu + dense + 8.0 * VECTORS * n)
+    direct_band = 8.0 * n * (5.0 * band + 2.0) if n <= BAND_MAX_UNKNOWNS else 0.0
+    return Size(n, cy, cz, depth, lu + direct_band + 8.0 * VECTORS * n)
 
 
 def _ramp(fine: float, coarse: float, growth: float) -> float:

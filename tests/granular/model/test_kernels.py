@@ -36,16 +36,17 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
     # 180 > 100 unknowns: IDA's GMRES on the sparse LU, CVODE's SuperLU_MT
     above = "sparse-gmres" if method == "ida" else "sparse ("
     assert small.info["linear_solver"].startswith(above)
-    # the direct band's dense template, 8 x 180^2 = 259,200 bytes, against a
-    # byte bound: auto falls back to sparse, band by name is refused with the size
+    # the direct band and its LU, 8 x 180 x (3 x 8 + 2 x 7 + 2) = 57,600 bytes
+    # (compact: no n x n array), against a byte bound: auto falls back to
+    # sparse, band by name is refused with the size
     capped = mol.solve(GranularChannel(params), times[:20], method=method,
-                       linear_solver="auto", band_max_bytes=250_000, **saved)
+                       linear_solver="auto", band_max_bytes=57_599, **saved)
     assert capped.info["linear_solver"].startswith(above)
-    with pytest.raises(mol.UnknownOptionError, match=r"band needs 0.2592 MB.*band_max_bytes = 250000"):
+    with pytest.raises(mol.UnknownOptionError, match=r"band needs 0.0576 MB.*band_max_bytes = 57599"):
         mol.solve(GranularChannel(params), times[:20], method=method,
-                  linear_solver="band", band_max_bytes=250_000, **saved)
+                  linear_solver="band", band_max_bytes=57_599, **saved)
     assert mol.solve(GranularChannel(params), times[:20], method=method, linear_solver="band",
-                     band_max_bytes=260_000, **saved).success
+                     band_max_bytes=57_600, **saved).success
     if method == "ida":
         # GMRES on the band LU: the same run, its storage compact (a bound on
         # bytes: 180 unknowns x 24 rows x 8 bytes = 34,560)

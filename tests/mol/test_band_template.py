@@ -1,0 +1,147 @@
+"""SUNDIALS' direct band solver fed from compact band storage
+(mol.backends.band_template): the same runs bit for bit as through the
+library's own dense n x n array, in a fraction of its memory, and past the
+size that array allowed."""
+from __future__ import annotations
+
+import threading
+import tracemalloc
+from contextlib import nullcontext
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import mol
+from mol.backends import sundials
+from mol.backends.band_template import CompactBand
+from mol.sparsity import SparsityPattern
+from problems.granular import ChannelParams, GranularChannel
+
+
+def banded_pattern(n, lower, upper, keep):
+    """Every entry within the bandwidths where ``keep`` (n x n booleans) says,
+    the outermost diagonals always, so that the bandwidths are exact."""
+    i, j = np.indices((n, n))
+    inside = (i - j <= lower) & (j - i <= upper)
+    chosen = inside & (keep | (i - j == min(lower, n - 1)) | (j - i == min(upper, n - 1)))
+    rows, cols = np.nonzero(chosen)
+    return SparsityPattern.from_coo(n, rows, cols)
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 40), lower=st.integers(0, 12), upper=st.integers(0, 12),
+       seed=st.integers(0, 2 ** 31))
+def test_the_view_holds_every_band_entry_at_its_own_place(n, lower, upper, seed):
+    rng = np.random.default_rng(seed)
+    lower, upper = min(lower, n - 1), min(upper, n - 1)
+    pattern = banded_pattern(n, lower, upper, rng.random((n, n)) < 0.5)
+    band = CompactBand(pattern, *pattern.bandwidths())
+    values = rng.standard_normal(pattern.nnz)
+    band.taken = True
+    band.fill(None, values)
+    view = band.view()
+    # what the library reads back, column by column within the band, is the matrix
+    dense = pattern.to_csc(values).toarray()
+    for j in range(n):
+        rows = np.arange(max(0, j - band.upper), min(n, j + band.lower + 1))
+        np.testing.assert_array_equal(view[rows, j], dense[rows, j])
+    # distinct band entries, distinct places; the whole view inside the store
+    i, j = np.indices((n, n))
+    inside = (i - j <= band.lower) & (j - i <= band.upper)
+    places = (band.upper + i + j * (band.width - 1))[inside]
+    assert np.unique(places).size == places.size
+    assert np.max(band.upper + i + j * (band.width - 1)) < band.store.size
+    assert band.nbytes == 8 * n * (band.lower + band.upper + 1)
+
+
+def test_fill_writes_the_librarys_own_array_when_the_view_was_not_taken():
+    pattern = banded_pattern(9, 2, 1, np.ones((9, 9), bool))
+    band = CompactBand(pattern, 2, 1)
+    values = np.arange(1.0, pattern.nnz + 1)
+    dense = np.zeros((9, 9))
+    band.fill(dense, values)                   # band.taken is False
+    np.testing.assert_array_equal(dense, pattern.to_csc(values).toarray())
+    assert not band.store.any()
+
+
+def test_a_pattern_beyond_its_bandwidths_is_refused():
+    pattern = banded_pattern(6, 2, 2, np.ones((6, 6), bool))
+    with pytest.raises(ValueError, match="beyond the bandwidths 1, 2"):
+        CompactBand(pattern, 1, 2)
+
+
+def dense_template(monkeypatch):
+    """Runs through the library's own n x n array (the hand-over undone)."""
+    monkeypatch.setattr(sundials, "band_handover", lambda band, library: nullcontext())
+
+
+def traced_run(method, system, times, **options):
+    tracemalloc.start()
+    try:
+        sol = mol.solve(system, times, method=method, **options)
+        return sol, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.parametrize("method, options", [("ida", {}), ("cvode", {"jacobian": "saved"})])
+def test_the_default_grid_runs_bit_for_bit_as_through_the_dense_array(method, options,
+                                                                      monkeypatch):
+    times = np.linspace(0.0, 3.0, 7)
+    compact, compact_peak = traced_run(method, GranularChannel(ChannelParams(28.0)), times,
+                                       **options)
+    n = compact.u_final.size
+    assert compact.success and compact.info["linear_solver"] == "band (bandwidths 21, 20)"
+    with monkeypatch.context() as m:
+        dense_template(m)
+        dense, dense_peak = traced_run(method, GranularChannel(ChannelParams(28.0)), times,
+                                       **options)
+    assert dense.success and dense.stats.n_steps == compact.stats.n_steps
+    np.testing.assert_array_equal(compact.u_final, dense.u_final)
+    for key in ("Vs", "Q"):
+        np.testing.assert_array_equal(compact[key], dense[key])
+    # the library's n x n array (74 MB at 3,040 unknowns) is gone: what the
+    # run allocates at its peak is a fraction of it
+    assert dense_peak > 8 * n * n
+    assert compact_peak < 0.3 * 8 * n * n
+
+
+def test_band_runs_past_the_size_of_the_dense_array():
+    # 12,012 unknowns: the dense array would be 1.15 GB, above band_max_bytes
+    # (1 GiB), and band by name was refused; its compact band and LU are 23 MB
+    params = ChannelParams(28.0, width=19.0).with_(ny=42, nz=286)
+    system = GranularChannel(params)
+    lower, upper = system.pattern.bandwidths()
+    assert 8 * system.n ** 2 > sundials.BAND_MAX_BYTES
+    sol, peak = traced_run("ida", system, np.array([0.0, 0.02, 0.05]), linear_solver="band")
+    assert sol.success and sol.info["linear_solver"].startswith("band (")
+    assert peak < 0.1 * 8 * system.n ** 2
+    assert sundials.direct_band_bytes(system.n, lower, upper) < 0.03 * 8 * system.n ** 2
+    # the same steps as the sparse direct solver, to the tolerance
+    sparse = mol.solve(GranularChannel(params), np.array([0.0, 0.02, 0.05]), method="ida",
+                       linear_solver="sparse")
+    np.testing.assert_allclose(sol["Vs"], sparse["Vs"], rtol=1e-6)
+
+
+def test_only_the_holding_thread_gets_the_view_and_numpy_is_otherwise_untouched():
+    from sksundae import _cy_ida
+
+    pattern = banded_pattern(50, 3, 2, np.ones((50, 50), bool))
+    band = CompactBand(pattern, 3, 2)
+    other = {}
+    with band.handed_over(_cy_ida):
+        proxy = _cy_ida.np
+        worker = threading.Thread(target=lambda: other.update(a=proxy.zeros((50, 50))))
+        worker.start()
+        worker.join()
+        first, again = proxy.zeros((50, 50)), proxy.zeros((50, 50), np.float64)
+        assert np.shares_memory(first, band.store) and np.shares_memory(again, band.store)
+        assert not np.shares_memory(proxy.zeros((50, 49)), band.store)
+        assert not np.shares_memory(proxy.zeros((50, 50), np.float32), band.store)
+        assert proxy.float64 is np.float64 and proxy.asarray is np.asarray
+    assert band.taken
+    assert other["a"].shape == (50, 50) and not np.shares_memory(other["a"], band.store)
+    # outside the hand-over the library's zeros is numpy's own
+    assert not np.shares_memory(_cy_ida.np.zeros((50, 50)), band.store)
