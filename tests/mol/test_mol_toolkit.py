@@ -51,6 +51,40 @@ def test_flux_jacobian_of_a_nonlinear_diffusion_matches_fd():
     np.testing.assert_allclose(values, fd_jacobian(r, u, pat), rtol=1e-8, atol=1e-8)
 
 
+def test_flux_jacobian_sums_each_entry_as_a_bincount_of_its_products_to_the_last_bit():
+    # the default channel grid's two gradients (normal and tangential), random
+    # dF/dg: each value is the sum, from zero and in the order face by face
+    # (D's columns), then D's entries, then G's, of D[r, f] G[f, c] dF/dg[f],
+    # as a weighted bincount of those products adds them
+    from problems.granular import ChannelParams, GranularChannel
+
+    channel = GranularChannel(ChannelParams(28.0))
+    jac = channel._jac
+    d = sp.csc_matrix(channel.ops.jacobian_divergence())
+    gradients = [sp.csr_matrix(channel.Gn), sp.csr_matrix(channel.Gt)]
+    rng = np.random.default_rng(7)
+    dflux = [rng.standard_normal(d.shape[1]) * 10.0 ** rng.uniform(-8, 8, d.shape[1])
+             for _ in gradients]
+    expected = np.zeros(jac.pattern.nnz)
+    for g, df in zip(gradients, dflux):
+        rows, cols, faces, weights = [], [], [], []
+        for f in range(d.shape[1]):
+            for k in range(d.indptr[f], d.indptr[f + 1]):
+                for m in range(g.indptr[f], g.indptr[f + 1]):
+                    rows.append(d.indices[k])
+                    cols.append(g.indices[m])
+                    faces.append(f)
+                    weights.append(d.data[k] * g.data[m])
+        slots = jac.pattern.slots(np.array(rows), np.array(cols))
+        expected += np.bincount(slots, weights=np.array(weights) * df[np.array(faces)],
+                                minlength=jac.pattern.nnz)
+    np.testing.assert_array_equal(jac.values(dflux), expected)
+    # which is D diag(dF/dg) G in the pattern
+    dense = sum(d @ sp.diags(df) @ g for df, g in zip(dflux, gradients))
+    np.testing.assert_allclose(jac.pattern.to_csc(jac.values(dflux)).toarray(), dense.toarray(),
+                               rtol=1e-12, atol=1e-12 * abs(dense).max())
+
+
 #: du/dt = -k u, u(0) = 1, observable u: exact exp(-k t) (the verification problem).
 _Decay = Decay
 
