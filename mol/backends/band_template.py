@@ -7,8 +7,7 @@ then copies column ``j``'s band, rows ``j - u`` to ``j + l``, into its
 ``SUNBandMatrix``.  Neither side reads or writes anything off the band, yet
 the array costs ``8 n^2`` bytes (74 MB at 3,040 unknowns, 80 GB at 100,000),
 which bounded the band solver's size, and numpy backs it with zeroed huge
-pages each time the library sets a solver up (at the start and at every
-restart).
+pages at every solver's first start.
 
 :class:`CompactBand` keeps the band instead, column by column: entry
 ``(i, j)`` at ``store[j w + i - j + u]`` with ``w = l + u + 1``, so
@@ -85,7 +84,7 @@ class CompactBand:
         """While the solver is built and driven in this thread: ``library``
         (scikit-sundae's extension module, ``sksundae._cy_ida`` or
         ``sksundae._cy_cvode``) gets the view of the store for each
-        ``np.zeros((n, n))`` it asks for (one at each set-up of the solver)."""
+        ``np.zeros((n, n))`` it asks for (one, at the solver's first start)."""
         if not isinstance(library.np, _Numpy):
             library.np = _Numpy(library.np)
         stack = _held_bands()

@@ -111,7 +111,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
         band = None
     from sksundae import _cy_cvode
 
-    # the library sets the solver up (allocating its Jacobian array) at each start
+    # the library allocates its Jacobian array at the solver's first start
     with sundials.band_handover(band, _cy_cvode):
         outcome = sundials.drive(solver, times, lambda: solver.init_step(float(times[0]), u0),
                                  options, recorder, "CVODE", restart=solver.init_step)

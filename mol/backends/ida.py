@@ -146,7 +146,7 @@ def run(system, times, u0, rtol, atol, options, recorder) -> BackendOutcome:
 
     from sksundae import _cy_ida
 
-    # the library sets the solver up (allocating its Jacobian array) at each start
+    # the library allocates its Jacobian array at the solver's first start
     with sundials.band_handover(band, _cy_ida):
         outcome = sundials.drive(solver, times, start, options, recorder, "IDA",
                                  restart=restart)

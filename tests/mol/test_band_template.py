@@ -145,3 +145,20 @@ def test_only_the_holding_thread_gets_the_view_and_numpy_is_otherwise_untouched(
     assert other["a"].shape == (50, 50) and not np.shares_memory(other["a"], band.store)
     # outside the hand-over the library's zeros is numpy's own
     assert not np.shares_memory(_cy_ida.np.zeros((50, 50)), band.store)
+
+
+@pytest.mark.parametrize("method, options", [("ida", {}), ("cvode", {"jacobian": "saved"})])
+def test_a_restarted_run_stays_that_of_the_dense_array(method, options, monkeypatch):
+    # a corrector of 2 iterations and 1 convergence failure a step at delta =
+    # eps = 1e-9: the library fails and is started again from the last
+    # accepted step, on the same band, and the runs stay those of the dense array
+    params = ChannelParams(28.0, delta=1e-9, eps=1e-9).with_(ny=6, nz=20)
+    fragile = dict(max_conv_fails=1, max_nonlin_iters=2, rtol=1e-6, atol=1e-10, **options)
+    times = [0, 0.5, 1, 2, 3, 4, 5]
+    compact = mol.solve(GranularChannel(params), times, method=method, **fragile)
+    assert compact.success and compact.info["restarts"], compact.message
+    with monkeypatch.context() as m:
+        dense_template(m)
+        dense = mol.solve(GranularChannel(params), times, method=method, **fragile)
+    assert dense.info["restarts"] == compact.info["restarts"]
+    np.testing.assert_array_equal(compact.u_final, dense.u_final)
