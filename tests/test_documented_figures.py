@@ -425,6 +425,24 @@ def test_performance_ida_linear_solvers_steps_and_answers():
 
 
 # ------------------------------------ docs/performance.md: per step, against the floor
+def test_step_floor_finds_the_models_work_inside_the_callbacks_it_times():
+    """`benchmarks/step_floor.py`'s split of a step: the callbacks it wraps
+    hold all of the model's and the LU's work (so their Python part is not
+    negative), the library's own part is positive, and so is the driver's,
+    for IDA's direct band and CVODE's preconditioned GMRES (whose callbacks
+    are the preconditioner's and the products')."""
+    import numpy as np
+
+    from benchmarks import step_floor
+
+    times = np.linspace(0.0, 20.0, 21)
+    for method in ("ida", "cvode"):
+        got = step_floor._measure(step_floor.floor_system(), times, method)
+        assert got["python"] >= 0 and got["library"] > 0 and got["driver"] > 0, (method, got)
+        if method == "cvode":
+            assert got["setup"] > 0 and got["solve"] > 0
+
+
 def test_performance_step_floor_counts():
     """docs/performance.md "Per step, against the floor": the steps, right-hand
     sides and Jacobians per step of IDA and CVODE on the default grid and on
