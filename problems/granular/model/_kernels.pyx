@@ -59,21 +59,33 @@ def face_stress(const double[:] gn, const double[:] gt, const double[:] P,
     return tau_arr
 
 
+cdef inline void _stress_derivatives(const double[:] gn, const double[:] gt, const double[:] P,
+                                     double mu_s, double mu_2, double I0, double delta,
+                                     double[::1] tau, double[::1] dtn,
+                                     double[::1] dtt) noexcept nogil:
+    """``tau_n`` and its derivatives in ``g_n`` and ``g_t`` on the first
+    ``dtn.shape[0]`` faces (``tau`` of that length too, or empty: not kept)."""
+    cdef Py_ssize_t j
+    cdef bint keep = tau.shape[0] > 0
+    cdef double d2 = delta * delta, g, p, gr, m, dm
+    for j in range(dtn.shape[0]):
+        g = gn[j]
+        p = P[j]
+        _viscosity(g, gt[j] * gt[j] + d2, I0 * sqrt(p), mu_s, mu_2, &gr, &m, &dm)
+        if keep:
+            tau[j] = p * m * g
+        dtn[j] = p * (m + dm * g * g / gr)
+        dtt[j] = p * dm * g * gt[j] / gr
+
+
 def face_stress_derivatives(const double[:] gn, const double[:] gt, const double[:] P,
                             double mu_s, double mu_2, double I0, double delta):
-    cdef Py_ssize_t n = gn.shape[0], j
+    cdef Py_ssize_t n = gn.shape[0]
     _same_length(n, ("gt", "P"), gt, P)
     tau_arr, dtn_arr, dtt_arr = np.empty(n), np.empty(n), np.empty(n)
     cdef double[::1] tau = tau_arr, dtn = dtn_arr, dtt = dtt_arr
-    cdef double d2 = delta * delta, g, p, gr, m, dm
     with nogil:
-        for j in range(n):
-            g = gn[j]
-            p = P[j]
-            _viscosity(g, gt[j] * gt[j] + d2, I0 * sqrt(p), mu_s, mu_2, &gr, &m, &dm)
-            tau[j] = p * m * g
-            dtn[j] = p * (m + dm * g * g / gr)
-            dtt[j] = p * dm * g * gt[j] / gr
+        _stress_derivatives(gn, gt, P, mu_s, mu_2, I0, delta, tau, dtn, dtt)
     return tau_arr, dtn_arr, dtt_arr
 
 
@@ -255,4 +267,37 @@ def channel_rhs(const double[:] u, gn_csr, gt_csr, d_csr, const double[:] P,
             _csr_times(dp, di, dv, flux, out)
             for i in range(out.shape[0]):
                 out[i] = (gravity + out[i]) + body[i]
+    return failed
+
+
+def channel_flux_derivatives(const double[:] u, gn_csr, gt_csr, const double[:] P,
+                             Py_ssize_t n_interior, const double[:] c, const double[:] source,
+                             double mu_w, double eps, double mu_s, double mu_2, double I0,
+                             double delta, int max_iters, double[::1] dgn, double[::1] dgt):
+    """The derivatives of the channel's face fluxes in the face gradients, in
+    one pass into ``dgn`` and ``dgt`` (the same arithmetic in the same order as
+    its numpy reading, so bit-equal): ``g_n = Gn u``, ``g_t = Gt u``; the
+    stress's derivatives on the first ``n_interior`` faces; the wall
+    Newton's flux derivatives on the others.  Returns -1, or the first wall
+    face whose Newton failed (the outputs are then undefined)."""
+    cdef const int[:] gp = gn_csr[0], gi = gn_csr[1], tp = gt_csr[0], ti = gt_csr[1]
+    cdef const double[:] gv = gn_csr[2], tv = gt_csr[2]
+    cdef Py_ssize_t faces = gp.shape[0] - 1, m = faces - n_interior
+    if (tp.shape[0] - 1 != faces or P.shape[0] != faces or dgn.shape[0] != faces
+            or dgt.shape[0] != faces):
+        raise ValueError("channel_flux_derivatives: the operators' shapes do not match")
+    _same_length(m, ("c", "source"), c, source)
+    gn_arr, gt_arr, rest = np.empty(faces), np.empty(faces), np.empty((5, m))
+    cdef double[::1] gn = gn_arr, gt = gt_arr, none = np.empty(0)
+    cdef double[:, ::1] r = rest
+    cdef Py_ssize_t failed
+    with nogil:
+        _csr_times(gp, gi, gv, u, gn)
+        _csr_times(tp, ti, tv, u, gt)
+        _stress_derivatives(gn, gt, P, mu_s, mu_2, I0, delta, none, dgn[:n_interior],
+                            dgt[:n_interior])
+        failed = _wall_newton(gn[n_interior:], gt[n_interior:], P[n_interior:], c, source,
+                              mu_w, eps, mu_s, mu_2, I0, delta, gn[n_interior:], False,
+                              max_iters, r[0], r[1], dgn[n_interior:], dgt[n_interior:],
+                              r[2], r[3])
     return failed

@@ -154,9 +154,24 @@ class GranularChannel(ParameterDerivatives, InclinedFlow):
         return out
 
     def jacobian(self, t: float, u: np.ndarray) -> np.ndarray:
-        """Exact ``d rhs / dV`` as CSC values in :attr:`pattern` order."""
+        """Exact ``d rhs / dV`` as CSC values in :attr:`pattern` order: the face
+        fluxes' derivatives (in one compiled pass where the operators allow it,
+        bit-equal to the numpy path) through :class:`mol.FluxJacobian`."""
         self.follow(t)
-        _, _, dgn, dgt = self._fluxes(np.asarray(u, dtype=float), True)
+        u = np.asarray(u, dtype=float)
+        if self._one_pass is None:
+            _, _, dgn, dgt = self._fluxes(u, True)
+            return self._jac.values([dgn, dgt])
+        gn, gt, _, _ = self._one_pass
+        p = self.params
+        dgn, dgt = np.empty(self.P_face.size), np.empty(self.P_face.size)
+        failed = kernels.channel_flux_derivatives(u, gn, gt, self.P_face, self.sl_interior.stop,
+                                                  self.wall_c, self.wall_src, p.mu_w, p.eps,
+                                                  *self._stress_args, WALL_NEWTON_MAX_ITERS,
+                                                  dgn, dgt)
+        if failed >= 0:
+            raise FloatingPointError(f"wall-face velocity: Newton did not converge at face "
+                                     f"{failed}")
         return self._jac.values([dgn, dgt])
 
     def distributed(self, patch):

@@ -79,3 +79,17 @@ def channel_rhs(u, gn_csr, gt_csr, d_csr, P, n_interior, c, source, mu_w, eps, m
     -1, or the first wall face whose Newton did not converge."""
     return _kernels.channel_rhs(u, gn_csr, gt_csr, d_csr, P, n_interior, c, source, mu_w, eps,
                                 mu_s, mu_2, I0, delta, max_iters, gravity, body, out)
+
+
+def channel_flux_derivatives(u, gn_csr, gt_csr, P, n_interior, c, source, mu_w, eps, mu_s,
+                             mu_2, I0, delta, max_iters, dgn, dgt):
+    """The derivatives of the channel's face fluxes in ``g_n`` and ``g_t``
+    (what its Jacobian is assembled from) in one compiled pass into ``dgn`` and
+    ``dgt`` (the same arithmetic in the same order as the numpy reading, so
+    bit-equal): ``g_n = Gn u`` and ``g_t = Gt u`` per face, the derivatives of
+    :func:`face_stress_derivatives` on the first ``n_interior`` faces and the
+    flux derivatives of :func:`wall_newton` (no start) on the others.  Returns
+    -1, or the first wall face whose Newton did not converge."""
+    return _kernels.channel_flux_derivatives(u, gn_csr, gt_csr, P, n_interior, c, source,
+                                             mu_w, eps, mu_s, mu_2, I0, delta, max_iters,
+                                             dgn, dgt)

@@ -138,7 +138,7 @@ def _numpy_rhs(system, t, u):
     (28.0, False, None), (31.2, False, None), (28.0, True, None), (26.1, False, 29.0)],
     ids=["default-grid-28", "default-grid-31.2", "manufactured-sources", "another-angle"])
 def test_the_one_pass_rhs_is_bit_equal_to_its_numpy_reading(angle, sources, theta):
-    """On the default graded grid, at states of a run and random ones; with
+    """The right-hand side and the Jacobian. On the default graded grid, at states of a run and random ones; with
     body and wall sources; at an inclination other than the parameters'."""
     import mol
     from problems.granular.model.channel import GranularChannel
@@ -154,6 +154,10 @@ def test_the_one_pass_rhs_is_bit_equal_to_its_numpy_reading(angle, sources, thet
     states = list(sol.fields) + [rng.normal(size=system.n) * s for s in (1e-3, 0.3, 3.0)]
     for t, u in zip([0.0, 0.5, 3.0, 1.0, 2.0, 7.0], states):
         np.testing.assert_array_equal(system.rhs(t, u), _numpy_rhs(system, t, u))
+        # and the Jacobian's one pass: the face fluxes' derivatives as numpy
+        # reads them, through the same assembly
+        _, _, dgn, dgt = system._fluxes(np.asarray(u, dtype=float), True)
+        np.testing.assert_array_equal(system.jacobian(t, u), system._jac.values([dgn, dgt]))
 
 
 def test_the_one_pass_rhs_says_which_wall_face_failed_as_the_numpy_reading_does(monkeypatch):
@@ -164,3 +168,5 @@ def test_the_one_pass_rhs_says_which_wall_face_failed_as_the_numpy_reading_does(
     monkeypatch.setattr(channel, "WALL_NEWTON_MAX_ITERS", 0)
     with pytest.raises(FloatingPointError, match="did not converge at face 0"):
         system.rhs(0.0, u)
+    with pytest.raises(FloatingPointError, match="did not converge at face 0"):
+        system.jacobian(0.0, u)
