@@ -18,12 +18,15 @@ library is given that view in place of its ``np.zeros((n, n))`` while the
 solver is built and driven (:meth:`CompactBand.handed_over`), and copies the
 same values as before, in the same order: the runs are bit for bit those of
 the dense array.  The library module's global ``np`` is numpy behind a thin
-proxy (installed once, :class:`_Numpy`) that answers only that one call, and
-only in the thread whose run holds a band of that size; everything else goes
-to numpy itself.  Should a version of the library allocate its array
-otherwise, the view is not taken, :attr:`CompactBand.taken` stays false and
-:meth:`CompactBand.fill` writes into whatever array the library passes, as
-before.
+proxy (installed once, :class:`_Numpy`) that answers only that one call:
+the first ``np.zeros((n, n))`` that module makes in the thread whose run
+holds a band of that size, the solver's own at its first start.  Everything
+else goes to numpy itself, another solver's array too (one of the same size
+that a callback of the run builds through the library, say).  Should a
+version of the library allocate its array otherwise, the view is not taken,
+:attr:`CompactBand.taken` stays false and :meth:`CompactBand.fill` writes
+into whatever array the library passes, as before; it writes into the store
+only when the library passes the view it was given.
 """
 from __future__ import annotations
 
@@ -55,8 +58,15 @@ class CompactBand:
         self.rows, self.cols = pattern.indices, pattern.cols
         self.slots = cols * self.width + offset
         self.store = np.zeros(n * self.width)
-        #: whether the library took the view (set by :meth:`handed_over`)
-        self.taken = False
+        #: the view given to the library (:meth:`handed_over`), or None
+        self.given = None
+        #: the library module the view is for, while handed over
+        self.library = None
+
+    @property
+    def taken(self) -> bool:
+        """Whether the library took the view (:meth:`handed_over`)."""
+        return self.given is not None
 
     @property
     def nbytes(self) -> int:
@@ -72,9 +82,9 @@ class CompactBand:
 
     def fill(self, jj, values) -> None:
         """Write ``values`` (in the pattern's CSC order) into the library's
-        Jacobian array ``jj``: straight into the store when ``jj`` is its
-        view, else entry by entry of the pattern."""
-        if self.taken:
+        Jacobian array ``jj``: straight into the store when ``jj`` is the
+        view the library was given, else entry by entry of the pattern."""
+        if jj is self.given and jj is not None:
             self.store[self.slots] = values
         else:
             jj[self.rows, self.cols] = values
@@ -83,16 +93,19 @@ class CompactBand:
     def handed_over(self, library):
         """While the solver is built and driven in this thread: ``library``
         (scikit-sundae's extension module, ``sksundae._cy_ida`` or
-        ``sksundae._cy_cvode``) gets the view of the store for each
-        ``np.zeros((n, n))`` it asks for (one, at the solver's first start)."""
+        ``sksundae._cy_cvode``) gets the view of the store for the first
+        ``np.zeros((n, n))`` it asks for (the solver's own, at its first
+        start); any later one is numpy's."""
         if not isinstance(library.np, _Numpy):
-            library.np = _Numpy(library.np)
+            library.np = _Numpy(library.np, library.__name__)
         stack = _held_bands()
+        self.library = library.__name__
         stack.append(self)
         try:
             yield self
         finally:
             stack.remove(self)
+            self.library = None
 
 
 _threads = threading.local()
@@ -107,11 +120,13 @@ def _held_bands() -> list:
 
 class _Numpy(types.ModuleType):
     """numpy, except that ``zeros((n, n))`` of float64 is answered by the view
-    of the innermost band of ``n`` unknowns held in the calling thread."""
+    of the innermost band of ``n`` unknowns held in the calling thread for
+    this library module (``library``, its name) and not yet taken."""
 
-    def __init__(self, numpy) -> None:
+    def __init__(self, numpy, library: str) -> None:
         super().__init__(numpy.__name__)
         self._numpy = numpy
+        self._library = library
 
     def __getattr__(self, name):
         return getattr(self._numpy, name)
@@ -121,8 +136,10 @@ class _Numpy(types.ModuleType):
         if (bands and not args and not kwargs and np.shape(shape) == (2,)
                 and np.dtype(dtype) == np.float64):
             n = (int(shape[0]), int(shape[1]))
-            band = bands[-1]
-            if n == (band.n, band.n):
-                band.taken = True
-                return band.view()
+            for band in reversed(bands):
+                if band.library == self._library:
+                    if n == (band.n, band.n) and band.given is None:
+                        band.given = band.view()
+                        return band.given
+                    break
         return self._numpy.zeros(shape, dtype, *args, **kwargs)

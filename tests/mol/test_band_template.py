@@ -39,9 +39,12 @@ def test_the_view_holds_every_band_entry_at_its_own_place(n, lower, upper, seed)
     pattern = banded_pattern(n, lower, upper, rng.random((n, n)) < 0.5)
     band = CompactBand(pattern, *pattern.bandwidths())
     values = rng.standard_normal(pattern.nnz)
-    band.taken = True
-    band.fill(None, values)
-    view = band.view()
+    from sksundae import _cy_ida
+
+    with band.handed_over(_cy_ida):
+        view = _cy_ida.np.zeros((n, n))        # the library's allocation
+    assert band.taken and view is band.given
+    band.fill(view, values)
     # what the library reads back, column by column within the band, is the matrix
     dense = pattern.to_csc(values).toarray()
     for j in range(n):
@@ -136,15 +139,39 @@ def test_only_the_holding_thread_gets_the_view_and_numpy_is_otherwise_untouched(
         worker = threading.Thread(target=lambda: other.update(a=proxy.zeros((50, 50))))
         worker.start()
         worker.join()
-        first, again = proxy.zeros((50, 50)), proxy.zeros((50, 50), np.float64)
-        assert np.shares_memory(first, band.store) and np.shares_memory(again, band.store)
         assert not np.shares_memory(proxy.zeros((50, 49)), band.store)
         assert not np.shares_memory(proxy.zeros((50, 50), np.float32), band.store)
+        assert not band.taken
+        first = proxy.zeros((50, 50), np.float64)
+        # the first such array only (the solver's own): a later one is numpy's
+        again = proxy.zeros((50, 50))
+        assert np.shares_memory(first, band.store) and first is band.given
+        assert not np.shares_memory(again, band.store) and not again.any()
         assert proxy.float64 is np.float64 and proxy.asarray is np.asarray
     assert band.taken
     assert other["a"].shape == (50, 50) and not np.shares_memory(other["a"], band.store)
     # outside the hand-over the library's zeros is numpy's own
     assert not np.shares_memory(_cy_ida.np.zeros((50, 50)), band.store)
+
+
+def test_a_band_is_handed_to_its_own_library_only():
+    from sksundae import _cy_cvode, _cy_ida
+
+    pattern = banded_pattern(20, 2, 2, np.ones((20, 20), bool))
+    for_ida, for_cvode = CompactBand(pattern, 2, 2), CompactBand(pattern, 2, 2)
+    with for_cvode.handed_over(_cy_cvode):
+        pass                                   # the proxy in place on both modules
+    with for_ida.handed_over(_cy_ida):
+        assert not np.shares_memory(_cy_cvode.np.zeros((20, 20)), for_ida.store)
+        with for_cvode.handed_over(_cy_cvode):
+            ida_array = _cy_ida.np.zeros((20, 20))
+            cvode_array = _cy_cvode.np.zeros((20, 20))
+    assert ida_array is for_ida.given and cvode_array is for_cvode.given
+    # fill writes the store only through the view it gave, else the array passed
+    values = np.arange(1.0, pattern.nnz + 1)
+    other = np.zeros((20, 20))
+    for_ida.fill(other, values)
+    np.testing.assert_array_equal(other, pattern.to_csc(values).toarray())
 
 
 @pytest.mark.parametrize("method, options", [("ida", {}), ("cvode", {"jacobian": "saved"})])
@@ -162,3 +189,84 @@ def test_a_restarted_run_stays_that_of_the_dense_array(method, options, monkeypa
         dense = mol.solve(GranularChannel(params), times, method=method, **fragile)
     assert dense.info["restarts"] == compact.info["restarts"]
     np.testing.assert_array_equal(compact.u_final, dense.u_final)
+
+
+class _BandedDecay(mol.SemiDiscreteSystem):
+    """``du/dt = -A u - u^3 / 10``, ``A`` diagonally dominant on a pattern
+    that leaves entries of its band out (their band places stay zero)."""
+
+    def __init__(self, n=10, lower=3, upper=2):
+        rng = np.random.default_rng(7)
+        keep = (rng.random((n, n)) < 0.2) | np.eye(n, dtype=bool)
+        self.n, self.pattern = n, banded_pattern(n, lower, upper, keep)
+        p = self.pattern
+        self.diag = p.indices == p.cols
+        self.a = np.where(self.diag, 3.0, 0.4 * rng.standard_normal(p.nnz))
+        self.matrix = p.to_csc(self.a).tocsr()
+
+    def rhs(self, t, u):
+        return -(self.matrix @ u) - 0.1 * u ** 3
+
+    def jacobian(self, t, u):
+        values = -self.a.copy()
+        values[self.diag] -= 0.3 * u ** 2
+        return values
+
+    def initial_state(self):
+        return np.linspace(-1.0, 1.0, self.n)
+
+
+def dense_ida_solve(n):
+    """A separate solve through scikit-sundae itself, with its dense solver
+    and a full ``n x n`` Jacobian: ``y' = -M y``."""
+    import sksundae
+
+    m = 3.0 * np.eye(n) + 0.2 * np.cos(np.add.outer(np.arange(n), 2 * np.arange(n)))
+
+    def resfn(t, y, yp, res):
+        res[:] = yp + m @ y
+
+    def jacfn(t, y, yp, res, cj, jj):
+        jj[:, :] = m + cj * np.eye(n)
+
+    solver = sksundae.ida.IDA(resfn, linsolver="dense", jacfn=jacfn, rtol=1e-8, atol=1e-12)
+    y0 = np.ones(n)
+    return solver.solve(np.array([0.0, 1.0]), y0, -m @ y0).y[-1]
+
+
+@pytest.mark.parametrize("method, options", [("ida", {}), ("cvode", {"jacobian": "saved"})])
+def test_a_solve_of_the_same_size_inside_a_run_keeps_its_own_array(method, options,
+                                                                   monkeypatch):
+    # an observer that solves another problem of as many unknowns through
+    # scikit-sundae, with a dense solver (whose first start allocates an
+    # n x n array): that solve gets numpy's array, not the run's band, and
+    # neither disturbs the other
+    system = _BandedDecay()
+    alone = dense_ida_solve(system.n)
+
+    class Nested:
+        def __init__(self):
+            self.got = []
+
+        def on_output(self, t, u, observables):
+            self.got.append(dense_ida_solve(system.n))
+
+    def run():
+        nested = Nested()
+        sol = mol.solve(_BandedDecay(), np.linspace(0.0, 2.0, 4), method=method,
+                        linear_solver="band", observers=[nested], **options)
+        return sol, nested.got
+
+    dense_ida_solve(system.n)       # both libraries' modules behind the proxy
+    mol.solve(_BandedDecay(), [0.0, 0.1], method="ida", linear_solver="band")
+    mol.solve(_BandedDecay(), [0.0, 0.1], method="cvode", linear_solver="band",
+              jacobian="saved")
+    compact, inside = run()
+    with monkeypatch.context() as m:
+        dense_template(m)
+        dense, _ = run()
+    assert compact.success and len(inside) == 4
+    for got in inside:
+        np.testing.assert_array_equal(got, alone)
+    np.testing.assert_array_equal(compact.u_final, dense.u_final)
+    assert compact.stats.n_steps == dense.stats.n_steps
