@@ -12,7 +12,8 @@ ordering at every factorisation.  The band solver's Jacobian goes to
 SUNDIALS through compact band storage (:mod:`.band_template`; scikit-sundae
 itself would allocate a dense ``n x n`` array for it), so band costs
 :func:`direct_band_bytes`, ``8 n (3 l + 2 u + 2)`` bytes for bandwidths
-``l`` and ``u``, bounded by ``band_max_bytes`` (1 GiB by default), and has
+``l`` and ``u`` (CVODE, which keeps a copy of its band matrix, ``8 n (5 l +
+3 u + 3)``), bounded by ``band_max_bytes`` (1 GiB by default), and has
 no limit on unknowns when asked for by name.
 
 IDA has two choices without that array, SUNDIALS' GMRES preconditioned by an
@@ -130,12 +131,14 @@ def check_step_bounds(options) -> None:
                                  f"estimates it)")
 
 
-def linear_solver(pattern, options, krylov: bool = False) -> tuple[str, int, int]:
+def linear_solver(pattern, options, krylov: bool = False,
+                  saved_copy: bool = False) -> tuple[str, int, int]:
     """``(kind, lower, upper)``: the linear solver for ``pattern`` under the
     ``linear_solver`` option, with the pattern's bandwidths.  ``auto`` takes
     the direct band LU where the pattern is narrow, has at most
     ``band_max_unknowns`` unknowns and its band and LU
-    (:func:`direct_band_bytes`) fit ``band_max_bytes``; else ``sparse-gmres`` when ``krylov`` (IDA: the
+    (:func:`direct_band_bytes`, with CVODE's copy of the band when
+    ``saved_copy``) fit ``band_max_bytes``; else ``sparse-gmres`` when ``krylov`` (IDA: the
     caller falls back to ``sparse`` if its factors pass ``lu_max_bytes``),
     ``sparse`` otherwise."""
     choice = options["linear_solver"]          # one of LINEAR_SOLVERS (option_specs)
@@ -144,14 +147,15 @@ def linear_solver(pattern, options, krylov: bool = False) -> tuple[str, int, int
     if choice == "auto":
         narrow = lower + upper + 1 <= max(pattern.n // 4, 3)
         choice = ("band" if narrow and pattern.n <= options["band_max_unknowns"]
-                  and direct_band_bytes(pattern.n, lower, upper) <= limit else
+                  and direct_band_bytes(pattern.n, lower, upper, saved_copy) <= limit else
                   "sparse-gmres" if krylov else "sparse")
     elif choice == "band":
-        size = direct_band_bytes(pattern.n, lower, upper)
+        size = direct_band_bytes(pattern.n, lower, upper, saved_copy)
         if size > limit:
             raise UnknownOptionError(
                 f"linear_solver = band needs {size / 1e6:.4g} MB ({pattern.n} unknowns, "
-                f"bandwidths {lower} and {upper}: the band and its LU), above "
+                f"bandwidths {lower} and {upper}: the band and its LU"
+                f"{', and the copy CVODE keeps' if saved_copy else ''}), above "
                 f"band_max_bytes = {limit}: allowed linear_solver = sparse (or auto), or a "
                 f"larger band_max_bytes")
     elif choice == "band-gmres":
@@ -165,12 +169,18 @@ def linear_solver(pattern, options, krylov: bool = False) -> tuple[str, int, int
     return choice, lower, upper
 
 
-def direct_band_bytes(n: int, lower: int, upper: int) -> int:
+def direct_band_bytes(n: int, lower: int, upper: int, saved_copy: bool = False) -> int:
     """Bytes of SUNDIALS' direct band solver on an ``n x n`` matrix of
     bandwidths ``lower`` and ``upper``: its band matrix with room for the
     fill-in of pivoting (``2 l + u + 1`` values a column) and the compact
-    band it is copied from (``l + u + 1``, :class:`.band_template.CompactBand`)."""
-    return 8 * n * (3 * lower + 2 * upper + 2)
+    band it is copied from (``l + u + 1``, :class:`.band_template.CompactBand`),
+    ``8 n (3 l + 2 u + 2)``; with ``saved_copy`` (CVODE, which keeps a clone
+    of its band matrix for the Jacobian it reuses; IDA keeps none) another
+    ``2 l + u + 1`` a column, ``8 n (5 l + 3 u + 3)``."""
+    per_column = 3 * lower + 2 * upper + 2
+    if saved_copy:
+        per_column += 2 * lower + upper + 1
+    return 8 * n * per_column
 
 
 def band_bytes(n: int, lower: int, upper: int) -> int:
@@ -295,8 +305,9 @@ def band_handover(band, library):
 def direct_solver(pattern, options) -> tuple[dict, object, object, str]:
     """:func:`linear_solver` and :func:`linear_solver_args` for ``pattern``:
     the solver's arguments, ``fill``, the compact band (or None) and the
-    choice in words (the run's ``info["linear_solver"]``)."""
-    kind, lower, upper = linear_solver(pattern, options)
+    choice in words (the run's ``info["linear_solver"]``); CVODE's, whose
+    band solver keeps a copy of its band matrix."""
+    kind, lower, upper = linear_solver(pattern, options, saved_copy=True)
     solver_args, fill, band = linear_solver_args(pattern, kind, lower, upper,
                                                  int(options["nthreads"]))
     return solver_args, fill, band, f"{kind} (bandwidths {lower}, {upper})"

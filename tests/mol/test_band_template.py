@@ -270,3 +270,27 @@ def test_a_solve_of_the_same_size_inside_a_run_keeps_its_own_array(method, optio
         np.testing.assert_array_equal(got, alone)
     np.testing.assert_array_equal(compact.u_final, dense.u_final)
     assert compact.stats.n_steps == dense.stats.n_steps
+
+
+def test_band_max_bytes_counts_cvodes_saved_copy_of_the_band():
+    # CVODE keeps a copy of its band matrix (2 l + u + 1 values a column) for
+    # the Jacobian it reuses, IDA none: at a bound that holds IDA's band,
+    # its LU and the compact band, CVODE's band is refused, with what it needs
+    system = GranularChannel(ChannelParams(28.0))
+    n, (lower, upper) = system.n, system.pattern.bandwidths()
+    ida_bytes = 8 * n * (3 * lower + 2 * upper + 2)
+    cvode_bytes = ida_bytes + 8 * n * (2 * lower + upper + 1)
+    assert sundials.direct_band_bytes(n, lower, upper) == ida_bytes
+    assert sundials.direct_band_bytes(n, lower, upper, saved_copy=True) == cvode_bytes
+    times = [0.0, 0.01]
+    sol = mol.solve(system, times, method="ida", linear_solver="band", band_max_bytes=ida_bytes)
+    assert sol.success
+    with pytest.raises(mol.UnknownOptionError, match=f"needs {cvode_bytes / 1e6:.4g} MB"):
+        mol.solve(system, times, method="cvode", jacobian="saved", linear_solver="band",
+                  band_max_bytes=cvode_bytes - 1)
+    sol = mol.solve(system, times, method="cvode", jacobian="saved", linear_solver="band",
+                    band_max_bytes=cvode_bytes)
+    assert sol.success and sol.info["linear_solver"].startswith("band (")
+    # auto: the band where it fits, SuperLU_MT where only IDA's would
+    auto = mol.solve(system, times, method="cvode", jacobian="saved", band_max_bytes=ida_bytes)
+    assert auto.info["linear_solver"].startswith("sparse (")

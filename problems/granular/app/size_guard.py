@@ -12,7 +12,8 @@ LU factors of the iteration matrix in the natural ordering (y fastest) fill
 at most the band of half-width ``b`` (the cells across), ``n (2 b + 1)``
 entries of 8 bytes plus as many for indices; the band and its LU of
 SUNDIALS' direct band solver below its ``band_max_unknowns`` (6,000),
-``8 n (3 b + 2 b + 2)`` bytes (its compact storage); and some
+with the copy of the band CVODE keeps, ``8 n (5 b + 3 b + 3)`` bytes
+(:func:`mol.backends.sundials.direct_band_bytes`); and some
 40 vectors of length ``n`` (state, history, Jacobian values).  Measured for
 comparison (docs/performance.md "Scaling"): 641 MB peak for IDA at 128k unknowns, of
 which about 200 MB is the interpreter and libraries.
@@ -104,7 +105,7 @@ def size_of(params: ChannelParams, angles=(), *, form: str = "ode", reduce: bool
         n, band = across * cz + (2.0 * cz if form == "dae" else 0.0), across
     n *= scale
     lu = 16.0 * n * (2.0 * band + 1.0)
-    direct_band = 8.0 * n * (5.0 * band + 2.0) if n <= BAND_MAX_UNKNOWNS else 0.0
+    direct_band = 8.0 * n * (8.0 * band + 3.0) if n <= BAND_MAX_UNKNOWNS else 0.0
     return Size(n, cy, cz, depth, lu + direct_band + 8.0 * VECTORS * n)
 
 

@@ -37,16 +37,19 @@ def test_band_and_sparse_lu_give_the_same_run_and_auto_picks_by_width(method):
     above = "sparse-gmres" if method == "ida" else "sparse ("
     assert small.info["linear_solver"].startswith(above)
     # the direct band and its LU, 8 x 180 x (3 x 8 + 2 x 7 + 2) = 57,600 bytes
-    # (compact: no n x n array), against a byte bound: auto falls back to
-    # sparse, band by name is refused with the size
+    # (compact: no n x n array), and for CVODE the copy of the band it keeps,
+    # 8 x 180 x (2 x 8 + 7 + 1) = 34,560 more, against a byte bound: auto
+    # falls back to sparse, band by name is refused with the size
+    need = 57_600 + (34_560 if method == "cvode" else 0)
     capped = mol.solve(GranularChannel(params), times[:20], method=method,
-                       linear_solver="auto", band_max_bytes=57_599, **saved)
+                       linear_solver="auto", band_max_bytes=need - 1, **saved)
     assert capped.info["linear_solver"].startswith(above)
-    with pytest.raises(mol.UnknownOptionError, match=r"band needs 0.0576 MB.*band_max_bytes = 57599"):
+    with pytest.raises(mol.UnknownOptionError,
+                       match=rf"band needs {need / 1e6:.4g} MB.*band_max_bytes = {need - 1}"):
         mol.solve(GranularChannel(params), times[:20], method=method,
-                  linear_solver="band", band_max_bytes=57_599, **saved)
+                  linear_solver="band", band_max_bytes=need - 1, **saved)
     assert mol.solve(GranularChannel(params), times[:20], method=method, linear_solver="band",
-                     band_max_bytes=57_600, **saved).success
+                     band_max_bytes=need, **saved).success
     if method == "ida":
         # GMRES on the band LU: the same run, its storage compact (a bound on
         # bytes: 180 unknowns x 24 rows x 8 bytes = 34,560)
