@@ -70,7 +70,7 @@ def _by_slot(slots, faces, weights, nnz: int, n_faces: int) -> sp.csr_matrix:
     order = np.argsort(slots, kind="stable")
     indptr = np.zeros(nnz + 1, dtype=np.int64)
     np.cumsum(np.bincount(slots, minlength=nnz), out=indptr[1:])
-    index = np.int32 if max(nnz, n_faces) < np.iinfo(np.int32).max else np.int64
+    index = np.int32 if max(nnz, n_faces, slots.size) < np.iinfo(np.int32).max else np.int64
     matrix = sp.csr_matrix((weights[order], faces[order].astype(index), indptr.astype(index)),
                            shape=(nnz, n_faces))
     matrix.has_sorted_indices = False         # the order of each row is the sum's order

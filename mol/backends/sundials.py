@@ -156,8 +156,8 @@ def linear_solver(pattern, options, krylov: bool = False,
                 f"linear_solver = band needs {size / 1e6:.4g} MB ({pattern.n} unknowns, "
                 f"bandwidths {lower} and {upper}: the band and its LU"
                 f"{', and the copy CVODE keeps' if saved_copy else ''}), above "
-                f"band_max_bytes = {limit}: allowed linear_solver = sparse (or auto), or a "
-                f"larger band_max_bytes")
+                f"band_max_bytes = {limit}: allowed linear_solver = sparse (or auto; "
+                f"band-gmres or sparse-gmres with IDA), or a larger band_max_bytes")
     elif choice == "band-gmres":
         size = band_bytes(pattern.n, lower, upper)
         if size > options["band_max_bytes"]:
