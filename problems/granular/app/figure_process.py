@@ -107,13 +107,27 @@ def ahead(argv: list[str], launched_ranks: int) -> "FigureProcess | None":
     of the program takes it (:func:`take_ahead`)."""
     if not argv or argv[0] != "run" or launched_ranks > 1:
         return None
-    if any(w == "--no-plots" or w.startswith("--formats") or w in ("-h", "--help")
-           for w in argv[1:]):
+    if any(_leaves_figures_unlikely(w) for w in argv[1:]):
         return None
     started = FigureProcess.start()
     if started is not None:
         _AHEAD.append(started)
     return started
+
+
+#: The options after which figures are unlikely (:func:`ahead`).
+_NO_FIGURES = ("--no-plots", "--formats", "--help")
+
+
+def _leaves_figures_unlikely(word: str) -> bool:
+    """``word`` is ``-h``, or one of :data:`_NO_FIGURES` with or without
+    ``=value``, or an abbreviation of one (the parser takes any unambiguous
+    prefix of a long option: ``--no-plot``, ``--form=csv``)."""
+    if word == "-h":
+        return True
+    name = word.split("=", 1)[0]
+    return len(name) > 2 and name.startswith("--") and any(o.startswith(name)
+                                                           for o in _NO_FIGURES)
 
 
 #: The process :func:`ahead` started, until a run takes it.

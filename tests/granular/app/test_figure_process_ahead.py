@@ -35,10 +35,18 @@ def starts(monkeypatch):
 @pytest.mark.parametrize("argv, ranks", [
     (["sweep", "--angles", "28"], 1), (["run", "--angle", "28", "--no-plots"], 1),
     (["run", "--angle", "28", "--formats", "netcdf"], 1), (["run", "--formats=csv"], 1),
-    (["run", "--help"], 1), (["run", "-h"], 1), (["run", "--angle", "28"], 2), ([], 1)])
+    (["run", "--help"], 1), (["run", "-h"], 1), (["run", "--angle", "28"], 2), ([], 1),
+    # abbreviations, which the parser takes as the options themselves
+    (["run", "--angle", "28", "--no-plot"], 1), (["run", "--form", "csv"], 1),
+    (["run", "--forma=csv"], 1), (["run", "--he"], 1)])
 def test_no_process_ahead_where_the_words_leave_figures_unlikely(argv, ranks, starts):
     assert fp.ahead(argv, ranks) is None and starts == []
     assert fp.take_ahead() is None
+
+
+@pytest.mark.parametrize("word", ["--nz", "--angle", "--out", "--", "--n-rows"])
+def test_other_options_keep_the_process_ahead(word, starts):
+    assert fp.ahead(["run", word, "1"], 1) is starts[-1]
 
 
 def test_a_run_process_ahead_is_taken_once(starts):
