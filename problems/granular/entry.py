@@ -66,6 +66,42 @@ def _terminated_words(signum: int) -> str:
 BLAS_THREADS = "1"
 
 
+def _reader_gone() -> bool:
+    """Whether the standard output is a pipe whose reader has closed it."""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def _discard_stdout() -> None:
+    """The standard output sent to the null device, so that nothing left in
+    its buffer fails again on the way out."""
+    import os
+
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())
+        os.close(null)
+    except (AttributeError, OSError, ValueError):
+        pass
+
+
+def _said_os_error(debug: bool) -> int:
+    """The message of the OSError being handled, status 2 (``--debug``: raised)."""
+    exc = sys.exc_info()[1]
+    if debug:
+        raise exc
+    where = f" ({exc.filename})" if exc.filename else ""
+    print(f"granular-flow: {exc.strerror or exc}{where} (--debug shows the traceback)",
+          file=sys.stderr)
+    return 2
+
+
 def program() -> None:
     """The ``granular-flow`` command (and ``python -m problems.granular.cli``):
     :func:`entry`, then the process ends with its status.
@@ -221,6 +257,15 @@ def _commands(argv: list[str]) -> int:
               f"{': ' + str(exc) if str(exc) else ''}); allowed a smaller grid, depth or "
               f"width (--debug shows the traceback)", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        if debug or not _reader_gone():         # another pipe: said as any disk error
+            return _said_os_error(debug)
+        # nobody reads the standard output any more (``| head``): the command
+        # ends silently, with the status of a program ended by SIGPIPE (its
+        # work was cut short); one whose work was done keeps its own status
+        # (:func:`program`)
+        _discard_stdout()
+        return 128 + int(signal.SIGPIPE)
     except OSError as exc:
         if debug:
             raise

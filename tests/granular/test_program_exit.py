@@ -141,3 +141,54 @@ def test_a_signal_once_the_command_has_ended_changes_nothing():
                           text=True, timeout=120)
     assert done.returncode == 3, done.stderr
     assert "Traceback" not in done.stderr and "KeyboardInterrupt" not in done.stderr
+
+
+def _closed_pipe():
+    read, write = os.pipe()
+    os.close(read)
+    return write
+
+
+def test_a_command_whose_reader_has_gone_ends_silently_as_sigpipe_would_end_it():
+    # `granular-flow scenes | true`: the listing (more than a pipe's buffer)
+    # cannot be delivered, the command is cut short while it prints; no
+    # message, the status of a program ended by SIGPIPE (128 + 13)
+    write = _closed_pipe()
+    try:
+        done = subprocess.run([sys.executable, "-m", "problems.granular.cli", "scenes"],
+                              cwd=ROOT, stdout=write, stderr=subprocess.PIPE, text=True,
+                              timeout=120)
+    finally:
+        os.close(write)
+    assert done.returncode == 141 and done.stderr == ""
+
+
+def test_a_command_whose_work_was_done_keeps_its_status_when_its_reader_has_gone():
+    # what is left in the buffer at the end cannot be written: silent, and
+    # the status is the command's own (here --help's 0)
+    write = _closed_pipe()
+    try:
+        done = subprocess.run([sys.executable, "-m", "problems.granular.cli", "run", "--help"],
+                              cwd=ROOT, stdout=write, stderr=subprocess.PIPE, text=True,
+                              timeout=120)
+    finally:
+        os.close(write)
+    assert done.returncode == 0 and done.stderr == ""
+
+
+BROKEN_INSIDE = """
+import sys
+import problems.granular.entry as entry_module
+import problems.granular.cli as cli
+def main(argv):
+    raise BrokenPipeError(32, "Broken pipe")     # a pipe of the command's own, not stdout
+cli.main = main
+sys.exit(entry_module._entry(["scenes"]))
+"""
+
+
+def test_a_broken_pipe_other_than_the_readers_is_said_with_status_2():
+    done = subprocess.run([sys.executable, "-c", BROKEN_INSIDE], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.startswith("granular-flow: Broken pipe")
