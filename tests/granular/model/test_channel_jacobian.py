@@ -201,7 +201,22 @@ def test_the_difference_check_rejects_a_jacobian_without_the_tangential_derivati
         tau, dtn, dtt = true_stress(*args)
         return tau, dtn, 0.0 * dtt
 
+    true_pass = channel_module.kernels.channel_flux_derivatives
+
+    def one_pass_without_tangential(*args):
+        # the compiled pass (the Jacobian's path on these operators): its
+        # interior faces' d tau / d g_t dropped after the fact
+        failed = true_pass(*args)
+        n_interior, dgt = args[4], args[-1]
+        dgt[:n_interior] = 0.0
+        return failed
+
     monkeypatch.setattr(channel_module, "shear_stress", without_tangential)
+    monkeypatch.setattr(channel_module.kernels, "channel_flux_derivatives",
+                        one_pass_without_tangential)
+    assert _relative_row_error(system, u) > 100 * FD_TOLERANCE
+    # and on the numpy reading of the same Jacobian
+    system._one_pass = None
     assert _relative_row_error(system, u) > 100 * FD_TOLERANCE
 
 
