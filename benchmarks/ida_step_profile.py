@@ -41,15 +41,9 @@ RTOL, ATOL = 1e-4, 1e-8
 
 def _timed(owner, name: str, totals: dict, key: str):
     """Wrap ``owner.name`` so that its wall time adds into ``totals[key]``."""
-    original = getattr(owner, name)
+    from step_floor import _timed as timed
 
-    def wrapper(*a, **kw):
-        start = time.perf_counter()
-        try:
-            return original(*a, **kw)
-        finally:
-            totals[key] += time.perf_counter() - start
-    setattr(owner, name, wrapper)
+    setattr(owner, name, timed(getattr(owner, name), totals, key))
 
 
 def main(argv=None) -> int:

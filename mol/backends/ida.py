@@ -1,9 +1,9 @@
 """SUNDIALS IDA (variable-order BDF for DAEs) through scikit-sundae, with a
 direct linear solver (band LU or SuperLU_MT, chosen as for CVODE; the band
-fed from compact storage, :mod:`.band_template`) and the analytic Jacobian; or (``linear_solver=band-gmres``) GMRES preconditioned by
-LAPACK's band LU of the iteration matrix, in compact band storage up to
-``band_max_bytes`` (:func:`.sundials.band_preconditioned`); or
-(``linear_solver=sparse-gmres``) GMRES preconditioned by SuperLU's LU of the
+fed from compact storage, :mod:`.band_template`) and the analytic Jacobian;
+or (``linear_solver=band-gmres``) GMRES preconditioned by LAPACK's band LU
+of the iteration matrix, in compact band storage up to ``band_max_bytes``
+(:func:`.sundials.band_preconditioned`); or (``linear_solver=sparse-gmres``) GMRES preconditioned by SuperLU's LU of the
 iteration matrix in a fill-reducing ordering computed once, its factors up to
 ``lu_max_bytes`` (:func:`.sundials.sparse_preconditioned`).  ``auto``
 takes the direct band LU up to ``band_max_unknowns`` and sparse-gmres above
