@@ -44,7 +44,12 @@ class Interrupted(KeyboardInterrupt):
     signum = signal.SIGINT
 
 
+#: Set once Ctrl-C reached the program's own handler.
+_SIGINT_RECEIVED = []
+
+
 def _interrupted(signum, frame) -> None:
+    _SIGINT_RECEIVED.append(signum)
     raise Interrupted()
 
 
@@ -235,6 +240,16 @@ def _commands(argv: list[str]) -> int:
     except KeyboardInterrupt:
         print("granular-flow: interrupted", file=sys.stderr)
         return 130
+    except ImportError:
+        # a signal inside a compiled module's own import (numpy's) comes out
+        # as an ImportError of that module: the signal's, not a broken install
+        if _SIGTERM_RECEIVED:
+            print(_terminated_words(_SIGTERM_RECEIVED[0]), file=sys.stderr)
+            return 128 + int(_SIGTERM_RECEIVED[0])
+        if _SIGINT_RECEIVED:
+            print("granular-flow: interrupted", file=sys.stderr)
+            return 130
+        raise
 
     debug = "--debug" in argv
 
